@@ -1,0 +1,242 @@
+//! The BVH: built by obvhs (PLOC, Meister and Bittner, TVCG 2018, with reinsertion and leaf
+//! collapse), then flattened into our own traversal layout.
+//!
+//! Our layout is a binary tree of 32-byte nodes, children stored as adjacent pairs, leaves holding
+//! either triangles or spheres (a mixed obvhs leaf is split into one of each), and each inner node
+//! carrying the axis along which its children are ordered, so traversal can visit the near child
+//! first from the sign of one direction component.
+
+use glam::Vec3;
+use obvhs::BvhBuildParams;
+use obvhs::aabb::Aabb;
+use obvhs::bvh2::Bvh2;
+use std::time::Duration;
+
+/// A BVH node: bounds and either two children or one primitive range.
+///
+/// Invariants: for an inner node, the children are `nodes[first]` and `nodes[first + 1]`, and
+/// their centroids are ordered along `axis()` (left not greater). For a leaf, `first..first + count`
+/// indexes the triangle or sphere arrays of the compiled scene.
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[repr(C, align(32))]
+pub struct Node {
+    pub min: [f32; 3],
+    pub first: u32,
+    pub max: [f32; 3],
+    /// Bits 30–31: kind (0 inner, 1 triangle leaf, 2 sphere leaf); bits 0–29: axis or count.
+    pub packed: u32,
+}
+
+const _: () = assert!(size_of::<Node>() == 32);
+
+const KIND_SHIFT: u32 = 30;
+const INNER: u32 = 0;
+const TRIANGLES: u32 = 1;
+const SPHERES: u32 = 2;
+const LOW_BITS: u32 = (1 << KIND_SHIFT) - 1;
+
+/// What a node holds.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum NodeKind {
+    Inner { left: u32, axis: u32 },
+    Triangles { first: u32, count: u32 },
+    Spheres { first: u32, count: u32 },
+}
+
+impl Node {
+    #[inline(always)]
+    pub fn kind(&self) -> NodeKind {
+        let low = self.packed & LOW_BITS;
+        match self.packed >> KIND_SHIFT {
+            INNER => NodeKind::Inner {
+                left: self.first,
+                axis: low,
+            },
+            TRIANGLES => NodeKind::Triangles {
+                first: self.first,
+                count: low,
+            },
+            _ => NodeKind::Spheres {
+                first: self.first,
+                count: low,
+            },
+        }
+    }
+
+    #[inline(always)]
+    pub fn is_leaf(&self) -> bool {
+        self.packed >> KIND_SHIFT != INNER
+    }
+
+    fn new(aabb: &Aabb, first: u32, kind: u32, low: u32) -> Node {
+        Node {
+            min: aabb.min.into(),
+            first,
+            max: aabb.max.into(),
+            packed: (kind << KIND_SHIFT) | low,
+        }
+    }
+}
+
+/// The obvhs build presets, from fastest build to best tree.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, clap::ValueEnum)]
+pub enum BvhQuality {
+    Fastest,
+    VeryFast,
+    Fast,
+    #[default]
+    Medium,
+    Slow,
+    VerySlow,
+}
+
+impl BvhQuality {
+    pub fn params(self) -> BvhBuildParams {
+        match self {
+            BvhQuality::Fastest => BvhBuildParams::fastest_build(),
+            BvhQuality::VeryFast => BvhBuildParams::very_fast_build(),
+            BvhQuality::Fast => BvhBuildParams::fast_build(),
+            BvhQuality::Medium => BvhBuildParams::medium_build(),
+            BvhQuality::Slow => BvhBuildParams::slow_build(),
+            BvhQuality::VerySlow => BvhBuildParams::very_slow_build(),
+        }
+    }
+}
+
+/// The flattened tree and the leaf order of the primitives it was built over.
+pub struct Flattened {
+    pub nodes: Vec<Node>,
+    /// Input index (into the triangle list given to [`build`]) of each triangle, in leaf order.
+    pub triangle_order: Vec<u32>,
+    /// Input index of each sphere, in leaf order.
+    pub sphere_order: Vec<u32>,
+}
+
+/// Builds a BVH over `triangle_bounds.len()` triangles followed by `sphere_bounds.len()` spheres.
+/// Pre-splitting is not used: every primitive is in exactly one leaf.
+pub fn build(triangle_bounds: &[Aabb], sphere_bounds: &[Aabb], quality: BvhQuality) -> Flattened {
+    let n_tri = triangle_bounds.len();
+    let all: Vec<Aabb> = triangle_bounds
+        .iter()
+        .chain(sphere_bounds)
+        .copied()
+        .collect();
+    if all.is_empty() {
+        let empty = Aabb::INVALID;
+        return Flattened {
+            nodes: vec![Node::new(&empty, 0, TRIANGLES, 0)],
+            triangle_order: Vec::new(),
+            sphere_order: Vec::new(),
+        };
+    }
+    let mut params = quality.params();
+    params.pre_split = false;
+    let bvh2 = obvhs::bvh2::builder::build_bvh2(&all, params, &mut Duration::default());
+    flatten(&bvh2, &all, n_tri)
+}
+
+fn flatten(bvh2: &Bvh2, bounds: &[Aabb], n_tri: usize) -> Flattened {
+    let mut out = Flattened {
+        nodes: vec![Node::new(&Aabb::INVALID, 0, TRIANGLES, 0)],
+        triangle_order: Vec::new(),
+        sphere_order: Vec::new(),
+    };
+    // (obvhs node, our slot)
+    let mut work = vec![(0usize, 0usize)];
+    let mut triangles = Vec::new();
+    let mut spheres = Vec::new();
+    while let Some((src, dst)) = work.pop() {
+        let node = &bvh2.nodes[src];
+        if node.is_leaf() {
+            triangles.clear();
+            spheres.clear();
+            for k in 0..node.prim_count {
+                let prim = bvh2.primitive_indices[(node.first_index + k) as usize] as usize;
+                if prim < n_tri {
+                    triangles.push(prim)
+                } else {
+                    spheres.push(prim - n_tri)
+                }
+            }
+            if !triangles.is_empty() && !spheres.is_empty() {
+                // A mixed leaf becomes an inner node over one leaf of each kind.
+                let pair = push_pair(&mut out.nodes);
+                out.nodes[dst] = Node::new(node.aabb(), pair, INNER, 0);
+                out.nodes[pair as usize] = leaf(&mut out, &triangles, TRIANGLES, bounds, 0);
+                out.nodes[pair as usize + 1] = leaf(&mut out, &spheres, SPHERES, bounds, n_tri);
+                fix_order(&mut out.nodes, dst);
+            } else if spheres.is_empty() {
+                out.nodes[dst] = leaf(&mut out, &triangles, TRIANGLES, bounds, 0);
+            } else {
+                out.nodes[dst] = leaf(&mut out, &spheres, SPHERES, bounds, n_tri);
+            }
+        } else {
+            let pair = push_pair(&mut out.nodes);
+            out.nodes[dst] = Node::new(node.aabb(), pair, INNER, 0);
+            let (a, b) = (node.first_index as usize, node.first_index as usize + 1);
+            let swapped = order_axis(bvh2.nodes[a].aabb(), bvh2.nodes[b].aabb());
+            let (left, right) = if swapped.1 { (b, a) } else { (a, b) };
+            out.nodes[dst].packed = (INNER << KIND_SHIFT) | swapped.0;
+            // Right pushed first so the left subtree is laid out next (depth-first order).
+            work.push((right, pair as usize + 1));
+            work.push((left, pair as usize));
+        }
+    }
+    out
+}
+
+fn push_pair(nodes: &mut Vec<Node>) -> u32 {
+    let first = nodes.len() as u32;
+    let placeholder = Node::new(&Aabb::INVALID, 0, TRIANGLES, 0);
+    nodes.push(placeholder);
+    nodes.push(placeholder);
+    first
+}
+
+fn leaf(out: &mut Flattened, prims: &[usize], kind: u32, bounds: &[Aabb], offset: usize) -> Node {
+    let order = if kind == TRIANGLES {
+        &mut out.triangle_order
+    } else {
+        &mut out.sphere_order
+    };
+    let first = order.len() as u32;
+    let mut aabb = Aabb::INVALID;
+    for &p in prims {
+        order.push(p as u32);
+        aabb = aabb.union(&bounds[p + offset]);
+    }
+    Node::new(&aabb, first, kind, prims.len() as u32)
+}
+
+/// The axis with the widest centroid gap between two children, and whether they must be swapped
+/// so that the first has the smaller centroid on it.
+fn order_axis(a: &Aabb, b: &Aabb) -> (u32, bool) {
+    let d = b.center() - a.center();
+    let axis = d.abs().max_position();
+    (axis as u32, d[axis] < 0.0)
+}
+
+/// Orders the children of the inner node at `at` along their widest centroid gap.
+fn fix_order(nodes: &mut [Node], at: usize) {
+    let first = nodes[at].first as usize;
+    let bounds = |n: &Node| Aabb::new(Vec3::from(n.min).into(), Vec3::from(n.max).into());
+    let (axis, swap) = order_axis(&bounds(&nodes[first]), &bounds(&nodes[first + 1]));
+    if swap {
+        nodes.swap(first, first + 1);
+    }
+    nodes[at].packed = (INNER << KIND_SHIFT) | axis;
+}
+
+/// Depth of the tree (a leaf root has depth 1); bounds the traversal stack.
+pub fn depth(nodes: &[Node]) -> usize {
+    let mut max = 0;
+    let mut stack = vec![(0usize, 1usize)];
+    while let Some((i, d)) = stack.pop() {
+        max = max.max(d);
+        if let NodeKind::Inner { left, .. } = nodes[i].kind() {
+            stack.push((left as usize, d + 1));
+            stack.push((left as usize + 1, d + 1));
+        }
+    }
+    max
+}

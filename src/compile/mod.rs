@@ -1,0 +1,266 @@
+//! [`SceneDesc`] → [`CompiledScene`]: world-space, flat, immutable arrays that the kernels only read.
+//!
+//! Transforms are applied here (vertices by `world_from_object`, normals by its inverse
+//! transpose); spheres keep their transform as a map to the unit sphere, so that under a
+//! non-uniform scale they are exact ellipsoids. Primitives are stored in BVH leaf order.
+
+pub mod bvh;
+pub mod soa;
+
+pub use bvh::{BvhQuality, Node, NodeKind};
+pub use soa::{SphereSoa, TriangleSoa};
+
+use crate::scene::{LightDesc, Material, SceneDesc};
+use glam::{Affine3A, Mat3, Vec3};
+use obvhs::aabb::Aabb;
+use std::time::{Duration, Instant};
+
+/// The camera basis, from the course's construction: `w` points back from the view direction,
+/// `u = normalize(up × w)`, `v = w × u`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Camera {
+    pub eye: Vec3,
+    pub u: Vec3,
+    pub v: Vec3,
+    pub w: Vec3,
+    /// tan(fovx / 2) and tan(fovy / 2).
+    pub tan_half_fov: (f32, f32),
+    pub width: u32,
+    pub height: u32,
+}
+
+impl Camera {
+    /// The normalised direction of the ray through image point (x, y), in pixels from the top left
+    /// corner (pixel centres at i + 0.5).
+    #[inline]
+    pub fn direction(&self, x: f32, y: f32) -> Vec3 {
+        let half_w = self.width as f32 * 0.5;
+        let half_h = self.height as f32 * 0.5;
+        let a = self.tan_half_fov.0 * ((x - half_w) / half_w);
+        let b = self.tan_half_fov.1 * ((half_h - y) / half_h);
+        (a * self.u + b * self.v - self.w).normalize()
+    }
+}
+
+/// A light, world space, ready for shading.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Light {
+    /// `direction` is unit length and points toward the light.
+    Directional { direction: Vec3, color: Vec3 },
+    /// Attenuation is (constant, linear, quadratic) in the distance.
+    Point {
+        position: Vec3,
+        color: Vec3,
+        attenuation: Vec3,
+    },
+}
+
+/// Which kernels and streams a scene needs; the renderer runs nothing else.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Features {
+    pub triangles: bool,
+    pub spheres: bool,
+    /// Some light exists and some material reflects it diffusely or specularly.
+    pub shadows: bool,
+    /// `maxdepth` > 1 and some material has a specular colour.
+    pub reflection: bool,
+    /// Some triangle interpolates vertex normals.
+    pub vertex_normals: bool,
+}
+
+/// Identifies a primitive: triangles are `0..triangle_count`, spheres follow.
+pub type PrimId = u32;
+
+/// Marks a miss in hit records.
+pub const NO_HIT: PrimId = u32::MAX;
+
+/// The compiled scene: everything rendering reads, nothing it does not.
+pub struct CompiledScene {
+    pub width: u32,
+    pub height: u32,
+    pub max_depth: u32,
+    pub camera: Camera,
+    pub triangles: TriangleSoa,
+    pub spheres: SphereSoa,
+    /// Material of each triangle, then of each sphere (by [`PrimId`]).
+    pub material: Vec<u32>,
+    pub materials: Vec<Material>,
+    /// World-space vertex normals of each triangle, only for scenes that use `trinormal`
+    /// (a triangle declared with `tri` gets its face normal three times).
+    pub vertex_normals: Option<Vec<[Vec3; 3]>>,
+    /// `world_from_unit` of each sphere (the inverse of its intersection map), for shading.
+    pub sphere_world_from_unit: Vec<Affine3A>,
+    pub lights: Vec<Light>,
+    pub nodes: Vec<Node>,
+    /// Depth of the BVH, which bounds every traversal stack.
+    pub bvh_depth: usize,
+    pub features: Features,
+    /// Source line of each primitive (by [`PrimId`]), for messages.
+    pub line: Vec<u32>,
+    pub build_time: Duration,
+}
+
+impl CompiledScene {
+    pub fn triangle_count(&self) -> usize {
+        self.triangles.len()
+    }
+
+    pub fn sphere_count(&self) -> usize {
+        self.spheres.len()
+    }
+
+    pub fn primitive_count(&self) -> usize {
+        self.triangle_count() + self.sphere_count()
+    }
+
+    /// Bytes of the arrays the traversal reads (nodes and intersection data).
+    pub fn trace_bytes(&self) -> usize {
+        self.nodes.len() * size_of::<Node>() + self.triangles.bytes() + self.spheres.bytes()
+    }
+}
+
+/// Options of the compiler.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct CompileOptions {
+    pub bvh_quality: BvhQuality,
+}
+
+/// Compiles a parsed scene.
+pub fn compile(desc: &SceneDesc, options: &CompileOptions) -> CompiledScene {
+    let start = Instant::now();
+    let c = &desc.camera;
+    let w = (c.eye - c.center).normalize();
+    let u = c.up.cross(w).normalize();
+    let v = w.cross(u);
+    let tan_y = (c.fovy_deg.to_radians() * 0.5).tan();
+    let tan_x = tan_y * desc.width as f32 / desc.height as f32;
+    let camera = Camera {
+        eye: c.eye,
+        u,
+        v,
+        w,
+        tan_half_fov: (tan_x, tan_y),
+        width: desc.width,
+        height: desc.height,
+    };
+
+    // World-space triangles, their normals and bounds, in declaration order.
+    let mut world_tris = Vec::with_capacity(desc.triangles.len());
+    let mut tri_bounds = Vec::with_capacity(desc.triangles.len());
+    let normal_from_object: Vec<Mat3> = desc
+        .transforms
+        .iter()
+        .map(|m| Mat3::from_mat4(*m).inverse().transpose())
+        .collect();
+    let vertex_normals = desc.triangles.iter().any(|t| t.normals.is_some());
+    let mut world_normals = Vec::new();
+    for t in &desc.triangles {
+        let m = desc.transforms[t.transform as usize];
+        let p = t.vertices.map(|p| m.transform_point3(p));
+        tri_bounds.push(Aabb::from_points(&p.map(Into::into)));
+        world_tris.push(p);
+        if vertex_normals {
+            let n = match t.normals {
+                Some(n) => {
+                    n.map(|n| (normal_from_object[t.transform as usize] * n).normalize_or_zero())
+                }
+                None => [(p[1] - p[0]).cross(p[2] - p[0]).normalize_or_zero(); 3],
+            };
+            world_normals.push(n);
+        }
+    }
+
+    // Spheres as maps to the unit sphere; world bounds from the rows of world_from_unit.
+    let mut unit_maps = Vec::with_capacity(desc.spheres.len());
+    let mut sphere_bounds = Vec::with_capacity(desc.spheres.len());
+    for s in &desc.spheres {
+        let m = Affine3A::from_mat4(desc.transforms[s.transform as usize]);
+        let world_from_unit =
+            m * Affine3A::from_translation(s.center) * Affine3A::from_scale(Vec3::splat(s.radius));
+        let lin = Mat3::from(world_from_unit.matrix3);
+        let half = Vec3::new(
+            lin.row(0).length(),
+            lin.row(1).length(),
+            lin.row(2).length(),
+        );
+        let centre = Vec3::from(world_from_unit.translation);
+        sphere_bounds.push(Aabb::new((centre - half).into(), (centre + half).into()));
+        unit_maps.push(world_from_unit);
+    }
+
+    let flat = bvh::build(&tri_bounds, &sphere_bounds, options.bvh_quality);
+
+    let mut triangles = TriangleSoa::default();
+    let mut spheres = SphereSoa::default();
+    let mut sphere_world_from_unit = Vec::with_capacity(desc.spheres.len());
+    let mut material = Vec::with_capacity(desc.triangles.len() + desc.spheres.len());
+    let mut line = Vec::with_capacity(material.capacity());
+    let mut normals_out = vertex_normals.then(|| Vec::with_capacity(desc.triangles.len()));
+    for &i in &flat.triangle_order {
+        let i = i as usize;
+        triangles.push(world_tris[i]);
+        material.push(desc.triangles[i].material);
+        line.push(desc.triangles[i].line);
+        if let Some(n) = normals_out.as_mut() {
+            n.push(world_normals[i]);
+        }
+    }
+    for &i in &flat.sphere_order {
+        let i = i as usize;
+        spheres.push(unit_maps[i].inverse());
+        sphere_world_from_unit.push(unit_maps[i]);
+        material.push(desc.spheres[i].material);
+        line.push(desc.spheres[i].line);
+    }
+
+    let lights: Vec<Light> = desc
+        .lights
+        .iter()
+        .map(|l| match *l {
+            LightDesc::Directional { direction, color } => Light::Directional {
+                direction: direction.normalize(),
+                color,
+            },
+            LightDesc::Point {
+                position,
+                color,
+                attenuation,
+            } => Light::Point {
+                position,
+                color,
+                attenuation,
+            },
+        })
+        .collect();
+
+    let lit = desc
+        .materials
+        .iter()
+        .any(|m| m.diffuse != Vec3::ZERO || m.specular != Vec3::ZERO);
+    let features = Features {
+        triangles: !triangles.is_empty(),
+        spheres: !spheres.is_empty(),
+        shadows: !lights.is_empty() && lit,
+        reflection: desc.max_depth > 1 && desc.materials.iter().any(|m| m.specular != Vec3::ZERO),
+        vertex_normals,
+    };
+    let bvh_depth = bvh::depth(&flat.nodes);
+    CompiledScene {
+        width: desc.width,
+        height: desc.height,
+        max_depth: desc.max_depth,
+        camera,
+        triangles,
+        spheres,
+        material,
+        materials: desc.materials.clone(),
+        vertex_normals: normals_out,
+        sphere_world_from_unit,
+        lights,
+        nodes: flat.nodes,
+        bvh_depth,
+        features,
+        line,
+        build_time: start.elapsed(),
+    }
+}

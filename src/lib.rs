@@ -1,0 +1,17 @@
+//! rt: a packet ray tracer for the `.test` scene format.
+//!
+//! The modules follow the pipeline, each using only those before it:
+//! [`scene`] (text → description) → [`compile`] (flat arrays and BVH) → [`simd`] and [`trace`]
+//! (rays → hits) → [`shade`] (hits → colours) → [`image_io`] (colours → file), with [`render`]
+//! tying them together and [`bench`] measuring the tracers.
+
+pub mod bench;
+pub mod compile;
+#[cfg(feature = "embree")]
+pub mod embree;
+pub mod image_io;
+pub mod render;
+pub mod scene;
+pub mod shade;
+pub mod simd;
+pub mod trace;

@@ -1,0 +1,120 @@
+//! The scene description: text → [`SceneDesc`], a typed, untransformed record of what the file says.
+//!
+//! Geometry is kept in object space with the index of the matrix that was current when it was
+//! declared (`world_from_object`); the compiler applies the transforms. Every item keeps the line it
+//! came from, so later stages can still point at the file.
+
+mod error;
+mod parser;
+
+pub use error::{SceneError, SceneErrorKind, SceneErrors, Span, human_bytes};
+pub use parser::{Limits, parse_file, parse_str};
+
+use glam::{Mat4, Vec3};
+use std::path::PathBuf;
+
+/// Default recursion depth of the course format: a ray tree of 5 levels (the primary ray and up to 4
+/// mirror bounces).
+pub const DEFAULT_MAX_DEPTH: u32 = 5;
+
+/// The camera as written: `camera eye center up fovy`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CameraDesc {
+    pub eye: Vec3,
+    pub center: Vec3,
+    pub up: Vec3,
+    /// Vertical field of view in degrees, in (0, 180).
+    pub fovy_deg: f32,
+}
+
+/// Surface properties current when a primitive was declared. Colours are linear RGB in [0, ∞).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Material {
+    pub ambient: Vec3,
+    pub diffuse: Vec3,
+    pub specular: Vec3,
+    pub emission: Vec3,
+    /// Blinn-Phong exponent (`shininess`).
+    pub shininess: f32,
+}
+
+impl Default for Material {
+    /// The course defaults: ambient 0.2, everything else 0.
+    fn default() -> Self {
+        Material {
+            ambient: Vec3::splat(0.2),
+            diffuse: Vec3::ZERO,
+            specular: Vec3::ZERO,
+            emission: Vec3::ZERO,
+            shininess: 0.0,
+        }
+    }
+}
+
+/// A triangle in object space. `normals` is set for `trinormal`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TriangleDesc {
+    pub vertices: [Vec3; 3],
+    pub normals: Option<[Vec3; 3]>,
+    /// Index into [`SceneDesc::transforms`].
+    pub transform: u32,
+    /// Index into [`SceneDesc::materials`].
+    pub material: u32,
+    /// Index into [`SceneDesc::objects`].
+    pub object: u32,
+    pub line: u32,
+}
+
+/// A sphere in object space; under a non-uniform transform it is an ellipsoid.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SphereDesc {
+    pub center: Vec3,
+    pub radius: f32,
+    pub transform: u32,
+    pub material: u32,
+    pub object: u32,
+    pub line: u32,
+}
+
+/// A light source. Positions and directions are in world space (transformed by the matrix current
+/// at the declaration, which is the identity in every course scene).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum LightDesc {
+    /// `directional x y z r g b`: `direction` points toward the light (not normalised yet).
+    Directional { direction: Vec3, color: Vec3 },
+    /// `point x y z r g b` with the `attenuation` (constant, linear, quadratic) current then.
+    Point {
+        position: Vec3,
+        color: Vec3,
+        attenuation: Vec3,
+    },
+}
+
+/// An object: the primitives declared under one transform between push/pop (or one sphere). The
+/// packet engine bounds each object with a sphere.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct ObjectDesc {
+    pub transform: u32,
+    pub first_line: u32,
+}
+
+/// The whole scene file, typed and checked, geometry still in object space.
+#[derive(Clone, Debug)]
+pub struct SceneDesc {
+    /// The scene file (or a name given to a string scene).
+    pub path: PathBuf,
+    pub width: u32,
+    pub height: u32,
+    /// Depth of the ray tree, counting the primary ray: 1 means no reflection rays.
+    pub max_depth: u32,
+    /// `output` as written, relative to the scene file's folder, with its line.
+    pub output: Option<(String, u32)>,
+    pub camera: CameraDesc,
+    /// `world_from_object` matrices; index 0 is the identity.
+    pub transforms: Vec<Mat4>,
+    pub materials: Vec<Material>,
+    pub objects: Vec<ObjectDesc>,
+    pub triangles: Vec<TriangleDesc>,
+    pub spheres: Vec<SphereDesc>,
+    pub lights: Vec<LightDesc>,
+}

@@ -1,0 +1,535 @@
+//! The reader of the `.test` format: one command per line, parameters split on any white space,
+//! `#` comment lines, blank lines and `\r` ignored.
+//!
+//! The reader never stops at the first error: it reports every bad line it finds, each with the
+//! file, the line, the command and what was expected, and checks limits before anything is
+//! allocated from a number in the file.
+
+use super::error::{SceneError, SceneErrorKind, SceneErrors, Span};
+use super::{
+    CameraDesc, DEFAULT_MAX_DEPTH, LightDesc, Material, ObjectDesc, SceneDesc, SphereDesc,
+    TriangleDesc,
+};
+use glam::{Mat4, Vec3};
+use std::path::Path;
+
+/// Bounds checked before anything is allocated from a number in the file.
+#[derive(Clone, Copy, Debug)]
+pub struct Limits {
+    /// Largest image, in pixels.
+    pub max_pixels: u64,
+    /// Largest `maxdepth`.
+    pub max_depth: u32,
+    /// Largest number of vertices plus vertex normals.
+    pub max_vertices: u64,
+}
+
+/// Bytes a render holds per pixel: an f32 RGB accumulator and the 8-bit image.
+pub const BYTES_PER_PIXEL: u64 = 12 + 3;
+
+impl Default for Limits {
+    fn default() -> Self {
+        Limits {
+            max_pixels: 1 << 28,
+            max_depth: 64,
+            max_vertices: 1 << 28,
+        }
+    }
+}
+
+/// Reads and parses a scene file.
+pub fn parse_file(path: &Path, limits: &Limits) -> std::result::Result<SceneDesc, SceneErrors> {
+    let bytes = std::fs::read(path).map_err(|source| SceneErrors::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let text = String::from_utf8_lossy(&bytes);
+    parse_str(&text, path, limits)
+}
+
+/// Parses scene text; `path` names it in errors and anchors relative paths.
+pub fn parse_str(
+    text: &str,
+    path: &Path,
+    limits: &Limits,
+) -> std::result::Result<SceneDesc, SceneErrors> {
+    let mut parser = Parser::new(path, *limits);
+    for (index, raw) in text.lines().enumerate() {
+        let line = u32::try_from(index + 1).unwrap_or(u32::MAX);
+        let tokens: Vec<&str> = raw.split_whitespace().collect();
+        let Some((&command, args)) = tokens.split_first() else {
+            continue;
+        };
+        if command.starts_with('#') {
+            continue;
+        }
+        if let Err(kind) = parser.command(command, args, line) {
+            parser.error(line, command, kind);
+        }
+    }
+    parser.finish()
+}
+
+/// The matrix stack entry: the matrix and, once a primitive needed it, its index in the scene's
+/// transform list.
+#[derive(Clone, Copy)]
+struct StackEntry {
+    matrix: Mat4,
+    index: Option<u32>,
+}
+
+struct Parser {
+    path: std::path::PathBuf,
+    limits: Limits,
+    errors: Vec<SceneError>,
+    size: Option<(u32, u32)>,
+    max_depth: u32,
+    output: Option<(String, u32)>,
+    camera: Option<CameraDesc>,
+    vertices: Vec<Vec3>,
+    vertex_normals: Vec<(Vec3, Vec3)>,
+    stack: Vec<StackEntry>,
+    transforms: Vec<Mat4>,
+    material: Material,
+    material_index: Option<u32>,
+    materials: Vec<Material>,
+    attenuation: Vec3,
+    object: Option<u32>,
+    objects: Vec<ObjectDesc>,
+    triangles: Vec<TriangleDesc>,
+    spheres: Vec<SphereDesc>,
+    lights: Vec<LightDesc>,
+}
+
+type KindResult<T> = std::result::Result<T, SceneErrorKind>;
+
+impl Parser {
+    fn new(path: &Path, limits: Limits) -> Self {
+        Parser {
+            path: path.to_path_buf(),
+            limits,
+            errors: Vec::new(),
+            size: None,
+            max_depth: DEFAULT_MAX_DEPTH,
+            output: None,
+            camera: None,
+            vertices: Vec::new(),
+            vertex_normals: Vec::new(),
+            stack: vec![StackEntry {
+                matrix: Mat4::IDENTITY,
+                index: Some(0),
+            }],
+            transforms: vec![Mat4::IDENTITY],
+            material: Material::default(),
+            material_index: None,
+            materials: Vec::new(),
+            attenuation: Vec3::new(1.0, 0.0, 0.0),
+            object: None,
+            objects: Vec::new(),
+            triangles: Vec::new(),
+            spheres: Vec::new(),
+            lights: Vec::new(),
+        }
+    }
+
+    fn error(&mut self, line: u32, command: &str, kind: SceneErrorKind) {
+        let span = Span {
+            file: self.path.clone(),
+            line,
+        };
+        self.errors.push(SceneError {
+            span,
+            command: command.to_string(),
+            kind,
+        });
+    }
+
+    fn command(&mut self, command: &str, args: &[&str], line: u32) -> KindResult<()> {
+        match command {
+            "size" => {
+                let [w, h] = integers(args)?;
+                self.size = Some(self.check_size(w, h)?);
+            }
+            "maxdepth" => {
+                let [d] = integers(args)?;
+                let max = i64::from(self.limits.max_depth);
+                if !(1..=max).contains(&d) {
+                    return Err(invalid(format!(
+                        "maxdepth must be from 1 to {max}, found {d}"
+                    )));
+                }
+                self.max_depth = d as u32;
+            }
+            "output" => {
+                let [name] = count(args, "1 (a file name)")?;
+                self.output = Some((name.to_string(), line));
+            }
+            "camera" => {
+                let v: [f32; 10] = numbers(args)?;
+                let camera = CameraDesc {
+                    eye: Vec3::new(v[0], v[1], v[2]),
+                    center: Vec3::new(v[3], v[4], v[5]),
+                    up: Vec3::new(v[6], v[7], v[8]),
+                    fovy_deg: v[9],
+                };
+                check_camera(&camera)?;
+                self.camera = Some(camera);
+            }
+            "sphere" => {
+                let [x, y, z, r] = numbers(args)?;
+                if r <= 0.0 {
+                    return Err(invalid(format!("radius must be positive, found {r}")));
+                }
+                let transform = self.transform_index();
+                let object = self.new_object(transform, line);
+                let material = self.material_index();
+                let center = Vec3::new(x, y, z);
+                self.spheres.push(SphereDesc {
+                    center,
+                    radius: r,
+                    transform,
+                    material,
+                    object,
+                    line,
+                });
+            }
+            "maxverts" | "maxvertnorms" => {
+                let [n] = integers(args)?;
+                if n < 0 || n as u64 > self.limits.max_vertices {
+                    return Err(invalid(format!(
+                        "{command} must be from 0 to {}, found {n}",
+                        self.limits.max_vertices
+                    )));
+                }
+            }
+            "vertex" => {
+                let [x, y, z] = numbers(args)?;
+                self.check_vertex_count()?;
+                self.vertices.push(Vec3::new(x, y, z));
+            }
+            "vertexnormal" => {
+                let [x, y, z, nx, ny, nz] = numbers(args)?;
+                self.check_vertex_count()?;
+                self.vertex_normals
+                    .push((Vec3::new(x, y, z), Vec3::new(nx, ny, nz)));
+            }
+            "tri" => {
+                let indices = integers::<3>(args)?;
+                let [a, b, c] = lookup(&self.vertices, indices, "vertex")?;
+                self.push_triangle([*a, *b, *c], None, line);
+            }
+            "trinormal" => {
+                let indices = integers::<3>(args)?;
+                let [a, b, c] = lookup(&self.vertex_normals, indices, "vertexnormal")?;
+                let normals = Some([a.1, b.1, c.1]);
+                self.push_triangle([a.0, b.0, c.0], normals, line);
+            }
+            "translate" => {
+                let [x, y, z] = numbers(args)?;
+                self.multiply(Mat4::from_translation(Vec3::new(x, y, z)));
+            }
+            "rotate" => {
+                let [x, y, z, deg] = numbers(args)?;
+                let axis = Vec3::new(x, y, z);
+                let length = axis.length();
+                if !(length > 0.0 && length.is_finite()) {
+                    return Err(invalid("rotation axis must not be zero".to_string()));
+                }
+                self.multiply(Mat4::from_axis_angle(axis / length, deg.to_radians()));
+            }
+            "scale" => {
+                let [x, y, z] = numbers(args)?;
+                if x == 0.0 || y == 0.0 || z == 0.0 {
+                    return Err(invalid(format!(
+                        "scale factors must be non-zero, found {x} {y} {z}"
+                    )));
+                }
+                self.multiply(Mat4::from_scale(Vec3::new(x, y, z)));
+            }
+            "pushTransform" => {
+                let [] = count(args, "0")?;
+                let top = *self
+                    .stack
+                    .last()
+                    .expect("the stack always holds the base matrix");
+                self.stack.push(top);
+                self.object = None;
+            }
+            "popTransform" => {
+                let [] = count(args, "0")?;
+                if self.stack.len() == 1 {
+                    return Err(SceneErrorKind::StackUnderflow);
+                }
+                self.stack.pop();
+                self.object = None;
+            }
+            "directional" => {
+                let [x, y, z, r, g, b] = numbers(args)?;
+                let direction = self.top().transform_vector3(Vec3::new(x, y, z));
+                if direction.length_squared() == 0.0 {
+                    return Err(invalid("light direction must not be zero".to_string()));
+                }
+                let color = colour(r, g, b)?;
+                self.lights
+                    .push(LightDesc::Directional { direction, color });
+            }
+            "point" => {
+                let [x, y, z, r, g, b] = numbers(args)?;
+                let position = self.top().transform_point3(Vec3::new(x, y, z));
+                let color = colour(r, g, b)?;
+                let attenuation = self.attenuation;
+                self.lights.push(LightDesc::Point {
+                    position,
+                    color,
+                    attenuation,
+                });
+            }
+            "attenuation" => {
+                let [c0, c1, c2] = numbers(args)?;
+                if c0 < 0.0 || c1 < 0.0 || c2 < 0.0 || c0 + c1 + c2 == 0.0 {
+                    return Err(invalid(format!(
+                        "attenuation must be non-negative and not all zero, found {c0} {c1} {c2}"
+                    )));
+                }
+                self.attenuation = Vec3::new(c0, c1, c2);
+            }
+            "ambient" => self.set_material(|m, v| m.ambient = v, args)?,
+            "diffuse" => self.set_material(|m, v| m.diffuse = v, args)?,
+            "specular" => self.set_material(|m, v| m.specular = v, args)?,
+            "emission" => self.set_material(|m, v| m.emission = v, args)?,
+            "shininess" => {
+                let [s] = numbers(args)?;
+                if s < 0.0 {
+                    return Err(invalid(format!(
+                        "shininess must be non-negative, found {s}"
+                    )));
+                }
+                self.material.shininess = s;
+                self.material_index = None;
+            }
+            _ => return Err(SceneErrorKind::UnknownCommand(command.to_string())),
+        }
+        Ok(())
+    }
+
+    fn check_size(&self, w: i64, h: i64) -> KindResult<(u32, u32)> {
+        if w <= 0 || h <= 0 {
+            return Err(invalid(format!(
+                "width and height must be positive, found {w} {h}"
+            )));
+        }
+        let (w, h) = (w as u64, h as u64);
+        let pixels = w.saturating_mul(h);
+        if pixels > self.limits.max_pixels || w > u64::from(u32::MAX) || h > u64::from(u32::MAX) {
+            return Err(SceneErrorKind::ImageTooLarge {
+                width: w,
+                height: h,
+                bytes: pixels.saturating_mul(BYTES_PER_PIXEL),
+                limit: self.limits.max_pixels,
+            });
+        }
+        Ok((w as u32, h as u32))
+    }
+
+    fn check_vertex_count(&self) -> KindResult<()> {
+        let total = (self.vertices.len() + self.vertex_normals.len()) as u64;
+        if total >= self.limits.max_vertices {
+            return Err(invalid(format!(
+                "more than {} vertices and vertex normals",
+                self.limits.max_vertices
+            )));
+        }
+        Ok(())
+    }
+
+    fn top(&self) -> Mat4 {
+        self.stack
+            .last()
+            .expect("the stack always holds the base matrix")
+            .matrix
+    }
+
+    /// Right-multiplies the top of the stack, as OpenGL does.
+    fn multiply(&mut self, m: Mat4) {
+        let top = self
+            .stack
+            .last_mut()
+            .expect("the stack always holds the base matrix");
+        top.matrix *= m;
+        top.index = None;
+        self.object = None;
+    }
+
+    fn transform_index(&mut self) -> u32 {
+        let top = self
+            .stack
+            .last_mut()
+            .expect("the stack always holds the base matrix");
+        *top.index.get_or_insert_with(|| {
+            self.transforms.push(top.matrix);
+            (self.transforms.len() - 1) as u32
+        })
+    }
+
+    fn material_index(&mut self) -> u32 {
+        *self.material_index.get_or_insert_with(|| {
+            self.materials.push(self.material);
+            (self.materials.len() - 1) as u32
+        })
+    }
+
+    fn new_object(&mut self, transform: u32, first_line: u32) -> u32 {
+        self.objects.push(ObjectDesc {
+            transform,
+            first_line,
+        });
+        (self.objects.len() - 1) as u32
+    }
+
+    fn push_triangle(&mut self, vertices: [Vec3; 3], normals: Option<[Vec3; 3]>, line: u32) {
+        let transform = self.transform_index();
+        let object = match self.object {
+            Some(object) => object,
+            None => {
+                let object = self.new_object(transform, line);
+                self.object = Some(object);
+                object
+            }
+        };
+        let material = self.material_index();
+        self.triangles.push(TriangleDesc {
+            vertices,
+            normals,
+            transform,
+            material,
+            object,
+            line,
+        });
+    }
+
+    fn set_material(&mut self, set: impl Fn(&mut Material, Vec3), args: &[&str]) -> KindResult<()> {
+        let [r, g, b] = numbers(args)?;
+        set(&mut self.material, colour(r, g, b)?);
+        self.material_index = None;
+        Ok(())
+    }
+
+    fn finish(mut self) -> std::result::Result<SceneDesc, SceneErrors> {
+        if self.size.is_none() {
+            self.error(
+                0,
+                "",
+                SceneErrorKind::Missing("no `size w h` command".to_string()),
+            );
+        }
+        if self.camera.is_none() {
+            self.error(
+                0,
+                "",
+                SceneErrorKind::Missing("no `camera eye center up fovy` command".to_string()),
+            );
+        }
+        if !self.errors.is_empty() {
+            return Err(SceneErrors::Parse(self.errors));
+        }
+        let (width, height) = self.size.expect("checked above");
+        Ok(SceneDesc {
+            path: self.path,
+            width,
+            height,
+            max_depth: self.max_depth,
+            output: self.output,
+            camera: self.camera.expect("checked above"),
+            transforms: self.transforms,
+            materials: self.materials,
+            objects: self.objects,
+            triangles: self.triangles,
+            spheres: self.spheres,
+            lights: self.lights,
+        })
+    }
+}
+
+fn invalid(message: String) -> SceneErrorKind {
+    SceneErrorKind::Invalid(message)
+}
+
+fn count<'a, const N: usize>(args: &[&'a str], expected: &str) -> KindResult<[&'a str; N]> {
+    <[&str; N]>::try_from(args).map_err(|_| SceneErrorKind::ParameterCount {
+        expected: expected.to_string(),
+        found: args.len(),
+    })
+}
+
+fn numbers<const N: usize>(args: &[&str]) -> KindResult<[f32; N]> {
+    let tokens: [&str; N] = count(args, &N.to_string())?;
+    let mut values = [0.0; N];
+    for (i, (value, text)) in values.iter_mut().zip(tokens).enumerate() {
+        let parsed: f32 = text.parse().map_err(|_| SceneErrorKind::NotANumber {
+            index: i + 1,
+            text: text.to_string(),
+        })?;
+        if !parsed.is_finite() {
+            return Err(SceneErrorKind::NotFinite {
+                index: i + 1,
+                text: text.to_string(),
+            });
+        }
+        *value = parsed;
+    }
+    Ok(values)
+}
+
+fn integers<const N: usize>(args: &[&str]) -> KindResult<[i64; N]> {
+    let tokens: [&str; N] = count(args, &N.to_string())?;
+    let mut values = [0; N];
+    for (i, (value, text)) in values.iter_mut().zip(tokens).enumerate() {
+        *value = text.parse().map_err(|_| SceneErrorKind::NotAnInteger {
+            index: i + 1,
+            text: text.to_string(),
+        })?;
+    }
+    Ok(values)
+}
+
+fn lookup<'a, T>(pile: &'a [T], indices: [i64; 3], what: &'static str) -> KindResult<[&'a T; 3]> {
+    let get = |index: i64| {
+        usize::try_from(index).ok().and_then(|i| pile.get(i)).ok_or(
+            SceneErrorKind::IndexOutOfRange {
+                what,
+                index,
+                count: pile.len(),
+            },
+        )
+    };
+    Ok([get(indices[0])?, get(indices[1])?, get(indices[2])?])
+}
+
+fn colour(r: f32, g: f32, b: f32) -> KindResult<Vec3> {
+    if r < 0.0 || g < 0.0 || b < 0.0 {
+        return Err(invalid(format!(
+            "colour components must be non-negative, found {r} {g} {b}"
+        )));
+    }
+    Ok(Vec3::new(r, g, b))
+}
+
+fn check_camera(camera: &CameraDesc) -> KindResult<()> {
+    let view = camera.center - camera.eye;
+    if view.length_squared() == 0.0 {
+        return Err(invalid("eye and center are the same point".to_string()));
+    }
+    let side = camera.up.cross(view);
+    if side.length_squared() <= 1e-12 * camera.up.length_squared() * view.length_squared() {
+        return Err(invalid(
+            "up is parallel to the view direction (or zero)".to_string(),
+        ));
+    }
+    if !(camera.fovy_deg > 0.0 && camera.fovy_deg < 180.0) {
+        return Err(invalid(format!(
+            "fovy must be in (0, 180) degrees, found {}",
+            camera.fovy_deg
+        )));
+    }
+    Ok(())
+}

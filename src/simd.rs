@@ -1,0 +1,171 @@
+//! The one place that knows the instruction set: 8-lane helpers over `wide::f32x8`.
+//!
+//! Everything here is plain IEEE arithmetic with the same operation order as the scalar kernels
+//! (no fused multiply-add, no approximate reciprocals), so that the packet path reproduces the
+//! scalar oracle bit for bit.
+
+use wide::{f32x8, i32x8};
+
+pub use wide::f32x8 as F8;
+pub use wide::i32x8 as I8;
+
+/// Rays per packet.
+pub const LANES: usize = 8;
+
+/// A lane mask as produced by comparisons: all ones (true) or all zeros per lane.
+pub type M8 = f32x8;
+
+/// Three f32x8 in SoA form: one vector per lane.
+#[derive(Clone, Copy, Debug)]
+pub struct V3x8 {
+    pub x: F8,
+    pub y: F8,
+    pub z: F8,
+}
+
+impl V3x8 {
+    #[inline(always)]
+    pub fn splat(v: [f32; 3]) -> Self {
+        V3x8 {
+            x: F8::splat(v[0]),
+            y: F8::splat(v[1]),
+            z: F8::splat(v[2]),
+        }
+    }
+
+    #[inline(always)]
+    pub fn sub(self, o: Self) -> Self {
+        V3x8 {
+            x: self.x - o.x,
+            y: self.y - o.y,
+            z: self.z - o.z,
+        }
+    }
+
+    /// `x·x' + y·y' + z·z'`, summed left to right as the scalar `dot3`.
+    #[inline(always)]
+    pub fn dot(self, o: Self) -> F8 {
+        self.x * o.x + self.y * o.y + self.z * o.z
+    }
+
+    /// The cross product in the component order of the scalar `cross3`.
+    #[inline(always)]
+    pub fn cross(self, o: Self) -> Self {
+        V3x8 {
+            x: self.y * o.z - self.z * o.y,
+            y: self.z * o.x - self.x * o.z,
+            z: self.x * o.y - self.y * o.x,
+        }
+    }
+}
+
+/// Lanes as a bit mask, lane 0 in bit 0.
+#[inline(always)]
+pub fn bits(m: M8) -> u32 {
+    m.to_bitmask()
+}
+
+/// The mask with lane `i` set where bit `i` of `bits` is set.
+#[inline(always)]
+pub fn mask_from_bits(bits: u32) -> M8 {
+    let lanes = i32x8::new([1, 2, 4, 8, 16, 32, 64, 128]);
+    let set = (lanes & i32x8::splat(bits as i32)).simd_eq(lanes);
+    bytemuck::cast(set)
+}
+
+#[inline(always)]
+pub fn select(m: M8, if_true: F8, if_false: F8) -> F8 {
+    m.select(if_true, if_false)
+}
+
+#[inline(always)]
+pub fn select_i(m: M8, if_true: I8, if_false: I8) -> I8 {
+    m.select(if_true, if_false)
+}
+
+/// `a < b ? a : b` per lane (the x86 `minps` rule: the second operand wins on NaN).
+#[inline(always)]
+pub fn min(a: F8, b: F8) -> F8 {
+    a.fast_min(b)
+}
+
+/// `a > b ? a : b` per lane.
+#[inline(always)]
+pub fn max(a: F8, b: F8) -> F8 {
+    a.fast_max(b)
+}
+
+#[inline(always)]
+pub fn lt(a: F8, b: F8) -> M8 {
+    a.simd_lt(b)
+}
+
+#[inline(always)]
+pub fn gt(a: F8, b: F8) -> M8 {
+    a.simd_gt(b)
+}
+
+#[inline(always)]
+pub fn ge(a: F8, b: F8) -> M8 {
+    a.simd_ge(b)
+}
+
+#[inline(always)]
+pub fn le(a: F8, b: F8) -> M8 {
+    a.simd_le(b)
+}
+
+#[inline(always)]
+pub fn eq(a: F8, b: F8) -> M8 {
+    a.simd_eq(b)
+}
+
+/// Signed 32-bit `a < b` per lane, as a float mask.
+#[inline(always)]
+pub fn lt_i(a: I8, b: I8) -> M8 {
+    bytemuck::cast(a.simd_lt(b))
+}
+
+/// The scalar counterparts, with the same NaN rule as the vector ones.
+#[inline(always)]
+pub fn min1(a: f32, b: f32) -> f32 {
+    if a < b { a } else { b }
+}
+
+#[inline(always)]
+pub fn max1(a: f32, b: f32) -> f32 {
+    if a > b { a } else { b }
+}
+
+/// `1 / d` with `|d|` raised to at least `f32::MIN_POSITIVE` (sign kept), so the reciprocal is
+/// finite and a slab test never computes `0 · ∞`.
+#[inline(always)]
+pub fn safe_recip1(d: f32) -> f32 {
+    1.0 / d.abs().max(f32::MIN_POSITIVE).copysign(d)
+}
+
+#[inline(always)]
+pub fn safe_recip(d: F8) -> F8 {
+    let sign = d & F8::splat(-0.0);
+    let magnitude = d.abs().fast_max(F8::splat(f32::MIN_POSITIVE));
+    F8::ONE / (magnitude | sign)
+}
+
+#[inline(always)]
+pub fn dot3(a: [f32; 3], b: [f32; 3]) -> f32 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+
+#[inline(always)]
+pub fn cross3(a: [f32; 3], b: [f32; 3]) -> [f32; 3] {
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
+}
+
+#[inline(always)]
+pub fn sub3(a: [f32; 3], b: [f32; 3]) -> [f32; 3] {
+    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+}

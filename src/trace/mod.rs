@@ -1,0 +1,75 @@
+//! Geometry only: rays in, compact hits out.
+//!
+//! - [`scalar`]: one ray at a time, the oracle every faster path is tested against, plus brute
+//!   force over all primitives, the oracle of the oracle.
+//! - [`packet`] and [`traverse`]: 8-wide packets through the BVH (`intersect8`, `occluded8`).
+//! - [`stream`]: incoherent rays gathered, sorted, repacked into packets and scattered back.
+//! - [`triangle`] and [`sphere`]: the leaf kernels, scalar and 8-wide, with the same arithmetic.
+
+pub mod packet;
+pub mod scalar;
+pub mod sphere;
+pub mod stream;
+pub mod traverse;
+pub mod triangle;
+
+use crate::compile::{NO_HIT, PrimId};
+use glam::Vec3;
+
+/// A ray segment: points `origin + t·dir` for `t_min < t < t_max`. `dir` need not be unit length;
+/// `t` is in units of `dir`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Ray {
+    pub origin: Vec3,
+    pub dir: Vec3,
+    pub t_min: f32,
+    pub t_max: f32,
+}
+
+impl Ray {
+    /// A ray with a NaN or infinite component, or an empty interval, can hit nothing.
+    #[inline]
+    pub fn is_valid(&self) -> bool {
+        self.origin.is_finite()
+            && self.dir.is_finite()
+            && self.dir != Vec3::ZERO
+            && !self.t_min.is_nan()
+            && !self.t_max.is_nan()
+            && self.t_min < self.t_max
+    }
+}
+
+/// The closest hit of a ray: the smallest `(t, prim)` pair, so that ties between primitives at the
+/// same distance resolve the same way whatever the traversal order.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Hit {
+    pub t: f32,
+    pub prim: PrimId,
+    /// Barycentric coordinates of the hit on a triangle (weights of vertices 1 and 2); 0 on spheres.
+    pub u: f32,
+    pub v: f32,
+}
+
+impl Hit {
+    /// No hit yet, with the ray's `t_max` as the distance to beat.
+    #[inline]
+    pub fn miss(t_max: f32) -> Hit {
+        Hit {
+            t: t_max,
+            prim: NO_HIT,
+            u: 0.0,
+            v: 0.0,
+        }
+    }
+
+    #[inline]
+    pub fn is_hit(&self) -> bool {
+        self.prim != NO_HIT
+    }
+
+    /// Whether a candidate at `t` on `prim` beats this hit.
+    #[inline(always)]
+    pub fn beaten_by(&self, t: f32, prim: PrimId) -> bool {
+        t < self.t || (t == self.t && (prim as i32) < (self.prim as i32))
+    }
+}

@@ -1,0 +1,210 @@
+//! The scalar single-ray path: the oracle that the packet engine is tested against.
+//!
+//! [`intersect`] and [`occluded`] traverse the BVH one ray at a time, nearer child first;
+//! [`intersect_brute`] and [`occluded_brute`] test every primitive and are the oracle of the BVH.
+
+use super::sphere::{self, Sph};
+use super::triangle::{self, Tri};
+use super::{Hit, Ray};
+use crate::compile::{CompiledScene, Node, NodeKind};
+use crate::simd::{max1, min1, safe_recip1};
+
+/// Widens the far end of every slab interval by `1 + 2γ₃` (pbrt-v4, "Robust ray–bounds
+/// intersections"), so rounding never makes a ray miss a box that holds its hit.
+pub const BOX_FAR_SCALE: f32 = 1.0 + 2.0 * gamma(3);
+
+/// γₙ = nε / (1 − nε), the bound on the relative error of n floating-point operations.
+pub const fn gamma(n: u32) -> f32 {
+    let e = f32::EPSILON * 0.5;
+    (n as f32 * e) / (1.0 - n as f32 * e)
+}
+
+/// The entry distance of the ray into the node's box, if it enters within `[t_min, t_max]`.
+#[inline(always)]
+pub fn slab1(node: &Node, o: [f32; 3], inv: [f32; 3], t_min: f32, t_max: f32) -> Option<f32> {
+    let mut near = t_min;
+    let mut far = t_max;
+    for a in 0..3 {
+        let t0 = (node.min[a] - o[a]) * inv[a];
+        let t1 = (node.max[a] - o[a]) * inv[a];
+        near = max1(min1(t0, t1), near);
+        far = min1(max1(t0, t1), far);
+    }
+    (near <= far * BOX_FAR_SCALE).then_some(near)
+}
+
+/// Closest hit of one ray.
+pub fn intersect(scene: &CompiledScene, ray: &Ray) -> Hit {
+    let mut hit = Hit::miss(ray.t_max);
+    if !ray.is_valid() {
+        return hit;
+    }
+    let o = ray.origin.to_array();
+    let d = ray.dir.to_array();
+    let inv = d.map(safe_recip1);
+    let nodes = &scene.nodes;
+    if slab1(&nodes[0], o, inv, ray.t_min, hit.t).is_none() {
+        return hit;
+    }
+    let mut stack: Vec<(u32, f32)> = Vec::with_capacity(scene.bvh_depth + 1);
+    let mut current = 0u32;
+    loop {
+        match nodes[current as usize].kind() {
+            NodeKind::Inner { left, .. } => {
+                let near_l = slab1(&nodes[left as usize], o, inv, ray.t_min, hit.t);
+                let near_r = slab1(&nodes[left as usize + 1], o, inv, ray.t_min, hit.t);
+                match (near_l, near_r) {
+                    (Some(tl), Some(tr)) => {
+                        let (first, second, t_second) = if tr < tl {
+                            (left + 1, left, tl)
+                        } else {
+                            (left, left + 1, tr)
+                        };
+                        stack.push((second, t_second));
+                        current = first;
+                        continue;
+                    }
+                    (Some(_), None) => {
+                        current = left;
+                        continue;
+                    }
+                    (None, Some(_)) => {
+                        current = left + 1;
+                        continue;
+                    }
+                    (None, None) => {}
+                }
+            }
+            NodeKind::Triangles { first, count } => {
+                for i in first..first + count {
+                    let tri = Tri::load(&scene.triangles, i as usize);
+                    if let Some((t, u, v)) = triangle::intersect1(&tri, o, d, ray.t_min, ray.t_max)
+                    {
+                        if hit.beaten_by(t, i) {
+                            hit = Hit { t, prim: i, u, v };
+                        }
+                    }
+                }
+            }
+            NodeKind::Spheres { first, count } => {
+                let base = scene.triangle_count() as u32;
+                for i in first..first + count {
+                    let s = Sph::load(&scene.spheres, i as usize);
+                    if let Some(t) = sphere::intersect1(&s, o, d, ray.t_min, ray.t_max) {
+                        if hit.beaten_by(t, base + i) {
+                            hit = Hit {
+                                t,
+                                prim: base + i,
+                                u: 0.0,
+                                v: 0.0,
+                            };
+                        }
+                    }
+                }
+            }
+        }
+        // Next node from the stack whose box the ray enters before the current hit.
+        loop {
+            let Some((next, near)) = stack.pop() else {
+                return hit;
+            };
+            if near <= hit.t * BOX_FAR_SCALE {
+                current = next;
+                break;
+            }
+        }
+    }
+}
+
+/// Whether anything lies on the ray within `(t_min, t_max)`.
+pub fn occluded(scene: &CompiledScene, ray: &Ray) -> bool {
+    if !ray.is_valid() {
+        return false;
+    }
+    let o = ray.origin.to_array();
+    let d = ray.dir.to_array();
+    let inv = d.map(safe_recip1);
+    let nodes = &scene.nodes;
+    let mut stack: Vec<u32> = Vec::with_capacity(scene.bvh_depth + 1);
+    stack.push(0);
+    while let Some(i) = stack.pop() {
+        let node = &nodes[i as usize];
+        if slab1(node, o, inv, ray.t_min, ray.t_max).is_none() {
+            continue;
+        }
+        match node.kind() {
+            NodeKind::Inner { left, .. } => {
+                stack.push(left + 1);
+                stack.push(left);
+            }
+            NodeKind::Triangles { first, count } => {
+                for i in first..first + count {
+                    let tri = Tri::load(&scene.triangles, i as usize);
+                    if triangle::intersect1(&tri, o, d, ray.t_min, ray.t_max).is_some() {
+                        return true;
+                    }
+                }
+            }
+            NodeKind::Spheres { first, count } => {
+                for i in first..first + count {
+                    let s = Sph::load(&scene.spheres, i as usize);
+                    if sphere::intersect1(&s, o, d, ray.t_min, ray.t_max).is_some() {
+                        return true;
+                    }
+                }
+            }
+        }
+    }
+    false
+}
+
+/// Closest hit by testing every primitive: the oracle of [`intersect`].
+pub fn intersect_brute(scene: &CompiledScene, ray: &Ray) -> Hit {
+    let mut hit = Hit::miss(ray.t_max);
+    if !ray.is_valid() {
+        return hit;
+    }
+    let (o, d) = (ray.origin.to_array(), ray.dir.to_array());
+    for i in 0..scene.triangle_count() {
+        let tri = Tri::load(&scene.triangles, i);
+        if let Some((t, u, v)) = triangle::intersect1(&tri, o, d, ray.t_min, ray.t_max) {
+            if hit.beaten_by(t, i as u32) {
+                hit = Hit {
+                    t,
+                    prim: i as u32,
+                    u,
+                    v,
+                };
+            }
+        }
+    }
+    let base = scene.triangle_count();
+    for i in 0..scene.sphere_count() {
+        let s = Sph::load(&scene.spheres, i);
+        if let Some(t) = sphere::intersect1(&s, o, d, ray.t_min, ray.t_max) {
+            let prim = (base + i) as u32;
+            if hit.beaten_by(t, prim) {
+                hit = Hit {
+                    t,
+                    prim,
+                    u: 0.0,
+                    v: 0.0,
+                };
+            }
+        }
+    }
+    hit
+}
+
+/// Any hit by testing every primitive: the oracle of [`occluded`].
+pub fn occluded_brute(scene: &CompiledScene, ray: &Ray) -> bool {
+    if !ray.is_valid() {
+        return false;
+    }
+    let (o, d) = (ray.origin.to_array(), ray.dir.to_array());
+    (0..scene.triangle_count()).any(|i| {
+        triangle::intersect1(&Tri::load(&scene.triangles, i), o, d, ray.t_min, ray.t_max).is_some()
+    }) || (0..scene.sphere_count()).any(|i| {
+        sphere::intersect1(&Sph::load(&scene.spheres, i), o, d, ray.t_min, ray.t_max).is_some()
+    })
+}
