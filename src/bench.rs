@@ -1,20 +1,706 @@
-//! Benchmarks: placeholder until the packet engine lands.
+//! `rt bench`: each ray kind of a scene generated once, traced by each engine, timed, reported.
+//!
+//! The ray kinds are those a render traces: primary rays (every pixel, in tiles of 4×2 packets),
+//! shadow rays (from every primary hit toward every light, as the shader makes them) and
+//! reflection rays (the mirror direction at every primary hit, whatever the material, so that
+//! every scene has incoherent rays to measure). They are kept per tile, as the renderer's streams
+//! are. Worker threads are pinned and take tiles from a shared counter; each measurement is
+//! repeated and the engines alternate between repeats, so drift on a shared machine affects all
+//! alike. Throughput is rays over wall-clock time of the whole set.
+
+use crate::compile::{BvhQuality, CompileOptions, CompiledScene, compile};
+use crate::scene::{Limits, SceneErrors, parse_file};
+use crate::shade::camera::{primary_rays, tiles};
+use crate::shade::{Surface, light};
+use crate::trace::stream::{Engine, Tracer};
+use crate::trace::{Hit, Ray, scalar};
+use std::fmt::Write as _;
 use std::path::Path;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::time::{Duration, Instant};
+
+/// What to measure.
+#[derive(Clone, Debug)]
 pub struct BenchOptions {
     pub threads: usize,
     pub repeats: usize,
-    pub bvh: crate::compile::BvhQuality,
+    pub bvh: BvhQuality,
+    /// Also trace through Embree (only with the `embree` feature).
     pub embree: bool,
 }
-pub struct Report;
-impl Report {
-    pub fn json(&self) -> String {
-        String::new()
+
+#[derive(Debug, thiserror::Error)]
+pub enum BenchError {
+    #[error("{0}")]
+    Scene(#[from] SceneErrors),
+    #[error("--embree needs a build with `--features embree`")]
+    NoEmbree,
+    #[cfg(feature = "embree")]
+    #[error("embree: {0}")]
+    Embree(#[from] crate::embree::EmbreeError),
+}
+
+/// A ray kind.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Kind {
+    Primary,
+    Shadow,
+    Reflection,
+}
+
+impl Kind {
+    pub fn name(self) -> &'static str {
+        match self {
+            Kind::Primary => "primary",
+            Kind::Shadow => "shadow",
+            Kind::Reflection => "reflection",
+        }
     }
-    pub fn table(&self) -> String {
-        String::new()
+
+    /// Shadow rays ask for any hit; the others for the closest.
+    fn any_hit(self) -> bool {
+        self == Kind::Shadow
     }
 }
-pub fn run(_scene: &Path, _o: &BenchOptions) -> Result<Report, crate::scene::SceneErrors> {
-    Ok(Report)
+
+/// The rays of one kind, per tile.
+pub struct RaySet {
+    pub kind: Kind,
+    pub tiles: Vec<Vec<Ray>>,
+}
+
+impl RaySet {
+    pub fn len(&self) -> usize {
+        self.tiles.iter().map(Vec::len).sum()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+}
+
+/// Generates the three ray kinds of a scene with the scalar tracer.
+pub fn ray_sets(scene: &CompiledScene, tile_size: u32) -> Vec<RaySet> {
+    let mut primary = Vec::new();
+    let mut shadow = Vec::new();
+    let mut reflection = Vec::new();
+    for tile in tiles(scene.width, scene.height, tile_size) {
+        let (mut rays, mut pixels) = (Vec::new(), Vec::new());
+        primary_rays(&scene.camera, &tile, &mut rays, &mut pixels);
+        let (mut s, mut r) = (Vec::new(), Vec::new());
+        for ray in &rays {
+            let hit = scalar::intersect(scene, ray);
+            if !hit.is_hit() {
+                continue;
+            }
+            let surface = Surface::at(scene, ray, &hit);
+            for l in &scene.lights {
+                let ls = light::sample(l, surface.p);
+                s.push(ls.shadow_ray(surface.offset_origin(ls.l)));
+            }
+            let d = ray.dir.normalize();
+            let dir = d - 2.0 * d.dot(surface.n) * surface.n;
+            let origin = surface.offset_origin(dir);
+            r.push(Ray {
+                origin,
+                dir,
+                t_min: 0.0,
+                t_max: f32::INFINITY,
+            });
+        }
+        primary.push(rays);
+        shadow.push(s);
+        reflection.push(r);
+    }
+    vec![
+        RaySet {
+            kind: Kind::Primary,
+            tiles: primary,
+        },
+        RaySet {
+            kind: Kind::Shadow,
+            tiles: shadow,
+        },
+        RaySet {
+            kind: Kind::Reflection,
+            tiles: reflection,
+        },
+    ]
+}
+
+/// The engines a benchmark can run.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum BenchEngine {
+    /// rt's packet engine; shadow and reflection streams sorted when `sorted`.
+    RtPacket {
+        sorted: bool,
+    },
+    RtScalar,
+    /// Embree `rtcIntersect1` / `rtcOccluded1`.
+    Embree1,
+    /// Embree `rtcIntersect8` / `rtcOccluded8` on rt's packets, with the coherent flag or not.
+    Embree8 {
+        coherent: bool,
+    },
+}
+
+impl BenchEngine {
+    pub fn name(self) -> &'static str {
+        match self {
+            BenchEngine::RtPacket { sorted: true } => "rt-packet",
+            BenchEngine::RtPacket { sorted: false } => "rt-packet-unsorted",
+            BenchEngine::RtScalar => "rt-scalar",
+            BenchEngine::Embree1 => "embree-1",
+            BenchEngine::Embree8 { coherent: true } => "embree-8-coherent",
+            BenchEngine::Embree8 { coherent: false } => "embree-8",
+        }
+    }
+}
+
+/// One ray's answer: the closest hit's primitive and distance, or for any-hit rays whether
+/// something was hit (`prim` 0, `t` 0).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Answer {
+    pub hit: bool,
+    pub prim: u32,
+    pub t: f32,
+}
+
+impl Answer {
+    fn from_hit(h: &Hit) -> Answer {
+        Answer {
+            hit: h.is_hit(),
+            prim: h.prim,
+            t: if h.is_hit() { h.t } else { 0.0 },
+        }
+    }
+
+    fn blocked(b: bool) -> Answer {
+        Answer {
+            hit: b,
+            prim: 0,
+            t: 0.0,
+        }
+    }
+
+    /// Same hit or miss, same primitive, `t` within `rel` relative.
+    pub fn agrees(&self, o: &Answer, rel: f32) -> bool {
+        self.hit == o.hit
+            && (!self.hit
+                || (self.prim == o.prim
+                    && (self.t - o.t).abs() <= rel * self.t.abs().max(o.t.abs())))
+    }
+}
+
+/// Traces one tile's rays with one engine.
+trait TileTracer: Sync {
+    fn trace(&self, kind: Kind, rays: &[Ray], out: &mut Vec<Answer>);
+}
+
+struct RtTracer<'a> {
+    scene: &'a CompiledScene,
+    engine: Engine,
+    sorted: bool,
+}
+
+impl TileTracer for RtTracer<'_> {
+    fn trace(&self, kind: Kind, rays: &[Ray], out: &mut Vec<Answer>) {
+        let mut tracer = Tracer::new(self.scene, self.engine, self.sorted);
+        out.clear();
+        if kind.any_hit() {
+            let mut blocked = Vec::new();
+            tracer.occluded(rays, &mut blocked);
+            out.extend(blocked.iter().map(|&b| Answer::blocked(b)));
+        } else {
+            let mut hits = Vec::new();
+            tracer.intersect(rays, kind == Kind::Primary, &mut hits);
+            out.extend(hits.iter().map(Answer::from_hit));
+        }
+    }
+}
+
+/// Times `tracer` over every tile of `set` on `threads` pinned threads; returns the wall time and,
+/// when `keep`, the answers in tile order.
+fn run_once(
+    tracer: &dyn TileTracer,
+    set: &RaySet,
+    threads: usize,
+    keep: bool,
+) -> (Duration, Vec<Vec<Answer>>) {
+    let next = AtomicUsize::new(0);
+    let cores = core_affinity::get_core_ids().unwrap_or_default();
+    let start = Instant::now();
+    let parts: Vec<Vec<(usize, Vec<Answer>)>> = std::thread::scope(|s| {
+        let handles: Vec<_> = (0..threads)
+            .map(|i| {
+                let (next, cores) = (&next, &cores);
+                s.spawn(move || {
+                    if !cores.is_empty() {
+                        core_affinity::set_for_current(cores[i % cores.len()]);
+                    }
+                    let mut mine = Vec::new();
+                    let mut out = Vec::new();
+                    loop {
+                        let t = next.fetch_add(1, Ordering::Relaxed);
+                        let Some(rays) = set.tiles.get(t) else { break };
+                        tracer.trace(set.kind, rays, &mut out);
+                        if keep {
+                            mine.push((t, std::mem::take(&mut out)));
+                        }
+                    }
+                    mine
+                })
+            })
+            .collect();
+        handles
+            .into_iter()
+            .map(|h| h.join().expect("bench worker panicked"))
+            .collect()
+    });
+    let time = start.elapsed();
+    let mut answers = vec![Vec::new(); if keep { set.tiles.len() } else { 0 }];
+    for (t, a) in parts.into_iter().flatten() {
+        answers[t] = a;
+    }
+    (time, answers)
+}
+
+/// One line of the report.
+#[derive(Clone, Debug)]
+pub struct Measurement {
+    pub engine: &'static str,
+    pub kind: Kind,
+    pub rays: usize,
+    pub threads: usize,
+    pub best: f64,
+    pub median: f64,
+    /// Fraction of rays agreeing with the reference engine (the scalar path, or Embree).
+    pub agreement: Option<f64>,
+    /// Against Embree's faster 8-wide flag, when measured.
+    pub embree8_ratio: Option<f64>,
+}
+
+/// A whole benchmark report.
+pub struct Report {
+    pub scene: String,
+    pub triangles: usize,
+    pub spheres: usize,
+    pub threads: usize,
+    pub bvh: BvhQuality,
+    pub build: Duration,
+    pub bytes_per_triangle: f64,
+    pub notes: Vec<String>,
+    pub lines: Vec<Measurement>,
+}
+
+fn mrays(rays: usize, t: Duration) -> f64 {
+    rays as f64 / t.as_secs_f64().max(1e-12) / 1e6
+}
+
+/// Best and median Mrays/s of a list of times.
+fn best_median(rays: usize, mut times: Vec<Duration>) -> (f64, f64) {
+    times.sort();
+    (mrays(rays, times[0]), mrays(rays, times[times.len() / 2]))
+}
+
+/// Runs the benchmark of one scene file.
+pub fn run(path: &Path, options: &BenchOptions) -> Result<Report, BenchError> {
+    if options.embree && !cfg!(feature = "embree") {
+        return Err(BenchError::NoEmbree);
+    }
+    let desc = parse_file(path, &Limits::default())?;
+    let scene = compile(
+        &desc,
+        &CompileOptions {
+            bvh_quality: options.bvh,
+        },
+    );
+    let sets = ray_sets(&scene, 16);
+    let threads = options.threads.max(1);
+    #[allow(unused_mut)]
+    let mut engines: Vec<(BenchEngine, Box<dyn TileTracer + '_>)> = vec![
+        (
+            BenchEngine::RtPacket { sorted: true },
+            Box::new(RtTracer {
+                scene: &scene,
+                engine: Engine::Packet,
+                sorted: true,
+            }),
+        ),
+        (
+            BenchEngine::RtPacket { sorted: false },
+            Box::new(RtTracer {
+                scene: &scene,
+                engine: Engine::Packet,
+                sorted: false,
+            }),
+        ),
+        (
+            BenchEngine::RtScalar,
+            Box::new(RtTracer {
+                scene: &scene,
+                engine: Engine::Scalar,
+                sorted: false,
+            }),
+        ),
+    ];
+    let mut notes = Vec::new();
+    #[cfg(feature = "embree")]
+    let embree_input = if options.embree {
+        Some(embree_bench::EmbreeInput::new(&scene, threads)?)
+    } else {
+        None
+    };
+    #[cfg(feature = "embree")]
+    let embree_scene = match &embree_input {
+        Some(input) => {
+            let (s, build) = input.build()?;
+            notes.push(format!(
+                "{}; high-quality BVH built in {:.1} ms; rays traced on rt's pinned threads",
+                input.device.description(),
+                build.as_secs_f64() * 1e3
+            ));
+            Some(s)
+        }
+        None => None,
+    };
+    #[cfg(feature = "embree")]
+    if let Some(s) = &embree_scene {
+        for e in [
+            BenchEngine::Embree1,
+            BenchEngine::Embree8 { coherent: false },
+            BenchEngine::Embree8 { coherent: true },
+        ] {
+            engines.push((
+                e,
+                Box::new(embree_bench::EmbreeTracer {
+                    scene: s,
+                    engine: e,
+                }),
+            ));
+        }
+    }
+    let mut lines = Vec::new();
+    for set in &sets {
+        if set.is_empty() {
+            notes.push(format!(
+                "no {} rays (the scene has {})",
+                set.kind.name(),
+                if set.kind == Kind::Shadow {
+                    "no lights"
+                } else {
+                    "no hits"
+                }
+            ));
+            continue;
+        }
+        let rays = set.len();
+        // Reference answers: Embree's single-ray path when measured, else rt's scalar oracle.
+        let reference_engine = engines
+            .iter()
+            .position(|(e, _)| *e == BenchEngine::Embree1)
+            .unwrap_or_else(|| {
+                engines
+                    .iter()
+                    .position(|(e, _)| *e == BenchEngine::RtScalar)
+                    .expect("scalar engine")
+            });
+        let (_, reference) = run_once(engines[reference_engine].1.as_ref(), set, threads, true);
+        let mut times: Vec<Vec<Duration>> = vec![Vec::new(); engines.len()];
+        let mut agreement = vec![None; engines.len()];
+        for (i, (_, tracer)) in engines.iter().enumerate() {
+            let (_, answers) = run_once(tracer.as_ref(), set, threads, true);
+            let agree = answers
+                .iter()
+                .flatten()
+                .zip(reference.iter().flatten())
+                .filter(|(a, b)| a.agrees(b, 1e-4))
+                .count();
+            agreement[i] = Some(agree as f64 / rays as f64);
+        }
+        for _ in 0..options.repeats {
+            for (i, (_, tracer)) in engines.iter().enumerate() {
+                times[i].push(run_once(tracer.as_ref(), set, threads, false).0);
+            }
+        }
+        let mut measured: Vec<Measurement> = engines
+            .iter()
+            .zip(times)
+            .zip(agreement)
+            .map(|(((e, _), t), agreement)| {
+                let (best, median) = best_median(rays, t);
+                Measurement {
+                    engine: e.name(),
+                    kind: set.kind,
+                    rays,
+                    threads,
+                    best,
+                    median,
+                    agreement,
+                    embree8_ratio: None,
+                }
+            })
+            .collect();
+        let embree8 = measured
+            .iter()
+            .filter(|m| m.engine.starts_with("embree-8"))
+            .map(|m| m.best)
+            .fold(None, |acc: Option<f64>, x| {
+                Some(acc.map_or(x, |a| a.max(x)))
+            });
+        if let Some(e8) = embree8 {
+            for m in measured.iter_mut().filter(|m| m.engine.starts_with("rt-")) {
+                m.embree8_ratio = Some(m.best / e8);
+            }
+        }
+        lines.extend(measured);
+    }
+    Ok(Report {
+        scene: path.display().to_string(),
+        triangles: scene.triangle_count(),
+        spheres: scene.sphere_count(),
+        threads,
+        bvh: options.bvh,
+        build: scene.bvh_build_time,
+        bytes_per_triangle: scene.trace_bytes() as f64 / scene.primitive_count().max(1) as f64,
+        notes,
+        lines,
+    })
+}
+
+impl Report {
+    /// A table for people.
+    pub fn table(&self) -> String {
+        let mut s = String::new();
+        let _ = writeln!(
+            s,
+            "{}: {} triangles, {} spheres; BVH ({:?}) {:.1} ms, {:.1} bytes per primitive; {} thread{}",
+            self.scene,
+            self.triangles,
+            self.spheres,
+            self.bvh,
+            self.build.as_secs_f64() * 1e3,
+            self.bytes_per_triangle,
+            self.threads,
+            if self.threads == 1 { "" } else { "s" }
+        );
+        for n in &self.notes {
+            let _ = writeln!(s, "  {n}");
+        }
+        let _ = writeln!(
+            s,
+            "{:<11} {:>8}  {:<19} {:>10} {:>10} {:>9} {:>10} {:>10}",
+            "kind", "rays", "engine", "best Mr/s", "median", "vs scalar", "vs embree8", "agreement"
+        );
+        for m in &self.lines {
+            let scalar = self
+                .lines
+                .iter()
+                .find(|o| o.kind == m.kind && o.engine == "rt-scalar")
+                .map_or(f64::NAN, |o| m.best / o.best);
+            let e8 = m
+                .embree8_ratio
+                .map_or("".to_string(), |r| format!("{r:.2}x"));
+            let agree = m
+                .agreement
+                .map_or("".to_string(), |a| format!("{:.4}%", 100.0 * a));
+            let _ = writeln!(
+                s,
+                "{:<11} {:>8}  {:<19} {:>10.2} {:>10.2} {:>8.2}x {:>10} {:>10}",
+                m.kind.name(),
+                m.rays,
+                m.engine,
+                m.best,
+                m.median,
+                scalar,
+                e8,
+                agree
+            );
+        }
+        s
+    }
+
+    /// One JSON object per line.
+    pub fn json(&self) -> String {
+        let mut s = String::new();
+        for m in &self.lines {
+            let _ = write!(
+                s,
+                "{{\"scene\":{:?},\"engine\":\"{}\",\"kind\":\"{}\",\"rays\":{},\"threads\":{},\"mrays_per_s\":{:.4},\"median_mrays_per_s\":{:.4},\"bvh\":\"{:?}\",\"bvh_build_ms\":{:.3},\"bytes_per_primitive\":{:.2}",
+                self.scene,
+                m.engine,
+                m.kind.name(),
+                m.rays,
+                m.threads,
+                m.best,
+                m.median,
+                self.bvh,
+                self.build.as_secs_f64() * 1e3,
+                self.bytes_per_triangle
+            );
+            if let Some(r) = m.embree8_ratio {
+                let _ = write!(s, ",\"embree8_ratio\":{r:.4}");
+            }
+            if let Some(a) = m.agreement {
+                let _ = write!(s, ",\"agreement\":{a:.6}");
+            }
+            s.push_str("}\n");
+        }
+        s
+    }
+}
+
+#[cfg(feature = "embree")]
+mod embree_bench {
+    //! Embree as a bench engine: the same compiled triangles (and spheres as user geometry calling
+    //! rt's own sphere test), the same rays, the same packets.
+
+    use super::{Answer, BenchEngine, Kind, TileTracer};
+    use crate::compile::CompiledScene;
+    use crate::embree::{Device, Quality, Scene, SphereFn};
+    use crate::trace::Ray;
+    use crate::trace::sphere::{self, Sph};
+    use glam::Vec3;
+
+    /// What Embree's scene is built from; the scene borrows the sphere callback.
+    pub struct EmbreeInput {
+        pub device: Device,
+        positions: Vec<Vec3>,
+        indices: Vec<[u32; 3]>,
+        bounds: Vec<(Vec3, Vec3)>,
+        sphere_fn: Box<SphereFn<'static>>,
+    }
+
+    impl EmbreeInput {
+        /// One Embree device with as many build threads as rt's tracing threads.
+        pub fn new(
+            scene: &CompiledScene,
+            threads: usize,
+        ) -> Result<Self, crate::embree::EmbreeError> {
+            let device = Device::new(&format!("threads={threads}"))?;
+            let mut positions = Vec::with_capacity(scene.triangle_count() * 3);
+            let mut indices = Vec::with_capacity(scene.triangle_count());
+            for i in 0..scene.triangle_count() {
+                let base = positions.len() as u32;
+                positions.extend_from_slice(&scene.triangles.vertices(i));
+                indices.push([base, base + 1, base + 2]);
+            }
+            let bounds = (0..scene.sphere_count())
+                .map(|j| {
+                    let m = scene.sphere_world_from_unit[j];
+                    let lin = glam::Mat3::from(m.matrix3);
+                    let half = Vec3::new(
+                        lin.row(0).length(),
+                        lin.row(1).length(),
+                        lin.row(2).length(),
+                    );
+                    let c = Vec3::from(m.translation);
+                    // Widened a little so rounding never clips the ellipsoid.
+                    (c - half * 1.0001, c + half * 1.0001)
+                })
+                .collect();
+            let spheres = scene.spheres.clone();
+            let sphere_fn: Box<SphereFn<'static>> = Box::new(move |i, o, d, t_min, t_max| {
+                sphere::intersect1(
+                    &Sph::load(&spheres, i as usize),
+                    o.to_array(),
+                    d.to_array(),
+                    t_min,
+                    t_max,
+                )
+            });
+            Ok(EmbreeInput {
+                device,
+                positions,
+                indices,
+                bounds,
+                sphere_fn,
+            })
+        }
+
+        /// Builds Embree's high-quality BVH; returns the scene and its build time.
+        pub fn build(
+            &self,
+        ) -> Result<(Scene<'_>, std::time::Duration), crate::embree::EmbreeError> {
+            let start = std::time::Instant::now();
+            let sphere_fn = (!self.bounds.is_empty()).then_some(&*self.sphere_fn);
+            let scene = Scene::new(
+                &self.device,
+                &self.positions,
+                &self.indices,
+                &self.bounds,
+                sphere_fn,
+                Quality::High,
+                false,
+            )?;
+            Ok((scene, start.elapsed()))
+        }
+    }
+
+    pub struct EmbreeTracer<'a> {
+        pub scene: &'a Scene<'a>,
+        pub engine: BenchEngine,
+    }
+
+    impl TileTracer for EmbreeTracer<'_> {
+        fn trace(&self, kind: Kind, rays: &[Ray], out: &mut Vec<Answer>) {
+            let scene = self.scene;
+            out.clear();
+            match self.engine {
+                BenchEngine::Embree1 => {
+                    for r in rays {
+                        out.push(if kind.any_hit() {
+                            Answer::blocked(scene.occluded1(r.origin, r.dir, r.t_min, r.t_max))
+                        } else {
+                            match scene.intersect1(r.origin, r.dir, r.t_min, r.t_max) {
+                                Some((prim, t)) => Answer { hit: true, prim, t },
+                                None => Answer {
+                                    hit: false,
+                                    prim: 0,
+                                    t: 0.0,
+                                },
+                            }
+                        });
+                    }
+                }
+                BenchEngine::Embree8 { coherent } => {
+                    for chunk in rays.chunks(8) {
+                        let mut valid = [false; 8];
+                        let mut org = [[0.0; 8]; 3];
+                        let mut dir = [[0.0; 8]; 3];
+                        let mut t_min = [0.0; 8];
+                        let mut t_max = [0.0; 8];
+                        for (l, r) in chunk.iter().enumerate() {
+                            valid[l] = true;
+                            for a in 0..3 {
+                                org[a][l] = r.origin[a];
+                                dir[a][l] = r.dir[a];
+                            }
+                            t_min[l] = r.t_min;
+                            t_max[l] = r.t_max;
+                        }
+                        if kind.any_hit() {
+                            let b = scene.occluded8(&valid, &org, &dir, &t_min, &t_max, coherent);
+                            out.extend(b[..chunk.len()].iter().map(|&b| Answer::blocked(b)));
+                        } else {
+                            let h = scene.intersect8(&valid, &org, &dir, &t_min, &t_max, coherent);
+                            out.extend(h[..chunk.len()].iter().map(|h| match h {
+                                Some((prim, t)) => Answer {
+                                    hit: true,
+                                    prim: *prim,
+                                    t: *t,
+                                },
+                                None => Answer {
+                                    hit: false,
+                                    prim: 0,
+                                    t: 0.0,
+                                },
+                            }));
+                        }
+                    }
+                }
+                _ => unreachable!("not an Embree engine"),
+            }
+        }
+    }
 }

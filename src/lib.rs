@@ -6,6 +6,7 @@
 //! tying them together and [`bench`] measuring the tracers.
 
 pub mod bench;
+pub mod compare;
 pub mod compile;
 #[cfg(feature = "embree")]
 pub mod embree;

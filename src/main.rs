@@ -3,9 +3,11 @@
 mod cli;
 
 use anyhow::Result;
-use clap::Parser;
+use clap::{CommandFactory, Parser};
 use cli::{Cli, Command};
+use rt::image_io::ImageIoError;
 use rt::render::{RenderError, RenderOptions, render_file};
+use rt::scene::SceneErrors;
 use std::process::ExitCode;
 
 /// Exit status for bad input (scene errors, bad arguments), as clap uses.
@@ -43,16 +45,64 @@ fn main() -> ExitCode {
     match run(cli) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("rt: {e:#}");
-            let bad_input = matches!(e.downcast_ref::<RenderError>(), Some(RenderError::Scene(_)))
-                || e.downcast_ref::<rt::scene::SceneErrors>().is_some();
-            if bad_input {
+            report(&e);
+            if is_bad_input(&e) {
                 ExitCode::from(EXIT_BAD_INPUT)
             } else {
                 ExitCode::FAILURE
             }
         }
     }
+}
+
+/// Prints an error on stderr: scene errors one per line as `file:line: command: message` (the
+/// form editors jump to), anything else as one `rt: ` line with its causes.
+fn report(e: &anyhow::Error) {
+    if let Some(SceneErrors::Parse(errors)) = e.chain().find_map(|c| c.downcast_ref()) {
+        for error in errors {
+            eprintln!("{error}");
+        }
+        let file = errors.first().map(|e| e.span.file.display().to_string());
+        eprintln!(
+            "rt: {} error{} in {}; no image written",
+            errors.len(),
+            if errors.len() == 1 { "" } else { "s" },
+            file.unwrap_or_default()
+        );
+        return;
+    }
+    eprintln!("rt: {}", message(e));
+}
+
+/// The error and its causes joined by `: `, leaving out a cause whose text the message already
+/// holds (our errors name their source in their own message).
+fn message(e: &anyhow::Error) -> String {
+    let mut text = e.to_string();
+    for cause in e.chain().skip(1) {
+        let cause = cause.to_string();
+        if !text.contains(&cause) {
+            text.push_str(": ");
+            text.push_str(&cause);
+        }
+    }
+    text
+}
+
+/// Bad input (the scene, its output name, the arguments) exits with status 2, like clap's usage
+/// errors; anything else (a failed write, say) with 1.
+fn is_bad_input(e: &anyhow::Error) -> bool {
+    e.chain().any(|c| {
+        c.downcast_ref::<SceneErrors>().is_some()
+            || matches!(
+                c.downcast_ref::<ImageIoError>(),
+                Some(ImageIoError::UnsupportedFormat { .. })
+            )
+            || matches!(
+                c.downcast_ref::<RenderError>(),
+                Some(RenderError::Scene(_))
+                    | Some(RenderError::Image(ImageIoError::UnsupportedFormat { .. }))
+            )
+    })
 }
 
 fn run(cli: Cli) -> Result<()> {
@@ -75,7 +125,13 @@ fn run(cli: Cli) -> Result<()> {
         None => {
             let args = cli.render;
             let Some(scene) = args.scene else {
-                anyhow::bail!("no scene file given (try `rt --help`)");
+                // A usage error: clap prints it with the usage line and exits with status 2.
+                Cli::command()
+                    .error(
+                        clap::error::ErrorKind::MissingRequiredArgument,
+                        "no scene file given",
+                    )
+                    .exit();
             };
             let options = RenderOptions {
                 threads: args.trace.threads.unwrap_or_else(default_threads),

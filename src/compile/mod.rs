@@ -97,7 +97,9 @@ pub struct CompiledScene {
     pub features: Features,
     /// Source line of each primitive (by [`PrimId`]), for messages.
     pub line: Vec<u32>,
+    /// Time of the whole compile, and of the BVH build (obvhs and flattening) within it.
     pub build_time: Duration,
+    pub bvh_build_time: Duration,
 }
 
 impl CompiledScene {
@@ -188,7 +190,9 @@ pub fn compile(desc: &SceneDesc, options: &CompileOptions) -> CompiledScene {
         unit_maps.push(world_from_unit);
     }
 
+    let bvh_start = Instant::now();
     let flat = bvh::build(&tri_bounds, &sphere_bounds, options.bvh_quality);
+    let bvh_build_time = bvh_start.elapsed();
 
     let mut triangles = TriangleSoa::default();
     let mut spheres = SphereSoa::default();
@@ -262,5 +266,6 @@ pub fn compile(desc: &SceneDesc, options: &CompileOptions) -> CompiledScene {
         features,
         line,
         build_time: start.elapsed(),
+        bvh_build_time,
     }
 }

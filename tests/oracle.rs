@@ -1,0 +1,227 @@
+//! The oracles: BVH traversal against brute force over every primitive, and the packet engine
+//! against the scalar path, on random rays through every conformance scene.
+
+mod common;
+
+use common::*;
+use glam::Vec3;
+use rt::trace::packet::Ray8;
+use rt::trace::{Ray, scalar, traverse};
+
+#[test]
+fn bvh_closest_and_any_hit_equal_brute_force() {
+    for name in SCENES {
+        let scene = compile_text(&scene_text(name));
+        let n = if scene.primitive_count() > 10_000 {
+            600
+        } else {
+            4000
+        };
+        let rays = random_rays(&scene, n, 7);
+        let mut hits = 0;
+        for (i, ray) in rays.iter().enumerate() {
+            let bvh = scalar::intersect(&scene, ray);
+            let brute = scalar::intersect_brute(&scene, ray);
+            assert_eq!(bvh, brute, "{name}: ray {i} {ray:?}");
+            hits += bvh.is_hit() as usize;
+            assert_eq!(
+                scalar::occluded(&scene, ray),
+                scalar::occluded_brute(&scene, ray),
+                "{name}: occluded, ray {i} {ray:?}"
+            );
+        }
+        // The rays must exercise both outcomes, or the comparison says little.
+        assert!(hits > n / 20 && hits < n, "{name}: {hits} of {n} rays hit");
+    }
+}
+
+/// Packs `rays` eight at a time, with lane `skip` of every packet left inactive when given.
+fn check_packets(scene: &rt::compile::CompiledScene, rays: &[Ray], name: &str) {
+    for (p, chunk) in rays.chunks(8).enumerate() {
+        let packet = Ray8::from_rays(chunk);
+        let hits = traverse::intersect8(scene, &packet);
+        let blocked = traverse::occluded8(scene, &packet);
+        for (lane, ray) in chunk.iter().enumerate() {
+            let expect = scalar::intersect(scene, ray);
+            let got = hits.lane(lane);
+            assert_eq!(
+                got.prim, expect.prim,
+                "{name}: packet {p} lane {lane} {ray:?}"
+            );
+            if expect.is_hit() {
+                let rel = ((got.t - expect.t) / expect.t).abs();
+                assert!(
+                    rel <= 1e-6,
+                    "{name}: packet {p} lane {lane}: t {} vs {}",
+                    got.t,
+                    expect.t
+                );
+            }
+            assert_eq!(
+                blocked & (1 << lane) != 0,
+                scalar::occluded(scene, ray),
+                "{name}: occluded, packet {p} lane {lane} {ray:?}"
+            );
+        }
+        for lane in chunk.len()..8 {
+            assert_eq!(
+                hits.lane(lane).prim,
+                rt::compile::NO_HIT,
+                "{name}: empty lane {lane}"
+            );
+            assert_eq!(
+                blocked & (1 << lane),
+                0,
+                "{name}: empty lane {lane} blocked"
+            );
+        }
+    }
+}
+
+#[test]
+fn packets_equal_scalar_on_random_rays() {
+    for name in SCENES {
+        let scene = compile_text(&scene_text(name));
+        let rays = random_rays(&scene, 4000, 11);
+        check_packets(&scene, &rays, name);
+        // Partial packets: every length from 1 to 7.
+        for len in 1..8 {
+            check_packets(&scene, &rays[..len], name);
+        }
+    }
+}
+
+#[test]
+fn packets_equal_scalar_on_every_primary_ray() {
+    for name in SCENES {
+        let scene = compile_text(&scene_text(name));
+        let (mut rays, mut pixels) = (Vec::new(), Vec::new());
+        let tile = rt::shade::camera::Tile {
+            x0: 0,
+            y0: 0,
+            x1: scene.width,
+            y1: scene.height,
+        };
+        rt::shade::camera::primary_rays(&scene.camera, &tile, &mut rays, &mut pixels);
+        check_packets(&scene, &rays, name);
+    }
+}
+
+#[test]
+fn bad_lanes_do_not_poison_good_ones() {
+    let scene = compile_text(&scene_text("scene5"));
+    let good = random_rays(&scene, 64, 3);
+    let bad = [
+        Ray {
+            origin: Vec3::new(f32::NAN, 0.0, 0.0),
+            dir: Vec3::X,
+            t_min: 0.0,
+            t_max: f32::INFINITY,
+        },
+        Ray {
+            origin: Vec3::ZERO,
+            dir: Vec3::new(f32::INFINITY, 0.0, 0.0),
+            t_min: 0.0,
+            t_max: 1.0,
+        },
+        Ray {
+            origin: Vec3::ZERO,
+            dir: Vec3::new(0.0, f32::NAN, 1.0),
+            t_min: 0.0,
+            t_max: 1.0,
+        },
+        Ray {
+            origin: Vec3::ZERO,
+            dir: Vec3::ZERO,
+            t_min: 0.0,
+            t_max: f32::INFINITY,
+        },
+        Ray {
+            origin: Vec3::ZERO,
+            dir: Vec3::X,
+            t_min: 0.0,
+            t_max: f32::NAN,
+        },
+        Ray {
+            origin: Vec3::ZERO,
+            dir: Vec3::X,
+            t_min: 2.0,
+            t_max: 1.0,
+        },
+    ];
+    for (k, b) in bad.iter().enumerate() {
+        for lane in 0..8 {
+            let mut chunk: Vec<Ray> = good[k * 8..k * 8 + 8].to_vec();
+            chunk[lane] = *b;
+            let packet = Ray8::from_rays(&chunk);
+            assert_eq!(
+                packet.active & (1 << lane),
+                0,
+                "bad ray {k} must be inactive"
+            );
+            let hits = traverse::intersect8(&scene, &packet);
+            let blocked = traverse::occluded8(&scene, &packet);
+            assert_eq!(hits.lane(lane).prim, rt::compile::NO_HIT);
+            for (l, ray) in chunk.iter().enumerate().filter(|(l, _)| *l != lane) {
+                assert_eq!(
+                    hits.lane(l),
+                    scalar::intersect(&scene, ray),
+                    "bad {k} in lane {lane}, lane {l}"
+                );
+                assert_eq!(blocked & (1 << l) != 0, scalar::occluded(&scene, ray));
+            }
+        }
+    }
+}
+
+#[test]
+fn axis_parallel_and_signed_zero_directions() {
+    for name in ["scene3", "scene6", "scene7"] {
+        let scene = compile_text(&scene_text(name));
+        let mut rng = Pcg::new(5);
+        let root = &scene.nodes[0];
+        let (lo, hi) = (Vec3::from(root.min), Vec3::from(root.max));
+        let mut rays = Vec::new();
+        for i in 0..2000 {
+            let axis = i % 3;
+            let sign = if (i / 3) % 2 == 0 { 1.0 } else { -1.0 };
+            let mut dir = Vec3::ZERO;
+            dir[axis] = sign;
+            // The other components: +0, −0, tiny and subnormal.
+            let others = [0.0f32, -0.0, 1e-20, -1e-40];
+            dir[(axis + 1) % 3] = others[(i / 6) % 4];
+            dir[(axis + 2) % 3] = others[(i / 24) % 4];
+            let p = Vec3::new(
+                rng.range(lo.x, hi.x),
+                rng.range(lo.y, hi.y),
+                rng.range(lo.z, hi.z),
+            );
+            // Start outside the bounds along the axis so the ray crosses the whole scene.
+            let mut origin = p;
+            origin[axis] = if sign > 0.0 {
+                lo[axis] - 1.0
+            } else {
+                hi[axis] + 1.0
+            };
+            rays.push(Ray {
+                origin,
+                dir,
+                t_min: 0.0,
+                t_max: f32::INFINITY,
+            });
+        }
+        let hits = rays
+            .iter()
+            .filter(|r| scalar::intersect(&scene, r).is_hit())
+            .count();
+        assert!(hits > 100, "{name}: only {hits} axis-parallel rays hit");
+        for ray in &rays {
+            assert_eq!(
+                scalar::intersect(&scene, ray),
+                scalar::intersect_brute(&scene, ray),
+                "{name} {ray:?}"
+            );
+        }
+        check_packets(&scene, &rays, name);
+    }
+}
