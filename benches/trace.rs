@@ -6,7 +6,7 @@ use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use rt::bench::{RaySet, ray_sets};
 use rt::compile::{CompileOptions, CompiledScene, compile};
 use rt::scene::{Limits, parse_file, parse_str};
-use rt::trace::stream::{Engine, Tracer};
+use rt::trace::stream::{Engine, Packings, Tracer};
 use std::path::Path;
 
 /// A sphere of `2·n²` triangles (a latitude–longitude grid, n ≈ 708 gives a million), lit by one
@@ -59,16 +59,19 @@ fn bench_scene(c: &mut Criterion, label: &str, scene: &CompiledScene) {
 }
 
 fn trace_set(scene: &CompiledScene, set: &RaySet, engine: Engine) -> usize {
-    let mut tracer = Tracer::new(scene, engine, true);
+    let mut tracer = Tracer::new(scene, engine);
+    let packings = Packings::default();
     let mut hits = Vec::new();
     let mut blocked = Vec::new();
     let mut n = 0;
     for rays in &set.tiles {
         if set.kind == rt::bench::Kind::Shadow {
-            tracer.occluded(rays, &mut blocked);
+            tracer.occluded(rays, packings.shadow, &mut blocked);
             n += blocked.iter().filter(|b| **b).count();
         } else {
-            tracer.intersect(rays, set.kind == rt::bench::Kind::Primary, &mut hits);
+            let packing =
+                if set.kind == rt::bench::Kind::Primary { packings.primary } else { packings.reflection };
+            tracer.intersect(rays, packing, &mut hits);
             n += hits.iter().filter(|h| h.is_hit()).count();
         }
     }
@@ -80,14 +83,9 @@ fn benches(c: &mut Criterion) {
     let desc = parse_file(&dragon, &Limits::default()).expect("scene7");
     bench_scene(c, "scene7", &compile(&desc, &CompileOptions::default()));
     let text = million_triangle_scene(708);
-    let desc =
-        parse_str(&text, Path::new("million.test"), &Limits::default()).expect("generated mesh");
+    let desc = parse_str(&text, Path::new("million.test"), &Limits::default()).expect("generated mesh");
     let scene = compile(&desc, &CompileOptions::default());
-    bench_scene(
-        c,
-        &format!("mesh{}k", scene.triangle_count() / 1000),
-        &scene,
-    );
+    bench_scene(c, &format!("mesh{}k", scene.triangle_count() / 1000), &scene);
 }
 
 criterion_group!(trace, benches);

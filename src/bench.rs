@@ -12,7 +12,7 @@ use crate::compile::{BvhQuality, CompileOptions, CompiledScene, compile};
 use crate::scene::{Limits, SceneErrors, parse_file};
 use crate::shade::camera::{primary_rays, tiles};
 use crate::shade::{Surface, light};
-use crate::trace::stream::{Engine, Tracer};
+use crate::trace::stream::{Engine, Packing, Packings, Tracer};
 use crate::trace::{Hit, Ray, scalar};
 use std::fmt::Write as _;
 use std::path::Path;
@@ -88,53 +88,42 @@ pub fn ray_sets(scene: &CompiledScene, tile_size: u32) -> Vec<RaySet> {
         let (mut rays, mut pixels) = (Vec::new(), Vec::new());
         primary_rays(&scene.camera, &tile, &mut rays, &mut pixels);
         let (mut s, mut r) = (Vec::new(), Vec::new());
+        let mut surfaces = Vec::new();
         for ray in &rays {
             let hit = scalar::intersect(scene, ray);
             if !hit.is_hit() {
                 continue;
             }
             let surface = Surface::at(scene, ray, &hit);
-            for l in &scene.lights {
-                let ls = light::sample(l, surface.p);
-                s.push(ls.shadow_ray(surface.offset_origin(ls.l)));
-            }
             let d = ray.dir.normalize();
             let dir = d - 2.0 * d.dot(surface.n) * surface.n;
             let origin = surface.offset_origin(dir);
-            r.push(Ray {
-                origin,
-                dir,
-                t_min: 0.0,
-                t_max: f32::INFINITY,
-            });
+            r.push(Ray { origin, dir, t_min: 0.0, t_max: f32::INFINITY });
+            surfaces.push(surface);
+        }
+        // Light by light, as the shader queues them.
+        for l in &scene.lights {
+            for surface in &surfaces {
+                let ls = light::sample(l, surface.p);
+                s.push(ls.shadow_ray(surface.offset_origin(ls.l)));
+            }
         }
         primary.push(rays);
         shadow.push(s);
         reflection.push(r);
     }
     vec![
-        RaySet {
-            kind: Kind::Primary,
-            tiles: primary,
-        },
-        RaySet {
-            kind: Kind::Shadow,
-            tiles: shadow,
-        },
-        RaySet {
-            kind: Kind::Reflection,
-            tiles: reflection,
-        },
+        RaySet { kind: Kind::Primary, tiles: primary },
+        RaySet { kind: Kind::Shadow, tiles: shadow },
+        RaySet { kind: Kind::Reflection, tiles: reflection },
     ]
 }
 
 /// The engines a benchmark can run.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum BenchEngine {
-    /// rt's packet engine; shadow and reflection streams sorted when `sorted`.
-    RtPacket {
-        sorted: bool,
-    },
+    /// rt's packet engine with one packing for every kind.
+    RtPacket(Packing),
     RtScalar,
     /// Embree `rtcIntersect1` / `rtcOccluded1`.
     Embree1,
@@ -145,10 +134,20 @@ pub enum BenchEngine {
 }
 
 impl BenchEngine {
-    pub fn name(self) -> &'static str {
+    /// The engine's name in reports; the packet engine with the packing a render uses for `kind`
+    /// is plain `rt-packet`.
+    pub fn name(self, kind: Kind) -> &'static str {
+        let default = Packings::default();
+        let rendered = match kind {
+            Kind::Primary => default.primary,
+            Kind::Shadow => default.shadow,
+            Kind::Reflection => default.reflection,
+        };
         match self {
-            BenchEngine::RtPacket { sorted: true } => "rt-packet",
-            BenchEngine::RtPacket { sorted: false } => "rt-packet-unsorted",
+            BenchEngine::RtPacket(p) if p == rendered => "rt-packet",
+            BenchEngine::RtPacket(Packing::Group) => "rt-packet-group",
+            BenchEngine::RtPacket(Packing::Sorted) => "rt-packet-sorted",
+            BenchEngine::RtPacket(Packing::Plain) => "rt-packet-plain",
             BenchEngine::RtScalar => "rt-scalar",
             BenchEngine::Embree1 => "embree-1",
             BenchEngine::Embree8 { coherent: true } => "embree-8-coherent",
@@ -168,27 +167,18 @@ pub struct Answer {
 
 impl Answer {
     fn from_hit(h: &Hit) -> Answer {
-        Answer {
-            hit: h.is_hit(),
-            prim: h.prim,
-            t: if h.is_hit() { h.t } else { 0.0 },
-        }
+        Answer { hit: h.is_hit(), prim: h.prim, t: if h.is_hit() { h.t } else { 0.0 } }
     }
 
     fn blocked(b: bool) -> Answer {
-        Answer {
-            hit: b,
-            prim: 0,
-            t: 0.0,
-        }
+        Answer { hit: b, prim: 0, t: 0.0 }
     }
 
     /// Same hit or miss, same primitive, `t` within `rel` relative.
     pub fn agrees(&self, o: &Answer, rel: f32) -> bool {
         self.hit == o.hit
             && (!self.hit
-                || (self.prim == o.prim
-                    && (self.t - o.t).abs() <= rel * self.t.abs().max(o.t.abs())))
+                || (self.prim == o.prim && (self.t - o.t).abs() <= rel * self.t.abs().max(o.t.abs())))
     }
 }
 
@@ -200,20 +190,20 @@ trait TileTracer: Sync {
 struct RtTracer<'a> {
     scene: &'a CompiledScene,
     engine: Engine,
-    sorted: bool,
+    packing: Packing,
 }
 
 impl TileTracer for RtTracer<'_> {
     fn trace(&self, kind: Kind, rays: &[Ray], out: &mut Vec<Answer>) {
-        let mut tracer = Tracer::new(self.scene, self.engine, self.sorted);
+        let mut tracer = Tracer::new(self.scene, self.engine);
         out.clear();
         if kind.any_hit() {
             let mut blocked = Vec::new();
-            tracer.occluded(rays, &mut blocked);
+            tracer.occluded(rays, self.packing, &mut blocked);
             out.extend(blocked.iter().map(|&b| Answer::blocked(b)));
         } else {
             let mut hits = Vec::new();
-            tracer.intersect(rays, kind == Kind::Primary, &mut hits);
+            tracer.intersect(rays, self.packing, &mut hits);
             out.extend(hits.iter().map(Answer::from_hit));
         }
     }
@@ -252,10 +242,7 @@ fn run_once(
                 })
             })
             .collect();
-        handles
-            .into_iter()
-            .map(|h| h.join().expect("bench worker panicked"))
-            .collect()
+        handles.into_iter().map(|h| h.join().expect("bench worker panicked")).collect()
     });
     let time = start.elapsed();
     let mut answers = vec![Vec::new(); if keep { set.tiles.len() } else { 0 }];
@@ -309,48 +296,24 @@ pub fn run(path: &Path, options: &BenchOptions) -> Result<Report, BenchError> {
         return Err(BenchError::NoEmbree);
     }
     let desc = parse_file(path, &Limits::default())?;
-    let scene = compile(
-        &desc,
-        &CompileOptions {
-            bvh_quality: options.bvh,
-        },
-    );
+    let scene = compile(&desc, &CompileOptions { bvh_quality: options.bvh });
     let sets = ray_sets(&scene, 16);
     let threads = options.threads.max(1);
     #[allow(unused_mut)]
+    let rt_engine = |engine, packing| -> Box<dyn TileTracer + '_> {
+        Box::new(RtTracer { scene: &scene, engine, packing })
+    };
+    #[allow(unused_mut)] // Embree engines are added with the `embree` feature.
     let mut engines: Vec<(BenchEngine, Box<dyn TileTracer + '_>)> = vec![
-        (
-            BenchEngine::RtPacket { sorted: true },
-            Box::new(RtTracer {
-                scene: &scene,
-                engine: Engine::Packet,
-                sorted: true,
-            }),
-        ),
-        (
-            BenchEngine::RtPacket { sorted: false },
-            Box::new(RtTracer {
-                scene: &scene,
-                engine: Engine::Packet,
-                sorted: false,
-            }),
-        ),
-        (
-            BenchEngine::RtScalar,
-            Box::new(RtTracer {
-                scene: &scene,
-                engine: Engine::Scalar,
-                sorted: false,
-            }),
-        ),
+        (BenchEngine::RtPacket(Packing::Group), rt_engine(Engine::Packet, Packing::Group)),
+        (BenchEngine::RtPacket(Packing::Sorted), rt_engine(Engine::Packet, Packing::Sorted)),
+        (BenchEngine::RtPacket(Packing::Plain), rt_engine(Engine::Packet, Packing::Plain)),
+        (BenchEngine::RtScalar, rt_engine(Engine::Scalar, Packing::Plain)),
     ];
     let mut notes = Vec::new();
     #[cfg(feature = "embree")]
-    let embree_input = if options.embree {
-        Some(embree_bench::EmbreeInput::new(&scene, threads)?)
-    } else {
-        None
-    };
+    let embree_input =
+        if options.embree { Some(embree_bench::EmbreeInput::new(&scene, threads)?) } else { None };
     #[cfg(feature = "embree")]
     let embree_scene = match &embree_input {
         Some(input) => {
@@ -371,13 +334,7 @@ pub fn run(path: &Path, options: &BenchOptions) -> Result<Report, BenchError> {
             BenchEngine::Embree8 { coherent: false },
             BenchEngine::Embree8 { coherent: true },
         ] {
-            engines.push((
-                e,
-                Box::new(embree_bench::EmbreeTracer {
-                    scene: s,
-                    engine: e,
-                }),
-            ));
+            engines.push((e, Box::new(embree_bench::EmbreeTracer { scene: s, engine: e })));
         }
     }
     let mut lines = Vec::new();
@@ -386,24 +343,15 @@ pub fn run(path: &Path, options: &BenchOptions) -> Result<Report, BenchError> {
             notes.push(format!(
                 "no {} rays (the scene has {})",
                 set.kind.name(),
-                if set.kind == Kind::Shadow {
-                    "no lights"
-                } else {
-                    "no hits"
-                }
+                if set.kind == Kind::Shadow { "no lights" } else { "no hits" }
             ));
             continue;
         }
         let rays = set.len();
         // Reference answers: Embree's single-ray path when measured, else rt's scalar oracle.
-        let reference_engine = engines
-            .iter()
-            .position(|(e, _)| *e == BenchEngine::Embree1)
-            .unwrap_or_else(|| {
-                engines
-                    .iter()
-                    .position(|(e, _)| *e == BenchEngine::RtScalar)
-                    .expect("scalar engine")
+        let reference_engine =
+            engines.iter().position(|(e, _)| *e == BenchEngine::Embree1).unwrap_or_else(|| {
+                engines.iter().position(|(e, _)| *e == BenchEngine::RtScalar).expect("scalar engine")
             });
         let (_, reference) = run_once(engines[reference_engine].1.as_ref(), set, threads, true);
         let mut times: Vec<Vec<Duration>> = vec![Vec::new(); engines.len()];
@@ -430,7 +378,7 @@ pub fn run(path: &Path, options: &BenchOptions) -> Result<Report, BenchError> {
             .map(|(((e, _), t), agreement)| {
                 let (best, median) = best_median(rays, t);
                 Measurement {
-                    engine: e.name(),
+                    engine: e.name(set.kind),
                     kind: set.kind,
                     rays,
                     threads,
@@ -445,9 +393,7 @@ pub fn run(path: &Path, options: &BenchOptions) -> Result<Report, BenchError> {
             .iter()
             .filter(|m| m.engine.starts_with("embree-8"))
             .map(|m| m.best)
-            .fold(None, |acc: Option<f64>, x| {
-                Some(acc.map_or(x, |a| a.max(x)))
-            });
+            .fold(None, |acc: Option<f64>, x| Some(acc.map_or(x, |a| a.max(x))));
         if let Some(e8) = embree8 {
             for m in measured.iter_mut().filter(|m| m.engine.starts_with("rt-")) {
                 m.embree8_ratio = Some(m.best / e8);
@@ -498,12 +444,8 @@ impl Report {
                 .iter()
                 .find(|o| o.kind == m.kind && o.engine == "rt-scalar")
                 .map_or(f64::NAN, |o| m.best / o.best);
-            let e8 = m
-                .embree8_ratio
-                .map_or("".to_string(), |r| format!("{r:.2}x"));
-            let agree = m
-                .agreement
-                .map_or("".to_string(), |a| format!("{:.4}%", 100.0 * a));
+            let e8 = m.embree8_ratio.map_or("".to_string(), |r| format!("{r:.2}x"));
+            let agree = m.agreement.map_or("".to_string(), |a| format!("{:.4}%", 100.0 * a));
             let _ = writeln!(
                 s,
                 "{:<11} {:>8}  {:<19} {:>10.2} {:>10.2} {:>8.2}x {:>10} {:>10}",
@@ -573,10 +515,7 @@ mod embree_bench {
 
     impl EmbreeInput {
         /// One Embree device with as many build threads as rt's tracing threads.
-        pub fn new(
-            scene: &CompiledScene,
-            threads: usize,
-        ) -> Result<Self, crate::embree::EmbreeError> {
+        pub fn new(scene: &CompiledScene, threads: usize) -> Result<Self, crate::embree::EmbreeError> {
             let device = Device::new(&format!("threads={threads}"))?;
             let mut positions = Vec::with_capacity(scene.triangle_count() * 3);
             let mut indices = Vec::with_capacity(scene.triangle_count());
@@ -589,11 +528,7 @@ mod embree_bench {
                 .map(|j| {
                     let m = scene.sphere_world_from_unit[j];
                     let lin = glam::Mat3::from(m.matrix3);
-                    let half = Vec3::new(
-                        lin.row(0).length(),
-                        lin.row(1).length(),
-                        lin.row(2).length(),
-                    );
+                    let half = Vec3::new(lin.row(0).length(), lin.row(1).length(), lin.row(2).length());
                     let c = Vec3::from(m.translation);
                     // Widened a little so rounding never clips the ellipsoid.
                     (c - half * 1.0001, c + half * 1.0001)
@@ -601,27 +536,13 @@ mod embree_bench {
                 .collect();
             let spheres = scene.spheres.clone();
             let sphere_fn: Box<SphereFn<'static>> = Box::new(move |i, o, d, t_min, t_max| {
-                sphere::intersect1(
-                    &Sph::load(&spheres, i as usize),
-                    o.to_array(),
-                    d.to_array(),
-                    t_min,
-                    t_max,
-                )
+                sphere::intersect1(&Sph::load(&spheres, i as usize), o.to_array(), d.to_array(), t_min, t_max)
             });
-            Ok(EmbreeInput {
-                device,
-                positions,
-                indices,
-                bounds,
-                sphere_fn,
-            })
+            Ok(EmbreeInput { device, positions, indices, bounds, sphere_fn })
         }
 
         /// Builds Embree's high-quality BVH; returns the scene and its build time.
-        pub fn build(
-            &self,
-        ) -> Result<(Scene<'_>, std::time::Duration), crate::embree::EmbreeError> {
+        pub fn build(&self) -> Result<(Scene<'_>, std::time::Duration), crate::embree::EmbreeError> {
             let start = std::time::Instant::now();
             let sphere_fn = (!self.bounds.is_empty()).then_some(&*self.sphere_fn);
             let scene = Scene::new(
@@ -654,11 +575,7 @@ mod embree_bench {
                         } else {
                             match scene.intersect1(r.origin, r.dir, r.t_min, r.t_max) {
                                 Some((prim, t)) => Answer { hit: true, prim, t },
-                                None => Answer {
-                                    hit: false,
-                                    prim: 0,
-                                    t: 0.0,
-                                },
+                                None => Answer { hit: false, prim: 0, t: 0.0 },
                             }
                         });
                     }
@@ -685,16 +602,8 @@ mod embree_bench {
                         } else {
                             let h = scene.intersect8(&valid, &org, &dir, &t_min, &t_max, coherent);
                             out.extend(h[..chunk.len()].iter().map(|h| match h {
-                                Some((prim, t)) => Answer {
-                                    hit: true,
-                                    prim: *prim,
-                                    t: *t,
-                                },
-                                None => Answer {
-                                    hit: false,
-                                    prim: 0,
-                                    t: 0.0,
-                                },
+                                Some((prim, t)) => Answer { hit: true, prim: *prim, t: *t },
+                                None => Answer { hit: false, prim: 0, t: 0.0 },
                             }));
                         }
                     }

@@ -2,7 +2,7 @@
 
 use clap::{Args, Parser, Subcommand};
 use rt::compile::BvhQuality;
-use rt::trace::stream::Engine;
+use rt::trace::stream::{Engine, Packing, Packings};
 use std::path::PathBuf;
 
 #[derive(Parser, Debug)]
@@ -50,9 +50,15 @@ pub struct RenderArgs {
     /// Tracer: the packet engine or the scalar oracle.
     #[arg(long, value_enum, default_value_t = Engine::Packet)]
     pub engine: Engine,
-    /// Trace shadow and mirror streams in the order they were made, unsorted.
-    #[arg(long)]
-    pub no_sort: bool,
+    /// Packing of primary rays in the packet engine.
+    #[arg(long, value_enum, default_value_t = Packings::default().primary)]
+    pub primary_packing: Packing,
+    /// Packing of shadow rays in the packet engine.
+    #[arg(long, value_enum, default_value_t = Packings::default().shadow)]
+    pub shadow_packing: Packing,
+    /// Packing of reflection rays in the packet engine.
+    #[arg(long, value_enum, default_value_t = Packings::default().reflection)]
+    pub reflection_packing: Packing,
     #[command(flatten)]
     pub trace: TraceArgs,
 }

@@ -24,11 +24,7 @@ impl Comparison {
 
     /// Peak signal-to-noise ratio in dB (infinite for identical images).
     pub fn psnr(&self) -> f64 {
-        if self.rmse == 0.0 {
-            f64::INFINITY
-        } else {
-            20.0 * (255.0 / self.rmse).log10()
-        }
+        if self.rmse == 0.0 { f64::INFINITY } else { 20.0 * (255.0 / self.rmse).log10() }
     }
 }
 
@@ -63,19 +59,11 @@ pub fn compare(
     let (w, h) = (width as usize, height as usize);
     assert_eq!(a.len(), w * h * 3, "image a has the wrong size");
     assert_eq!(b.len(), w * h * 3, "image b has the wrong size");
-    let mut result = Comparison {
-        compared: 0,
-        edges: 0,
-        over: 0,
-        rmse: 0.0,
-        max_diff: 0,
-    };
+    let mut result = Comparison { compared: 0, edges: 0, over: 0, rmse: 0.0, max_diff: 0 };
     let mut sum_sq = 0.0f64;
     for y in 0..h {
         for x in 0..w {
-            if exclude_edges
-                && (is_edge(a, w, h, x, y, threshold) || is_edge(b, w, h, x, y, threshold))
-            {
+            if exclude_edges && (is_edge(a, w, h, x, y, threshold) || is_edge(b, w, h, x, y, threshold)) {
                 result.edges += 1;
                 continue;
             }

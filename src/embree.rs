@@ -216,8 +216,7 @@ mod ffi {
     }
 
     /// `RTCFilterFunctionN` (rtcore_common.h).
-    pub type RTCFilterFunctionN =
-        Option<unsafe extern "C" fn(args: *const RTCFilterFunctionNArguments)>;
+    pub type RTCFilterFunctionN = Option<unsafe extern "C" fn(args: *const RTCFilterFunctionNArguments)>;
 
     /// `struct RTCFilterFunctionNArguments` (rtcore_common.h); only referenced through
     /// [`RTCIntersectContext::filter`], which this module always sets to null.
@@ -243,11 +242,7 @@ mod ffi {
     impl RTCIntersectContext {
         /// Equivalent of the inline `rtcInitIntersectContext`, with the given flags.
         pub fn new(flags: c_int) -> Self {
-            RTCIntersectContext {
-                flags,
-                filter: None,
-                instID: [RTC_INVALID_GEOMETRY_ID],
-            }
+            RTCIntersectContext { flags, filter: None, instID: [RTC_INVALID_GEOMETRY_ID] }
         }
     }
 
@@ -286,12 +281,10 @@ mod ffi {
 
     pub type RTCErrorFunction =
         Option<unsafe extern "C" fn(user_ptr: *mut c_void, code: c_int, msg: *const c_char)>;
-    pub type RTCBoundsFunction =
-        Option<unsafe extern "C" fn(args: *const RTCBoundsFunctionArguments)>;
+    pub type RTCBoundsFunction = Option<unsafe extern "C" fn(args: *const RTCBoundsFunctionArguments)>;
     pub type RTCIntersectFunctionN =
         Option<unsafe extern "C" fn(args: *const RTCIntersectFunctionNArguments)>;
-    pub type RTCOccludedFunctionN =
-        Option<unsafe extern "C" fn(args: *const RTCOccludedFunctionNArguments)>;
+    pub type RTCOccludedFunctionN = Option<unsafe extern "C" fn(args: *const RTCOccludedFunctionNArguments)>;
 
     // Sizes, alignments and offsets as printed by a C program compiled against
     // /usr/include/embree3 (Embree 3.13.5, x86_64).
@@ -310,8 +303,7 @@ mod ffi {
     const _: () = assert!(size_of::<Valid8>() == 32 && align_of::<Valid8>() == 32);
     const _: () = assert!(size_of::<RTCBounds>() == 32 && align_of::<RTCBounds>() == 16);
     const _: () = assert!(offset_of!(RTCBounds, upper_x) == 16);
-    const _: () =
-        assert!(size_of::<RTCIntersectContext>() == 24 && align_of::<RTCIntersectContext>() == 8);
+    const _: () = assert!(size_of::<RTCIntersectContext>() == 24 && align_of::<RTCIntersectContext>() == 8);
     const _: () = assert!(offset_of!(RTCIntersectContext, filter) == 8);
     const _: () = assert!(offset_of!(RTCIntersectContext, instID) == 16);
     const _: () = assert!(size_of::<RTCFilterFunctionNArguments>() == 48);
@@ -342,11 +334,7 @@ mod ffi {
         pub fn rtcReleaseDevice(device: RTCDevice);
         pub fn rtcGetDeviceProperty(device: RTCDevice, prop: c_int) -> isize;
         pub fn rtcGetDeviceError(device: RTCDevice) -> c_int;
-        pub fn rtcSetDeviceErrorFunction(
-            device: RTCDevice,
-            error: RTCErrorFunction,
-            user_ptr: *mut c_void,
-        );
+        pub fn rtcSetDeviceErrorFunction(device: RTCDevice, error: RTCErrorFunction, user_ptr: *mut c_void);
 
         pub fn rtcNewScene(device: RTCDevice) -> RTCScene;
         pub fn rtcReleaseScene(scene: RTCScene);
@@ -355,11 +343,7 @@ mod ffi {
         pub fn rtcSetSceneBuildQuality(scene: RTCScene, quality: c_int);
         pub fn rtcSetSceneFlags(scene: RTCScene, flags: c_int);
 
-        pub fn rtcIntersect1(
-            scene: RTCScene,
-            context: *mut RTCIntersectContext,
-            rayhit: *mut RTCRayHit,
-        );
+        pub fn rtcIntersect1(scene: RTCScene, context: *mut RTCIntersectContext, rayhit: *mut RTCRayHit);
         pub fn rtcIntersect8(
             valid: *const c_int,
             scene: RTCScene,
@@ -393,14 +377,8 @@ mod ffi {
             bounds: RTCBoundsFunction,
             user_ptr: *mut c_void,
         );
-        pub fn rtcSetGeometryIntersectFunction(
-            geometry: RTCGeometry,
-            intersect: RTCIntersectFunctionN,
-        );
-        pub fn rtcSetGeometryOccludedFunction(
-            geometry: RTCGeometry,
-            occluded: RTCOccludedFunctionN,
-        );
+        pub fn rtcSetGeometryIntersectFunction(geometry: RTCGeometry, intersect: RTCIntersectFunctionN);
+        pub fn rtcSetGeometryOccludedFunction(geometry: RTCGeometry, occluded: RTCOccludedFunctionN);
     }
 }
 
@@ -461,11 +439,7 @@ pub enum EmbreeError {
     /// Embree reported an error (via `rtcGetDeviceError` and, when available, the message
     /// from the device's error callback).
     #[error("Embree error during {operation}: {code}{}", if message.is_empty() { String::new() } else { format!(": {message}") })]
-    Embree {
-        operation: &'static str,
-        code: ErrorCode,
-        message: String,
-    },
+    Embree { operation: &'static str, code: ErrorCode, message: String },
     /// The scene input is inconsistent (checked before handing it to Embree).
     #[error("invalid Embree scene input: {0}")]
     InvalidInput(String),
@@ -480,10 +454,7 @@ struct ErrorState {
 
 impl ErrorState {
     fn take(&self) -> Option<String> {
-        self.last_message
-            .lock()
-            .unwrap_or_else(|e| e.into_inner())
-            .take()
+        self.last_message.lock().unwrap_or_else(|e| e.into_inner()).take()
     }
 }
 
@@ -501,20 +472,14 @@ unsafe extern "C" fn error_callback(user_ptr: *mut c_void, code: c_int, msg: *co
         String::new()
     } else {
         // SAFETY: Embree passes a NUL-terminated C string valid for the duration of the call.
-        unsafe { CStr::from_ptr(msg) }
-            .to_string_lossy()
-            .into_owned()
+        unsafe { CStr::from_ptr(msg) }.to_string_lossy().into_owned()
     };
     let text = format!("{}: {}", ErrorCode::from_raw(code), text);
     *state.last_message.lock().unwrap_or_else(|e| e.into_inner()) = Some(text);
 }
 
 /// Reads (and thereby clears) this thread's Embree error code for `device`.
-fn check(
-    device: ffi::RTCDevice,
-    errors: &ErrorState,
-    operation: &'static str,
-) -> Result<(), EmbreeError> {
+fn check(device: ffi::RTCDevice, errors: &ErrorState, operation: &'static str) -> Result<(), EmbreeError> {
     // SAFETY: `device` is a live RTCDevice handle (owned by a `Device` or retained by a `Scene`).
     let code = unsafe { ffi::rtcGetDeviceError(device) };
     if code == ffi::RTC_ERROR_NONE {
@@ -567,9 +532,7 @@ unsafe impl Sync for Device {}
 
 impl std::fmt::Debug for Device {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("Device")
-            .field("config", &self.config)
-            .finish_non_exhaustive()
+        f.debug_struct("Device").field("config", &self.config).finish_non_exhaustive()
     }
 }
 
@@ -578,8 +541,7 @@ impl Device {
     /// `"verbose=1"` (which makes Embree print its build, ISA and tasking details to stdout).
     /// Note that Embree 3 silently accepts unknown config keys.
     pub fn new(config: &str) -> Result<Device, EmbreeError> {
-        let c_config =
-            CString::new(config).map_err(|_| EmbreeError::InvalidConfig(config.to_owned()))?;
+        let c_config = CString::new(config).map_err(|_| EmbreeError::InvalidConfig(config.to_owned()))?;
         // SAFETY: `c_config` is a valid NUL-terminated string that outlives the call.
         let raw = unsafe { ffi::rtcNewDevice(c_config.as_ptr()) };
         if raw.is_null() {
@@ -591,11 +553,7 @@ impl Device {
             });
         }
         let errors = Arc::new(ErrorState::default());
-        let device = Device {
-            raw,
-            errors,
-            config: config.to_owned(),
-        };
+        let device = Device { raw, errors, config: config.to_owned() };
         // SAFETY: `raw` is a live device; the user pointer is the `Arc`'s heap data, which stays
         // at a fixed address and outlives the device (see `error_callback`).
         unsafe {
@@ -689,12 +647,7 @@ fn detect_isa() -> &'static str {
     #[cfg(target_arch = "x86_64")]
     {
         use std::arch::is_x86_feature_detected as has;
-        if has!("avx512f")
-            && has!("avx512cd")
-            && has!("avx512dq")
-            && has!("avx512bw")
-            && has!("avx512vl")
-        {
+        if has!("avx512f") && has!("avx512cd") && has!("avx512dq") && has!("avx512bw") && has!("avx512vl") {
             return "AVX512";
         }
         if has!("avx2") && has!("fma") && has!("bmi1") && has!("bmi2") && has!("lzcnt") {
@@ -817,24 +770,17 @@ impl<'a> Scene<'a> {
         robust: bool,
     ) -> Result<Scene<'a>, EmbreeError> {
         // --- Validate everything Embree would not check (out-of-range indices are UB there).
-        let triangle_count = u32::try_from(indices.len()).map_err(|_| {
-            EmbreeError::InvalidInput(format!("{} triangles exceed u32", indices.len()))
-        })?;
-        let sphere_count = u32::try_from(sphere_bounds.len()).map_err(|_| {
-            EmbreeError::InvalidInput(format!("{} spheres exceed u32", sphere_bounds.len()))
-        })?;
-        if triangle_count
-            .checked_add(sphere_count)
-            .is_none_or(|n| n == u32::MAX)
-        {
+        let triangle_count = u32::try_from(indices.len())
+            .map_err(|_| EmbreeError::InvalidInput(format!("{} triangles exceed u32", indices.len())))?;
+        let sphere_count = u32::try_from(sphere_bounds.len())
+            .map_err(|_| EmbreeError::InvalidInput(format!("{} spheres exceed u32", sphere_bounds.len())))?;
+        if triangle_count.checked_add(sphere_count).is_none_or(|n| n == u32::MAX) {
             return Err(EmbreeError::InvalidInput(format!(
                 "{triangle_count} triangles + {sphere_count} spheres do not fit the u32 primitive ids"
             )));
         }
-        if let Some((t, tri)) = indices
-            .iter()
-            .enumerate()
-            .find(|(_, tri)| tri.iter().any(|&i| i as usize >= positions.len()))
+        if let Some((t, tri)) =
+            indices.iter().enumerate().find(|(_, tri)| tri.iter().any(|&i| i as usize >= positions.len()))
         {
             return Err(EmbreeError::InvalidInput(format!(
                 "triangle {t} has index {tri:?} but there are only {} positions",
@@ -853,9 +799,7 @@ impl<'a> Scene<'a> {
         let mut bounds = Vec::with_capacity(sphere_bounds.len());
         for (i, &(lo, hi)) in sphere_bounds.iter().enumerate() {
             if !(lo.is_finite() && hi.is_finite() && lo.cmple(hi).all()) {
-                return Err(EmbreeError::InvalidInput(format!(
-                    "sphere {i} has invalid bounds {lo} .. {hi}"
-                )));
+                return Err(EmbreeError::InvalidInput(format!("sphere {i} has invalid bounds {lo} .. {hi}")));
             }
             bounds.push(ffi::RTCBounds {
                 lower_x: lo.x,
@@ -883,14 +827,8 @@ impl<'a> Scene<'a> {
         }
         // SAFETY: `device.raw` is live; this reference is released in `Scene::drop`.
         unsafe { ffi::rtcRetainDevice(device.raw) };
-        let mut scene = Scene {
-            raw,
-            device: device.raw,
-            errors,
-            triangle_count,
-            user: None,
-            _sphere_fn: PhantomData,
-        };
+        let mut scene =
+            Scene { raw, device: device.raw, errors, triangle_count, user: None, _sphere_fn: PhantomData };
 
         if triangle_count > 0 {
             scene.attach_triangles(positions, indices, quality)?;
@@ -908,11 +846,7 @@ impl<'a> Scene<'a> {
             ffi::rtcSetSceneBuildQuality(scene.raw, quality.raw());
             ffi::rtcSetSceneFlags(
                 scene.raw,
-                if robust {
-                    ffi::RTC_SCENE_FLAG_ROBUST
-                } else {
-                    ffi::RTC_SCENE_FLAG_NONE
-                },
+                if robust { ffi::RTC_SCENE_FLAG_ROBUST } else { ffi::RTC_SCENE_FLAG_NONE },
             );
         }
         scene.check("rtcSetSceneBuildQuality/rtcSetSceneFlags")?;
@@ -1047,8 +981,7 @@ impl<'a> Scene<'a> {
     /// Number of spheres (prim ids `triangle_count..triangle_count + sphere_count`).
     pub fn sphere_count(&self) -> u32 {
         // SAFETY: `user` points to live data owned by this scene (freed only in Drop).
-        self.user
-            .map_or(0, |d| unsafe { d.as_ref() }.bounds.len() as u32)
+        self.user.map_or(0, |d| unsafe { d.as_ref() }.bounds.len() as u32)
     }
 
     #[inline]
@@ -1066,10 +999,7 @@ impl<'a> Scene<'a> {
         if !ray_is_valid(org.to_array(), dir.to_array(), t_min, t_max) {
             return None;
         }
-        let mut rayhit = ffi::RTCRayHit {
-            ray: make_ray(org, dir, t_min, t_max),
-            hit: empty_hit(),
-        };
+        let mut rayhit = ffi::RTCRayHit { ray: make_ray(org, dir, t_min, t_max), hit: empty_hit() };
         let mut context = ffi::RTCIntersectContext::new(ffi::RTC_INTERSECT_CONTEXT_FLAG_INCOHERENT);
         // SAFETY: committed scene; `context` initialised like rtcInitIntersectContext; `rayhit`
         // is a 16-byte aligned, fully initialised RTCRayHit with a valid ray.
@@ -1077,8 +1007,7 @@ impl<'a> Scene<'a> {
         if rayhit.hit.geomID == ffi::RTC_INVALID_GEOMETRY_ID {
             return None;
         }
-        self.prim_of(rayhit.hit.geomID, rayhit.hit.primID)
-            .map(|prim| (prim, rayhit.ray.tfar))
+        self.prim_of(rayhit.hit.geomID, rayhit.hit.primID).map(|prim| (prim, rayhit.ray.tfar))
     }
 
     /// Any hit in [t_min, t_max] (Embree's tolerance at the interval ends applies).
@@ -1184,8 +1113,7 @@ impl<'a> Scene<'a> {
             if mask.0[lane] == 0 || geom_id == ffi::RTC_INVALID_GEOMETRY_ID {
                 return None;
             }
-            self.prim_of(geom_id, rayhit.hit.primID[lane])
-                .map(|prim| (prim, rayhit.ray.tfar[lane]))
+            self.prim_of(geom_id, rayhit.hit.primID[lane]).map(|prim| (prim, rayhit.ray.tfar[lane]))
         })
     }
 
@@ -1335,8 +1263,7 @@ unsafe extern "C" fn sphere_intersect_callback(args: *const ffi::RTCIntersectFun
     let hit = unsafe { words.add(RAY_WORDS * n) };
     let hit_u32 = hit.cast::<u32>();
     // SAFETY: `context` is the caller's RTCIntersectContext (or null, then no instance).
-    let inst_id =
-        unsafe { args.context.as_ref() }.map_or(ffi::RTC_INVALID_GEOMETRY_ID, |c| c.instID[0]);
+    let inst_id = unsafe { args.context.as_ref() }.map_or(ffi::RTC_INVALID_GEOMETRY_ID, |c| c.instID[0]);
     for i in 0..n {
         // SAFETY: `valid` points to N ints.
         if unsafe { *args.valid.add(i) } == 0 {

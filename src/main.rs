@@ -6,7 +6,7 @@ use anyhow::Result;
 use clap::{CommandFactory, Parser};
 use cli::{Cli, Command};
 use rt::image_io::ImageIoError;
-use rt::render::{RenderError, RenderOptions, render_file};
+use rt::render::{RenderOptions, render_file};
 use rt::scene::SceneErrors;
 use std::process::ExitCode;
 
@@ -46,11 +46,7 @@ fn main() -> ExitCode {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             report(&e);
-            if is_bad_input(&e) {
-                ExitCode::from(EXIT_BAD_INPUT)
-            } else {
-                ExitCode::FAILURE
-            }
+            if is_bad_input(&e) { ExitCode::from(EXIT_BAD_INPUT) } else { ExitCode::FAILURE }
         }
     }
 }
@@ -91,17 +87,10 @@ fn message(e: &anyhow::Error) -> String {
 /// Bad input (the scene, its output name, the arguments) exits with status 2, like clap's usage
 /// errors; anything else (a failed write, say) with 1.
 fn is_bad_input(e: &anyhow::Error) -> bool {
+    // `RenderError` wraps these as its source, so they show up in the chain.
     e.chain().any(|c| {
         c.downcast_ref::<SceneErrors>().is_some()
-            || matches!(
-                c.downcast_ref::<ImageIoError>(),
-                Some(ImageIoError::UnsupportedFormat { .. })
-            )
-            || matches!(
-                c.downcast_ref::<RenderError>(),
-                Some(RenderError::Scene(_))
-                    | Some(RenderError::Image(ImageIoError::UnsupportedFormat { .. }))
-            )
+            || matches!(c.downcast_ref::<ImageIoError>(), Some(ImageIoError::UnsupportedFormat { .. }))
     })
 }
 
@@ -127,19 +116,18 @@ fn run(cli: Cli) -> Result<()> {
             let Some(scene) = args.scene else {
                 // A usage error: clap prints it with the usage line and exits with status 2.
                 Cli::command()
-                    .error(
-                        clap::error::ErrorKind::MissingRequiredArgument,
-                        "no scene file given",
-                    )
+                    .error(clap::error::ErrorKind::MissingRequiredArgument, "no scene file given")
                     .exit();
             };
             let options = RenderOptions {
                 threads: args.trace.threads.unwrap_or_else(default_threads),
                 engine: args.engine,
-                sort: !args.no_sort,
-                compile: rt::compile::CompileOptions {
-                    bvh_quality: args.trace.bvh,
+                packings: rt::trace::stream::Packings {
+                    primary: args.primary_packing,
+                    shadow: args.shadow_packing,
+                    reflection: args.reflection_packing,
                 },
+                compile: rt::compile::CompileOptions { bvh_quality: args.trace.bvh },
                 ..RenderOptions::default()
             };
             let summary = render_file(&scene, args.output.as_deref(), &options, None, None)?;

@@ -5,7 +5,7 @@ use crate::image_io::{self, ImageIoError};
 use crate::scene::{Limits, SceneDesc, SceneErrors, parse_file};
 use crate::shade::camera::{Tile, tiles};
 use crate::shade::{RayCounts, TileScratch, shade_tile};
-use crate::trace::stream::{Engine, Tracer};
+use crate::trace::stream::{Engine, Packings, Tracer};
 use glam::Vec3;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
@@ -17,8 +17,8 @@ pub struct RenderOptions {
     /// Worker threads, each pinned to a core (round robin when there are more threads than cores).
     pub threads: usize,
     pub engine: Engine,
-    /// Sort shadow and mirror streams into coherent packets.
-    pub sort: bool,
+    /// How the packet engine packs each ray kind.
+    pub packings: Packings,
     /// Tile edge in pixels.
     pub tile_size: u32,
     pub compile: CompileOptions,
@@ -29,7 +29,7 @@ impl Default for RenderOptions {
         RenderOptions {
             threads: std::thread::available_parallelism().map_or(1, |n| n.get()),
             engine: Engine::Packet,
-            sort: true,
+            packings: Packings::default(),
             tile_size: 16,
             compile: CompileOptions::default(),
         }
@@ -63,7 +63,7 @@ pub fn render(
         if let Some(core) = (!cores.is_empty()).then(|| cores[index % cores.len()]) {
             core_affinity::set_for_current(core);
         }
-        let mut tracer = Tracer::new(scene, options.engine, options.sort);
+        let mut tracer = Tracer::new(scene, options.engine);
         let mut scratch = TileScratch::default();
         let mut finished: Vec<(usize, Vec<Vec3>)> = Vec::new();
         let mut counts = RayCounts::default();
@@ -74,7 +74,7 @@ pub fn render(
             let t = next.fetch_add(1, Ordering::Relaxed);
             let Some(tile) = tiles.get(t) else { break };
             let mut out = Vec::new();
-            counts.add(&shade_tile(&mut tracer, tile, &mut scratch, &mut out));
+            counts.add(&shade_tile(&mut tracer, &options.packings, tile, &mut scratch, &mut out));
             finished.push((t, out));
             let n = done.fetch_add(1, Ordering::Relaxed) + 1;
             if let Some(p) = progress {
@@ -85,10 +85,7 @@ pub fn render(
     };
     let results: Vec<_> = std::thread::scope(|s| {
         let handles: Vec<_> = (0..threads).map(|i| s.spawn(move || worker(i))).collect();
-        handles
-            .into_iter()
-            .map(|h| h.join().expect("render worker panicked"))
-            .collect()
+        handles.into_iter().map(|h| h.join().expect("render worker panicked")).collect()
     });
     if cancel.is_some_and(|c| c.load(Ordering::Relaxed)) {
         return None;
@@ -101,13 +98,7 @@ pub fn render(
             blit(&mut pixels, scene.width, &tiles[t], &out);
         }
     }
-    Some(Rendered {
-        width: scene.width,
-        height: scene.height,
-        pixels,
-        counts,
-        time: start.elapsed(),
-    })
+    Some(Rendered { width: scene.width, height: scene.height, pixels, counts, time: start.elapsed() })
 }
 
 fn blit(image: &mut [Vec3], width: u32, tile: &Tile, out: &[Vec3]) {
@@ -139,10 +130,7 @@ pub fn output_path(desc: &SceneDesc, override_path: Option<&Path>) -> PathBuf {
     match &desc.output {
         Some((name, _)) => dir.join(name),
         None => {
-            let stem = desc
-                .path
-                .file_stem()
-                .map_or("out".into(), |s| s.to_string_lossy());
+            let stem = desc.path.file_stem().map_or("out".into(), |s| s.to_string_lossy());
             dir.join(format!("{stem}.png"))
         }
     }

@@ -26,20 +26,12 @@ pub struct V3x8 {
 impl V3x8 {
     #[inline(always)]
     pub fn splat(v: [f32; 3]) -> Self {
-        V3x8 {
-            x: F8::splat(v[0]),
-            y: F8::splat(v[1]),
-            z: F8::splat(v[2]),
-        }
+        V3x8 { x: F8::splat(v[0]), y: F8::splat(v[1]), z: F8::splat(v[2]) }
     }
 
     #[inline(always)]
     pub fn sub(self, o: Self) -> Self {
-        V3x8 {
-            x: self.x - o.x,
-            y: self.y - o.y,
-            z: self.z - o.z,
-        }
+        V3x8 { x: self.x - o.x, y: self.y - o.y, z: self.z - o.z }
     }
 
     /// `x·x' + y·y' + z·z'`, summed left to right as the scalar `dot3`.
@@ -158,11 +150,7 @@ pub fn dot3(a: [f32; 3], b: [f32; 3]) -> f32 {
 
 #[inline(always)]
 pub fn cross3(a: [f32; 3], b: [f32; 3]) -> [f32; 3] {
-    [
-        a[1] * b[2] - a[2] * b[1],
-        a[2] * b[0] - a[0] * b[2],
-        a[0] * b[1] - a[1] * b[0],
-    ]
+    [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
 }
 
 #[inline(always)]

@@ -38,18 +38,10 @@ fn cases() -> Vec<Case> {
         cases.push(Case {
             label: format!("scene2 camera {k}"),
             text: with_camera(&scene_text("scene2"), k),
-            reference: [
-                "scene2-camera1.jpg",
-                "scene2-camera2.jpg",
-                "scene2-camera3.jpg",
-            ][k - 1],
+            reference: ["scene2-camera1.jpg", "scene2-camera2.jpg", "scene2-camera3.jpg"][k - 1],
         });
     }
-    cases.push(Case {
-        label: "scene3".into(),
-        text: scene_text("scene3"),
-        reference: "scene3.jpg",
-    });
+    cases.push(Case { label: "scene3".into(), text: scene_text("scene3"), reference: "scene3.jpg" });
     for name in [
         "scene4-ambient",
         "scene4-emission",
@@ -60,11 +52,7 @@ fn cases() -> Vec<Case> {
         "scene7",
     ] {
         let reference: &'static str = Box::leak(format!("{name}.png").into_boxed_str());
-        cases.push(Case {
-            label: name.into(),
-            text: scene_text(name),
-            reference,
-        });
+        cases.push(Case { label: name.into(), text: scene_text(name), reference });
     }
     cases
 }

@@ -29,10 +29,7 @@ struct Spheres(Vec<(Vec3, f32)>);
 
 impl Spheres {
     fn bounds(&self) -> Vec<(Vec3, Vec3)> {
-        self.0
-            .iter()
-            .map(|&(c, r)| (c - Vec3::splat(r), c + Vec3::splat(r)))
-            .collect()
+        self.0.iter().map(|&(c, r)| (c - Vec3::splat(r), c + Vec3::splat(r))).collect()
     }
 
     /// Closest root of |o + t d - c|^2 = r^2 in (t_min, t_max].
@@ -47,9 +44,7 @@ impl Spheres {
             return None;
         }
         let s = disc.sqrt();
-        [(-b - s) / a, (-b + s) / a]
-            .into_iter()
-            .find(|&t| t > t_min && t <= t_max)
+        [(-b - s) / a, (-b + s) / a].into_iter().find(|&t| t > t_min && t <= t_max)
     }
 }
 
@@ -62,26 +57,16 @@ fn device_reports_version_and_isa() {
     let dev = device();
     let (major, minor, _patch) = dev.version();
     assert_eq!((major, minor), (3, 13));
-    assert!(
-        dev.version_string().starts_with("Embree 3.13."),
-        "{}",
-        dev.version_string()
-    );
+    assert!(dev.version_string().starts_with("Embree 3.13."), "{}", dev.version_string());
     assert!(!dev.isa_name().is_empty());
     let description = dev.description();
-    assert!(
-        description.starts_with(&dev.version_string()),
-        "{description}"
-    );
+    assert!(description.starts_with(&dev.version_string()), "{description}");
     assert!(description.contains("threads=1"), "{description}");
 }
 
 #[test]
 fn config_with_nul_is_an_error() {
-    assert!(matches!(
-        Device::new("threads=1\0"),
-        Err(EmbreeError::InvalidConfig(_))
-    ));
+    assert!(matches!(Device::new("threads=1\0"), Err(EmbreeError::InvalidConfig(_))));
 }
 
 #[test]
@@ -103,14 +88,8 @@ fn quad_hits_at_t_one() {
     assert!((t - 1.0).abs() < EPS, "t = {t}");
 
     // Non-unit direction: t scales.
-    let (prim, t) = scene
-        .intersect1(
-            Vec3::new(0.5, 0.25, 3.0),
-            Vec3::new(0.0, 0.0, -2.0),
-            0.0,
-            10.0,
-        )
-        .unwrap();
+    let (prim, t) =
+        scene.intersect1(Vec3::new(0.5, 0.25, 3.0), Vec3::new(0.0, 0.0, -2.0), 0.0, 10.0).unwrap();
     assert_eq!(prim, 0);
     assert!((t - 1.5).abs() < EPS, "t = {t}");
 }
@@ -124,19 +103,13 @@ fn quad_misses() {
     let (o, d) = down(2.0, 2.0, 1.0);
     assert_eq!(scene.intersect1(o, d, 0.0, f32::INFINITY), None);
     // Pointing away from it.
-    assert_eq!(
-        scene.intersect1(Vec3::new(0.5, 0.5, 1.0), Vec3::Z, 0.0, f32::INFINITY),
-        None
-    );
+    assert_eq!(scene.intersect1(Vec3::new(0.5, 0.5, 1.0), Vec3::Z, 0.0, f32::INFINITY), None);
     // Segment ends before it / starts after it.
     let (o, d) = down(0.5, 0.4, 1.0);
     assert_eq!(scene.intersect1(o, d, 0.0, 0.5), None);
     assert_eq!(scene.intersect1(o, d, 1.5, 10.0), None);
     // Rays Embree does not define are misses, not UB.
-    assert_eq!(
-        scene.intersect1(Vec3::new(f32::NAN, 0.5, 1.0), d, 0.0, 10.0),
-        None
-    );
+    assert_eq!(scene.intersect1(Vec3::new(f32::NAN, 0.5, 1.0), d, 0.0, 10.0), None);
     assert_eq!(scene.intersect1(o, d, -1.0, 10.0), None);
     assert_eq!(scene.intersect1(o, d, 2.0, 1.0), None);
     assert!(!scene.occluded1(o, Vec3::new(0.0, f32::INFINITY, -1.0), 0.0, 10.0));
@@ -172,12 +145,7 @@ fn every_quality_and_robust_flag_build_the_same_scene() {
 }
 
 /// SoA packet arguments: (org, dir, t_min, t_max).
-type Packet = (
-    [[f32; LANES]; 3],
-    [[f32; LANES]; 3],
-    [f32; LANES],
-    [f32; LANES],
-);
+type Packet = ([[f32; LANES]; 3], [[f32; LANES]; 3], [f32; LANES], [f32; LANES]);
 
 /// Packs per-lane rays into the SoA layout of the 8-wide calls.
 fn pack(rays: &[(Vec3, Vec3, f32, f32)]) -> Packet {
@@ -222,16 +190,8 @@ fn check_packets_agree(scene: &Scene<'_>, rays: &[(Vec3, Vec3, f32, f32)], valid
                     panic!("lane {lane} coherent={coherent}: packet/single disagree {other:?}")
                 }
             }
-            assert_eq!(
-                occluded[lane],
-                scene.occluded1(o, d, lo, hi),
-                "lane {lane} coherent={coherent}"
-            );
-            assert_eq!(
-                occluded[lane],
-                single.is_some(),
-                "lane {lane}: occluded iff hit"
-            );
+            assert_eq!(occluded[lane], scene.occluded1(o, d, lo, hi), "lane {lane} coherent={coherent}");
+            assert_eq!(occluded[lane], single.is_some(), "lane {lane}: occluded iff hit");
         }
     }
 }
@@ -279,10 +239,7 @@ fn packets_agree_with_single_rays_on_quad() {
 struct Lcg(u64);
 impl Lcg {
     fn next(&mut self) -> f32 {
-        self.0 = self
-            .0
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
+        self.0 = self.0.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
         (self.0 >> 40) as f32 / (1u64 << 24) as f32
     }
 }
@@ -307,32 +264,17 @@ fn packets_agree_with_single_rays_on_random_mesh() {
             indices.push([v, v + n + 2, v + n + 1]);
         }
     }
-    let spheres = Spheres(vec![
-        (Vec3::new(0.5, 0.5, 0.3), 0.15),
-        (Vec3::new(0.2, 0.8, 0.2), 0.1),
-    ]);
+    let spheres = Spheres(vec![(Vec3::new(0.5, 0.5, 0.3), 0.15), (Vec3::new(0.2, 0.8, 0.2), 0.1)]);
     let f = |i, o, d, lo, hi| spheres.hit(i, o, d, lo, hi);
-    let scene = Scene::new(
-        &dev,
-        &positions,
-        &indices,
-        &spheres.bounds(),
-        Some(&f),
-        Quality::High,
-        false,
-    )
-    .unwrap();
+    let scene =
+        Scene::new(&dev, &positions, &indices, &spheres.bounds(), Some(&f), Quality::High, false).unwrap();
     let mut rng = Lcg(12345);
     let mut hits = 0;
     let mut sphere_hits = 0;
     for packet in 0..200 {
         let rays: Vec<_> = (0..LANES)
             .map(|_| {
-                let o = Vec3::new(
-                    rng.next() * 1.4 - 0.2,
-                    rng.next() * 1.4 - 0.2,
-                    1.0 + rng.next(),
-                );
+                let o = Vec3::new(rng.next() * 1.4 - 0.2, rng.next() * 1.4 - 0.2, 1.0 + rng.next());
                 let target = Vec3::new(rng.next(), rng.next(), 0.0);
                 (o, (target - o).normalize(), 0.0, f32::INFINITY)
             })
@@ -363,58 +305,36 @@ fn user_geometry_spheres_hit_and_occlude() {
     ]);
     let f = |i, o, d, lo, hi| spheres.hit(i, o, d, lo, hi);
     let sphere_fn: &SphereFn = &f;
-    let scene = Scene::new(
-        &dev,
-        &p,
-        &i,
-        &spheres.bounds(),
-        Some(sphere_fn),
-        Quality::High,
-        false,
-    )
-    .unwrap();
+    let scene = Scene::new(&dev, &p, &i, &spheres.bounds(), Some(sphere_fn), Quality::High, false).unwrap();
     assert_eq!(scene.sphere_count(), 3);
     let tri = scene.triangle_count();
     assert_eq!(tri, 2);
 
     let (o, d) = down(5.0, 0.0, 5.0);
-    let (prim, t) = scene
-        .intersect1(o, d, 0.0, f32::INFINITY)
-        .expect("hits sphere 0");
+    let (prim, t) = scene.intersect1(o, d, 0.0, f32::INFINITY).expect("hits sphere 0");
     assert_eq!(prim, tri);
     assert!((t - 4.0).abs() < EPS, "t = {t}");
 
     let (o, d) = down(-5.0, 0.0, 5.0);
-    let (prim, t) = scene
-        .intersect1(o, d, 0.0, f32::INFINITY)
-        .expect("hits sphere 1");
+    let (prim, t) = scene.intersect1(o, d, 0.0, f32::INFINITY).expect("hits sphere 1");
     assert_eq!(prim, tri + 1);
     assert!((t - 4.5).abs() < EPS, "t = {t}");
 
     // Sphere 2 is in front of the quad: the closest hit is the sphere, not triangle 0/1.
     let (o, d) = down(0.6, 0.4, 2.0);
-    let (prim, t) = scene
-        .intersect1(o, d, 0.0, f32::INFINITY)
-        .expect("hits sphere 2");
+    let (prim, t) = scene.intersect1(o, d, 0.0, f32::INFINITY).expect("hits sphere 2");
     assert_eq!(prim, tri + 2);
     assert!((t - 1.25).abs() < EPS, "t = {t}");
     // Starting past the sphere's far side, the quad is next.
-    let (prim, t) = scene
-        .intersect1(o, d, 1.8, f32::INFINITY)
-        .expect("hits quad");
+    let (prim, t) = scene.intersect1(o, d, 1.8, f32::INFINITY).expect("hits quad");
     assert_eq!(prim, 0);
     assert!((t - 2.0).abs() < EPS, "t = {t}");
     // From inside sphere 0, the exit point is hit.
-    let (prim, t) = scene
-        .intersect1(Vec3::new(5.0, 0.0, 0.0), Vec3::X, 0.0, f32::INFINITY)
-        .unwrap();
+    let (prim, t) = scene.intersect1(Vec3::new(5.0, 0.0, 0.0), Vec3::X, 0.0, f32::INFINITY).unwrap();
     assert_eq!(prim, tri);
     assert!((t - 1.0).abs() < EPS, "t = {t}");
     // Missing all spheres.
-    assert_eq!(
-        scene.intersect1(Vec3::new(5.0, 1.5, 5.0), -Vec3::Z, 0.0, f32::INFINITY),
-        None
-    );
+    assert_eq!(scene.intersect1(Vec3::new(5.0, 1.5, 5.0), -Vec3::Z, 0.0, f32::INFINITY), None);
 
     // Occlusion by the sphere.
     let (o, d) = down(5.0, 0.0, 5.0);
@@ -440,11 +360,7 @@ fn user_geometry_spheres_hit_and_occlude() {
     })
     .collect();
     check_packets_agree(&scene, &rays, &[true; LANES]);
-    check_packets_agree(
-        &scene,
-        &rays,
-        &[false, true, true, false, true, true, false, true],
-    );
+    check_packets_agree(&scene, &rays, &[false, true, true, false, true, true, false, true]);
     let (org, dir, t_min, t_max) = pack(&rays);
     let hits = scene.intersect8(&[true; LANES], &org, &dir, &t_min, &t_max, true);
     assert_eq!(hits[0].unwrap().0, tri);
@@ -465,20 +381,9 @@ fn spheres_only_scene_numbers_from_zero() {
     let dev = device();
     let spheres = Spheres(vec![(Vec3::ZERO, 1.0), (Vec3::new(3.0, 0.0, 0.0), 1.0)]);
     let f = |i, o, d, lo, hi| spheres.hit(i, o, d, lo, hi);
-    let scene = Scene::new(
-        &dev,
-        &[],
-        &[],
-        &spheres.bounds(),
-        Some(&f),
-        Quality::Medium,
-        true,
-    )
-    .unwrap();
+    let scene = Scene::new(&dev, &[], &[], &spheres.bounds(), Some(&f), Quality::Medium, true).unwrap();
     assert_eq!(scene.triangle_count(), 0);
-    let (prim, t) = scene
-        .intersect1(Vec3::new(3.0, 0.0, 5.0), -Vec3::Z, 0.0, f32::INFINITY)
-        .unwrap();
+    let (prim, t) = scene.intersect1(Vec3::new(3.0, 0.0, 5.0), -Vec3::Z, 0.0, f32::INFINITY).unwrap();
     assert_eq!(prim, 1);
     assert!((t - 4.0).abs() < EPS);
     assert!(scene.occluded1(Vec3::new(0.0, 0.0, 5.0), -Vec3::Z, 0.0, 100.0));
@@ -488,10 +393,7 @@ fn spheres_only_scene_numbers_from_zero() {
 fn empty_scene_misses() {
     let dev = device();
     let scene = Scene::new(&dev, &[], &[], &[], None, Quality::Low, false).unwrap();
-    assert_eq!(
-        scene.intersect1(Vec3::ZERO, Vec3::X, 0.0, f32::INFINITY),
-        None
-    );
+    assert_eq!(scene.intersect1(Vec3::ZERO, Vec3::X, 0.0, f32::INFINITY), None);
     assert!(!scene.occluded1(Vec3::ZERO, Vec3::X, 0.0, f32::INFINITY));
 }
 
@@ -503,21 +405,10 @@ fn invalid_input_is_rejected() {
     assert!(matches!(bad, Err(EmbreeError::InvalidInput(_))), "{bad:?}");
     let bounds = [(Vec3::ZERO, Vec3::ONE)];
     let no_fn = Scene::new(&dev, &p, &[[0, 1, 2]], &bounds, None, Quality::Low, false);
-    assert!(
-        matches!(no_fn, Err(EmbreeError::InvalidInput(_))),
-        "{no_fn:?}"
-    );
+    assert!(matches!(no_fn, Err(EmbreeError::InvalidInput(_))), "{no_fn:?}");
     let f = |_: u32, _: Vec3, _: Vec3, _: f32, _: f32| -> Option<f32> { None };
     let inverted = [(Vec3::ONE, Vec3::ZERO)];
-    let inv = Scene::new(
-        &dev,
-        &p,
-        &[[0, 1, 2]],
-        &inverted,
-        Some(&f),
-        Quality::Low,
-        false,
-    );
+    let inv = Scene::new(&dev, &p, &[[0, 1, 2]], &inverted, Some(&f), Quality::Low, false);
     assert!(matches!(inv, Err(EmbreeError::InvalidInput(_))), "{inv:?}");
 }
 
@@ -531,16 +422,7 @@ fn scene_is_shared_across_threads() {
     let (p, i) = quad();
     let spheres = Spheres(vec![(Vec3::new(5.0, 0.0, 0.0), 1.0)]);
     let f = |i, o, d, lo, hi| spheres.hit(i, o, d, lo, hi);
-    let scene = Scene::new(
-        &dev,
-        &p,
-        &i,
-        &spheres.bounds(),
-        Some(&f),
-        Quality::High,
-        false,
-    )
-    .unwrap();
+    let scene = Scene::new(&dev, &p, &i, &spheres.bounds(), Some(&f), Quality::High, false).unwrap();
     let scene = &scene;
     std::thread::scope(|s| {
         let workers: Vec<_> = (0..2)
@@ -548,11 +430,7 @@ fn scene_is_shared_across_threads() {
                 s.spawn(move || {
                     let mut total = 0.0f64;
                     for k in 0..2000 {
-                        let (o, d) = if k % 2 == 0 {
-                            down(0.25, 0.1, 3.0)
-                        } else {
-                            down(5.0, 0.0, 3.0)
-                        };
+                        let (o, d) = if k % 2 == 0 { down(0.25, 0.1, 3.0) } else { down(5.0, 0.0, 3.0) };
                         total += scene.intersect1(o, d, 0.0, f32::INFINITY).unwrap().1 as f64;
                     }
                     total

@@ -12,11 +12,7 @@ use rt::trace::{Ray, scalar, traverse};
 fn bvh_closest_and_any_hit_equal_brute_force() {
     for name in SCENES {
         let scene = compile_text(&scene_text(name));
-        let n = if scene.primitive_count() > 10_000 {
-            600
-        } else {
-            4000
-        };
+        let n = if scene.primitive_count() > 10_000 { 600 } else { 4000 };
         let rays = random_rays(&scene, n, 7);
         let mut hits = 0;
         for (i, ray) in rays.iter().enumerate() {
@@ -44,18 +40,10 @@ fn check_packets(scene: &rt::compile::CompiledScene, rays: &[Ray], name: &str) {
         for (lane, ray) in chunk.iter().enumerate() {
             let expect = scalar::intersect(scene, ray);
             let got = hits.lane(lane);
-            assert_eq!(
-                got.prim, expect.prim,
-                "{name}: packet {p} lane {lane} {ray:?}"
-            );
+            assert_eq!(got.prim, expect.prim, "{name}: packet {p} lane {lane} {ray:?}");
             if expect.is_hit() {
                 let rel = ((got.t - expect.t) / expect.t).abs();
-                assert!(
-                    rel <= 1e-6,
-                    "{name}: packet {p} lane {lane}: t {} vs {}",
-                    got.t,
-                    expect.t
-                );
+                assert!(rel <= 1e-6, "{name}: packet {p} lane {lane}: t {} vs {}", got.t, expect.t);
             }
             assert_eq!(
                 blocked & (1 << lane) != 0,
@@ -64,16 +52,8 @@ fn check_packets(scene: &rt::compile::CompiledScene, rays: &[Ray], name: &str) {
             );
         }
         for lane in chunk.len()..8 {
-            assert_eq!(
-                hits.lane(lane).prim,
-                rt::compile::NO_HIT,
-                "{name}: empty lane {lane}"
-            );
-            assert_eq!(
-                blocked & (1 << lane),
-                0,
-                "{name}: empty lane {lane} blocked"
-            );
+            assert_eq!(hits.lane(lane).prim, rt::compile::NO_HIT, "{name}: empty lane {lane}");
+            assert_eq!(blocked & (1 << lane), 0, "{name}: empty lane {lane} blocked");
         }
     }
 }
@@ -96,12 +76,7 @@ fn packets_equal_scalar_on_every_primary_ray() {
     for name in SCENES {
         let scene = compile_text(&scene_text(name));
         let (mut rays, mut pixels) = (Vec::new(), Vec::new());
-        let tile = rt::shade::camera::Tile {
-            x0: 0,
-            y0: 0,
-            x1: scene.width,
-            y1: scene.height,
-        };
+        let tile = rt::shade::camera::Tile { x0: 0, y0: 0, x1: scene.width, y1: scene.height };
         rt::shade::camera::primary_rays(&scene.camera, &tile, &mut rays, &mut pixels);
         check_packets(&scene, &rays, name);
     }
@@ -112,62 +87,24 @@ fn bad_lanes_do_not_poison_good_ones() {
     let scene = compile_text(&scene_text("scene5"));
     let good = random_rays(&scene, 64, 3);
     let bad = [
-        Ray {
-            origin: Vec3::new(f32::NAN, 0.0, 0.0),
-            dir: Vec3::X,
-            t_min: 0.0,
-            t_max: f32::INFINITY,
-        },
-        Ray {
-            origin: Vec3::ZERO,
-            dir: Vec3::new(f32::INFINITY, 0.0, 0.0),
-            t_min: 0.0,
-            t_max: 1.0,
-        },
-        Ray {
-            origin: Vec3::ZERO,
-            dir: Vec3::new(0.0, f32::NAN, 1.0),
-            t_min: 0.0,
-            t_max: 1.0,
-        },
-        Ray {
-            origin: Vec3::ZERO,
-            dir: Vec3::ZERO,
-            t_min: 0.0,
-            t_max: f32::INFINITY,
-        },
-        Ray {
-            origin: Vec3::ZERO,
-            dir: Vec3::X,
-            t_min: 0.0,
-            t_max: f32::NAN,
-        },
-        Ray {
-            origin: Vec3::ZERO,
-            dir: Vec3::X,
-            t_min: 2.0,
-            t_max: 1.0,
-        },
+        Ray { origin: Vec3::new(f32::NAN, 0.0, 0.0), dir: Vec3::X, t_min: 0.0, t_max: f32::INFINITY },
+        Ray { origin: Vec3::ZERO, dir: Vec3::new(f32::INFINITY, 0.0, 0.0), t_min: 0.0, t_max: 1.0 },
+        Ray { origin: Vec3::ZERO, dir: Vec3::new(0.0, f32::NAN, 1.0), t_min: 0.0, t_max: 1.0 },
+        Ray { origin: Vec3::ZERO, dir: Vec3::ZERO, t_min: 0.0, t_max: f32::INFINITY },
+        Ray { origin: Vec3::ZERO, dir: Vec3::X, t_min: 0.0, t_max: f32::NAN },
+        Ray { origin: Vec3::ZERO, dir: Vec3::X, t_min: 2.0, t_max: 1.0 },
     ];
     for (k, b) in bad.iter().enumerate() {
         for lane in 0..8 {
             let mut chunk: Vec<Ray> = good[k * 8..k * 8 + 8].to_vec();
             chunk[lane] = *b;
             let packet = Ray8::from_rays(&chunk);
-            assert_eq!(
-                packet.active & (1 << lane),
-                0,
-                "bad ray {k} must be inactive"
-            );
+            assert_eq!(packet.active & (1 << lane), 0, "bad ray {k} must be inactive");
             let hits = traverse::intersect8(&scene, &packet);
             let blocked = traverse::occluded8(&scene, &packet);
             assert_eq!(hits.lane(lane).prim, rt::compile::NO_HIT);
             for (l, ray) in chunk.iter().enumerate().filter(|(l, _)| *l != lane) {
-                assert_eq!(
-                    hits.lane(l),
-                    scalar::intersect(&scene, ray),
-                    "bad {k} in lane {lane}, lane {l}"
-                );
+                assert_eq!(hits.lane(l), scalar::intersect(&scene, ray), "bad {k} in lane {lane}, lane {l}");
                 assert_eq!(blocked & (1 << l) != 0, scalar::occluded(&scene, ray));
             }
         }
@@ -191,29 +128,13 @@ fn axis_parallel_and_signed_zero_directions() {
             let others = [0.0f32, -0.0, 1e-20, -1e-40];
             dir[(axis + 1) % 3] = others[(i / 6) % 4];
             dir[(axis + 2) % 3] = others[(i / 24) % 4];
-            let p = Vec3::new(
-                rng.range(lo.x, hi.x),
-                rng.range(lo.y, hi.y),
-                rng.range(lo.z, hi.z),
-            );
+            let p = Vec3::new(rng.range(lo.x, hi.x), rng.range(lo.y, hi.y), rng.range(lo.z, hi.z));
             // Start outside the bounds along the axis so the ray crosses the whole scene.
             let mut origin = p;
-            origin[axis] = if sign > 0.0 {
-                lo[axis] - 1.0
-            } else {
-                hi[axis] + 1.0
-            };
-            rays.push(Ray {
-                origin,
-                dir,
-                t_min: 0.0,
-                t_max: f32::INFINITY,
-            });
+            origin[axis] = if sign > 0.0 { lo[axis] - 1.0 } else { hi[axis] + 1.0 };
+            rays.push(Ray { origin, dir, t_min: 0.0, t_max: f32::INFINITY });
         }
-        let hits = rays
-            .iter()
-            .filter(|r| scalar::intersect(&scene, r).is_hit())
-            .count();
+        let hits = rays.iter().filter(|r| scalar::intersect(&scene, r).is_hit()).count();
         assert!(hits > 100, "{name}: only {hits} axis-parallel rays hit");
         for ray in &rays {
             assert_eq!(

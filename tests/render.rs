@@ -17,32 +17,28 @@ fn images_are_identical_for_every_thread_count_and_engine() {
                 "{name}: {threads} threads differ from 1"
             );
         }
-        assert!(
-            one == render_rgb8(&scene, Engine::Scalar, 2),
-            "{name}: scalar and packet images differ"
-        );
+        assert!(one == render_rgb8(&scene, Engine::Scalar, 2), "{name}: scalar and packet images differ");
     }
 }
 
 #[test]
-fn unsorted_streams_give_the_same_image() {
-    let scene = compile_text(&scene_text("scene6"));
-    let sorted = render_rgb8(&scene, Engine::Packet, 2);
-    let options = rt::render::RenderOptions {
-        threads: 2,
-        sort: false,
-        ..Default::default()
-    };
-    let unsorted = rt::render::render(&scene, &options, None, None).unwrap();
-    assert!(sorted == rt::image_io::to_rgb8(&unsorted.pixels));
+fn every_packing_gives_the_same_image() {
+    use rt::trace::stream::{Packing, Packings};
+    for name in ["scene5", "scene6"] {
+        let scene = compile_text(&scene_text(name));
+        let reference = render_rgb8(&scene, Engine::Scalar, 1);
+        for p in [Packing::Group, Packing::Sorted, Packing::Plain] {
+            let packings = Packings { primary: p, shadow: p, reflection: p };
+            let options = rt::render::RenderOptions { threads: 2, packings, ..Default::default() };
+            let image = rt::render::render(&scene, &options, None, None).unwrap();
+            assert!(reference == rt::image_io::to_rgb8(&image.pixels), "{name}: {p:?} differs from scalar");
+        }
+    }
 }
 
 #[test]
 fn only_what_the_scene_requires_is_traced() {
-    let options = rt::render::RenderOptions {
-        threads: 2,
-        ..Default::default()
-    };
+    let options = rt::render::RenderOptions { threads: 2, ..Default::default() };
     // scene2 and scene3 have no lights: no shadow rays. scene7 has no spheres.
     for (name, spheres, shadows, reflection) in [
         ("scene2", true, false, false),
@@ -53,25 +49,11 @@ fn only_what_the_scene_requires_is_traced() {
     ] {
         let scene = compile_text(&scene_text(name));
         let f = scene.features;
-        assert_eq!(
-            (f.spheres, f.shadows, f.reflection),
-            (spheres, shadows, reflection),
-            "{name}: features"
-        );
+        assert_eq!((f.spheres, f.shadows, f.reflection), (spheres, shadows, reflection), "{name}: features");
         let r = rt::render::render(&scene, &options, None, None).unwrap();
         assert_eq!(r.counts.primary, (scene.width * scene.height) as u64);
-        assert_eq!(
-            r.counts.shadow > 0,
-            shadows,
-            "{name}: shadow rays {}",
-            r.counts.shadow
-        );
-        assert_eq!(
-            r.counts.reflection > 0,
-            reflection,
-            "{name}: reflection rays {}",
-            r.counts.reflection
-        );
+        assert_eq!(r.counts.shadow > 0, shadows, "{name}: shadow rays {}", r.counts.shadow);
+        assert_eq!(r.counts.reflection > 0, reflection, "{name}: reflection rays {}", r.counts.reflection);
     }
     // maxdepth 1: no mirror rays even with specular materials.
     let text = scene_text("scene4-specular") + "\nmaxdepth 1\n";

@@ -48,18 +48,9 @@ impl Node {
     pub fn kind(&self) -> NodeKind {
         let low = self.packed & LOW_BITS;
         match self.packed >> KIND_SHIFT {
-            INNER => NodeKind::Inner {
-                left: self.first,
-                axis: low,
-            },
-            TRIANGLES => NodeKind::Triangles {
-                first: self.first,
-                count: low,
-            },
-            _ => NodeKind::Spheres {
-                first: self.first,
-                count: low,
-            },
+            INNER => NodeKind::Inner { left: self.first, axis: low },
+            TRIANGLES => NodeKind::Triangles { first: self.first, count: low },
+            _ => NodeKind::Spheres { first: self.first, count: low },
         }
     }
 
@@ -69,12 +60,7 @@ impl Node {
     }
 
     fn new(aabb: &Aabb, first: u32, kind: u32, low: u32) -> Node {
-        Node {
-            min: aabb.min.into(),
-            first,
-            max: aabb.max.into(),
-            packed: (kind << KIND_SHIFT) | low,
-        }
+        Node { min: aabb.min.into(), first, max: aabb.max.into(), packed: (kind << KIND_SHIFT) | low }
     }
 }
 
@@ -116,11 +102,7 @@ pub struct Flattened {
 /// Pre-splitting is not used: every primitive is in exactly one leaf.
 pub fn build(triangle_bounds: &[Aabb], sphere_bounds: &[Aabb], quality: BvhQuality) -> Flattened {
     let n_tri = triangle_bounds.len();
-    let all: Vec<Aabb> = triangle_bounds
-        .iter()
-        .chain(sphere_bounds)
-        .copied()
-        .collect();
+    let all: Vec<Aabb> = triangle_bounds.iter().chain(sphere_bounds).copied().collect();
     if all.is_empty() {
         let empty = Aabb::INVALID;
         return Flattened {
@@ -152,11 +134,7 @@ fn flatten(bvh2: &Bvh2, bounds: &[Aabb], n_tri: usize) -> Flattened {
             spheres.clear();
             for k in 0..node.prim_count {
                 let prim = bvh2.primitive_indices[(node.first_index + k) as usize] as usize;
-                if prim < n_tri {
-                    triangles.push(prim)
-                } else {
-                    spheres.push(prim - n_tri)
-                }
+                if prim < n_tri { triangles.push(prim) } else { spheres.push(prim - n_tri) }
             }
             if !triangles.is_empty() && !spheres.is_empty() {
                 // A mixed leaf becomes an inner node over one leaf of each kind.
@@ -194,11 +172,7 @@ fn push_pair(nodes: &mut Vec<Node>) -> u32 {
 }
 
 fn leaf(out: &mut Flattened, prims: &[usize], kind: u32, bounds: &[Aabb], offset: usize) -> Node {
-    let order = if kind == TRIANGLES {
-        &mut out.triangle_order
-    } else {
-        &mut out.sphere_order
-    };
+    let order = if kind == TRIANGLES { &mut out.triangle_order } else { &mut out.sphere_order };
     let first = order.len() as u32;
     let mut aabb = Aabb::INVALID;
     for &p in prims {

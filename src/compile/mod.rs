@@ -48,11 +48,7 @@ pub enum Light {
     /// `direction` is unit length and points toward the light.
     Directional { direction: Vec3, color: Vec3 },
     /// Attenuation is (constant, linear, quadratic) in the distance.
-    Point {
-        position: Vec3,
-        color: Vec3,
-        attenuation: Vec3,
-    },
+    Point { position: Vec3, color: Vec3, attenuation: Vec3 },
 }
 
 /// Which kernels and streams a scene needs; the renderer runs nothing else.
@@ -136,24 +132,14 @@ pub fn compile(desc: &SceneDesc, options: &CompileOptions) -> CompiledScene {
     let v = w.cross(u);
     let tan_y = (c.fovy_deg.to_radians() * 0.5).tan();
     let tan_x = tan_y * desc.width as f32 / desc.height as f32;
-    let camera = Camera {
-        eye: c.eye,
-        u,
-        v,
-        w,
-        tan_half_fov: (tan_x, tan_y),
-        width: desc.width,
-        height: desc.height,
-    };
+    let camera =
+        Camera { eye: c.eye, u, v, w, tan_half_fov: (tan_x, tan_y), width: desc.width, height: desc.height };
 
     // World-space triangles, their normals and bounds, in declaration order.
     let mut world_tris = Vec::with_capacity(desc.triangles.len());
     let mut tri_bounds = Vec::with_capacity(desc.triangles.len());
-    let normal_from_object: Vec<Mat3> = desc
-        .transforms
-        .iter()
-        .map(|m| Mat3::from_mat4(*m).inverse().transpose())
-        .collect();
+    let normal_from_object: Vec<Mat3> =
+        desc.transforms.iter().map(|m| Mat3::from_mat4(*m).inverse().transpose()).collect();
     let vertex_normals = desc.triangles.iter().any(|t| t.normals.is_some());
     let mut world_normals = Vec::new();
     for t in &desc.triangles {
@@ -163,9 +149,7 @@ pub fn compile(desc: &SceneDesc, options: &CompileOptions) -> CompiledScene {
         world_tris.push(p);
         if vertex_normals {
             let n = match t.normals {
-                Some(n) => {
-                    n.map(|n| (normal_from_object[t.transform as usize] * n).normalize_or_zero())
-                }
+                Some(n) => n.map(|n| (normal_from_object[t.transform as usize] * n).normalize_or_zero()),
                 None => [(p[1] - p[0]).cross(p[2] - p[0]).normalize_or_zero(); 3],
             };
             world_normals.push(n);
@@ -180,11 +164,7 @@ pub fn compile(desc: &SceneDesc, options: &CompileOptions) -> CompiledScene {
         let world_from_unit =
             m * Affine3A::from_translation(s.center) * Affine3A::from_scale(Vec3::splat(s.radius));
         let lin = Mat3::from(world_from_unit.matrix3);
-        let half = Vec3::new(
-            lin.row(0).length(),
-            lin.row(1).length(),
-            lin.row(2).length(),
-        );
+        let half = Vec3::new(lin.row(0).length(), lin.row(1).length(), lin.row(2).length());
         let centre = Vec3::from(world_from_unit.translation);
         sphere_bounds.push(Aabb::new((centre - half).into(), (centre + half).into()));
         unit_maps.push(world_from_unit);
@@ -221,26 +201,16 @@ pub fn compile(desc: &SceneDesc, options: &CompileOptions) -> CompiledScene {
         .lights
         .iter()
         .map(|l| match *l {
-            LightDesc::Directional { direction, color } => Light::Directional {
-                direction: direction.normalize(),
-                color,
-            },
-            LightDesc::Point {
-                position,
-                color,
-                attenuation,
-            } => Light::Point {
-                position,
-                color,
-                attenuation,
-            },
+            LightDesc::Directional { direction, color } => {
+                Light::Directional { direction: direction.normalize(), color }
+            }
+            LightDesc::Point { position, color, attenuation } => {
+                Light::Point { position, color, attenuation }
+            }
         })
         .collect();
 
-    let lit = desc
-        .materials
-        .iter()
-        .any(|m| m.diffuse != Vec3::ZERO || m.specular != Vec3::ZERO);
+    let lit = desc.materials.iter().any(|m| m.diffuse != Vec3::ZERO || m.specular != Vec3::ZERO);
     let features = Features {
         triangles: !triangles.is_empty(),
         spheres: !spheres.is_empty(),

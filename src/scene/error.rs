@@ -19,35 +19,64 @@ impl fmt::Display for Span {
 /// What went wrong with one command.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
 pub enum SceneErrorKind {
-    #[error("unknown command `{0}`")]
-    UnknownCommand(String),
-    #[error("expected {expected} parameter{}, found {found}", if .expected == "1" { "" } else { "s" })]
-    ParameterCount { expected: String, found: usize },
-    #[error("parameter {index} `{text}` is not a number")]
-    NotANumber { index: usize, text: String },
-    #[error("parameter {index} `{text}` is not a whole number")]
-    NotAnInteger { index: usize, text: String },
-    #[error("parameter {index} `{text}` is not finite")]
-    NotFinite { index: usize, text: String },
-    #[error("{what} index {index} is not defined yet (there are {count} so far)")]
+    /// The command is not part of the format; `suggestion` is a known command it may be a typo of.
+    #[error("unknown command{}", match .suggestion {
+        Some(s) => format!(" (did you mean `{s}`?)"),
+        None => String::new(),
+    })]
+    UnknownCommand { command: String, suggestion: Option<&'static str> },
+    /// `signature` names the parameters, e.g. `x y z radius`.
+    #[error("expected {}, found {found}", parameters(*.expected, .signature))]
+    ParameterCount { expected: usize, signature: &'static str, found: usize },
+    #[error("parameter {index} ({name}) `{text}` is not a number")]
+    NotANumber { index: usize, name: &'static str, text: String },
+    #[error("parameter {index} ({name}) `{text}` is not an integer")]
+    NotAnInteger { index: usize, name: &'static str, text: String },
+    /// `nan`, `inf`, `infinity` as written.
+    #[error("parameter {index} ({name}) `{text}` is not a finite number")]
+    NotFinite { index: usize, name: &'static str, text: String },
+    /// A number beyond the range of its type (f32: about ±3.4e38; integers: i64).
+    #[error("parameter {index} ({name}) `{text}` is too large (at most {max})")]
+    TooLarge { index: usize, name: &'static str, text: String, max: &'static str },
+    #[error("{what} index {index} is not defined yet ({}){}", so_far(*.count), .note)]
     IndexOutOfRange {
         what: &'static str,
         index: i64,
         count: usize,
+        /// Extra advice, starting with `; ` (or empty).
+        note: &'static str,
     },
-    #[error("popTransform with only the base matrix left")]
+    #[error("{what} index {index} is negative (indices count from 0)")]
+    NegativeIndex { what: &'static str, index: i64 },
+    #[error("no pushTransform to match (only the base matrix is left)")]
     StackUnderflow,
     #[error("{0}")]
     Invalid(String),
-    #[error("image of {width}x{height} pixels would need {bytes} bytes ({}); the limit is {limit} pixels", human_bytes(*.bytes))]
-    ImageTooLarge {
-        width: u64,
-        height: u64,
-        bytes: u64,
-        limit: u64,
-    },
+    #[error(
+        "image of {width}x{height} pixels would need {bytes} bytes ({}) of memory; the limit is \
+         {limit} pixels ({})",
+        human_bytes_wide(*.bytes),
+        human_bytes_wide(u128::from(*.limit) * u128::from(*.bytes_per_pixel))
+    )]
+    ImageTooLarge { width: u64, height: u64, bytes: u128, limit: u64, bytes_per_pixel: u64 },
     #[error("{0}")]
     Missing(String),
+}
+
+fn parameters(n: usize, signature: &str) -> String {
+    match n {
+        0 => "no parameters".to_string(),
+        1 => format!("1 parameter ({signature})"),
+        _ => format!("{n} parameters ({signature})"),
+    }
+}
+
+fn so_far(count: usize) -> String {
+    match count {
+        0 => "none so far".to_string(),
+        1 => "1 so far, numbered 0".to_string(),
+        _ => format!("{count} so far, numbered 0 to {}", count - 1),
+    }
 }
 
 /// One error at one place in a scene file.
@@ -92,16 +121,16 @@ fn list(errors: &[SceneError]) -> String {
 
 /// Byte counts as a person reads them: 1.5 GiB.
 pub fn human_bytes(bytes: u64) -> String {
-    const UNITS: [&str; 6] = ["B", "KiB", "MiB", "GiB", "TiB", "PiB"];
+    human_bytes_wide(u128::from(bytes))
+}
+
+fn human_bytes_wide(bytes: u128) -> String {
+    const UNITS: [&str; 9] = ["B", "KiB", "MiB", "GiB", "TiB", "PiB", "EiB", "ZiB", "YiB"];
     let mut value = bytes as f64;
     let mut unit = 0;
     while value >= 1024.0 && unit + 1 < UNITS.len() {
         value /= 1024.0;
         unit += 1;
     }
-    if unit == 0 {
-        format!("{bytes} B")
-    } else {
-        format!("{value:.1} {}", UNITS[unit])
-    }
+    if unit == 0 { format!("{bytes} B") } else { format!("{value:.1} {}", UNITS[unit]) }
 }

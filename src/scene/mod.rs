@@ -83,11 +83,7 @@ pub enum LightDesc {
     /// `directional x y z r g b`: `direction` points toward the light (not normalised yet).
     Directional { direction: Vec3, color: Vec3 },
     /// `point x y z r g b` with the `attenuation` (constant, linear, quadratic) current then.
-    Point {
-        position: Vec3,
-        color: Vec3,
-        attenuation: Vec3,
-    },
+    Point { position: Vec3, color: Vec3, attenuation: Vec3 },
 }
 
 /// An object: the primitives declared under one transform between push/pop (or one sphere). The

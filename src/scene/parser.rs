@@ -7,10 +7,10 @@
 
 use super::error::{SceneError, SceneErrorKind, SceneErrors, Span};
 use super::{
-    CameraDesc, DEFAULT_MAX_DEPTH, LightDesc, Material, ObjectDesc, SceneDesc, SphereDesc,
-    TriangleDesc,
+    CameraDesc, DEFAULT_MAX_DEPTH, LightDesc, Material, ObjectDesc, SceneDesc, SphereDesc, TriangleDesc,
 };
-use glam::{Mat4, Vec3};
+use glam::{DVec3, Mat4, Vec3};
+use std::num::IntErrorKind;
 use std::path::Path;
 
 /// Bounds checked before anything is allocated from a number in the file.
@@ -29,31 +29,22 @@ pub const BYTES_PER_PIXEL: u64 = 12 + 3;
 
 impl Default for Limits {
     fn default() -> Self {
-        Limits {
-            max_pixels: 1 << 28,
-            max_depth: 64,
-            max_vertices: 1 << 28,
-        }
+        Limits { max_pixels: 1 << 28, max_depth: 64, max_vertices: 1 << 28 }
     }
 }
 
 /// Reads and parses a scene file.
 pub fn parse_file(path: &Path, limits: &Limits) -> std::result::Result<SceneDesc, SceneErrors> {
-    let bytes = std::fs::read(path).map_err(|source| SceneErrors::Io {
-        path: path.to_path_buf(),
-        source,
-    })?;
+    let bytes = std::fs::read(path).map_err(|source| SceneErrors::Io { path: path.to_path_buf(), source })?;
     let text = String::from_utf8_lossy(&bytes);
     parse_str(&text, path, limits)
 }
 
 /// Parses scene text; `path` names it in errors and anchors relative paths.
-pub fn parse_str(
-    text: &str,
-    path: &Path,
-    limits: &Limits,
-) -> std::result::Result<SceneDesc, SceneErrors> {
+pub fn parse_str(text: &str, path: &Path, limits: &Limits) -> std::result::Result<SceneDesc, SceneErrors> {
     let mut parser = Parser::new(path, *limits);
+    // A byte order mark, as some Windows editors write, is not part of the first command.
+    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
     for (index, raw) in text.lines().enumerate() {
         let line = u32::try_from(index + 1).unwrap_or(u32::MAX);
         let tokens: Vec<&str> = raw.split_whitespace().collect();
@@ -83,9 +74,12 @@ struct Parser {
     limits: Limits,
     errors: Vec<SceneError>,
     size: Option<(u32, u32)>,
+    /// A `size` line was seen, good or bad (a bad one is reported on its line, not as missing).
+    size_seen: bool,
     max_depth: u32,
     output: Option<(String, u32)>,
     camera: Option<CameraDesc>,
+    camera_seen: bool,
     vertices: Vec<Vec3>,
     vertex_normals: Vec<(Vec3, Vec3)>,
     stack: Vec<StackEntry>,
@@ -110,15 +104,14 @@ impl Parser {
             limits,
             errors: Vec::new(),
             size: None,
+            size_seen: false,
             max_depth: DEFAULT_MAX_DEPTH,
             output: None,
             camera: None,
+            camera_seen: false,
             vertices: Vec::new(),
             vertex_normals: Vec::new(),
-            stack: vec![StackEntry {
-                matrix: Mat4::IDENTITY,
-                index: Some(0),
-            }],
+            stack: vec![StackEntry { matrix: Mat4::IDENTITY, index: Some(0) }],
             transforms: vec![Mat4::IDENTITY],
             material: Material::default(),
             material_index: None,
@@ -133,39 +126,38 @@ impl Parser {
     }
 
     fn error(&mut self, line: u32, command: &str, kind: SceneErrorKind) {
-        let span = Span {
-            file: self.path.clone(),
-            line,
-        };
-        self.errors.push(SceneError {
-            span,
-            command: command.to_string(),
-            kind,
-        });
+        let span = Span { file: self.path.clone(), line };
+        self.errors.push(SceneError { span, command: command.to_string(), kind });
     }
 
     fn command(&mut self, command: &str, args: &[&str], line: u32) -> KindResult<()> {
+        let Some(signature) = signature(command) else {
+            return Err(SceneErrorKind::UnknownCommand {
+                command: command.to_string(),
+                suggestion: suggest(command),
+            });
+        };
         match command {
             "size" => {
-                let [w, h] = integers(args)?;
+                self.size_seen = true;
+                let [w, h] = integers(args, signature)?;
                 self.size = Some(self.check_size(w, h)?);
             }
             "maxdepth" => {
-                let [d] = integers(args)?;
+                let [d] = integers(args, signature)?;
                 let max = i64::from(self.limits.max_depth);
                 if !(1..=max).contains(&d) {
-                    return Err(invalid(format!(
-                        "maxdepth must be from 1 to {max}, found {d}"
-                    )));
+                    return Err(invalid(format!("maxdepth must be from 1 to {max}, found {d}")));
                 }
                 self.max_depth = d as u32;
             }
             "output" => {
-                let [name] = count(args, "1 (a file name)")?;
+                let [name] = count(args, signature)?;
                 self.output = Some((name.to_string(), line));
             }
             "camera" => {
-                let v: [f32; 10] = numbers(args)?;
+                self.camera_seen = true;
+                let v: [f32; 10] = numbers(args, signature)?;
                 let camera = CameraDesc {
                     eye: Vec3::new(v[0], v[1], v[2]),
                     center: Vec3::new(v[3], v[4], v[5]),
@@ -176,7 +168,7 @@ impl Parser {
                 self.camera = Some(camera);
             }
             "sphere" => {
-                let [x, y, z, r] = numbers(args)?;
+                let [x, y, z, r] = numbers(args, signature)?;
                 if r <= 0.0 {
                     return Err(invalid(format!("radius must be positive, found {r}")));
                 }
@@ -184,17 +176,10 @@ impl Parser {
                 let object = self.new_object(transform, line);
                 let material = self.material_index();
                 let center = Vec3::new(x, y, z);
-                self.spheres.push(SphereDesc {
-                    center,
-                    radius: r,
-                    transform,
-                    material,
-                    object,
-                    line,
-                });
+                self.spheres.push(SphereDesc { center, radius: r, transform, material, object, line });
             }
             "maxverts" | "maxvertnorms" => {
-                let [n] = integers(args)?;
+                let [n] = integers(args, signature)?;
                 if n < 0 || n as u64 > self.limits.max_vertices {
                     return Err(invalid(format!(
                         "{command} must be from 0 to {}, found {n}",
@@ -203,89 +188,92 @@ impl Parser {
                 }
             }
             "vertex" => {
-                let [x, y, z] = numbers(args)?;
                 self.check_vertex_count()?;
+                // A bad vertex still takes its number, so later `tri` lines are not misreported.
+                let parsed = numbers(args, signature);
+                let [x, y, z] = *parsed.as_ref().unwrap_or(&[0.0; 3]);
                 self.vertices.push(Vec3::new(x, y, z));
+                parsed?;
             }
             "vertexnormal" => {
-                let [x, y, z, nx, ny, nz] = numbers(args)?;
                 self.check_vertex_count()?;
-                self.vertex_normals
-                    .push((Vec3::new(x, y, z), Vec3::new(nx, ny, nz)));
+                let parsed = numbers(args, signature);
+                let [x, y, z, nx, ny, nz] = *parsed.as_ref().unwrap_or(&[0.0; 6]);
+                self.vertex_normals.push((Vec3::new(x, y, z), Vec3::new(nx, ny, nz)));
+                parsed?;
             }
             "tri" => {
-                let indices = integers::<3>(args)?;
-                let [a, b, c] = lookup(&self.vertices, indices, "vertex")?;
+                let indices = integers::<3>(args, signature)?;
+                let [a, b, c] = lookup(&self.vertices, indices, "vertex", "")?;
                 self.push_triangle([*a, *b, *c], None, line);
             }
             "trinormal" => {
-                let indices = integers::<3>(args)?;
-                let [a, b, c] = lookup(&self.vertex_normals, indices, "vertexnormal")?;
+                let indices = integers::<3>(args, signature)?;
+                let note =
+                    if indices.iter().all(|&i| usize::try_from(i).is_ok_and(|i| i < self.vertices.len())) {
+                        "; trinormal indexes the vertexnormal list, not the vertex list"
+                    } else {
+                        ""
+                    };
+                let [a, b, c] = lookup(&self.vertex_normals, indices, "vertexnormal", note)?;
                 let normals = Some([a.1, b.1, c.1]);
                 self.push_triangle([a.0, b.0, c.0], normals, line);
             }
             "translate" => {
-                let [x, y, z] = numbers(args)?;
+                let [x, y, z] = numbers(args, signature)?;
                 self.multiply(Mat4::from_translation(Vec3::new(x, y, z)));
             }
             "rotate" => {
-                let [x, y, z, deg] = numbers(args)?;
-                let axis = Vec3::new(x, y, z);
+                let [x, y, z, deg] = numbers(args, signature)?;
+                // In f64 so that a long but finite axis (1e30 0 0) does not overflow to infinity.
+                let axis = DVec3::new(f64::from(x), f64::from(y), f64::from(z));
                 let length = axis.length();
-                if !(length > 0.0 && length.is_finite()) {
-                    return Err(invalid("rotation axis must not be zero".to_string()));
+                if length == 0.0 {
+                    return Err(invalid(format!("rotation axis must not be zero, found {x} {y} {z}")));
                 }
-                self.multiply(Mat4::from_axis_angle(axis / length, deg.to_radians()));
+                let axis = (axis / length).as_vec3();
+                self.multiply(Mat4::from_axis_angle(axis, deg.to_radians()));
             }
             "scale" => {
-                let [x, y, z] = numbers(args)?;
+                let [x, y, z] = numbers(args, signature)?;
                 if x == 0.0 || y == 0.0 || z == 0.0 {
-                    return Err(invalid(format!(
-                        "scale factors must be non-zero, found {x} {y} {z}"
-                    )));
+                    return Err(invalid(format!("scale factors must be non-zero, found {x} {y} {z}")));
                 }
                 self.multiply(Mat4::from_scale(Vec3::new(x, y, z)));
             }
             "pushTransform" => {
-                let [] = count(args, "0")?;
-                let top = *self
-                    .stack
-                    .last()
-                    .expect("the stack always holds the base matrix");
+                // Push even when the line has stray parameters, so the later popTransform matches.
+                let top = *self.stack.last().expect("the stack always holds the base matrix");
                 self.stack.push(top);
                 self.object = None;
+                let [] = count(args, signature)?;
             }
             "popTransform" => {
-                let [] = count(args, "0")?;
                 if self.stack.len() == 1 {
                     return Err(SceneErrorKind::StackUnderflow);
                 }
                 self.stack.pop();
                 self.object = None;
+                let [] = count(args, signature)?;
             }
             "directional" => {
-                let [x, y, z, r, g, b] = numbers(args)?;
+                let [x, y, z, r, g, b] = numbers(args, signature)?;
                 let direction = self.top().transform_vector3(Vec3::new(x, y, z));
                 if direction.length_squared() == 0.0 {
-                    return Err(invalid("light direction must not be zero".to_string()));
+                    return Err(invalid(format!("light direction must not be zero, found {x} {y} {z}")));
                 }
                 let color = colour(r, g, b)?;
-                self.lights
-                    .push(LightDesc::Directional { direction, color });
+                self.lights.push(LightDesc::Directional { direction, color });
             }
             "point" => {
-                let [x, y, z, r, g, b] = numbers(args)?;
+                let [x, y, z, r, g, b] = numbers(args, signature)?;
                 let position = self.top().transform_point3(Vec3::new(x, y, z));
                 let color = colour(r, g, b)?;
                 let attenuation = self.attenuation;
-                self.lights.push(LightDesc::Point {
-                    position,
-                    color,
-                    attenuation,
-                });
+                self.lights.push(LightDesc::Point { position, color, attenuation });
             }
             "attenuation" => {
-                let [c0, c1, c2] = numbers(args)?;
+                let [c0, c1, c2] = numbers(args, signature)?;
                 if c0 < 0.0 || c1 < 0.0 || c2 < 0.0 || c0 + c1 + c2 == 0.0 {
                     return Err(invalid(format!(
                         "attenuation must be non-negative and not all zero, found {c0} {c1} {c2}"
@@ -293,39 +281,42 @@ impl Parser {
                 }
                 self.attenuation = Vec3::new(c0, c1, c2);
             }
-            "ambient" => self.set_material(|m, v| m.ambient = v, args)?,
-            "diffuse" => self.set_material(|m, v| m.diffuse = v, args)?,
-            "specular" => self.set_material(|m, v| m.specular = v, args)?,
-            "emission" => self.set_material(|m, v| m.emission = v, args)?,
+            "ambient" => self.set_material(|m, v| m.ambient = v, args, signature)?,
+            "diffuse" => self.set_material(|m, v| m.diffuse = v, args, signature)?,
+            "specular" => self.set_material(|m, v| m.specular = v, args, signature)?,
+            "emission" => self.set_material(|m, v| m.emission = v, args, signature)?,
             "shininess" => {
-                let [s] = numbers(args)?;
+                let [s] = numbers(args, signature)?;
                 if s < 0.0 {
-                    return Err(invalid(format!(
-                        "shininess must be non-negative, found {s}"
-                    )));
+                    return Err(invalid(format!("shininess must be non-negative, found {s}")));
                 }
                 self.material.shininess = s;
                 self.material_index = None;
             }
-            _ => return Err(SceneErrorKind::UnknownCommand(command.to_string())),
+            _ => {
+                return Err(SceneErrorKind::UnknownCommand {
+                    command: command.to_string(),
+                    suggestion: None,
+                });
+            }
         }
         Ok(())
     }
 
     fn check_size(&self, w: i64, h: i64) -> KindResult<(u32, u32)> {
         if w <= 0 || h <= 0 {
-            return Err(invalid(format!(
-                "width and height must be positive, found {w} {h}"
-            )));
+            return Err(invalid(format!("width and height must be positive, found {w} {h}")));
         }
         let (w, h) = (w as u64, h as u64);
-        let pixels = w.saturating_mul(h);
-        if pixels > self.limits.max_pixels || w > u64::from(u32::MAX) || h > u64::from(u32::MAX) {
+        // Both are below 2^63, so the pixel count fits u128 exactly.
+        let pixels = u128::from(w) * u128::from(h);
+        if pixels > u128::from(self.limits.max_pixels) || w > u64::from(u32::MAX) || h > u64::from(u32::MAX) {
             return Err(SceneErrorKind::ImageTooLarge {
                 width: w,
                 height: h,
-                bytes: pixels.saturating_mul(BYTES_PER_PIXEL),
+                bytes: pixels.saturating_mul(u128::from(BYTES_PER_PIXEL)),
                 limit: self.limits.max_pixels,
+                bytes_per_pixel: BYTES_PER_PIXEL,
             });
         }
         Ok((w as u32, h as u32))
@@ -343,28 +334,19 @@ impl Parser {
     }
 
     fn top(&self) -> Mat4 {
-        self.stack
-            .last()
-            .expect("the stack always holds the base matrix")
-            .matrix
+        self.stack.last().expect("the stack always holds the base matrix").matrix
     }
 
     /// Right-multiplies the top of the stack, as OpenGL does.
     fn multiply(&mut self, m: Mat4) {
-        let top = self
-            .stack
-            .last_mut()
-            .expect("the stack always holds the base matrix");
+        let top = self.stack.last_mut().expect("the stack always holds the base matrix");
         top.matrix *= m;
         top.index = None;
         self.object = None;
     }
 
     fn transform_index(&mut self) -> u32 {
-        let top = self
-            .stack
-            .last_mut()
-            .expect("the stack always holds the base matrix");
+        let top = self.stack.last_mut().expect("the stack always holds the base matrix");
         *top.index.get_or_insert_with(|| {
             self.transforms.push(top.matrix);
             (self.transforms.len() - 1) as u32
@@ -379,10 +361,7 @@ impl Parser {
     }
 
     fn new_object(&mut self, transform: u32, first_line: u32) -> u32 {
-        self.objects.push(ObjectDesc {
-            transform,
-            first_line,
-        });
+        self.objects.push(ObjectDesc { transform, first_line });
         (self.objects.len() - 1) as u32
     }
 
@@ -397,41 +376,32 @@ impl Parser {
             }
         };
         let material = self.material_index();
-        self.triangles.push(TriangleDesc {
-            vertices,
-            normals,
-            transform,
-            material,
-            object,
-            line,
-        });
+        self.triangles.push(TriangleDesc { vertices, normals, transform, material, object, line });
     }
 
-    fn set_material(&mut self, set: impl Fn(&mut Material, Vec3), args: &[&str]) -> KindResult<()> {
-        let [r, g, b] = numbers(args)?;
+    fn set_material(
+        &mut self,
+        set: impl Fn(&mut Material, Vec3),
+        args: &[&str],
+        signature: &'static str,
+    ) -> KindResult<()> {
+        let [r, g, b] = numbers(args, signature)?;
         set(&mut self.material, colour(r, g, b)?);
         self.material_index = None;
         Ok(())
     }
 
     fn finish(mut self) -> std::result::Result<SceneDesc, SceneErrors> {
-        if self.size.is_none() {
-            self.error(
-                0,
-                "",
-                SceneErrorKind::Missing("no `size w h` command".to_string()),
-            );
+        if !self.size_seen {
+            self.error(0, "", SceneErrorKind::Missing("no `size w h` command".to_string()));
         }
-        if self.camera.is_none() {
-            self.error(
-                0,
-                "",
-                SceneErrorKind::Missing("no `camera eye center up fovy` command".to_string()),
-            );
+        if !self.camera_seen {
+            self.error(0, "", SceneErrorKind::Missing("no `camera eye center up fovy` command".to_string()));
         }
         if !self.errors.is_empty() {
             return Err(SceneErrors::Parse(self.errors));
         }
+        // Without errors, a `size` and a `camera` line were seen and both were good.
         let (width, height) = self.size.expect("checked above");
         Ok(SceneDesc {
             path: self.path,
@@ -454,82 +424,179 @@ fn invalid(message: String) -> SceneErrorKind {
     SceneErrorKind::Invalid(message)
 }
 
-fn count<'a, const N: usize>(args: &[&'a str], expected: &str) -> KindResult<[&'a str; N]> {
+/// Every command of the format with the names of its parameters.
+const COMMANDS: [(&str, &str); 24] = [
+    ("size", "width height"),
+    ("maxdepth", "depth"),
+    ("output", "file name"),
+    ("camera", "eyex eyey eyez centerx centery centerz upx upy upz fovy"),
+    ("sphere", "x y z radius"),
+    ("maxverts", "count"),
+    ("maxvertnorms", "count"),
+    ("vertex", "x y z"),
+    ("vertexnormal", "x y z nx ny nz"),
+    ("tri", "v1 v2 v3"),
+    ("trinormal", "v1 v2 v3"),
+    ("translate", "x y z"),
+    ("rotate", "x y z angle"),
+    ("scale", "x y z"),
+    ("pushTransform", ""),
+    ("popTransform", ""),
+    ("directional", "x y z r g b"),
+    ("point", "x y z r g b"),
+    ("attenuation", "const linear quadratic"),
+    ("ambient", "r g b"),
+    ("diffuse", "r g b"),
+    ("specular", "r g b"),
+    ("emission", "r g b"),
+    ("shininess", "exponent"),
+];
+
+/// The parameter names of a command, `None` for an unknown command.
+fn signature(command: &str) -> Option<&'static str> {
+    COMMANDS.iter().find(|(name, _)| *name == command).map(|(_, signature)| *signature)
+}
+
+/// A known command that `command` is probably a misspelling of: the same but for letter case, or
+/// at most two edits away.
+fn suggest(command: &str) -> Option<&'static str> {
+    let names = COMMANDS.iter().map(|(name, _)| *name);
+    if let Some(name) = names.clone().find(|n| n.eq_ignore_ascii_case(command)) {
+        return Some(name);
+    }
+    if command.len() > 40 {
+        return None;
+    }
+    names
+        .map(|n| (edit_distance(command, n), n))
+        .filter(|&(d, _)| d <= 2 && d < command.chars().count())
+        .min_by_key(|&(d, _)| d)
+        .map(|(_, n)| n)
+}
+
+/// Levenshtein distance over characters.
+fn edit_distance(a: &str, b: &str) -> usize {
+    let b: Vec<char> = b.chars().collect();
+    let mut row: Vec<usize> = (0..=b.len()).collect();
+    for (i, ca) in a.chars().enumerate() {
+        let mut diagonal = row[0];
+        row[0] = i + 1;
+        for (j, &cb) in b.iter().enumerate() {
+            let above = row[j + 1];
+            row[j + 1] = (above + 1).min(row[j] + 1).min(diagonal + usize::from(ca != cb));
+            diagonal = above;
+        }
+    }
+    row[b.len()]
+}
+
+fn count<'a, const N: usize>(args: &[&'a str], signature: &'static str) -> KindResult<[&'a str; N]> {
     <[&str; N]>::try_from(args).map_err(|_| SceneErrorKind::ParameterCount {
-        expected: expected.to_string(),
+        expected: N,
+        signature,
         found: args.len(),
     })
 }
 
-fn numbers<const N: usize>(args: &[&str]) -> KindResult<[f32; N]> {
-    let tokens: [&str; N] = count(args, &N.to_string())?;
+/// The name of parameter `i` (0-based) in a signature.
+fn name(signature: &'static str, i: usize) -> &'static str {
+    signature.split_whitespace().nth(i).unwrap_or("")
+}
+
+fn numbers<const N: usize>(args: &[&str], signature: &'static str) -> KindResult<[f32; N]> {
+    let tokens: [&str; N] = count(args, signature)?;
     let mut values = [0.0; N];
     for (i, (value, text)) in values.iter_mut().zip(tokens).enumerate() {
-        let parsed: f32 = text.parse().map_err(|_| SceneErrorKind::NotANumber {
-            index: i + 1,
-            text: text.to_string(),
-        })?;
+        let (index, name, text) = (i + 1, name(signature, i), text.to_string());
+        let Ok(parsed) = text.parse::<f32>() else {
+            return Err(SceneErrorKind::NotANumber { index, name, text });
+        };
         if !parsed.is_finite() {
-            return Err(SceneErrorKind::NotFinite {
-                index: i + 1,
-                text: text.to_string(),
-            });
+            // `nan`, `inf` and `infinity` are words; anything else that parses to infinity is a
+            // number too large for f32 (1e40).
+            let word = text.trim_start_matches(['+', '-']).to_ascii_lowercase();
+            if parsed.is_nan() || word.starts_with("inf") {
+                return Err(SceneErrorKind::NotFinite { index, name, text });
+            }
+            return Err(SceneErrorKind::TooLarge { index, name, text, max: "about 3.4e38" });
         }
         *value = parsed;
     }
     Ok(values)
 }
 
-fn integers<const N: usize>(args: &[&str]) -> KindResult<[i64; N]> {
-    let tokens: [&str; N] = count(args, &N.to_string())?;
+fn integers<const N: usize>(args: &[&str], signature: &'static str) -> KindResult<[i64; N]> {
+    let tokens: [&str; N] = count(args, signature)?;
     let mut values = [0; N];
     for (i, (value, text)) in values.iter_mut().zip(tokens).enumerate() {
-        *value = text.parse().map_err(|_| SceneErrorKind::NotAnInteger {
-            index: i + 1,
-            text: text.to_string(),
-        })?;
+        let (index, name, text) = (i + 1, name(signature, i), text.to_string());
+        *value = match text.parse::<i64>() {
+            Ok(v) => v,
+            Err(e) if matches!(e.kind(), IntErrorKind::PosOverflow | IntErrorKind::NegOverflow) => {
+                return Err(SceneErrorKind::TooLarge { index, name, text, max: "9223372036854775807" });
+            }
+            Err(_) => return Err(SceneErrorKind::NotAnInteger { index, name, text }),
+        };
     }
     Ok(values)
 }
 
-fn lookup<'a, T>(pile: &'a [T], indices: [i64; 3], what: &'static str) -> KindResult<[&'a T; 3]> {
+fn lookup<'a, T>(
+    pile: &'a [T],
+    indices: [i64; 3],
+    what: &'static str,
+    note: &'static str,
+) -> KindResult<[&'a T; 3]> {
     let get = |index: i64| {
-        usize::try_from(index).ok().and_then(|i| pile.get(i)).ok_or(
-            SceneErrorKind::IndexOutOfRange {
-                what,
-                index,
-                count: pile.len(),
-            },
-        )
+        if index < 0 {
+            return Err(SceneErrorKind::NegativeIndex { what, index });
+        }
+        usize::try_from(index).ok().and_then(|i| pile.get(i)).ok_or(SceneErrorKind::IndexOutOfRange {
+            what,
+            index,
+            count: pile.len(),
+            note,
+        })
     };
     Ok([get(indices[0])?, get(indices[1])?, get(indices[2])?])
 }
 
 fn colour(r: f32, g: f32, b: f32) -> KindResult<Vec3> {
     if r < 0.0 || g < 0.0 || b < 0.0 {
-        return Err(invalid(format!(
-            "colour components must be non-negative, found {r} {g} {b}"
-        )));
+        return Err(invalid(format!("colour components must be non-negative, found {r} {g} {b}")));
     }
     Ok(Vec3::new(r, g, b))
 }
 
 fn check_camera(camera: &CameraDesc) -> KindResult<()> {
-    let view = camera.center - camera.eye;
+    // In f64, so that large but finite coordinates do not overflow.
+    let eye = camera.eye.as_dvec3();
+    let center = camera.center.as_dvec3();
+    let up = camera.up.as_dvec3();
+    let view = center - eye;
     if view.length_squared() == 0.0 {
-        return Err(invalid("eye and center are the same point".to_string()));
+        return Err(invalid(format!("eye and center are the same point ({})", triple(camera.eye))));
     }
-    let side = camera.up.cross(view);
-    if side.length_squared() <= 1e-12 * camera.up.length_squared() * view.length_squared() {
-        return Err(invalid(
-            "up is parallel to the view direction (or zero)".to_string(),
-        ));
+    if up.length_squared() == 0.0 {
+        return Err(invalid("up must not be zero".to_string()));
+    }
+    let side = up.normalize().cross(view.normalize());
+    if side.length_squared() <= 1e-12 {
+        return Err(invalid(format!(
+            "up ({}) is parallel to the view direction from eye to center ({})",
+            triple(camera.up),
+            triple(camera.center - camera.eye)
+        )));
     }
     if !(camera.fovy_deg > 0.0 && camera.fovy_deg < 180.0) {
         return Err(invalid(format!(
-            "fovy must be in (0, 180) degrees, found {}",
+            "fovy must be more than 0 and less than 180 degrees, found {}",
             camera.fovy_deg
         )));
     }
     Ok(())
+}
+
+fn triple(v: Vec3) -> String {
+    format!("{} {} {}", v.x, v.y, v.z)
 }

@@ -32,12 +32,7 @@ pub fn tiles(width: u32, height: u32, size: u32) -> Vec<Tile> {
     let mut out = Vec::new();
     for y0 in (0..height).step_by(size as usize) {
         for x0 in (0..width).step_by(size as usize) {
-            out.push(Tile {
-                x0,
-                y0,
-                x1: (x0 + size).min(width),
-                y1: (y0 + size).min(height),
-            });
+            out.push(Tile { x0, y0, x1: (x0 + size).min(width), y1: (y0 + size).min(height) });
         }
     }
     out
@@ -54,12 +49,7 @@ pub fn primary_rays(camera: &Camera, tile: &Tile, rays: &mut Vec<Ray>, pixels: &
             for y in by..(by + BLOCK.1).min(tile.y1) {
                 for x in bx..(bx + BLOCK.0).min(tile.x1) {
                     let dir = camera.direction(x as f32 + 0.5, y as f32 + 0.5);
-                    rays.push(Ray {
-                        origin: camera.eye,
-                        dir,
-                        t_min: 0.0,
-                        t_max: f32::INFINITY,
-                    });
+                    rays.push(Ray { origin: camera.eye, dir, t_min: 0.0, t_max: f32::INFINITY });
                     pixels.push((y - tile.y0) * tile.width() + (x - tile.x0));
                 }
             }

@@ -26,18 +26,8 @@ impl LightSample {
     #[inline]
     pub fn shadow_ray(&self, origin: Vec3) -> Ray {
         match self.position {
-            None => Ray {
-                origin,
-                dir: self.l,
-                t_min: 0.0,
-                t_max: f32::INFINITY,
-            },
-            Some(p) => Ray {
-                origin,
-                dir: p - origin,
-                t_min: 0.0,
-                t_max: SHADOW_END,
-            },
+            None => Ray { origin, dir: self.l, t_min: 0.0, t_max: f32::INFINITY },
+            Some(p) => Ray { origin, dir: p - origin, t_min: 0.0, t_max: SHADOW_END },
         }
     }
 }
@@ -46,24 +36,14 @@ impl LightSample {
 #[inline]
 pub fn sample(light: &Light, p: Vec3) -> LightSample {
     match *light {
-        Light::Directional { direction, color } => LightSample {
-            l: direction,
-            radiance: color,
-            position: None,
-        },
-        Light::Point {
-            position,
-            color,
-            attenuation,
-        } => {
+        Light::Directional { direction, color } => {
+            LightSample { l: direction, radiance: color, position: None }
+        }
+        Light::Point { position, color, attenuation } => {
             let to_light = position - p;
             let r = to_light.length();
             let att = attenuation.x + attenuation.y * r + attenuation.z * r * r;
-            LightSample {
-                l: to_light / r,
-                radiance: color / att,
-                position: Some(position),
-            }
+            LightSample { l: to_light / r, radiance: color / att, position: Some(position) }
         }
     }
 }

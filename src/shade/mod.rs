@@ -17,7 +17,7 @@ pub mod light;
 use crate::compile::{CompiledScene, NO_HIT};
 use crate::trace::scalar::gamma;
 use crate::trace::sphere::Sph;
-use crate::trace::stream::Tracer;
+use crate::trace::stream::{Packings, Tracer};
 use crate::trace::{Hit, Ray};
 use camera::Tile;
 use glam::Vec3;
@@ -67,20 +67,13 @@ impl Surface {
             let m = scene.sphere_world_from_unit[j];
             let p = m.transform_point3(pu);
             let lin = glam::Mat3::from(m.matrix3);
-            let abs_lin =
-                glam::Mat3::from_cols(lin.x_axis.abs(), lin.y_axis.abs(), lin.z_axis.abs());
+            let abs_lin = glam::Mat3::from_cols(lin.x_axis.abs(), lin.y_axis.abs(), lin.z_axis.abs());
             let p_err = gamma(8) * (abs_lin * pu.abs() + Vec3::from(m.translation).abs());
             let n = (pu.x * r0 + pu.y * r1 + pu.z * r2).normalize();
             (p, p_err, n, n)
         };
         let flip = if ng.dot(ray.dir) > 0.0 { -1.0 } else { 1.0 };
-        Surface {
-            p,
-            p_err,
-            ng: ng * flip,
-            n: n * flip,
-            material: scene.material[prim],
-        }
+        Surface { p, p_err, ng: ng * flip, n: n * flip, material: scene.material[prim] }
     }
 
     /// A ray origin for leaving the surface in direction `w`: `p` pushed along the geometric
@@ -126,6 +119,8 @@ impl RayCounts {
 /// Per-worker buffers, reused from tile to tile.
 #[derive(Default)]
 pub struct TileScratch {
+    /// Surface, incoming direction, pixel and throughput of each hit of the current depth.
+    surfaces: Vec<(Surface, Vec3, u32, Vec3)>,
     rays: Vec<Ray>,
     /// Tile-local pixel and throughput of each ray in `rays`.
     paths: Vec<(u32, Vec3)>,
@@ -142,6 +137,7 @@ pub struct TileScratch {
 /// Renders one tile into `out` (linear RGB, row-major within the tile, unclamped).
 pub fn shade_tile(
     tracer: &mut Tracer,
+    packings: &Packings,
     tile: &Tile,
     s: &mut TileScratch,
     out: &mut Vec<Vec3>,
@@ -163,12 +159,14 @@ pub fn shade_tile(
         if s.rays.is_empty() {
             break;
         }
-        tracer.intersect(&s.rays, depth == 0, &mut s.hits);
+        let packing = if depth == 0 { packings.primary } else { packings.reflection };
+        tracer.intersect(&s.rays, packing, &mut s.hits);
         let spawn_mirror = features.reflection && depth + 1 < scene.max_depth;
         s.shadow_rays.clear();
         s.shadow_paths.clear();
         s.next_rays.clear();
         s.next_paths.clear();
+        s.surfaces.clear();
         for ((ray, &(pixel, throughput)), hit) in s.rays.iter().zip(&s.paths).zip(&s.hits) {
             if !hit.is_hit() {
                 continue;
@@ -176,42 +174,37 @@ pub fn shade_tile(
             let surface = Surface::at(scene, ray, hit);
             let m = &scene.materials[surface.material as usize];
             out[pixel as usize] += throughput * (m.ambient + m.emission);
-            let eye = -ray.dir.normalize();
-            if features.shadows {
-                for light in &scene.lights {
-                    let ls = light::sample(light, surface.p);
-                    let n_dot_l = surface.n.dot(ls.l).max(0.0);
-                    let h = (ls.l + eye).normalize_or_zero();
-                    let n_dot_h = surface.n.dot(h).max(0.0);
-                    let spec = if m.specular == Vec3::ZERO {
-                        0.0
-                    } else {
-                        n_dot_h.powf(m.shininess)
-                    };
-                    let c = throughput * ls.radiance * (m.diffuse * n_dot_l + m.specular * spec);
-                    if c == Vec3::ZERO {
-                        continue;
-                    }
-                    s.shadow_rays
-                        .push(ls.shadow_ray(surface.offset_origin(ls.l)));
-                    s.shadow_paths.push((pixel, c));
-                }
-            }
+            let d = ray.dir.normalize();
             if spawn_mirror && m.specular != Vec3::ZERO {
-                let d = ray.dir.normalize();
                 let r = d - 2.0 * d.dot(surface.n) * surface.n;
                 let origin = surface.offset_origin(r);
-                s.next_rays.push(Ray {
-                    origin,
-                    dir: r,
-                    t_min: 0.0,
-                    t_max: f32::INFINITY,
-                });
+                s.next_rays.push(Ray { origin, dir: r, t_min: 0.0, t_max: f32::INFINITY });
                 s.next_paths.push((pixel, throughput * m.specular));
+            }
+            if features.shadows {
+                s.surfaces.push((surface, d, pixel, throughput));
+            }
+        }
+        // Shadow rays light by light, so that each light's rays form a coherent run; per pixel
+        // the contributions still arrive in light order.
+        for light in &scene.lights {
+            for &(surface, d, pixel, throughput) in &s.surfaces {
+                let m = &scene.materials[surface.material as usize];
+                let ls = light::sample(light, surface.p);
+                let n_dot_l = surface.n.dot(ls.l).max(0.0);
+                let h = (ls.l - d).normalize_or_zero();
+                let n_dot_h = surface.n.dot(h).max(0.0);
+                let spec = if m.specular == Vec3::ZERO { 0.0 } else { n_dot_h.powf(m.shininess) };
+                let c = throughput * ls.radiance * (m.diffuse * n_dot_l + m.specular * spec);
+                if c == Vec3::ZERO {
+                    continue;
+                }
+                s.shadow_rays.push(ls.shadow_ray(surface.offset_origin(ls.l)));
+                s.shadow_paths.push((pixel, c));
             }
         }
         if !s.shadow_rays.is_empty() {
-            tracer.occluded(&s.shadow_rays, &mut s.blocked);
+            tracer.occluded(&s.shadow_rays, packings.shadow, &mut s.blocked);
             counts.shadow += s.shadow_rays.len() as u64;
             for (&(pixel, c), &blocked) in s.shadow_paths.iter().zip(&s.blocked) {
                 if !blocked {

@@ -54,12 +54,7 @@ impl Hit {
     /// No hit yet, with the ray's `t_max` as the distance to beat.
     #[inline]
     pub fn miss(t_max: f32) -> Hit {
-        Hit {
-            t: t_max,
-            prim: NO_HIT,
-            u: 0.0,
-            v: 0.0,
-        }
+        Hit { t: t_max, prim: NO_HIT, u: 0.0, v: 0.0 }
     }
 
     #[inline]

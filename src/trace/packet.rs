@@ -40,20 +40,12 @@ impl Ray8 {
             t_max[lane] = ray.t_max;
             active |= 1 << lane;
         }
-        let v = |a: [[f32; LANES]; 3]| V3x8 {
-            x: F8::new(a[0]),
-            y: F8::new(a[1]),
-            z: F8::new(a[2]),
-        };
+        let v = |a: [[f32; LANES]; 3]| V3x8 { x: F8::new(a[0]), y: F8::new(a[1]), z: F8::new(a[2]) };
         let dir = v(d);
         Ray8 {
             origin: v(o),
             dir,
-            inv_dir: V3x8 {
-                x: safe_recip(dir.x),
-                y: safe_recip(dir.y),
-                z: safe_recip(dir.z),
-            },
+            inv_dir: V3x8 { x: safe_recip(dir.x), y: safe_recip(dir.y), z: safe_recip(dir.z) },
             t_min: F8::new(t_min),
             t_max: F8::new(t_max),
             active,
@@ -73,12 +65,7 @@ pub struct Hit8 {
 impl Hit8 {
     #[inline(always)]
     pub fn miss(t_max: F8) -> Hit8 {
-        Hit8 {
-            t: t_max,
-            prim: I8::splat(NO_HIT as i32),
-            u: F8::ZERO,
-            v: F8::ZERO,
-        }
+        Hit8 { t: t_max, prim: I8::splat(NO_HIT as i32), u: F8::ZERO, v: F8::ZERO }
     }
 
     /// The hit of one lane.

@@ -55,11 +55,8 @@ pub fn intersect(scene: &CompiledScene, ray: &Ray) -> Hit {
                 let near_r = slab1(&nodes[left as usize + 1], o, inv, ray.t_min, hit.t);
                 match (near_l, near_r) {
                     (Some(tl), Some(tr)) => {
-                        let (first, second, t_second) = if tr < tl {
-                            (left + 1, left, tl)
-                        } else {
-                            (left, left + 1, tr)
-                        };
+                        let (first, second, t_second) =
+                            if tr < tl { (left + 1, left, tl) } else { (left, left + 1, tr) };
                         stack.push((second, t_second));
                         current = first;
                         continue;
@@ -78,8 +75,7 @@ pub fn intersect(scene: &CompiledScene, ray: &Ray) -> Hit {
             NodeKind::Triangles { first, count } => {
                 for i in first..first + count {
                     let tri = Tri::load(&scene.triangles, i as usize);
-                    if let Some((t, u, v)) = triangle::intersect1(&tri, o, d, ray.t_min, ray.t_max)
-                    {
+                    if let Some((t, u, v)) = triangle::intersect1(&tri, o, d, ray.t_min, ray.t_max) {
                         if hit.beaten_by(t, i) {
                             hit = Hit { t, prim: i, u, v };
                         }
@@ -92,12 +88,7 @@ pub fn intersect(scene: &CompiledScene, ray: &Ray) -> Hit {
                     let s = Sph::load(&scene.spheres, i as usize);
                     if let Some(t) = sphere::intersect1(&s, o, d, ray.t_min, ray.t_max) {
                         if hit.beaten_by(t, base + i) {
-                            hit = Hit {
-                                t,
-                                prim: base + i,
-                                u: 0.0,
-                                v: 0.0,
-                            };
+                            hit = Hit { t, prim: base + i, u: 0.0, v: 0.0 };
                         }
                     }
                 }
@@ -169,12 +160,7 @@ pub fn intersect_brute(scene: &CompiledScene, ray: &Ray) -> Hit {
         let tri = Tri::load(&scene.triangles, i);
         if let Some((t, u, v)) = triangle::intersect1(&tri, o, d, ray.t_min, ray.t_max) {
             if hit.beaten_by(t, i as u32) {
-                hit = Hit {
-                    t,
-                    prim: i as u32,
-                    u,
-                    v,
-                };
+                hit = Hit { t, prim: i as u32, u, v };
             }
         }
     }
@@ -184,12 +170,7 @@ pub fn intersect_brute(scene: &CompiledScene, ray: &Ray) -> Hit {
         if let Some(t) = sphere::intersect1(&s, o, d, ray.t_min, ray.t_max) {
             let prim = (base + i) as u32;
             if hit.beaten_by(t, prim) {
-                hit = Hit {
-                    t,
-                    prim,
-                    u: 0.0,
-                    v: 0.0,
-                };
+                hit = Hit { t, prim, u: 0.0, v: 0.0 };
             }
         }
     }
@@ -202,9 +183,8 @@ pub fn occluded_brute(scene: &CompiledScene, ray: &Ray) -> bool {
         return false;
     }
     let (o, d) = (ray.origin.to_array(), ray.dir.to_array());
-    (0..scene.triangle_count()).any(|i| {
-        triangle::intersect1(&Tri::load(&scene.triangles, i), o, d, ray.t_min, ray.t_max).is_some()
-    }) || (0..scene.sphere_count()).any(|i| {
-        sphere::intersect1(&Sph::load(&scene.spheres, i), o, d, ray.t_min, ray.t_max).is_some()
-    })
+    (0..scene.triangle_count())
+        .any(|i| triangle::intersect1(&Tri::load(&scene.triangles, i), o, d, ray.t_min, ray.t_max).is_some())
+        || (0..scene.sphere_count())
+            .any(|i| sphere::intersect1(&Sph::load(&scene.spheres, i), o, d, ray.t_min, ray.t_max).is_some())
 }

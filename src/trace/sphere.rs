@@ -19,11 +19,7 @@ pub struct Sph {
 pub fn intersect1(s: &Sph, o: [f32; 3], d: [f32; 3], t_min: f32, t_max: f32) -> Option<f32> {
     let m = &s.m;
     let row = |r: usize| [m[r][0], m[r][1], m[r][2]];
-    let o = [
-        dot3(row(0), o) + m[0][3],
-        dot3(row(1), o) + m[1][3],
-        dot3(row(2), o) + m[2][3],
-    ];
+    let o = [dot3(row(0), o) + m[0][3], dot3(row(1), o) + m[1][3], dot3(row(2), o) + m[2][3]];
     let d = [dot3(row(0), d), dot3(row(1), d), dot3(row(2), d)];
     let a = dot3(d, d);
     let b = -dot3(o, d);
@@ -57,19 +53,11 @@ pub fn intersect8(s: &Sph, o: &V3x8, d: &V3x8, t_min: F8, t_max: F8) -> (M8, F8)
         y: r1.dot(*o) + F8::splat(m[1][3]),
         z: r2.dot(*o) + F8::splat(m[2][3]),
     };
-    let d = V3x8 {
-        x: r0.dot(*d),
-        y: r1.dot(*d),
-        z: r2.dot(*d),
-    };
+    let d = V3x8 { x: r0.dot(*d), y: r1.dot(*d), z: r2.dot(*d) };
     let a = d.dot(d);
     let b = -o.dot(d);
     let k = b / a;
-    let l = V3x8 {
-        x: o.x + k * d.x,
-        y: o.y + k * d.y,
-        z: o.z + k * d.z,
-    };
+    let l = V3x8 { x: o.x + k * d.x, y: o.y + k * d.y, z: o.z + k * d.z };
     let disc = F8::ONE - l.dot(l);
     let c = o.dot(o) - F8::ONE;
     let q = b + ((a * disc).sqrt() | (b & F8::splat(-0.0)));
@@ -88,8 +76,6 @@ impl Sph {
     pub fn load(soa: &crate::compile::SphereSoa, i: usize) -> Sph {
         let u = &soa.unit_from_world;
         let row = |r: usize| [u[r][0][i], u[r][1][i], u[r][2][i], u[r][3][i]];
-        Sph {
-            m: [row(0), row(1), row(2)],
-        }
+        Sph { m: [row(0), row(1), row(2)] }
     }
 }

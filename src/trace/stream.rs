@@ -1,17 +1,21 @@
 //! Streams of rays: the renderer hands a whole stream to an [`Engine`], which traces it and returns
 //! one result per ray, in the stream's order.
 //!
-//! Coherent streams (primary rays, already in 4×2 pixel blocks) are packed as they come. Incoherent
-//! streams (shadow and reflection rays) are sorted first by a coherence key — the direction octant,
-//! then a Morton code of the origin in the scene's bounds — so that rays travelling the same way
-//! from nearby points share packets; the results are scattered back to the original order. This is
-//! the gather–sort–repack step of ray-stream tracing (Áfra, Benthin, Wald and Munkberg, "Local
-//! Shading Coherence Extraction for SIMD-Efficient Path Tracing on CPUs", HPG 2016).
+//! How the packet engine packs a stream is its [`Packing`]:
+//! - `Group`: consecutive rays in packets of eight, [`GROUP`] packets traversed together
+//!   ([`traverse::intersect_group`]). For coherent streams: the primary rays of a tile (made in
+//!   4×2 pixel blocks) and the shadow rays of a tile toward one light.
+//! - `Sorted`: the stream sorted by a coherence key (direction octant, then a Morton code of the
+//!   origin in the scene bounds), packed in eights, traced packet by packet and scattered back to
+//!   the stream order: the gather–sort–repack step of ray-stream tracing (Áfra, Benthin, Wald and
+//!   Munkberg, "Local Shading Coherence Extraction for SIMD-Efficient Path Tracing on CPUs", HPG
+//!   2016).
+//! - `Plain`: consecutive rays in packets of eight, each traced alone.
 
-use super::packet::Ray8;
+use super::packet::{Hit8, Ray8};
 use super::{Hit, Ray, scalar, traverse};
 use crate::compile::CompiledScene;
-use crate::simd::LANES;
+use crate::simd::{F8, LANES};
 
 /// Which tracer runs a stream.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
@@ -22,96 +26,133 @@ pub enum Engine {
     Packet,
 }
 
+/// How the packet engine packs a stream (ignored by the scalar engine).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum Packing {
+    Group,
+    Sorted,
+    Plain,
+}
+
+/// Packets per group: a 16×16 tile.
+pub const GROUP: usize = 32;
+
 /// Per-thread buffers reused across streams.
 #[derive(Default)]
-pub struct Scratch {
+struct Scratch {
     order: Vec<(u64, u32)>,
     packed: Vec<Ray>,
+    packets: Vec<Ray8>,
+    group_hits: Vec<Hit8>,
+    group_blocked: Vec<u32>,
 }
 
 /// Traces streams on one scene with one engine.
 pub struct Tracer<'a> {
     pub scene: &'a CompiledScene,
     pub engine: Engine,
-    /// Sort incoherent streams before packing (packet engine only).
-    pub sort: bool,
     scratch: Scratch,
     bounds_min: [f32; 3],
     bounds_scale: [f32; 3],
 }
 
 impl<'a> Tracer<'a> {
-    pub fn new(scene: &'a CompiledScene, engine: Engine, sort: bool) -> Self {
+    pub fn new(scene: &'a CompiledScene, engine: Engine) -> Self {
         let root = &scene.nodes[0];
         let mut scale = [0.0; 3];
         for a in 0..3 {
             let extent = root.max[a] - root.min[a];
-            scale[a] = if extent > 0.0 && extent.is_finite() {
-                1023.0 / extent
-            } else {
-                0.0
-            };
+            scale[a] = if extent > 0.0 && extent.is_finite() { 1023.0 / extent } else { 0.0 };
         }
-        Tracer {
-            scene,
-            engine,
-            sort,
-            scratch: Scratch::default(),
-            bounds_min: root.min,
-            bounds_scale: scale,
-        }
+        Tracer { scene, engine, scratch: Scratch::default(), bounds_min: root.min, bounds_scale: scale }
     }
 
-    /// Closest hits of `rays` into `hits` (cleared first). `coherent` streams are not sorted.
-    pub fn intersect(&mut self, rays: &[Ray], coherent: bool, hits: &mut Vec<Hit>) {
+    /// Closest hits of `rays` into `hits` (cleared first), one per ray, in stream order.
+    pub fn intersect(&mut self, rays: &[Ray], packing: Packing, hits: &mut Vec<Hit>) {
         hits.clear();
-        match self.engine {
-            Engine::Scalar => hits.extend(rays.iter().map(|r| scalar::intersect(self.scene, r))),
-            Engine::Packet => {
-                hits.resize(rays.len(), Hit::miss(0.0));
-                if coherent || !self.sort {
-                    for (chunk, out) in rays.chunks(LANES).zip(hits.chunks_mut(LANES)) {
-                        let h = traverse::intersect8(self.scene, &Ray8::from_rays(chunk));
-                        for (lane, o) in out.iter_mut().enumerate() {
+        if self.engine == Engine::Scalar {
+            hits.extend(rays.iter().map(|r| scalar::intersect(self.scene, r)));
+            return;
+        }
+        hits.resize(rays.len(), Hit::miss(0.0));
+        let scene = self.scene;
+        match packing {
+            Packing::Group => {
+                let s = &mut self.scratch;
+                for (chunk, out) in rays.chunks(LANES * GROUP).zip(hits.chunks_mut(LANES * GROUP)) {
+                    s.packets.clear();
+                    s.packets.extend(chunk.chunks(LANES).map(Ray8::from_rays));
+                    s.group_hits.clear();
+                    s.group_hits.resize(s.packets.len(), Hit8::miss(F8::ZERO));
+                    traverse::intersect_group(scene, &s.packets, &mut s.group_hits);
+                    for (o, h) in out.chunks_mut(LANES).zip(&s.group_hits) {
+                        for (lane, o) in o.iter_mut().enumerate() {
                             *o = h.lane(lane);
                         }
                     }
-                } else {
-                    self.sort_stream(rays);
-                    let Scratch { order, packed } = &self.scratch;
-                    for (chunk, idx) in packed.chunks(LANES).zip(order.chunks(LANES)) {
-                        let h = traverse::intersect8(self.scene, &Ray8::from_rays(chunk));
-                        for (lane, &(_, i)) in idx.iter().enumerate() {
-                            hits[i as usize] = h.lane(lane);
-                        }
+                }
+            }
+            Packing::Plain => {
+                for (chunk, out) in rays.chunks(LANES).zip(hits.chunks_mut(LANES)) {
+                    let h = traverse::intersect8(scene, &Ray8::from_rays(chunk));
+                    for (lane, o) in out.iter_mut().enumerate() {
+                        *o = h.lane(lane);
+                    }
+                }
+            }
+            Packing::Sorted => {
+                self.sort_stream(rays);
+                let Scratch { order, packed, .. } = &self.scratch;
+                for (chunk, idx) in packed.chunks(LANES).zip(order.chunks(LANES)) {
+                    let h = traverse::intersect8(scene, &Ray8::from_rays(chunk));
+                    for (lane, &(_, i)) in idx.iter().enumerate() {
+                        hits[i as usize] = h.lane(lane);
                     }
                 }
             }
         }
     }
 
-    /// Whether each ray is blocked, into `blocked` (cleared first).
-    pub fn occluded(&mut self, rays: &[Ray], blocked: &mut Vec<bool>) {
+    /// Whether each ray is blocked, into `blocked` (cleared first), in stream order.
+    pub fn occluded(&mut self, rays: &[Ray], packing: Packing, blocked: &mut Vec<bool>) {
         blocked.clear();
-        match self.engine {
-            Engine::Scalar => blocked.extend(rays.iter().map(|r| scalar::occluded(self.scene, r))),
-            Engine::Packet => {
-                blocked.resize(rays.len(), false);
-                if !self.sort {
-                    for (chunk, out) in rays.chunks(LANES).zip(blocked.chunks_mut(LANES)) {
-                        let b = traverse::occluded8(self.scene, &Ray8::from_rays(chunk));
-                        for (lane, o) in out.iter_mut().enumerate() {
+        if self.engine == Engine::Scalar {
+            blocked.extend(rays.iter().map(|r| scalar::occluded(self.scene, r)));
+            return;
+        }
+        blocked.resize(rays.len(), false);
+        let scene = self.scene;
+        match packing {
+            Packing::Group => {
+                let s = &mut self.scratch;
+                for (chunk, out) in rays.chunks(LANES * GROUP).zip(blocked.chunks_mut(LANES * GROUP)) {
+                    s.packets.clear();
+                    s.packets.extend(chunk.chunks(LANES).map(Ray8::from_rays));
+                    s.group_blocked.clear();
+                    s.group_blocked.resize(s.packets.len(), 0);
+                    traverse::occluded_group(scene, &s.packets, &mut s.group_blocked);
+                    for (o, b) in out.chunks_mut(LANES).zip(&s.group_blocked) {
+                        for (lane, o) in o.iter_mut().enumerate() {
                             *o = b & (1 << lane) != 0;
                         }
                     }
-                } else {
-                    self.sort_stream(rays);
-                    let Scratch { order, packed } = &self.scratch;
-                    for (chunk, idx) in packed.chunks(LANES).zip(order.chunks(LANES)) {
-                        let b = traverse::occluded8(self.scene, &Ray8::from_rays(chunk));
-                        for (lane, &(_, i)) in idx.iter().enumerate() {
-                            blocked[i as usize] = b & (1 << lane) != 0;
-                        }
+                }
+            }
+            Packing::Plain => {
+                for (chunk, out) in rays.chunks(LANES).zip(blocked.chunks_mut(LANES)) {
+                    let b = traverse::occluded8(scene, &Ray8::from_rays(chunk));
+                    for (lane, o) in out.iter_mut().enumerate() {
+                        *o = b & (1 << lane) != 0;
+                    }
+                }
+            }
+            Packing::Sorted => {
+                self.sort_stream(rays);
+                let Scratch { order, packed, .. } = &self.scratch;
+                for (chunk, idx) in packed.chunks(LANES).zip(order.chunks(LANES)) {
+                    let b = traverse::occluded8(scene, &Ray8::from_rays(chunk));
+                    for (lane, &(_, i)) in idx.iter().enumerate() {
+                        blocked[i as usize] = b & (1 << lane) != 0;
                     }
                 }
             }
@@ -120,12 +161,11 @@ impl<'a> Tracer<'a> {
 
     /// Fills the scratch with the stream's order by coherence key and the rays in that order.
     fn sort_stream(&mut self, rays: &[Ray]) {
-        let Scratch { order, packed } = &mut self.scratch;
+        let Scratch { order, packed, .. } = &mut self.scratch;
         order.clear();
         order.extend(rays.iter().enumerate().map(|(i, r)| {
-            let octant = (r.dir.x < 0.0) as u64
-                | ((r.dir.y < 0.0) as u64) << 1
-                | ((r.dir.z < 0.0) as u64) << 2;
+            let octant =
+                (r.dir.x < 0.0) as u64 | ((r.dir.y < 0.0) as u64) << 1 | ((r.dir.z < 0.0) as u64) << 2;
             let mut cell = [0u32; 3];
             for a in 0..3 {
                 let q = (r.origin[a] - self.bounds_min[a]) * self.bounds_scale[a];
@@ -149,4 +189,19 @@ fn morton3(c: [u32; 3]) -> u64 {
         (x | x << 2) & 0x0924_9249
     }
     spread(c[0] as u64) | spread(c[1] as u64) << 1 | spread(c[2] as u64) << 2
+}
+
+/// The packing of each ray kind a render traces.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Packings {
+    pub primary: Packing,
+    pub shadow: Packing,
+    pub reflection: Packing,
+}
+
+impl Default for Packings {
+    /// The fastest packing of each kind on the benchmark scenes (see docs/architecture.md).
+    fn default() -> Self {
+        Packings { primary: Packing::Group, shadow: Packing::Group, reflection: Packing::Sorted }
+    }
 }

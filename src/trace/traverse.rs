@@ -33,13 +33,9 @@ fn slab8(node: &Node, ray: &Ray8, t_max: F8) -> M8 {
 
 /// Runs `f` with a traversal stack deep enough for the scene's BVH.
 #[inline(always)]
-fn with_stack<R>(depth: usize, f: impl FnOnce(&mut [u32]) -> R) -> R {
+fn with_stack<T: Copy + Default, R>(depth: usize, f: impl FnOnce(&mut [T]) -> R) -> R {
     const INLINE: usize = 128;
-    if depth + 2 <= INLINE {
-        f(&mut [0u32; INLINE])
-    } else {
-        f(&mut vec![0u32; depth + 2])
-    }
+    if depth + 2 <= INLINE { f(&mut [T::default(); INLINE]) } else { f(&mut vec![T::default(); depth + 2]) }
 }
 
 /// Direction sign of the first active lane along `axis`.
@@ -62,7 +58,7 @@ pub fn intersect8(scene: &CompiledScene, ray: &Ray8) -> Hit8 {
     }
     let active = mask_from_bits(ray.active);
     let base = scene.triangle_count() as i32;
-    with_stack(scene.bvh_depth, |stack| {
+    with_stack(scene.bvh_depth, |stack: &mut [u32]| {
         let mut sp = 1;
         stack[0] = 0;
         while sp > 0 {
@@ -91,8 +87,7 @@ pub fn intersect8(scene: &CompiledScene, ray: &Ray8) -> Hit8 {
                 NodeKind::Spheres { first, count } => {
                     for i in first..first + count {
                         let s = Sph::load(&scene.spheres, i as usize);
-                        let (h, t) =
-                            sphere::intersect8(&s, &ray.origin, &ray.dir, ray.t_min, ray.t_max);
+                        let (h, t) = sphere::intersect8(&s, &ray.origin, &ray.dir, ray.t_min, ray.t_max);
                         let prim = I8::splat(base + i as i32);
                         accept(&mut hit, h & m, t, prim, F8::ZERO, F8::ZERO);
                     }
@@ -124,7 +119,7 @@ pub fn occluded8(scene: &CompiledScene, ray: &Ray8) -> u32 {
     if ray.active == 0 {
         return 0;
     }
-    with_stack(scene.bvh_depth, |stack| {
+    with_stack(scene.bvh_depth, |stack: &mut [u32]| {
         let mut sp = 1;
         stack[0] = 0;
         while sp > 0 {
@@ -146,8 +141,7 @@ pub fn occluded8(scene: &CompiledScene, ray: &Ray8) -> u32 {
                 NodeKind::Triangles { first, count } => {
                     for i in first..first + count {
                         let tri = Tri::load(&scene.triangles, i as usize);
-                        let (h, ..) =
-                            triangle::intersect8(&tri, &ray.origin, &ray.dir, ray.t_min, ray.t_max);
+                        let (h, ..) = triangle::intersect8(&tri, &ray.origin, &ray.dir, ray.t_min, ray.t_max);
                         blocked |= bits(h & m);
                         if blocked == ray.active {
                             return;
@@ -157,8 +151,7 @@ pub fn occluded8(scene: &CompiledScene, ray: &Ray8) -> u32 {
                 NodeKind::Spheres { first, count } => {
                     for i in first..first + count {
                         let s = Sph::load(&scene.spheres, i as usize);
-                        let (h, _) =
-                            sphere::intersect8(&s, &ray.origin, &ray.dir, ray.t_min, ray.t_max);
+                        let (h, _) = sphere::intersect8(&s, &ray.origin, &ray.dir, ray.t_min, ray.t_max);
                         blocked |= bits(h & m);
                         if blocked == ray.active {
                             return;
@@ -168,5 +161,293 @@ pub fn occluded8(scene: &CompiledScene, ray: &Ray8) -> u32 {
             }
         }
     });
+    blocked
+}
+
+/// Conservative bounds of a group of packets: the ranges of their origins, inverse directions and
+/// intervals, for culling a node for every ray of the group with one test.
+#[derive(Clone, Copy, Debug)]
+struct GroupBounds {
+    o_lo: [f32; 3],
+    o_hi: [f32; 3],
+    inv_lo: [f32; 3],
+    inv_hi: [f32; 3],
+    t_min_lo: f32,
+    t_max_hi: f32,
+}
+
+impl GroupBounds {
+    fn of(rays: &[Ray8]) -> GroupBounds {
+        let mut g = GroupBounds {
+            o_lo: [f32::INFINITY; 3],
+            o_hi: [f32::NEG_INFINITY; 3],
+            inv_lo: [f32::INFINITY; 3],
+            inv_hi: [f32::NEG_INFINITY; 3],
+            t_min_lo: f32::INFINITY,
+            t_max_hi: f32::NEG_INFINITY,
+        };
+        for r in rays {
+            let o = [r.origin.x.as_array(), r.origin.y.as_array(), r.origin.z.as_array()];
+            let inv = [r.inv_dir.x.as_array(), r.inv_dir.y.as_array(), r.inv_dir.z.as_array()];
+            let mut active = r.active;
+            while active != 0 {
+                let lane = active.trailing_zeros() as usize;
+                active &= active - 1;
+                for a in 0..3 {
+                    g.o_lo[a] = g.o_lo[a].min(o[a][lane]);
+                    g.o_hi[a] = g.o_hi[a].max(o[a][lane]);
+                    g.inv_lo[a] = g.inv_lo[a].min(inv[a][lane]);
+                    g.inv_hi[a] = g.inv_hi[a].max(inv[a][lane]);
+                }
+                g.t_min_lo = g.t_min_lo.min(r.t_min.as_array()[lane]);
+                g.t_max_hi = g.t_max_hi.max(r.t_max.as_array()[lane]);
+            }
+        }
+        g
+    }
+
+    /// True only if no ray of the group can enter the node's box: interval arithmetic over the
+    /// slab test. Correctly rounded operations are monotone, so each interval end bounds the
+    /// rounded value every ray computes, and the test is exact in its conservativeness.
+    #[inline(always)]
+    fn misses(&self, node: &Node) -> bool {
+        let mut near = self.t_min_lo;
+        let mut far = self.t_max_hi;
+        for a in 0..3 {
+            let span = |b: f32| {
+                let (d_lo, d_hi) = (b - self.o_hi[a], b - self.o_lo[a]);
+                let p = [
+                    d_lo * self.inv_lo[a],
+                    d_lo * self.inv_hi[a],
+                    d_hi * self.inv_lo[a],
+                    d_hi * self.inv_hi[a],
+                ];
+                (p[0].min(p[1]).min(p[2].min(p[3])), p[0].max(p[1]).max(p[2].max(p[3])))
+            };
+            let (lo0, hi0) = span(node.min[a]);
+            let (lo1, hi1) = span(node.max[a]);
+            near = near.max(lo0.min(lo1));
+            far = far.min(hi0.max(hi1));
+        }
+        near > far * BOX_FAR_SCALE
+    }
+}
+
+/// Most packets traced together as one group.
+pub const MAX_GROUP: usize = 64;
+
+/// Closest hits of a group of coherent packets (up to [`MAX_GROUP`]), traversed together: a node is
+/// tested against the first packet still in play; only when that packet misses is the whole group
+/// culled by [`GroupBounds`] or the next packet tried (Wald, Boulos and Shirley, "Ray Tracing
+/// Deformable Scenes Using Dynamic Bounding Volume Hierarchies", ACM TOG 2007). Each lane's result
+/// is exactly what [`intersect8`] gives it.
+pub fn intersect_group(scene: &CompiledScene, rays: &[Ray8], hits: &mut [Hit8]) {
+    assert!(rays.len() <= MAX_GROUP && hits.len() == rays.len());
+    for (h, r) in hits.iter_mut().zip(rays) {
+        *h = Hit8::miss(r.t_max);
+    }
+    let n = rays.len();
+    if n == 0 {
+        return;
+    }
+    let active: Vec<M8> = rays.iter().map(|r| mask_from_bits(r.active)).collect();
+    let group = GroupBounds::of(rays);
+    let base = scene.triangle_count() as i32;
+    let test = |node: &Node, p: usize, hits: &[Hit8]| bits(slab8(node, &rays[p], hits[p].t) & active[p]);
+    with_stack(scene.bvh_depth, |stack: &mut [u64]| {
+        let mut sp = 1;
+        stack[0] = entry(0, 0, n - 1);
+        while sp > 0 {
+            sp -= 1;
+            let (node_index, mut first, mut last) = unpack(stack[sp]);
+            let node = &scene.nodes[node_index];
+            // The first packet in play that enters the node; failing that, one interval test
+            // for the whole range before trying the rest one by one.
+            let mut lanes = test(node, first, hits);
+            if lanes == 0 {
+                if group.misses(node) {
+                    continue;
+                }
+                while lanes == 0 && first < last {
+                    first += 1;
+                    lanes = test(node, first, hits);
+                }
+                if lanes == 0 {
+                    continue;
+                }
+            }
+            // The last packet in play that enters it.
+            let mut last_lanes = if last == first { lanes } else { test(node, last, hits) };
+            while last_lanes == 0 {
+                last -= 1;
+                last_lanes = if last == first { lanes } else { test(node, last, hits) };
+            }
+            match node.kind() {
+                NodeKind::Inner { left, axis } => {
+                    let right_first = first_negative(&rays[first], lanes, axis);
+                    let (near, far) = if right_first { (left + 1, left) } else { (left, left + 1) };
+                    stack[sp] = entry(far as usize, first, last);
+                    stack[sp + 1] = entry(near as usize, first, last);
+                    sp += 2;
+                }
+                NodeKind::Triangles { first: tri0, count } => {
+                    for p in first..=last {
+                        let ray = &rays[p];
+                        let m = match p {
+                            _ if p == first => lanes,
+                            _ if p == last => last_lanes,
+                            _ => test(node, p, hits),
+                        };
+                        if m == 0 {
+                            continue;
+                        }
+                        let m = mask_from_bits(m);
+                        for i in tri0..tri0 + count {
+                            let tri = Tri::load(&scene.triangles, i as usize);
+                            let (h, t, u, v) =
+                                triangle::intersect8(&tri, &ray.origin, &ray.dir, ray.t_min, ray.t_max);
+                            accept(&mut hits[p], h & m, t, I8::splat(i as i32), u, v);
+                        }
+                    }
+                }
+                NodeKind::Spheres { first: s0, count } => {
+                    for p in first..=last {
+                        let ray = &rays[p];
+                        let m = match p {
+                            _ if p == first => lanes,
+                            _ if p == last => last_lanes,
+                            _ => test(node, p, hits),
+                        };
+                        if m == 0 {
+                            continue;
+                        }
+                        let m = mask_from_bits(m);
+                        for i in s0..s0 + count {
+                            let s = Sph::load(&scene.spheres, i as usize);
+                            let (h, t) = sphere::intersect8(&s, &ray.origin, &ray.dir, ray.t_min, ray.t_max);
+                            accept(&mut hits[p], h & m, t, I8::splat(base + i as i32), F8::ZERO, F8::ZERO);
+                        }
+                    }
+                }
+            }
+        }
+    });
+}
+
+/// A group traversal stack entry: the node and the range of packets still in play.
+#[inline(always)]
+fn entry(node: usize, first: usize, last: usize) -> u64 {
+    (node as u64) << 16 | (first as u64) << 8 | last as u64
+}
+
+#[inline(always)]
+fn unpack(e: u64) -> (usize, usize, usize) {
+    ((e >> 16) as usize, ((e >> 8) & 0xff) as usize, (e & 0xff) as usize)
+}
+
+/// Occlusion of a group of coherent packets, traversed together as in [`intersect_group`];
+/// `blocked[p]` gets the blocked lanes of packet `p`. Packets whose lanes are all blocked drop out.
+pub fn occluded_group(scene: &CompiledScene, rays: &[Ray8], blocked: &mut [u32]) {
+    assert!(rays.len() <= MAX_GROUP && blocked.len() == rays.len());
+    blocked.fill(0);
+    let n = rays.len();
+    if n == 0 {
+        return;
+    }
+    let group = GroupBounds::of(rays);
+    let test = |node: &Node, p: usize, blocked: &[u32]| {
+        let open = rays[p].active & !blocked[p];
+        if open == 0 { 0 } else { bits(slab8(node, &rays[p], rays[p].t_max)) & open }
+    };
+    with_stack(scene.bvh_depth, |stack: &mut [u64]| {
+        let mut sp = 1;
+        stack[0] = entry(0, 0, n - 1);
+        // Packets before `done` have every active lane blocked.
+        let mut done = 0;
+        while sp > 0 {
+            sp -= 1;
+            let (node_index, first, mut last) = unpack(stack[sp]);
+            let mut first = first.max(done);
+            if first > last {
+                continue;
+            }
+            let node = &scene.nodes[node_index];
+            let mut lanes = test(node, first, blocked);
+            if lanes == 0 {
+                if group.misses(node) {
+                    continue;
+                }
+                while lanes == 0 && first < last {
+                    first += 1;
+                    lanes = test(node, first, blocked);
+                }
+                if lanes == 0 {
+                    continue;
+                }
+            }
+            let mut last_lanes = if last == first { lanes } else { test(node, last, blocked) };
+            while last_lanes == 0 {
+                last -= 1;
+                last_lanes = if last == first { lanes } else { test(node, last, blocked) };
+            }
+            match node.kind() {
+                NodeKind::Inner { left, axis } => {
+                    let right_first = first_negative(&rays[first], lanes, axis);
+                    let (near, far) = if right_first { (left + 1, left) } else { (left, left + 1) };
+                    stack[sp] = entry(far as usize, first, last);
+                    stack[sp + 1] = entry(near as usize, first, last);
+                    sp += 2;
+                }
+                kind => {
+                    for p in first..=last {
+                        let m = match p {
+                            _ if p == first => lanes,
+                            _ if p == last => last_lanes,
+                            _ => test(node, p, blocked),
+                        };
+                        if m != 0 {
+                            blocked[p] |= occlude_leaf(scene, kind, &rays[p], m);
+                        }
+                    }
+                    while done < n && rays[done].active & !blocked[done] == 0 {
+                        done += 1;
+                    }
+                    if done == n {
+                        return;
+                    }
+                }
+            }
+        }
+    });
+}
+
+/// The lanes of `lanes` that a leaf's primitives block.
+#[inline(always)]
+fn occlude_leaf(scene: &CompiledScene, kind: NodeKind, ray: &Ray8, lanes: u32) -> u32 {
+    let m = mask_from_bits(lanes);
+    let mut blocked = 0;
+    match kind {
+        NodeKind::Triangles { first, count } => {
+            for i in first..first + count {
+                let tri = Tri::load(&scene.triangles, i as usize);
+                let (h, ..) = triangle::intersect8(&tri, &ray.origin, &ray.dir, ray.t_min, ray.t_max);
+                blocked |= bits(h & m);
+                if blocked == lanes {
+                    break;
+                }
+            }
+        }
+        NodeKind::Spheres { first, count } => {
+            for i in first..first + count {
+                let s = Sph::load(&scene.spheres, i as usize);
+                let (h, _) = sphere::intersect8(&s, &ray.origin, &ray.dir, ray.t_min, ray.t_max);
+                blocked |= bits(h & m);
+                if blocked == lanes {
+                    break;
+                }
+            }
+        }
+        NodeKind::Inner { .. } => unreachable!("leaves only"),
+    }
     blocked
 }

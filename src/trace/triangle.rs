@@ -17,13 +17,7 @@ pub struct Tri {
 
 /// `(t, u, v)` of the hit of ray `(o, d)` with `t_min < t < t_max`, if any.
 #[inline(always)]
-pub fn intersect1(
-    tri: &Tri,
-    o: [f32; 3],
-    d: [f32; 3],
-    t_min: f32,
-    t_max: f32,
-) -> Option<(f32, f32, f32)> {
+pub fn intersect1(tri: &Tri, o: [f32; 3], d: [f32; 3], t_min: f32, t_max: f32) -> Option<(f32, f32, f32)> {
     let p = cross3(d, tri.e2);
     let det = dot3(tri.e1, p);
     let inv_det = 1.0 / det;
@@ -61,10 +55,6 @@ impl Tri {
     #[inline(always)]
     pub fn load(soa: &crate::compile::TriangleSoa, i: usize) -> Tri {
         let at = |a: &[Vec<f32>; 3]| [a[0][i], a[1][i], a[2][i]];
-        Tri {
-            v0: at(&soa.v0),
-            e1: at(&soa.e1),
-            e2: at(&soa.e2),
-        }
+        Tri { v0: at(&soa.v0), e1: at(&soa.e1), e2: at(&soa.e2) }
     }
 }

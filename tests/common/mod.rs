@@ -13,12 +13,8 @@ pub fn conformance_dir() -> PathBuf {
 
 /// The text of a conformance scene.
 pub fn scene_text(name: &str) -> String {
-    std::fs::read_to_string(
-        conformance_dir()
-            .join("scenes")
-            .join(format!("{name}.test")),
-    )
-    .expect("conformance scene")
+    std::fs::read_to_string(conformance_dir().join("scenes").join(format!("{name}.test")))
+        .expect("conformance scene")
 }
 
 /// The scene text with the `k`-th camera line (1-based, commented or not) active and the others
@@ -30,11 +26,7 @@ pub fn with_camera(text: &str, k: usize) -> String {
             let bare = line.trim_start().trim_start_matches('#').trim_start();
             if bare.starts_with("camera ") {
                 seen += 1;
-                if seen == k {
-                    bare.to_string()
-                } else {
-                    format!("#{bare}")
-                }
+                if seen == k { bare.to_string() } else { format!("#{bare}") }
             } else {
                 line.to_string()
             }
@@ -53,11 +45,7 @@ pub fn compile_text(text: &str) -> CompiledScene {
 
 /// Renders with the given engine and thread count; 8-bit RGB.
 pub fn render_rgb8(scene: &CompiledScene, engine: Engine, threads: usize) -> Vec<u8> {
-    let options = RenderOptions {
-        threads,
-        engine,
-        ..RenderOptions::default()
-    };
+    let options = RenderOptions { threads, engine, ..RenderOptions::default() };
     let rendered = render(scene, &options, None, None).expect("not cancelled");
     rt::image_io::to_rgb8(&rendered.pixels)
 }
@@ -67,18 +55,14 @@ pub struct Pcg(u64);
 
 impl Pcg {
     pub fn new(seed: u64) -> Pcg {
-        let mut p = Pcg(seed
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407));
+        let mut p = Pcg(seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407));
         p.next_u32();
         p
     }
 
     pub fn next_u32(&mut self) -> u32 {
         let old = self.0;
-        self.0 = old
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
+        self.0 = old.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
         let xorshifted = (((old >> 18) ^ old) >> 27) as u32;
         xorshifted.rotate_right((old >> 59) as u32)
     }
@@ -140,22 +124,9 @@ pub fn random_rays(scene: &CompiledScene, n: usize, seed: u64) -> Vec<rt::trace:
                 t_max: f32::INFINITY,
             }
         } else {
-            let p = Vec3::new(
-                rng.range(lo.x, hi.x),
-                rng.range(lo.y, hi.y),
-                rng.range(lo.z, hi.z),
-            );
-            let t_max = if i % 3 == 0 {
-                rng.range(0.0, (hi - lo).length())
-            } else {
-                f32::INFINITY
-            };
-            rt::trace::Ray {
-                origin: p,
-                dir: rng.direction(),
-                t_min: 0.0,
-                t_max,
-            }
+            let p = Vec3::new(rng.range(lo.x, hi.x), rng.range(lo.y, hi.y), rng.range(lo.z, hi.z));
+            let t_max = if i % 3 == 0 { rng.range(0.0, (hi - lo).length()) } else { f32::INFINITY };
+            rt::trace::Ray { origin: p, dir: rng.direction(), t_min: 0.0, t_max }
         };
         rays.push(ray);
     }
