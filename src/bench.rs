@@ -15,6 +15,7 @@ use crate::shade::{Surface, light};
 use crate::trace::stream::{Engine, Packing, Packings, Tracer};
 use crate::trace::{Hit, Ray, scalar};
 use std::fmt::Write as _;
+use std::io::Write as _;
 use std::path::Path;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::{Duration, Instant};
@@ -27,6 +28,8 @@ pub struct BenchOptions {
     pub bvh: BvhQuality,
     /// Also trace through Embree (only with the `embree` feature).
     pub embree: bool,
+    /// Write every ray on which an engine disagrees with the reference to this file.
+    pub dump: Option<std::path::PathBuf>,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -35,6 +38,12 @@ pub enum BenchError {
     Scene(#[from] SceneErrors),
     #[error("--embree needs a build with `--features embree`")]
     NoEmbree,
+    #[error("cannot write {path}: {source}")]
+    Dump {
+        path: std::path::PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
     #[cfg(feature = "embree")]
     #[error("embree: {0}")]
     Embree(#[from] crate::embree::EmbreeError),
@@ -148,6 +157,7 @@ impl BenchEngine {
             BenchEngine::RtPacket(Packing::Group) => "rt-packet-group",
             BenchEngine::RtPacket(Packing::Sorted) => "rt-packet-sorted",
             BenchEngine::RtPacket(Packing::Plain) => "rt-packet-plain",
+            BenchEngine::RtPacket(Packing::Single) => "rt-packet-single",
             BenchEngine::RtScalar => "rt-scalar",
             BenchEngine::Embree1 => "embree-1",
             BenchEngine::Embree8 { coherent: true } => "embree-8-coherent",
@@ -166,31 +176,55 @@ pub struct Answer {
 }
 
 impl Answer {
-    fn from_hit(h: &Hit) -> Answer {
+    pub fn from_hit(h: &Hit) -> Answer {
         Answer { hit: h.is_hit(), prim: h.prim, t: if h.is_hit() { h.t } else { 0.0 } }
     }
 
-    fn blocked(b: bool) -> Answer {
+    pub fn blocked(b: bool) -> Answer {
         Answer { hit: b, prim: 0, t: 0.0 }
     }
 
     /// Same hit or miss, same primitive, `t` within `rel` relative.
     pub fn agrees(&self, o: &Answer, rel: f32) -> bool {
-        self.hit == o.hit
-            && (!self.hit
-                || (self.prim == o.prim && (self.t - o.t).abs() <= rel * self.t.abs().max(o.t.abs())))
+        self.hit == o.hit && (!self.hit || (self.prim == o.prim && self.same_t(o, rel)))
+    }
+
+    fn same_t(&self, o: &Answer, rel: f32) -> bool {
+        (self.t - o.t).abs() <= rel * self.t.abs().max(o.t.abs())
+    }
+
+    /// [`Answer::agrees`], or both hit at the same `t` on two triangles that share an edge: a ray
+    /// through the shared edge, where either answer is right and engines break the tie as they
+    /// please.
+    pub fn agrees_up_to_ties(&self, o: &Answer, rel: f32, scene: &CompiledScene) -> bool {
+        self.agrees(o, rel)
+            || (self.hit && o.hit && self.same_t(o, rel) && share_edge(scene, self.prim, o.prim))
     }
 }
 
+/// Whether primitives `a` and `b` are triangles with two vertices in common (to within a
+/// millionth of the larger triangle's extent, since vertices are rebuilt as `v0 + e`).
+pub fn share_edge(scene: &CompiledScene, a: u32, b: u32) -> bool {
+    let n = scene.triangle_count() as u32;
+    if a >= n || b >= n {
+        return false;
+    }
+    let (va, vb) = (scene.triangles.vertices(a as usize), scene.triangles.vertices(b as usize));
+    let extent = va.iter().chain(&vb).map(|v| v.abs().max_element()).fold(0.0f32, f32::max);
+    let close = |p: glam::Vec3, q: glam::Vec3| (p - q).abs().max_element() <= 1e-6 * extent.max(1e-30);
+    va.iter().filter(|p| vb.iter().any(|q| close(**p, *q))).count() >= 2
+}
+
 /// Traces one tile's rays with one engine.
-trait TileTracer: Sync {
+pub trait TileTracer: Sync {
     fn trace(&self, kind: Kind, rays: &[Ray], out: &mut Vec<Answer>);
 }
 
-struct RtTracer<'a> {
-    scene: &'a CompiledScene,
-    engine: Engine,
-    packing: Packing,
+/// rt as a bench engine.
+pub struct RtTracer<'a> {
+    pub scene: &'a CompiledScene,
+    pub engine: Engine,
+    pub packing: Packing,
 }
 
 impl TileTracer for RtTracer<'_> {
@@ -261,8 +295,11 @@ pub struct Measurement {
     pub threads: usize,
     pub best: f64,
     pub median: f64,
-    /// Fraction of rays agreeing with the reference engine (the scalar path, or Embree).
+    /// Fraction of rays agreeing with the reference engine (Embree's single-ray path when
+    /// measured, else rt's scalar path), counting shared-edge ties as agreement.
     pub agreement: Option<f64>,
+    /// The same without the allowance for ties.
+    pub strict_agreement: Option<f64>,
     /// Against Embree's faster 8-wide flag, when measured.
     pub embree8_ratio: Option<f64>,
 }
@@ -292,24 +329,64 @@ fn best_median(rays: usize, mut times: Vec<Duration>) -> (f64, f64) {
 
 /// Runs the benchmark of one scene file.
 pub fn run(path: &Path, options: &BenchOptions) -> Result<Report, BenchError> {
+    let desc = parse_file(path, &Limits::default())?;
+    run_desc(&desc, &path.display().to_string(), options)
+}
+
+/// Runs the benchmark of a generated mesh of about `triangles` triangles ([`generated_mesh`]).
+pub fn run_generated(triangles: usize, options: &BenchOptions) -> Result<Report, BenchError> {
+    let label = format!("generated mesh of {triangles} triangles");
+    let desc =
+        crate::scene::parse_str(&generated_mesh(triangles), Path::new("generated.test"), &Limits::default())?;
+    run_desc(&desc, &label, options)
+}
+
+/// A scene of about `triangles` triangles for benchmarks: a bumpy sphere tessellated as a
+/// latitude–longitude grid of `2·n²` triangles, filling the frame of a 640×480 camera, lit by one
+/// point light, with a partly specular material so that every ray kind occurs.
+pub fn generated_mesh(triangles: usize) -> String {
+    use std::fmt::Write as _;
+    let n = ((triangles as f64 / 2.0).sqrt().round() as usize).max(2);
+    let mut s = String::with_capacity(64 * 3 * n * n);
+    s += "size 640 480\ncamera 0 -3 1.2 0 0 0 0 0 1 45\npoint 4 -4 6 1 1 1\n";
+    s += "ambient .1 .1 .1\ndiffuse .6 .5 .4\nspecular .3 .3 .3\nshininess 30\n";
+    for i in 0..=n {
+        let theta = std::f32::consts::PI * i as f32 / n as f32;
+        for j in 0..n {
+            let phi = std::f32::consts::TAU * j as f32 / n as f32;
+            let r = 1.0 + 0.05 * (7.0 * phi).sin() * (5.0 * theta).sin();
+            let (x, y, z) = (r * theta.sin() * phi.cos(), r * theta.sin() * phi.sin(), r * theta.cos());
+            let _ = writeln!(s, "vertex {x} {y} {z}");
+        }
+    }
+    for i in 0..n {
+        for j in 0..n {
+            let (a, b) = (i * n + j, i * n + (j + 1) % n);
+            let (c, d) = (a + n, b + n);
+            let _ = writeln!(s, "tri {a} {c} {d}\ntri {a} {d} {b}");
+        }
+    }
+    s
+}
+
+fn run_desc(
+    desc: &crate::scene::SceneDesc,
+    label: &str,
+    options: &BenchOptions,
+) -> Result<Report, BenchError> {
     if options.embree && !cfg!(feature = "embree") {
         return Err(BenchError::NoEmbree);
     }
-    let desc = parse_file(path, &Limits::default())?;
-    let scene = compile(&desc, &CompileOptions { bvh_quality: options.bvh });
+    let scene = compile(desc, &CompileOptions { bvh_quality: options.bvh, ..Default::default() });
     let sets = ray_sets(&scene, 16);
+    let mut dump = match &options.dump {
+        Some(p) => Some(std::io::BufWriter::new(
+            std::fs::File::create(p).map_err(|source| BenchError::Dump { path: p.clone(), source })?,
+        )),
+        None => None,
+    };
     let threads = options.threads.max(1);
     #[allow(unused_mut)]
-    let rt_engine = |engine, packing| -> Box<dyn TileTracer + '_> {
-        Box::new(RtTracer { scene: &scene, engine, packing })
-    };
-    #[allow(unused_mut)] // Embree engines are added with the `embree` feature.
-    let mut engines: Vec<(BenchEngine, Box<dyn TileTracer + '_>)> = vec![
-        (BenchEngine::RtPacket(Packing::Group), rt_engine(Engine::Packet, Packing::Group)),
-        (BenchEngine::RtPacket(Packing::Sorted), rt_engine(Engine::Packet, Packing::Sorted)),
-        (BenchEngine::RtPacket(Packing::Plain), rt_engine(Engine::Packet, Packing::Plain)),
-        (BenchEngine::RtScalar, rt_engine(Engine::Scalar, Packing::Plain)),
-    ];
     let mut notes = Vec::new();
     #[cfg(feature = "embree")]
     let embree_input =
@@ -327,6 +404,17 @@ pub fn run(path: &Path, options: &BenchOptions) -> Result<Report, BenchError> {
         }
         None => None,
     };
+    let rt_engine = |engine, packing| -> Box<dyn TileTracer + '_> {
+        Box::new(RtTracer { scene: &scene, engine, packing })
+    };
+    #[allow(unused_mut)] // Embree engines are added with the `embree` feature.
+    let mut engines: Vec<(BenchEngine, Box<dyn TileTracer + '_>)> = vec![
+        (BenchEngine::RtPacket(Packing::Group), rt_engine(Engine::Packet, Packing::Group)),
+        (BenchEngine::RtPacket(Packing::Sorted), rt_engine(Engine::Packet, Packing::Sorted)),
+        (BenchEngine::RtPacket(Packing::Plain), rt_engine(Engine::Packet, Packing::Plain)),
+        (BenchEngine::RtPacket(Packing::Single), rt_engine(Engine::Packet, Packing::Single)),
+        (BenchEngine::RtScalar, rt_engine(Engine::Scalar, Packing::Plain)),
+    ];
     #[cfg(feature = "embree")]
     if let Some(s) = &embree_scene {
         for e in [
@@ -356,15 +444,32 @@ pub fn run(path: &Path, options: &BenchOptions) -> Result<Report, BenchError> {
         let (_, reference) = run_once(engines[reference_engine].1.as_ref(), set, threads, true);
         let mut times: Vec<Vec<Duration>> = vec![Vec::new(); engines.len()];
         let mut agreement = vec![None; engines.len()];
-        for (i, (_, tracer)) in engines.iter().enumerate() {
+        let mut strict = vec![None; engines.len()];
+        for (i, (e, tracer)) in engines.iter().enumerate() {
             let (_, answers) = run_once(tracer.as_ref(), set, threads, true);
-            let agree = answers
-                .iter()
-                .flatten()
-                .zip(reference.iter().flatten())
-                .filter(|(a, b)| a.agrees(b, 1e-4))
-                .count();
+            let (mut agree, mut exact) = (0, 0);
+            for (t, (ours, theirs)) in answers.iter().zip(&reference).enumerate() {
+                for (k, (a, b)) in ours.iter().zip(theirs).enumerate() {
+                    exact += a.agrees(b, 1e-4) as usize;
+                    if a.agrees_up_to_ties(b, 1e-4, &scene) {
+                        agree += 1;
+                    } else if let Some(out) = dump.as_mut() {
+                        let ray = &set.tiles[t][k];
+                        let _ = writeln!(
+                            out,
+                            "{} {} ray {:?} {:?} t_min {} t_max {}: {a:?} vs reference {b:?}",
+                            e.name(set.kind),
+                            set.kind.name(),
+                            ray.origin.to_array(),
+                            ray.dir.to_array(),
+                            ray.t_min,
+                            ray.t_max
+                        );
+                    }
+                }
+            }
             agreement[i] = Some(agree as f64 / rays as f64);
+            strict[i] = Some(exact as f64 / rays as f64);
         }
         for _ in 0..options.repeats {
             for (i, (_, tracer)) in engines.iter().enumerate() {
@@ -375,7 +480,8 @@ pub fn run(path: &Path, options: &BenchOptions) -> Result<Report, BenchError> {
             .iter()
             .zip(times)
             .zip(agreement)
-            .map(|(((e, _), t), agreement)| {
+            .zip(strict)
+            .map(|((((e, _), t), agreement), strict_agreement)| {
                 let (best, median) = best_median(rays, t);
                 Measurement {
                     engine: e.name(set.kind),
@@ -385,6 +491,7 @@ pub fn run(path: &Path, options: &BenchOptions) -> Result<Report, BenchError> {
                     best,
                     median,
                     agreement,
+                    strict_agreement,
                     embree8_ratio: None,
                 }
             })
@@ -402,7 +509,7 @@ pub fn run(path: &Path, options: &BenchOptions) -> Result<Report, BenchError> {
         lines.extend(measured);
     }
     Ok(Report {
-        scene: path.display().to_string(),
+        scene: label.to_string(),
         triangles: scene.triangle_count(),
         spheres: scene.sphere_count(),
         threads,
@@ -486,6 +593,9 @@ impl Report {
             if let Some(a) = m.agreement {
                 let _ = write!(s, ",\"agreement\":{a:.6}");
             }
+            if let Some(a) = m.strict_agreement {
+                let _ = write!(s, ",\"strict_agreement\":{a:.6}");
+            }
             s.push_str("}\n");
         }
         s
@@ -493,7 +603,7 @@ impl Report {
 }
 
 #[cfg(feature = "embree")]
-mod embree_bench {
+pub mod embree_bench {
     //! Embree as a bench engine: the same compiled triangles (and spheres as user geometry calling
     //! rt's own sphere test), the same rays, the same packets.
 
@@ -561,6 +671,15 @@ mod embree_bench {
     pub struct EmbreeTracer<'a> {
         pub scene: &'a Scene<'a>,
         pub engine: BenchEngine,
+    }
+
+    impl EmbreeTracer<'_> {
+        /// The answers of this Embree engine for one stream of rays of `kind`.
+        pub fn answers(&self, kind: Kind, rays: &[Ray]) -> Vec<Answer> {
+            let mut out = Vec::new();
+            self.trace(kind, rays, &mut out);
+            out
+        }
     }
 
     impl TileTracer for EmbreeTracer<'_> {

@@ -59,6 +59,9 @@ pub struct RenderArgs {
     /// Packing of reflection rays in the packet engine.
     #[arg(long, value_enum, default_value_t = Packings::default().reflection)]
     pub reflection_packing: Packing,
+    /// Shadow samples per area light (overrides the scene's `areasamples`; default 16).
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u32).range(1..=65536))]
+    pub area_samples: Option<u32>,
     #[command(flatten)]
     pub trace: TraceArgs,
 }
@@ -66,7 +69,11 @@ pub struct RenderArgs {
 #[derive(Args, Debug)]
 pub struct BenchArgs {
     /// The scene file.
-    pub scene: PathBuf,
+    #[arg(required_unless_present = "mesh")]
+    pub scene: Option<PathBuf>,
+    /// Benchmark a generated mesh of about this many triangles instead of a scene file.
+    #[arg(long, value_name = "TRIANGLES", conflicts_with = "scene")]
+    pub mesh: Option<usize>,
     /// Print one JSON object per line instead of a table.
     #[arg(long)]
     pub json: bool,
@@ -76,6 +83,10 @@ pub struct BenchArgs {
     /// Also trace the rays through Embree (needs the `embree` feature).
     #[arg(long)]
     pub embree: bool,
+    /// Write every ray on which an engine disagrees with the reference (Embree's single-ray
+    /// path with --embree, else rt's scalar path) to this file.
+    #[arg(long, value_name = "FILE")]
+    pub dump: Option<PathBuf>,
     #[command(flatten)]
     pub trace: TraceArgs,
 }

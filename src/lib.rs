@@ -3,7 +3,8 @@
 //! The modules follow the pipeline, each using only those before it:
 //! [`scene`] (text → description) → [`compile`] (flat arrays and BVH) → [`simd`] and [`trace`]
 //! (rays → hits) → [`shade`] (hits → colours) → [`image_io`] (colours → file), with [`render`]
-//! tying them together and [`bench`] measuring the tracers.
+//! tying them together and [`bench`] measuring the tracers. [`model`] (OBJ meshes) and [`texture`]
+//! (images) are the files the scene's `model` command loads.
 
 pub mod bench;
 pub mod compare;
@@ -11,8 +12,10 @@ pub mod compile;
 #[cfg(feature = "embree")]
 pub mod embree;
 pub mod image_io;
+pub mod model;
 pub mod render;
 pub mod scene;
 pub mod shade;
 pub mod simd;
+pub mod texture;
 pub mod trace;

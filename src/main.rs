@@ -102,8 +102,13 @@ fn run(cli: Cli) -> Result<()> {
                 repeats: args.repeats.max(1),
                 bvh: args.trace.bvh,
                 embree: args.embree,
+                dump: args.dump,
             };
-            let report = rt::bench::run(&args.scene, &options)?;
+            let report = match (&args.scene, args.mesh) {
+                (_, Some(triangles)) => rt::bench::run_generated(triangles, &options)?,
+                (Some(scene), None) => rt::bench::run(scene, &options)?,
+                (None, None) => unreachable!("clap requires a scene or --mesh"),
+            };
             if args.json {
                 print!("{}", report.json())
             } else {
@@ -128,6 +133,7 @@ fn run(cli: Cli) -> Result<()> {
                     reflection: args.reflection_packing,
                 },
                 compile: rt::compile::CompileOptions { bvh_quality: args.trace.bvh },
+                area_samples: args.area_samples,
                 ..RenderOptions::default()
             };
             let summary = render_file(&scene, args.output.as_deref(), &options, None, None)?;

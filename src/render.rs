@@ -22,6 +22,8 @@ pub struct RenderOptions {
     /// Tile edge in pixels.
     pub tile_size: u32,
     pub compile: CompileOptions,
+    /// Shadow samples per area light, overriding the scene's `areasamples` (`--area-samples`).
+    pub area_samples: Option<u32>,
 }
 
 impl Default for RenderOptions {
@@ -32,6 +34,7 @@ impl Default for RenderOptions {
             packings: Packings::default(),
             tile_size: 16,
             compile: CompileOptions::default(),
+            area_samples: None,
         }
     }
 }
@@ -191,7 +194,10 @@ pub fn render_file(
     let output = output_path(&desc, override_output);
     image_io::format_for(&output)?;
     let parse = start.elapsed();
-    let scene = compile(&desc, &options.compile);
+    let mut scene = compile(&desc, &options.compile);
+    if let Some(n) = options.area_samples {
+        scene.area_samples = n;
+    }
     let Some(rendered) = render(&scene, options, progress, cancel) else {
         return Err(RenderError::Cancelled(output));
     };

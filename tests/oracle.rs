@@ -146,3 +146,70 @@ fn axis_parallel_and_signed_zero_directions() {
         check_packets(&scene, &rays, name);
     }
 }
+
+#[test]
+fn single_ray_wide_bvh_equals_scalar() {
+    use rt::trace::single;
+    for name in SCENES {
+        let scene = compile_text(&scene_text(name));
+        let mut rays = random_rays(&scene, 4000, 13);
+        rays.push(Ray { origin: Vec3::new(f32::NAN, 0.0, 0.0), dir: Vec3::X, t_min: 0.0, t_max: 1.0 });
+        rays.push(Ray {
+            origin: Vec3::ZERO,
+            dir: Vec3::new(0.0, -0.0, 1e-40),
+            t_min: 0.0,
+            t_max: f32::INFINITY,
+        });
+        for (i, ray) in rays.iter().enumerate() {
+            assert_eq!(
+                single::intersect1(&scene, ray),
+                scalar::intersect(&scene, ray),
+                "{name}: ray {i} {ray:?}"
+            );
+            assert_eq!(
+                single::occluded1(&scene, ray),
+                scalar::occluded(&scene, ray),
+                "{name}: occluded ray {i}"
+            );
+        }
+    }
+}
+
+/// Groups of packets (as coherent streams are traced) against the scalar path, lane by lane.
+fn check_groups(scene: &rt::compile::CompiledScene, rays: &[Ray], name: &str) {
+    for (g, chunk) in rays.chunks(8 * 32).enumerate() {
+        let packets: Vec<Ray8> = chunk.chunks(8).map(Ray8::from_rays).collect();
+        let mut hits = vec![rt::trace::packet::Hit8::miss(rt::simd::F8::ZERO); packets.len()];
+        let mut blocked = vec![0u32; packets.len()];
+        traverse::intersect_group(scene, &packets, &mut hits);
+        traverse::occluded_group(scene, &packets, &mut blocked);
+        for (p, rays8) in chunk.chunks(8).enumerate() {
+            for (lane, ray) in rays8.iter().enumerate() {
+                let expect = scalar::intersect(scene, ray);
+                assert_eq!(hits[p].lane(lane), expect, "{name}: group {g} packet {p} lane {lane} {ray:?}");
+                assert_eq!(
+                    blocked[p] & (1 << lane) != 0,
+                    scalar::occluded(scene, ray),
+                    "{name}: occluded {g}/{p}/{lane}"
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn packet_groups_equal_scalar() {
+    for name in SCENES {
+        let scene = compile_text(&scene_text(name));
+        let (mut rays, mut pixels) = (Vec::new(), Vec::new());
+        let tile = rt::shade::camera::Tile { x0: 0, y0: 0, x1: scene.width, y1: scene.height };
+        rt::shade::camera::primary_rays(&scene.camera, &tile, &mut rays, &mut pixels);
+        check_groups(&scene, &rays, name);
+        // Incoherent groups, and groups of every size up to 33 packets with a partial last packet.
+        let random = random_rays(&scene, 3000, 17);
+        check_groups(&scene, &random, name);
+        for len in [1, 7, 9, 63, 65, 255, 257] {
+            check_groups(&scene, &random[..len], name);
+        }
+    }
+}

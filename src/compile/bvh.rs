@@ -214,3 +214,94 @@ pub fn depth(nodes: &[Node]) -> usize {
     }
     max
 }
+
+/// Children per wide node.
+pub const WIDTH: usize = 8;
+
+/// A node of the 8-wide BVH used for single-ray traversal: the bounds of up to eight children in
+/// SoA form (one `f32x8` per plane), so that one ray is tested against all of them at once.
+///
+/// Invariants: lane `i` is a child when bit `i` of `valid` is set; `child[i]` is then either the
+/// index of another wide node or, with [`WIDE_LEAF`] set, the index of a leaf in the binary
+/// [`Node`] array, whose primitive range it shares.
+#[derive(Clone, Copy, Debug)]
+#[repr(C, align(64))]
+pub struct WideNode {
+    pub min: [[f32; WIDTH]; 3],
+    pub max: [[f32; WIDTH]; 3],
+    pub child: [u32; WIDTH],
+    pub valid: u32,
+}
+
+const _: () = assert!(size_of::<WideNode>() == 256);
+
+/// Marks a wide-node child that is a leaf of the binary tree.
+pub const WIDE_LEAF: u32 = 1 << 31;
+
+/// Collapses the binary tree into an 8-wide one: each wide node takes its binary node's children
+/// and keeps opening the inner child of largest surface area until it has eight (the usual
+/// collapse of Wald, Benthin and Boulos, "Getting Rid of Packets", RT 2008, for 4-wide nodes).
+///
+/// Returns the wide nodes and the depth of the wide tree.
+pub fn widen(nodes: &[Node]) -> (Vec<WideNode>, usize) {
+    let area = |n: &Node| {
+        let d = [n.max[0] - n.min[0], n.max[1] - n.min[1], n.max[2] - n.min[2]];
+        d[0] * d[1] + d[1] * d[2] + d[2] * d[0]
+    };
+    let mut wide = Vec::new();
+    // (binary node, wide slot, depth of the slot)
+    let mut work = vec![(0usize, 0usize, 1usize)];
+    let mut depth = 1;
+    wide.push(empty_wide());
+    while let Some((src, dst, d)) = work.pop() {
+        depth = depth.max(d);
+        let mut kids: Vec<usize> = match nodes[src].kind() {
+            NodeKind::Inner { left, .. } => vec![left as usize, left as usize + 1],
+            _ => vec![src],
+        };
+        loop {
+            if kids.len() >= WIDTH {
+                break;
+            }
+            let open = kids
+                .iter()
+                .enumerate()
+                .filter(|(_, k)| !nodes[**k].is_leaf())
+                .max_by(|a, b| area(&nodes[*a.1]).total_cmp(&area(&nodes[*b.1])))
+                .map(|(i, _)| i);
+            let Some(i) = open else { break };
+            let k = kids.swap_remove(i);
+            let NodeKind::Inner { left, .. } = nodes[k].kind() else { unreachable!() };
+            kids.push(left as usize);
+            kids.push(left as usize + 1);
+        }
+        let mut node = empty_wide();
+        for (lane, &k) in kids.iter().enumerate() {
+            let n = &nodes[k];
+            for a in 0..3 {
+                node.min[a][lane] = n.min[a];
+                node.max[a][lane] = n.max[a];
+            }
+            node.valid |= 1 << lane;
+            node.child[lane] = if n.is_leaf() {
+                WIDE_LEAF | k as u32
+            } else {
+                let slot = wide.len();
+                wide.push(empty_wide());
+                work.push((k, slot, d + 1));
+                slot as u32
+            };
+        }
+        wide[dst] = node;
+    }
+    (wide, depth)
+}
+
+fn empty_wide() -> WideNode {
+    WideNode {
+        min: [[f32::INFINITY; WIDTH]; 3],
+        max: [[f32::NEG_INFINITY; WIDTH]; 3],
+        child: [u32::MAX; WIDTH],
+        valid: 0,
+    }
+}

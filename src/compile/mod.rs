@@ -2,16 +2,22 @@
 //!
 //! Transforms are applied here (vertices by `world_from_object`, normals by its inverse
 //! transpose); spheres keep their transform as a map to the unit sphere, so that under a
-//! non-uniform scale they are exact ellipsoids. Primitives are stored in BVH leaf order.
+//! non-uniform scale they are exact ellipsoids. Primitives are stored in BVH leaf order. The
+//! triangles of `model`s follow the scene's own triangles in the input to the BVH build.
+//!
+//! What the format's extension adds (area lights, translucency, refraction, textures) is compiled
+//! only for scenes that use it: [`Features`] says which, and its data is in `Option`s that are
+//! `None` otherwise.
 
 pub mod bvh;
 pub mod soa;
 
-pub use bvh::{BvhQuality, Node, NodeKind};
+pub use bvh::{BvhQuality, Node, NodeKind, WIDE_LEAF, WideNode};
 pub use soa::{SphereSoa, TriangleSoa};
 
-use crate::scene::{LightDesc, Material, SceneDesc};
-use glam::{Affine3A, Mat3, Vec3};
+use crate::scene::{DEFAULT_AREA_SAMPLES, LightDesc, Material, Optics, SceneDesc};
+use crate::texture::Texture;
+use glam::{Affine3A, Mat3, Vec2, Vec3};
 use obvhs::aabb::Aabb;
 use std::time::{Duration, Instant};
 
@@ -49,6 +55,9 @@ pub enum Light {
     Directional { direction: Vec3, color: Vec3 },
     /// Attenuation is (constant, linear, quadratic) in the distance.
     Point { position: Vec3, color: Vec3, attenuation: Vec3 },
+    /// A sphere of light (the extension's `area`), sampled for soft shadows; attenuation as for
+    /// point lights, in the distance to each sample point.
+    Area { center: Vec3, radius: f32, color: Vec3, attenuation: Vec3 },
 }
 
 /// Which kernels and streams a scene needs; the renderer runs nothing else.
@@ -62,6 +71,15 @@ pub struct Features {
     pub reflection: bool,
     /// Some triangle interpolates vertex normals.
     pub vertex_normals: bool,
+    /// Extension: some light is an `area` light (sampled shadow rays).
+    pub area_lights: bool,
+    /// Extension: some material lets light through (`translucency` > 0): secondary rays through
+    /// surfaces, and shadow rays that pass translucent occluders.
+    pub translucency: bool,
+    /// Extension: some translucent material refracts (`dielectric` > 0).
+    pub refraction: bool,
+    /// Extension: some triangle is textured (`model`).
+    pub textures: bool,
 }
 
 /// Identifies a primitive: triangles are `0..triangle_count`, spheres follow.
@@ -69,6 +87,32 @@ pub type PrimId = u32;
 
 /// Marks a miss in hit records.
 pub const NO_HIT: PrimId = u32::MAX;
+
+/// Marks a triangle without a texture in [`Texturing::texture`].
+pub const NO_TEXTURE: u32 = u32::MAX;
+
+/// Shading data of textured triangles (by [`PrimId`], triangles only), apart from the
+/// intersection arrays.
+pub struct Texturing {
+    /// Index into `textures`, or [`NO_TEXTURE`].
+    pub texture: Vec<u32>,
+    /// Texture coordinates of the three vertices.
+    pub uv: Vec<[Vec2; 3]>,
+    pub textures: Vec<Texture>,
+}
+
+impl Texturing {
+    /// The texel colour at barycentrics (u, v) of triangle `prim`, if it is textured.
+    #[inline]
+    pub fn texel(&self, prim: usize, u: f32, v: f32) -> Option<Vec3> {
+        let id = *self.texture.get(prim)?;
+        if id == NO_TEXTURE {
+            return None;
+        }
+        let [a, b, c] = self.uv[prim];
+        Some(self.textures[id as usize].sample((1.0 - u - v) * a + u * b + v * c))
+    }
+}
 
 /// The compiled scene: everything rendering reads, nothing it does not.
 pub struct CompiledScene {
@@ -87,7 +131,17 @@ pub struct CompiledScene {
     /// `world_from_unit` of each sphere (the inverse of its intersection map), for shading.
     pub sphere_world_from_unit: Vec<Affine3A>,
     pub lights: Vec<Light>,
+    /// Extension: optics of each material (by material index), only if some is translucent.
+    pub optics: Option<Vec<Optics>>,
+    /// Extension: textures of model triangles, only if the scene has models.
+    pub texturing: Option<Texturing>,
+    /// Shadow samples per area light and shading point.
+    pub area_samples: u32,
     pub nodes: Vec<Node>,
+    /// The same tree collapsed to 8-wide nodes, for single-ray traversal of incoherent rays.
+    pub wide: Vec<WideNode>,
+    /// Depth of the wide tree.
+    pub wide_depth: usize,
     /// Depth of the BVH, which bounds every traversal stack.
     pub bvh_depth: usize,
     pub features: Features,
@@ -111,9 +165,21 @@ impl CompiledScene {
         self.triangle_count() + self.sphere_count()
     }
 
+    /// The optics of a material: opaque unless the scene has translucent materials.
+    #[inline]
+    pub fn optics_of(&self, material: u32) -> Optics {
+        match &self.optics {
+            Some(o) => o[material as usize],
+            None => Optics::default(),
+        }
+    }
+
     /// Bytes of the arrays the traversal reads (nodes and intersection data).
     pub fn trace_bytes(&self) -> usize {
-        self.nodes.len() * size_of::<Node>() + self.triangles.bytes() + self.spheres.bytes()
+        self.nodes.len() * size_of::<Node>()
+            + self.wide.len() * size_of::<WideNode>()
+            + self.triangles.bytes()
+            + self.spheres.bytes()
     }
 }
 
@@ -140,7 +206,8 @@ pub fn compile(desc: &SceneDesc, options: &CompileOptions) -> CompiledScene {
     let mut tri_bounds = Vec::with_capacity(desc.triangles.len());
     let normal_from_object: Vec<Mat3> =
         desc.transforms.iter().map(|m| Mat3::from_mat4(*m).inverse().transpose()).collect();
-    let vertex_normals = desc.triangles.iter().any(|t| t.normals.is_some());
+    let vertex_normals = desc.triangles.iter().any(|t| t.normals.is_some())
+        || desc.models.iter().any(|m| desc.meshes[m.mesh as usize].normals.is_some());
     let mut world_normals = Vec::new();
     for t in &desc.triangles {
         let m = desc.transforms[t.transform as usize];
@@ -153,6 +220,34 @@ pub fn compile(desc: &SceneDesc, options: &CompileOptions) -> CompiledScene {
                 None => [(p[1] - p[0]).cross(p[2] - p[0]).normalize_or_zero(); 3],
             };
             world_normals.push(n);
+        }
+    }
+
+    // Model triangles after them, with their material, line and texture coordinates.
+    let textured = !desc.models.is_empty();
+    let mut model_tris: Vec<(u32, u32, u32)> = Vec::new();
+    let mut world_uvs = Vec::new();
+    for model in &desc.models {
+        let mesh = &desc.meshes[model.mesh as usize];
+        let m = desc.transforms[model.transform as usize];
+        let nm = normal_from_object[model.transform as usize];
+        let positions: Vec<Vec3> = mesh.positions.iter().map(|&p| m.transform_point3(p)).collect();
+        for t in &mesh.triangles {
+            let p = t.map(|i| positions[i as usize]);
+            tri_bounds.push(Aabb::from_points(&p.map(Into::into)));
+            world_tris.push(p);
+            if vertex_normals {
+                let n = match &mesh.normals {
+                    Some(n) => t.map(|i| (nm * n[i as usize]).normalize_or_zero()),
+                    None => [(p[1] - p[0]).cross(p[2] - p[0]).normalize_or_zero(); 3],
+                };
+                world_normals.push(n);
+            }
+            world_uvs.push(match &mesh.uvs {
+                Some(uv) => t.map(|i| uv[i as usize]),
+                None => [Vec2::ZERO; 3],
+            });
+            model_tris.push((model.material, model.line, model.texture));
         }
     }
 
@@ -172,6 +267,7 @@ pub fn compile(desc: &SceneDesc, options: &CompileOptions) -> CompiledScene {
 
     let bvh_start = Instant::now();
     let flat = bvh::build(&tri_bounds, &sphere_bounds, options.bvh_quality);
+    let (wide, wide_depth) = bvh::widen(&flat.nodes);
     let bvh_build_time = bvh_start.elapsed();
 
     let mut triangles = TriangleSoa::default();
@@ -180,13 +276,27 @@ pub fn compile(desc: &SceneDesc, options: &CompileOptions) -> CompiledScene {
     let mut material = Vec::with_capacity(desc.triangles.len() + desc.spheres.len());
     let mut line = Vec::with_capacity(material.capacity());
     let mut normals_out = vertex_normals.then(|| Vec::with_capacity(desc.triangles.len()));
+    let own = desc.triangles.len();
+    let mut texturing = textured.then(|| Texturing {
+        texture: Vec::with_capacity(world_tris.len()),
+        uv: Vec::with_capacity(world_tris.len()),
+        textures: desc.textures.clone(),
+    });
     for &i in &flat.triangle_order {
         let i = i as usize;
         triangles.push(world_tris[i]);
-        material.push(desc.triangles[i].material);
-        line.push(desc.triangles[i].line);
+        let (m, l, texture) = match i.checked_sub(own) {
+            None => (desc.triangles[i].material, desc.triangles[i].line, NO_TEXTURE),
+            Some(k) => model_tris[k],
+        };
+        material.push(m);
+        line.push(l);
         if let Some(n) = normals_out.as_mut() {
             n.push(world_normals[i]);
+        }
+        if let Some(tx) = texturing.as_mut() {
+            tx.texture.push(texture);
+            tx.uv.push(i.checked_sub(own).map_or([Vec2::ZERO; 3], |k| world_uvs[k]));
         }
     }
     for &i in &flat.sphere_order {
@@ -197,7 +307,7 @@ pub fn compile(desc: &SceneDesc, options: &CompileOptions) -> CompiledScene {
         line.push(desc.spheres[i].line);
     }
 
-    let lights: Vec<Light> = desc
+    let mut lights: Vec<Light> = desc
         .lights
         .iter()
         .map(|l| match *l {
@@ -209,6 +319,13 @@ pub fn compile(desc: &SceneDesc, options: &CompileOptions) -> CompiledScene {
             }
         })
         .collect();
+    lights.extend(desc.area_lights.iter().map(|a| Light::Area {
+        center: a.center,
+        radius: a.radius,
+        color: a.color,
+        attenuation: a.attenuation,
+    }));
+    let translucency = desc.optics.iter().any(|o| !o.is_opaque());
 
     let lit = desc.materials.iter().any(|m| m.diffuse != Vec3::ZERO || m.specular != Vec3::ZERO);
     let features = Features {
@@ -217,6 +334,10 @@ pub fn compile(desc: &SceneDesc, options: &CompileOptions) -> CompiledScene {
         shadows: !lights.is_empty() && lit,
         reflection: desc.max_depth > 1 && desc.materials.iter().any(|m| m.specular != Vec3::ZERO),
         vertex_normals,
+        area_lights: !desc.area_lights.is_empty(),
+        translucency,
+        refraction: desc.optics.iter().any(|o| !o.is_opaque() && o.ior > 0.0),
+        textures: textured,
     };
     let bvh_depth = bvh::depth(&flat.nodes);
     CompiledScene {
@@ -231,7 +352,12 @@ pub fn compile(desc: &SceneDesc, options: &CompileOptions) -> CompiledScene {
         vertex_normals: normals_out,
         sphere_world_from_unit,
         lights,
+        optics: translucency.then(|| desc.optics.clone()),
+        texturing,
+        area_samples: desc.area_samples.map_or(DEFAULT_AREA_SAMPLES, |(n, _)| n),
         nodes: flat.nodes,
+        wide,
+        wide_depth,
         bvh_depth,
         features,
         line,

@@ -61,6 +61,12 @@ pub enum SceneErrorKind {
     ImageTooLarge { width: u64, height: u64, bytes: u128, limit: u64, bytes_per_pixel: u64 },
     #[error("{0}")]
     Missing(String),
+    /// A `model` mesh that could not be loaded.
+    #[error(transparent)]
+    Model(#[from] crate::model::ModelError),
+    /// A `model` texture that could not be loaded.
+    #[error(transparent)]
+    Texture(#[from] crate::texture::TextureError),
 }
 
 fn parameters(n: usize, signature: &str) -> String {

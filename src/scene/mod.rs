@@ -10,6 +10,8 @@ mod parser;
 pub use error::{SceneError, SceneErrorKind, SceneErrors, Span, human_bytes};
 pub use parser::{Limits, parse_file, parse_str};
 
+use crate::model::Mesh;
+use crate::texture::Texture;
 use glam::{Mat4, Vec3};
 use std::path::PathBuf;
 
@@ -51,6 +53,60 @@ impl Default for Material {
     }
 }
 
+/// What the format's extension adds to a material: how much light passes through a surface and
+/// how it bends. Current when a primitive is declared, like [`Material`]; `optics[i]` of a
+/// [`SceneDesc`] goes with `materials[i]`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Optics {
+    /// `translucency t`: the share of light that passes through, in [0, 1]; the course's terms
+    /// are weighted by `1 - t`.
+    pub translucency: f32,
+    /// `dielectric n`: the index of refraction of the passing light; 0 (the default) lets it pass
+    /// straight on.
+    pub ior: f32,
+}
+
+impl Default for Optics {
+    /// Opaque: nothing passes through.
+    fn default() -> Self {
+        Optics { translucency: 0.0, ior: 0.0 }
+    }
+}
+
+impl Optics {
+    /// Whether the surface is plain course material.
+    pub fn is_opaque(&self) -> bool {
+        self.translucency == 0.0
+    }
+}
+
+/// Default number of shadow samples of an area light (`areasamples`, `--area-samples`).
+pub const DEFAULT_AREA_SAMPLES: u32 = 16;
+
+/// `area x y z radius [r g b]`: a spherical light, world space, with the `attenuation` current
+/// then. The 4-parameter form is a white light (colour 1 1 1).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct AreaLightDesc {
+    pub center: Vec3,
+    pub radius: f32,
+    pub color: Vec3,
+    pub attenuation: Vec3,
+    pub line: u32,
+}
+
+/// `model texture mesh`: a loaded OBJ mesh placed under a transform and material, textured.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct ModelDesc {
+    /// Index into [`SceneDesc::meshes`] (a file used twice is loaded once).
+    pub mesh: u32,
+    /// Index into [`SceneDesc::textures`].
+    pub texture: u32,
+    pub transform: u32,
+    pub material: u32,
+    pub object: u32,
+    pub line: u32,
+}
+
 /// A triangle in object space. `normals` is set for `trinormal`.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct TriangleDesc {
@@ -86,8 +142,8 @@ pub enum LightDesc {
     Point { position: Vec3, color: Vec3, attenuation: Vec3 },
 }
 
-/// An object: the primitives declared under one transform between push/pop (or one sphere). The
-/// packet engine bounds each object with a sphere.
+/// An object: the primitives declared under one transform between push/pop (or one sphere, or one
+/// model). The packet engine bounds each object with a sphere.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct ObjectDesc {
     pub transform: u32,
@@ -113,4 +169,14 @@ pub struct SceneDesc {
     pub triangles: Vec<TriangleDesc>,
     pub spheres: Vec<SphereDesc>,
     pub lights: Vec<LightDesc>,
+    /// Extension: the optics of each material (same indices as `materials`).
+    pub optics: Vec<Optics>,
+    /// Extension: spherical lights, in declaration order (after `lights` when shading).
+    pub area_lights: Vec<AreaLightDesc>,
+    /// Extension: `areasamples n` with its line, if given.
+    pub area_samples: Option<(u32, u32)>,
+    /// Extension: OBJ meshes and images, each loaded once, and the models that place them.
+    pub meshes: Vec<Mesh>,
+    pub textures: Vec<Texture>,
+    pub models: Vec<ModelDesc>,
 }

@@ -7,11 +7,15 @@
 
 use super::error::{SceneError, SceneErrorKind, SceneErrors, Span};
 use super::{
-    CameraDesc, DEFAULT_MAX_DEPTH, LightDesc, Material, ObjectDesc, SceneDesc, SphereDesc, TriangleDesc,
+    AreaLightDesc, CameraDesc, DEFAULT_MAX_DEPTH, LightDesc, Material, ModelDesc, ObjectDesc, Optics,
+    SceneDesc, SphereDesc, TriangleDesc,
 };
+use crate::model::Mesh;
+use crate::texture::Texture;
 use glam::{DVec3, Mat4, Vec3};
+use std::collections::HashMap;
 use std::num::IntErrorKind;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 /// Bounds checked before anything is allocated from a number in the file.
 #[derive(Clone, Copy, Debug)]
@@ -20,8 +24,11 @@ pub struct Limits {
     pub max_pixels: u64,
     /// Largest `maxdepth`.
     pub max_depth: u32,
-    /// Largest number of vertices plus vertex normals.
+    /// Largest number of vertices plus vertex normals; also the most triangles all `model`s
+    /// may hold together.
     pub max_vertices: u64,
+    /// Largest `areasamples`.
+    pub max_area_samples: u32,
 }
 
 /// Bytes a render holds per pixel: an f32 RGB accumulator and the 8-bit image.
@@ -29,7 +36,7 @@ pub const BYTES_PER_PIXEL: u64 = 12 + 3;
 
 impl Default for Limits {
     fn default() -> Self {
-        Limits { max_pixels: 1 << 28, max_depth: 64, max_vertices: 1 << 28 }
+        Limits { max_pixels: 1 << 28, max_depth: 64, max_vertices: 1 << 28, max_area_samples: 1 << 16 }
     }
 }
 
@@ -93,6 +100,18 @@ struct Parser {
     triangles: Vec<TriangleDesc>,
     spheres: Vec<SphereDesc>,
     lights: Vec<LightDesc>,
+    optics: Optics,
+    optics_list: Vec<Optics>,
+    area_lights: Vec<AreaLightDesc>,
+    area_samples: Option<(u32, u32)>,
+    meshes: Vec<Mesh>,
+    /// Index of each mesh and texture by the path it was loaded from.
+    mesh_index: HashMap<PathBuf, u32>,
+    textures: Vec<Texture>,
+    texture_index: HashMap<PathBuf, u32>,
+    models: Vec<ModelDesc>,
+    /// Triangles of all models so far.
+    model_triangles: u64,
 }
 
 type KindResult<T> = std::result::Result<T, SceneErrorKind>;
@@ -122,6 +141,16 @@ impl Parser {
             triangles: Vec::new(),
             spheres: Vec::new(),
             lights: Vec::new(),
+            optics: Optics::default(),
+            optics_list: Vec::new(),
+            area_lights: Vec::new(),
+            area_samples: None,
+            meshes: Vec::new(),
+            mesh_index: HashMap::new(),
+            textures: Vec::new(),
+            texture_index: HashMap::new(),
+            models: Vec::new(),
+            model_triangles: 0,
         }
     }
 
@@ -293,6 +322,56 @@ impl Parser {
                 self.material.shininess = s;
                 self.material_index = None;
             }
+            "area" => {
+                // `area x y z r` (white) or `area x y z r  R G B`.
+                let v: [f32; 7] = match args.len() {
+                    4 => {
+                        let [x, y, z, r] = numbers(args, signature)?;
+                        [x, y, z, r, 1.0, 1.0, 1.0]
+                    }
+                    7 => numbers(args, signature)?,
+                    n => {
+                        return Err(invalid(format!(
+                            "expected 4 parameters (x y z radius) or 7 ({signature}), found {n}"
+                        )));
+                    }
+                };
+                if v[3] <= 0.0 {
+                    return Err(invalid(format!("radius must be positive, found {}", v[3])));
+                }
+                let center = self.top().transform_point3(Vec3::new(v[0], v[1], v[2]));
+                let color = colour(v[4], v[5], v[6])?;
+                let attenuation = self.attenuation;
+                self.area_lights.push(AreaLightDesc { center, radius: v[3], color, attenuation, line });
+            }
+            "areasamples" => {
+                let [n] = integers(args, signature)?;
+                let max = self.limits.max_area_samples;
+                if !(1..=i64::from(max)).contains(&n) {
+                    return Err(invalid(format!("areasamples must be from 1 to {max}, found {n}")));
+                }
+                self.area_samples = Some((n as u32, line));
+            }
+            "dielectric" => {
+                let [n] = numbers(args, signature)?;
+                if n < 0.0 {
+                    return Err(invalid(format!("index of refraction must be non-negative, found {n}")));
+                }
+                self.optics.ior = n;
+                self.material_index = None;
+            }
+            "translucency" => {
+                let [t] = numbers(args, signature)?;
+                if !(0.0..=1.0).contains(&t) {
+                    return Err(invalid(format!("translucency must be from 0 to 1, found {t}")));
+                }
+                self.optics.translucency = t;
+                self.material_index = None;
+            }
+            "model" => {
+                let [texture, mesh] = count(args, signature)?;
+                self.model(texture, mesh, line)?;
+            }
             _ => {
                 return Err(SceneErrorKind::UnknownCommand {
                     command: command.to_string(),
@@ -356,8 +435,66 @@ impl Parser {
     fn material_index(&mut self) -> u32 {
         *self.material_index.get_or_insert_with(|| {
             self.materials.push(self.material);
+            self.optics_list.push(self.optics);
             (self.materials.len() - 1) as u32
         })
+    }
+
+    /// A path in the scene relative to the scene file's folder.
+    fn resolve(&self, name: &str) -> PathBuf {
+        self.path.parent().unwrap_or(Path::new("")).join(name)
+    }
+
+    /// `model texture mesh`: loads both (once per file), and makes the model one object.
+    fn model(&mut self, texture: &str, mesh: &str, line: u32) -> KindResult<()> {
+        let texture_path = self.resolve(texture);
+        let mesh_path = self.resolve(mesh);
+        // Both files are checked, so that one run reports both when both are bad.
+        let texture = match self.texture_index.get(&texture_path) {
+            Some(&i) => Ok(i),
+            None => Texture::load(&texture_path).map(|t| {
+                self.textures.push(t);
+                let i = (self.textures.len() - 1) as u32;
+                self.texture_index.insert(texture_path, i);
+                i
+            }),
+        };
+        let mesh = match self.mesh_index.get(&mesh_path) {
+            Some(&i) => Ok(i),
+            None => {
+                let room = self.limits.max_vertices.saturating_sub(self.model_triangles);
+                Mesh::load(&mesh_path, usize::try_from(room).unwrap_or(usize::MAX)).map(|m| {
+                    self.meshes.push(m);
+                    let i = (self.meshes.len() - 1) as u32;
+                    self.mesh_index.insert(mesh_path, i);
+                    i
+                })
+            }
+        };
+        let (texture, mesh) = match (texture, mesh) {
+            (Ok(t), Ok(m)) => (t, m),
+            (Err(t), Err(m)) => {
+                self.error(line, "model", SceneErrorKind::Texture(t));
+                return Err(SceneErrorKind::Model(m));
+            }
+            (Err(t), _) => return Err(SceneErrorKind::Texture(t)),
+            (_, Err(m)) => return Err(SceneErrorKind::Model(m)),
+        };
+        let triangles = self.meshes[mesh as usize].triangles.len() as u64;
+        if self.model_triangles + triangles > self.limits.max_vertices {
+            return Err(invalid(format!(
+                "models would hold more than {} triangles together",
+                self.limits.max_vertices
+            )));
+        }
+        self.model_triangles += triangles;
+        let transform = self.transform_index();
+        let object = self.new_object(transform, line);
+        // Triangles after the model are another object.
+        self.object = None;
+        let material = self.material_index();
+        self.models.push(ModelDesc { mesh, texture, transform, material, object, line });
+        Ok(())
     }
 
     fn new_object(&mut self, transform: u32, first_line: u32) -> u32 {
@@ -416,6 +553,12 @@ impl Parser {
             triangles: self.triangles,
             spheres: self.spheres,
             lights: self.lights,
+            optics: self.optics_list,
+            area_lights: self.area_lights,
+            area_samples: self.area_samples,
+            meshes: self.meshes,
+            textures: self.textures,
+            models: self.models,
         })
     }
 }
@@ -425,7 +568,7 @@ fn invalid(message: String) -> SceneErrorKind {
 }
 
 /// Every command of the format with the names of its parameters.
-const COMMANDS: [(&str, &str); 24] = [
+const COMMANDS: [(&str, &str); 29] = [
     ("size", "width height"),
     ("maxdepth", "depth"),
     ("output", "file name"),
@@ -450,6 +593,12 @@ const COMMANDS: [(&str, &str); 24] = [
     ("specular", "r g b"),
     ("emission", "r g b"),
     ("shininess", "exponent"),
+    // The extension: area lights, refraction, translucency, textured OBJ models.
+    ("area", "x y z radius r g b"),
+    ("areasamples", "count"),
+    ("dielectric", "index"),
+    ("translucency", "share"),
+    ("model", "texture mesh"),
 ];
 
 /// The parameter names of a command, `None` for an unknown command.

@@ -10,17 +10,31 @@
 //! The formula, per hit with throughput `T`:
 //! `T · (A + E + Σᵢ Vᵢ · Lᵢ / att(r) · (D · max(N·Lᵢ, 0) + S · max(N·Hᵢ, 0)^s))`, then the mirror ray
 //! carries `T · S`.
+//!
+//! The format's extension, only in scenes that use it ([`crate::compile::Features`]):
+//! - A texel `K` of a model multiplies `A` and `D`.
+//! - An area light adds `N` shadow rays per hit, each with `1/N` of its light ([`light`]).
+//! - A translucent surface (`translucency t`) weights every term above, the mirror ray included,
+//!   by `1 − t`, and passes `T · t` on: straight through, or for a `dielectric` split by the
+//!   Fresnel reflectance `F` ([`optics`]) into `T · t · F` added to the mirror ray and
+//!   `T · t · (1 − F)` along the refracted ray. Each ray carries the index of the medium it is in.
+//! - Shadow rays pass translucent occluders, keeping `t` of the light at each surface they cross
+//!   (straight on, unrefracted), up to [`MAX_SHADOW_CROSSINGS`] surfaces.
 
 pub mod camera;
 pub mod light;
+pub mod optics;
 
-use crate::compile::{CompiledScene, NO_HIT};
+use crate::compile::{CompiledScene, Light, NO_HIT};
 use crate::trace::scalar::gamma;
 use crate::trace::sphere::Sph;
-use crate::trace::stream::{Packings, Tracer};
+use crate::trace::stream::{Packing, Packings, Tracer};
 use crate::trace::{Hit, Ray};
 use camera::Tile;
 use glam::Vec3;
+
+/// Surfaces a shadow ray may cross before it counts as blocked.
+pub const MAX_SHADOW_CROSSINGS: usize = 16;
 
 /// A hit turned into what shading needs, in world space.
 #[derive(Clone, Copy, Debug)]
@@ -96,7 +110,10 @@ impl Surface {
     }
 }
 
-/// Rays of each kind traced for a tile (or a whole image).
+/// Rays of each kind traced for a tile (or a whole image). `reflection` counts every secondary ray
+/// of the ray tree (mirror, Fresnel-reflected, refracted and passed-through rays); `shadow` counts
+/// area-light samples and, in scenes with translucency, the continuations of shadow rays past
+/// translucent surfaces.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct RayCounts {
     pub primary: u64,
@@ -116,21 +133,111 @@ impl RayCounts {
     }
 }
 
+/// What a ray of the ray tree carries to its pixel.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PathState {
+    /// Tile-local pixel.
+    pub pixel: u32,
+    pub throughput: Vec3,
+    /// Index of refraction of the medium the ray travels in: 1 outside every dielectric.
+    pub medium: f32,
+}
+
+/// What a hit passes on: the weight of its own (course) terms and the rays it spawns.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Scatter {
+    /// The throughput of the hit's ambient, emission and light terms: `T`, or `T · (1 − t)` on a
+    /// translucent surface.
+    pub local: Vec3,
+    /// The mirror ray (specular and Fresnel reflection together), if any.
+    pub reflected: Option<(Ray, PathState)>,
+    /// The ray through the surface (refracted, or straight on), if any.
+    pub transmitted: Option<(Ray, PathState)>,
+}
+
+/// The rays a hit spawns (none unless `secondary`, i.e. the ray tree may grow): `d` is the unit
+/// direction of the incoming ray.
+#[inline]
+pub fn scatter(
+    scene: &CompiledScene,
+    surface: &Surface,
+    d: Vec3,
+    path: &PathState,
+    secondary: bool,
+) -> Scatter {
+    let m = &scene.materials[surface.material as usize];
+    let optics = scene.optics_of(surface.material);
+    let t = optics.translucency;
+    let local = if t == 0.0 { path.throughput } else { path.throughput * (1.0 - t) };
+    let mut out = Scatter { local, reflected: None, transmitted: None };
+    if !secondary {
+        return out;
+    }
+    let mut reflect = scene.features.reflection && m.specular != Vec3::ZERO;
+    let mut mirror = if reflect { local * m.specular } else { Vec3::ZERO };
+    if t > 0.0 {
+        let through = path.throughput * t;
+        let (dir, weight, medium) = if optics.ior == 0.0 {
+            (Some(d), through, path.medium)
+        } else {
+            // Leaving the medium the ray is in, or entering this one from outside.
+            let (from, to) = if path.medium == 1.0 { (1.0, optics.ior) } else { (path.medium, 1.0) };
+            let i = optics::interface(d, surface.n, from / to);
+            if i.reflectance > 0.0 {
+                mirror += through * i.reflectance;
+                reflect = true;
+            }
+            let dir = i.refracted.filter(|_| i.reflectance < 1.0);
+            (dir, through * (1.0 - i.reflectance), to)
+        };
+        if let Some(dir) = dir {
+            let ray = Ray { origin: surface.offset_origin(dir), dir, t_min: 0.0, t_max: f32::INFINITY };
+            out.transmitted = Some((ray, PathState { pixel: path.pixel, throughput: weight, medium }));
+        }
+    }
+    if reflect {
+        let r = optics::reflect(d, surface.n);
+        let origin = surface.offset_origin(r);
+        let ray = Ray { origin, dir: r, t_min: 0.0, t_max: f32::INFINITY };
+        out.reflected = Some((ray, PathState { throughput: mirror, ..*path }));
+    }
+    out
+}
+
+/// A hit to light: its surface, incoming direction, pixel, the throughput of its light terms and
+/// its diffuse colour (textured or not).
+#[derive(Clone, Copy)]
+struct Lit {
+    surface: Surface,
+    d: Vec3,
+    pixel: u32,
+    weight: Vec3,
+    diffuse: Vec3,
+}
+
 /// Per-worker buffers, reused from tile to tile.
 #[derive(Default)]
 pub struct TileScratch {
-    /// Surface, incoming direction, pixel and throughput of each hit of the current depth.
-    surfaces: Vec<(Surface, Vec3, u32, Vec3)>,
+    /// The hits of the current depth that lights may reach.
+    surfaces: Vec<Lit>,
     rays: Vec<Ray>,
-    /// Tile-local pixel and throughput of each ray in `rays`.
-    paths: Vec<(u32, Vec3)>,
+    /// What each ray in `rays` carries.
+    paths: Vec<PathState>,
     hits: Vec<Hit>,
     shadow_rays: Vec<Ray>,
     /// Tile-local pixel and unshadowed contribution of each shadow ray.
     shadow_paths: Vec<(u32, Vec3)>,
+    /// The light point each shadow ray ends at (`None` at infinity), only with translucency.
+    shadow_targets: Vec<Option<Vec3>>,
     blocked: Vec<bool>,
+    /// The share of light each shadow ray lets through, only with translucency.
+    transmitted: Vec<f32>,
+    /// Shadow rays still crossing translucent surfaces: index, ray, target.
+    crossing: Vec<(u32, Ray, Option<Vec3>)>,
+    crossing_next: Vec<(u32, Ray, Option<Vec3>)>,
+    crossing_rays: Vec<Ray>,
     next_rays: Vec<Ray>,
-    next_paths: Vec<(u32, Vec3)>,
+    next_paths: Vec<PathState>,
     pixels: Vec<u32>,
 }
 
@@ -152,8 +259,10 @@ pub fn shade_tile(
     s.pixels.clear();
     camera::primary_rays(&scene.camera, tile, &mut s.rays, &mut s.pixels);
     s.paths.clear();
-    s.paths.extend(s.pixels.iter().map(|&p| (p, Vec3::ONE)));
+    s.paths.extend(s.pixels.iter().map(|&pixel| PathState { pixel, throughput: Vec3::ONE, medium: 1.0 }));
     counts.primary = s.rays.len() as u64;
+    let secondary_rays = features.reflection || features.translucency;
+    let inv_samples = 1.0 / scene.area_samples as f32;
 
     for depth in 0..scene.max_depth {
         if s.rays.is_empty() {
@@ -161,54 +270,96 @@ pub fn shade_tile(
         }
         let packing = if depth == 0 { packings.primary } else { packings.reflection };
         tracer.intersect(&s.rays, packing, &mut s.hits);
-        let spawn_mirror = features.reflection && depth + 1 < scene.max_depth;
+        let secondary = secondary_rays && depth + 1 < scene.max_depth;
         s.shadow_rays.clear();
         s.shadow_paths.clear();
+        s.shadow_targets.clear();
         s.next_rays.clear();
         s.next_paths.clear();
         s.surfaces.clear();
-        for ((ray, &(pixel, throughput)), hit) in s.rays.iter().zip(&s.paths).zip(&s.hits) {
+        for ((ray, path), hit) in s.rays.iter().zip(&s.paths).zip(&s.hits) {
             if !hit.is_hit() {
                 continue;
             }
             let surface = Surface::at(scene, ray, hit);
             let m = &scene.materials[surface.material as usize];
-            out[pixel as usize] += throughput * (m.ambient + m.emission);
+            let texel = match &scene.texturing {
+                Some(tx) => tx.texel(hit.prim as usize, hit.u, hit.v),
+                None => None,
+            };
+            let (ambient, diffuse) = match texel {
+                Some(k) => (m.ambient * k, m.diffuse * k),
+                None => (m.ambient, m.diffuse),
+            };
             let d = ray.dir.normalize();
-            if spawn_mirror && m.specular != Vec3::ZERO {
-                let r = d - 2.0 * d.dot(surface.n) * surface.n;
-                let origin = surface.offset_origin(r);
-                s.next_rays.push(Ray { origin, dir: r, t_min: 0.0, t_max: f32::INFINITY });
-                s.next_paths.push((pixel, throughput * m.specular));
+            let sc = scatter(scene, &surface, d, path, secondary);
+            out[path.pixel as usize] += sc.local * (ambient + m.emission);
+            for (ray, next) in [sc.reflected, sc.transmitted].into_iter().flatten() {
+                s.next_rays.push(ray);
+                s.next_paths.push(next);
             }
             if features.shadows {
-                s.surfaces.push((surface, d, pixel, throughput));
+                s.surfaces.push(Lit { surface, d, pixel: path.pixel, weight: sc.local, diffuse });
             }
         }
         // Shadow rays light by light, so that each light's rays form a coherent run; per pixel
-        // the contributions still arrive in light order.
-        for light in &scene.lights {
-            for &(surface, d, pixel, throughput) in &s.surfaces {
-                let m = &scene.materials[surface.material as usize];
-                let ls = light::sample(light, surface.p);
-                let n_dot_l = surface.n.dot(ls.l).max(0.0);
-                let h = (ls.l - d).normalize_or_zero();
-                let n_dot_h = surface.n.dot(h).max(0.0);
-                let spec = if m.specular == Vec3::ZERO { 0.0 } else { n_dot_h.powf(m.shininess) };
-                let c = throughput * ls.radiance * (m.diffuse * n_dot_l + m.specular * spec);
-                if c == Vec3::ZERO {
-                    continue;
+        // the contributions still arrive in light order (then sample order).
+        for (index, light) in scene.lights.iter().enumerate() {
+            match *light {
+                Light::Area { center, radius, color, attenuation } => {
+                    let n = scene.area_samples;
+                    for lit in &s.surfaces {
+                        let m = &scene.materials[lit.surface.material as usize];
+                        let (x, y) = (lit.pixel % tile.width(), lit.pixel / tile.width());
+                        let pattern = light::hash(&[tile.x0 + x, tile.y0 + y, index as u32, depth]);
+                        for k in 0..n {
+                            let xi = light::cmj(k, n, pattern);
+                            let ls =
+                                light::sample_area(center, radius, color, attenuation, lit.surface.p, xi);
+                            let c = light_term(lit, m, &ls, ls.radiance * inv_samples);
+                            if c == Vec3::ZERO {
+                                continue;
+                            }
+                            s.shadow_rays.push(ls.shadow_ray(lit.surface.offset_origin(ls.l)));
+                            s.shadow_paths.push((lit.pixel, c));
+                            if features.translucency {
+                                s.shadow_targets.push(ls.position);
+                            }
+                        }
+                    }
                 }
-                s.shadow_rays.push(ls.shadow_ray(surface.offset_origin(ls.l)));
-                s.shadow_paths.push((pixel, c));
+                _ => {
+                    for lit in &s.surfaces {
+                        let m = &scene.materials[lit.surface.material as usize];
+                        let ls = light::sample(light, lit.surface.p);
+                        let c = light_term(lit, m, &ls, ls.radiance);
+                        if c == Vec3::ZERO {
+                            continue;
+                        }
+                        s.shadow_rays.push(ls.shadow_ray(lit.surface.offset_origin(ls.l)));
+                        s.shadow_paths.push((lit.pixel, c));
+                        if features.translucency {
+                            s.shadow_targets.push(ls.position);
+                        }
+                    }
+                }
             }
         }
         if !s.shadow_rays.is_empty() {
-            tracer.occluded(&s.shadow_rays, packings.shadow, &mut s.blocked);
             counts.shadow += s.shadow_rays.len() as u64;
-            for (&(pixel, c), &blocked) in s.shadow_paths.iter().zip(&s.blocked) {
-                if !blocked {
-                    out[pixel as usize] += c;
+            if features.translucency {
+                counts.shadow += transmittance(tracer, packings.shadow, s);
+                for (&(pixel, c), &share) in s.shadow_paths.iter().zip(&s.transmitted) {
+                    if share > 0.0 {
+                        out[pixel as usize] += c * share;
+                    }
+                }
+            } else {
+                tracer.occluded(&s.shadow_rays, packings.shadow, &mut s.blocked);
+                for (&(pixel, c), &blocked) in s.shadow_paths.iter().zip(&s.blocked) {
+                    if !blocked {
+                        out[pixel as usize] += c;
+                    }
                 }
             }
         }
@@ -217,4 +368,67 @@ pub fn shade_tile(
         counts.reflection += s.rays.len() as u64;
     }
     counts
+}
+
+/// The course's light terms of one light sample at a hit, before visibility: `radiance` is the
+/// sample's light divided by attenuation (and by the number of samples of an area light).
+#[inline(always)]
+fn light_term(lit: &Lit, m: &crate::scene::Material, ls: &light::LightSample, radiance: Vec3) -> Vec3 {
+    let n_dot_l = lit.surface.n.dot(ls.l).max(0.0);
+    let h = (ls.l - lit.d).normalize_or_zero();
+    let n_dot_h = lit.surface.n.dot(h).max(0.0);
+    let spec = if m.specular == Vec3::ZERO { 0.0 } else { n_dot_h.powf(m.shininess) };
+    lit.weight * radiance * (lit.diffuse * n_dot_l + m.specular * spec)
+}
+
+/// The share of light each of `s.shadow_rays` lets through, into `s.transmitted`: 1 for a free
+/// segment, 0 for one blocked by an opaque surface, and the product of the translucencies of the
+/// surfaces it crosses otherwise. Returns the number of continuation rays traced.
+fn transmittance(tracer: &mut Tracer, packing: Packing, s: &mut TileScratch) -> u64 {
+    let scene = tracer.scene;
+    s.transmitted.clear();
+    s.transmitted.resize(s.shadow_rays.len(), 1.0);
+    s.crossing.clear();
+    s.crossing.extend(
+        s.shadow_rays.iter().zip(&s.shadow_targets).enumerate().map(|(i, (r, t))| (i as u32, *r, *t)),
+    );
+    let mut extra = 0;
+    for crossing in 0..=MAX_SHADOW_CROSSINGS {
+        if s.crossing.is_empty() {
+            break;
+        }
+        if crossing == MAX_SHADOW_CROSSINGS {
+            for &(i, _, _) in &s.crossing {
+                s.transmitted[i as usize] = 0.0;
+            }
+            break;
+        }
+        s.crossing_rays.clear();
+        s.crossing_rays.extend(s.crossing.iter().map(|&(_, r, _)| r));
+        if crossing > 0 {
+            extra += s.crossing_rays.len() as u64;
+        }
+        tracer.intersect(&s.crossing_rays, packing, &mut s.hits);
+        s.crossing_next.clear();
+        for (&(i, ray, target), hit) in s.crossing.iter().zip(&s.hits) {
+            if !hit.is_hit() {
+                continue;
+            }
+            let surface = Surface::at(scene, &ray, hit);
+            let t = scene.optics_of(surface.material).translucency;
+            let share = &mut s.transmitted[i as usize];
+            *share *= t;
+            if *share == 0.0 {
+                continue;
+            }
+            let origin = surface.offset_origin(ray.dir);
+            let next = match target {
+                Some(q) => Ray { origin, dir: q - origin, t_min: 0.0, t_max: light::SHADOW_END },
+                None => Ray { origin, ..ray },
+            };
+            s.crossing_next.push((i, next, target));
+        }
+        std::mem::swap(&mut s.crossing, &mut s.crossing_next);
+    }
+    extra
 }

@@ -8,6 +8,7 @@
 
 pub mod packet;
 pub mod scalar;
+pub mod single;
 pub mod sphere;
 pub mod stream;
 pub mod traverse;

@@ -2,7 +2,7 @@
 
 use super::{Hit, Ray};
 use crate::compile::NO_HIT;
-use crate::simd::{F8, I8, LANES, V3x8, safe_recip};
+use crate::simd::{self, F8, I8, LANES, V3x8, bits, mask_from_bits, safe_recip};
 
 /// Eight rays. Lanes whose bit is clear in `active` are ignored by every kernel; a lane with a NaN
 /// or infinite component, or an empty interval, is never active.
@@ -23,31 +23,51 @@ impl Ray8 {
     #[inline]
     pub fn from_rays(rays: &[Ray]) -> Ray8 {
         debug_assert!(rays.len() <= LANES);
-        let mut o = [[0.0f32; LANES]; 3];
-        let mut d = [[1.0f32; LANES]; 3];
-        let mut t_min = [0.0f32; LANES];
-        let mut t_max = [0.0f32; LANES];
-        let mut active = 0;
+        let mut a = [[0.0f32; LANES]; 8];
         for (lane, ray) in rays.iter().enumerate() {
-            if !ray.is_valid() {
-                continue;
-            }
-            for a in 0..3 {
-                o[a][lane] = ray.origin[a];
-                d[a][lane] = ray.dir[a];
-            }
-            t_min[lane] = ray.t_min;
-            t_max[lane] = ray.t_max;
-            active |= 1 << lane;
+            a[0][lane] = ray.origin.x;
+            a[1][lane] = ray.origin.y;
+            a[2][lane] = ray.origin.z;
+            a[3][lane] = ray.dir.x;
+            a[4][lane] = ray.dir.y;
+            a[5][lane] = ray.dir.z;
+            a[6][lane] = ray.t_min;
+            a[7][lane] = ray.t_max;
         }
-        let v = |a: [[f32; LANES]; 3]| V3x8 { x: F8::new(a[0]), y: F8::new(a[1]), z: F8::new(a[2]) };
-        let dir = v(d);
+        let origin = V3x8 { x: F8::new(a[0]), y: F8::new(a[1]), z: F8::new(a[2]) };
+        let dir = V3x8 { x: F8::new(a[3]), y: F8::new(a[4]), z: F8::new(a[5]) };
+        let (t_min, t_max) = (F8::new(a[6]), F8::new(a[7]));
+        // The lanes that `Ray::is_valid` accepts: finite origin and direction (x − x is 0 only
+        // for finite x), a non-zero direction, and t_min < t_max (false when either is NaN).
+        let zero = F8::ZERO;
+        let finite = |v: F8| simd::eq(v - v, zero);
+        let valid = finite(origin.x)
+            & finite(origin.y)
+            & finite(origin.z)
+            & finite(dir.x)
+            & finite(dir.y)
+            & finite(dir.z)
+            & !(simd::eq(dir.x, zero) & simd::eq(dir.y, zero) & simd::eq(dir.z, zero))
+            & simd::lt(t_min, t_max);
+        let active = bits(valid) & ((1u32 << rays.len()) - 1);
+        // Inactive lanes get a harmless ray so that no kernel computes with garbage.
+        let m = mask_from_bits(active);
+        let dir = V3x8 {
+            x: simd::select(m, dir.x, F8::ONE),
+            y: simd::select(m, dir.y, F8::ONE),
+            z: simd::select(m, dir.z, F8::ONE),
+        };
+        let origin = V3x8 {
+            x: simd::select(m, origin.x, zero),
+            y: simd::select(m, origin.y, zero),
+            z: simd::select(m, origin.z, zero),
+        };
         Ray8 {
-            origin: v(o),
+            origin,
             dir,
             inv_dir: V3x8 { x: safe_recip(dir.x), y: safe_recip(dir.y), z: safe_recip(dir.z) },
-            t_min: F8::new(t_min),
-            t_max: F8::new(t_max),
+            t_min: simd::select(m, t_min, zero),
+            t_max: simd::select(m, t_max, zero),
             active,
         }
     }
@@ -66,6 +86,15 @@ impl Hit8 {
     #[inline(always)]
     pub fn miss(t_max: F8) -> Hit8 {
         Hit8 { t: t_max, prim: I8::splat(NO_HIT as i32), u: F8::ZERO, v: F8::ZERO }
+    }
+
+    /// The hits of the first `out.len()` lanes.
+    #[inline]
+    pub fn write(&self, out: &mut [Hit]) {
+        let (t, prim, u, v) = (self.t.to_array(), self.prim.to_array(), self.u.to_array(), self.v.to_array());
+        for (lane, o) in out.iter_mut().enumerate() {
+            *o = Hit { t: t[lane], prim: prim[lane] as u32, u: u[lane], v: v[lane] };
+        }
     }
 
     /// The hit of one lane.

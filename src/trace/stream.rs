@@ -13,7 +13,7 @@
 //! - `Plain`: consecutive rays in packets of eight, each traced alone.
 
 use super::packet::{Hit8, Ray8};
-use super::{Hit, Ray, scalar, traverse};
+use super::{Hit, Ray, scalar, single, traverse};
 use crate::compile::CompiledScene;
 use crate::simd::{F8, LANES};
 
@@ -32,6 +32,8 @@ pub enum Packing {
     Group,
     Sorted,
     Plain,
+    /// No packets: each ray alone through the 8-wide BVH ([`super::single`]).
+    Single,
 }
 
 /// Packets per group: a 16×16 tile.
@@ -77,6 +79,11 @@ impl<'a> Tracer<'a> {
         hits.resize(rays.len(), Hit::miss(0.0));
         let scene = self.scene;
         match packing {
+            Packing::Single => {
+                for (ray, out) in rays.iter().zip(hits.iter_mut()) {
+                    *out = single::intersect1(scene, ray);
+                }
+            }
             Packing::Group => {
                 let s = &mut self.scratch;
                 for (chunk, out) in rays.chunks(LANES * GROUP).zip(hits.chunks_mut(LANES * GROUP)) {
@@ -86,18 +93,13 @@ impl<'a> Tracer<'a> {
                     s.group_hits.resize(s.packets.len(), Hit8::miss(F8::ZERO));
                     traverse::intersect_group(scene, &s.packets, &mut s.group_hits);
                     for (o, h) in out.chunks_mut(LANES).zip(&s.group_hits) {
-                        for (lane, o) in o.iter_mut().enumerate() {
-                            *o = h.lane(lane);
-                        }
+                        h.write(o);
                     }
                 }
             }
             Packing::Plain => {
                 for (chunk, out) in rays.chunks(LANES).zip(hits.chunks_mut(LANES)) {
-                    let h = traverse::intersect8(scene, &Ray8::from_rays(chunk));
-                    for (lane, o) in out.iter_mut().enumerate() {
-                        *o = h.lane(lane);
-                    }
+                    traverse::intersect8(scene, &Ray8::from_rays(chunk)).write(out);
                 }
             }
             Packing::Sorted => {
@@ -123,6 +125,11 @@ impl<'a> Tracer<'a> {
         blocked.resize(rays.len(), false);
         let scene = self.scene;
         match packing {
+            Packing::Single => {
+                for (ray, out) in rays.iter().zip(blocked.iter_mut()) {
+                    *out = single::occluded1(scene, ray);
+                }
+            }
             Packing::Group => {
                 let s = &mut self.scratch;
                 for (chunk, out) in rays.chunks(LANES * GROUP).zip(blocked.chunks_mut(LANES * GROUP)) {
@@ -202,6 +209,6 @@ pub struct Packings {
 impl Default for Packings {
     /// The fastest packing of each kind on the benchmark scenes (see docs/architecture.md).
     fn default() -> Self {
-        Packings { primary: Packing::Group, shadow: Packing::Group, reflection: Packing::Sorted }
+        Packings { primary: Packing::Group, shadow: Packing::Group, reflection: Packing::Group }
     }
 }

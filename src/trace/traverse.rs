@@ -11,7 +11,7 @@ use super::scalar::BOX_FAR_SCALE;
 use super::sphere::{self, Sph};
 use super::triangle::{self, Tri};
 use crate::compile::{CompiledScene, Node, NodeKind};
-use crate::simd::{self, F8, I8, M8, bits, mask_from_bits};
+use crate::simd::{self, F8, I8, M8, bits, mask_from_bits, max1, min1};
 
 /// Lanes entering the node's box within `[t_min, t_max]`.
 #[inline(always)]
@@ -33,9 +33,14 @@ fn slab8(node: &Node, ray: &Ray8, t_max: F8) -> M8 {
 
 /// Runs `f` with a traversal stack deep enough for the scene's BVH.
 #[inline(always)]
-fn with_stack<T: Copy + Default, R>(depth: usize, f: impl FnOnce(&mut [T]) -> R) -> R {
-    const INLINE: usize = 128;
-    if depth + 2 <= INLINE { f(&mut [T::default(); INLINE]) } else { f(&mut vec![T::default(); depth + 2]) }
+pub(crate) fn with_stack<T: Copy + Default, R>(depth: usize, f: impl FnOnce(&mut [T]) -> R) -> R {
+    // Sized tiers, so that shallow trees do not pay for clearing a deep stack.
+    match depth + 2 {
+        0..=32 => f(&mut [T::default(); 32]),
+        33..=64 => f(&mut [T::default(); 64]),
+        65..=256 => f(&mut [T::default(); 256]),
+        n => f(&mut vec![T::default(); n]),
+    }
 }
 
 /// Direction sign of the first active lane along `axis`.
@@ -178,32 +183,28 @@ struct GroupBounds {
 
 impl GroupBounds {
     fn of(rays: &[Ray8]) -> GroupBounds {
-        let mut g = GroupBounds {
-            o_lo: [f32::INFINITY; 3],
-            o_hi: [f32::NEG_INFINITY; 3],
-            inv_lo: [f32::INFINITY; 3],
-            inv_hi: [f32::NEG_INFINITY; 3],
-            t_min_lo: f32::INFINITY,
-            t_max_hi: f32::NEG_INFINITY,
-        };
+        let (inf, ninf) = (F8::splat(f32::INFINITY), F8::splat(f32::NEG_INFINITY));
+        let mut lo = [inf; 8];
+        let mut hi = [ninf; 8];
         for r in rays {
-            let o = [r.origin.x.as_array(), r.origin.y.as_array(), r.origin.z.as_array()];
-            let inv = [r.inv_dir.x.as_array(), r.inv_dir.y.as_array(), r.inv_dir.z.as_array()];
-            let mut active = r.active;
-            while active != 0 {
-                let lane = active.trailing_zeros() as usize;
-                active &= active - 1;
-                for a in 0..3 {
-                    g.o_lo[a] = g.o_lo[a].min(o[a][lane]);
-                    g.o_hi[a] = g.o_hi[a].max(o[a][lane]);
-                    g.inv_lo[a] = g.inv_lo[a].min(inv[a][lane]);
-                    g.inv_hi[a] = g.inv_hi[a].max(inv[a][lane]);
-                }
-                g.t_min_lo = g.t_min_lo.min(r.t_min.as_array()[lane]);
-                g.t_max_hi = g.t_max_hi.max(r.t_max.as_array()[lane]);
+            let m = mask_from_bits(r.active);
+            let values =
+                [r.origin.x, r.origin.y, r.origin.z, r.inv_dir.x, r.inv_dir.y, r.inv_dir.z, r.t_min, r.t_max];
+            for (k, v) in values.into_iter().enumerate() {
+                lo[k] = simd::min(simd::select(m, v, inf), lo[k]);
+                hi[k] = simd::max(simd::select(m, v, ninf), hi[k]);
             }
         }
-        g
+        let low = |k: usize| lo[k].to_array().into_iter().fold(f32::INFINITY, f32::min);
+        let high = |k: usize| hi[k].to_array().into_iter().fold(f32::NEG_INFINITY, f32::max);
+        GroupBounds {
+            o_lo: [low(0), low(1), low(2)],
+            o_hi: [high(0), high(1), high(2)],
+            inv_lo: [low(3), low(4), low(5)],
+            inv_hi: [high(3), high(4), high(5)],
+            t_min_lo: low(6),
+            t_max_hi: high(7),
+        }
     }
 
     /// True only if no ray of the group can enter the node's box: interval arithmetic over the
@@ -226,8 +227,8 @@ impl GroupBounds {
             };
             let (lo0, hi0) = span(node.min[a]);
             let (lo1, hi1) = span(node.max[a]);
-            near = near.max(lo0.min(lo1));
-            far = far.min(hi0.max(hi1));
+            near = max1(near, min1(lo0, lo1));
+            far = min1(far, max1(hi0, hi1));
         }
         near > far * BOX_FAR_SCALE
     }
@@ -250,10 +251,9 @@ pub fn intersect_group(scene: &CompiledScene, rays: &[Ray8], hits: &mut [Hit8]) 
     if n == 0 {
         return;
     }
-    let active: Vec<M8> = rays.iter().map(|r| mask_from_bits(r.active)).collect();
     let group = GroupBounds::of(rays);
     let base = scene.triangle_count() as i32;
-    let test = |node: &Node, p: usize, hits: &[Hit8]| bits(slab8(node, &rays[p], hits[p].t) & active[p]);
+    let test = |node: &Node, p: usize, hits: &[Hit8]| bits(slab8(node, &rays[p], hits[p].t)) & rays[p].active;
     with_stack(scene.bvh_depth, |stack: &mut [u64]| {
         let mut sp = 1;
         stack[0] = entry(0, 0, n - 1);
