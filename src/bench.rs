@@ -26,6 +26,10 @@ pub struct BenchOptions {
     pub threads: usize,
     pub repeats: usize,
     pub bvh: BvhQuality,
+    /// Compile with object culling (see [`crate::compile::CompileOptions::object_culling`]).
+    pub object_culling: bool,
+    /// The ray–triangle test.
+    pub intersection: crate::trace::triangle::Intersection,
     /// Also trace through Embree (only with the `embree` feature).
     pub embree: bool,
     /// Write every ray on which an engine disagrees with the reference to this file.
@@ -161,7 +165,7 @@ impl BenchEngine {
             BenchEngine::RtScalar => "rt-scalar",
             BenchEngine::Embree1 => "embree-1",
             BenchEngine::Embree8 { coherent: true } => "embree-8-coherent",
-            BenchEngine::Embree8 { coherent: false } => "embree-8",
+            BenchEngine::Embree8 { coherent: false } => "embree-8-incoherent",
         }
     }
 }
@@ -309,9 +313,13 @@ pub struct Report {
     pub scene: String,
     pub triangles: usize,
     pub spheres: usize,
+    pub objects: usize,
+    pub object_culling: bool,
     pub threads: usize,
     pub bvh: BvhQuality,
     pub build: Duration,
+    /// Embree's high-quality BVH build over the same primitives, when measured.
+    pub embree_build: Option<Duration>,
     pub bytes_per_triangle: f64,
     pub notes: Vec<String>,
     pub lines: Vec<Measurement>,
@@ -377,7 +385,14 @@ fn run_desc(
     if options.embree && !cfg!(feature = "embree") {
         return Err(BenchError::NoEmbree);
     }
-    let scene = compile(desc, &CompileOptions { bvh_quality: options.bvh, ..Default::default() });
+    let scene = compile(
+        desc,
+        &CompileOptions {
+            bvh_quality: options.bvh,
+            object_culling: options.object_culling,
+            intersection: options.intersection,
+        },
+    );
     let sets = ray_sets(&scene, 16);
     let mut dump = match &options.dump {
         Some(p) => Some(std::io::BufWriter::new(
@@ -388,6 +403,8 @@ fn run_desc(
     let threads = options.threads.max(1);
     #[allow(unused_mut)]
     let mut notes = Vec::new();
+    #[allow(unused_mut)] // Set only with the `embree` feature.
+    let mut embree_build = None;
     #[cfg(feature = "embree")]
     let embree_input =
         if options.embree { Some(embree_bench::EmbreeInput::new(&scene, threads)?) } else { None };
@@ -395,6 +412,7 @@ fn run_desc(
     let embree_scene = match &embree_input {
         Some(input) => {
             let (s, build) = input.build()?;
+            embree_build = Some(build);
             notes.push(format!(
                 "{}; high-quality BVH built in {:.1} ms; rays traced on rt's pinned threads",
                 input.device.description(),
@@ -496,15 +514,17 @@ fn run_desc(
                 }
             })
             .collect();
+        // `embree-8` is Embree's 8-wide path with the faster of its two context flags.
         let embree8 = measured
             .iter()
-            .filter(|m| m.engine.starts_with("embree-8"))
-            .map(|m| m.best)
-            .fold(None, |acc: Option<f64>, x| Some(acc.map_or(x, |a| a.max(x))));
+            .filter(|m| m.engine.starts_with("embree-8-"))
+            .max_by(|a, b| a.best.total_cmp(&b.best))
+            .cloned();
         if let Some(e8) = embree8 {
             for m in measured.iter_mut().filter(|m| m.engine.starts_with("rt-")) {
-                m.embree8_ratio = Some(m.best / e8);
+                m.embree8_ratio = Some(m.best / e8.best);
             }
+            measured.push(Measurement { engine: "embree-8", ..e8 });
         }
         lines.extend(measured);
     }
@@ -512,9 +532,12 @@ fn run_desc(
         scene: label.to_string(),
         triangles: scene.triangle_count(),
         spheres: scene.sphere_count(),
+        objects: scene.objects.len(),
+        object_culling: scene.object_culling,
         threads,
         bvh: options.bvh,
         build: scene.bvh_build_time,
+        embree_build,
         bytes_per_triangle: scene.trace_bytes() as f64 / scene.primitive_count().max(1) as f64,
         notes,
         lines,
@@ -527,10 +550,12 @@ impl Report {
         let mut s = String::new();
         let _ = writeln!(
             s,
-            "{}: {} triangles, {} spheres; BVH ({:?}) {:.1} ms, {:.1} bytes per primitive; {} thread{}",
+            "{}: {} triangles, {} spheres, {} objects (culling {}); BVH ({:?}) {:.1} ms, {:.1} bytes per primitive; {} thread{}",
             self.scene,
             self.triangles,
             self.spheres,
+            self.objects,
+            if self.object_culling { "on" } else { "off" },
             self.bvh,
             self.build.as_secs_f64() * 1e3,
             self.bytes_per_triangle,
@@ -587,6 +612,9 @@ impl Report {
                 self.build.as_secs_f64() * 1e3,
                 self.bytes_per_triangle
             );
+            if let Some(b) = self.embree_build {
+                let _ = write!(s, ",\"embree_bvh_build_ms\":{:.3}", b.as_secs_f64() * 1e3);
+            }
             if let Some(r) = m.embree8_ratio {
                 let _ = write!(s, ",\"embree8_ratio\":{r:.4}");
             }

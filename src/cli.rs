@@ -11,7 +11,7 @@ use std::path::PathBuf;
     version,
     about = "A packet ray tracer for the .test scene format",
     args_conflicts_with_subcommands = true,
-    after_help = "Examples:\n  rt --threads 2 scenes/spheres.test\n  rt -o out.png scene.test\n  rt bench --json scenes/scene7.test"
+    after_help = "Examples:\n  rt --threads 2 scenes/spheres.test\n  rt -o out.png scene.test\n  rt --quiet --stats-json stats.json scene.test\n  rt --area-samples 64 scenes/chess.test\n  rt --tile 2/4 scene.test      # band 2 of 4 -> scene.part-2-of-4.png\n  rt --crop 0 0 320 240 scene.test\n  rt merge -o scene.png scene.part-*-of-4.png\n  rt diff a.png reference.png --heatmap err.png\n  rt bench --json scenes/scene7.test\n  rt --engine scalar --bvh fast scene.test\n  rt --primary-packing plain --shadow-packing sorted --reflection-packing single scene.test\n  rt --object-culling --intersection moller-trumbore scene.test\n\nA progress bar is drawn on standard error when it is a terminal (not with --quiet).\nCtrl-C stops a render and leaves the old image untouched (exit status 130)."
 )]
 pub struct Cli {
     #[command(subcommand)]
@@ -24,6 +24,24 @@ pub struct Cli {
 pub enum Command {
     /// Trace each ray kind of a scene with each engine and report Mrays/s.
     Bench(BenchArgs),
+    /// Assemble partial images (from --tile or --crop) into the full image.
+    Merge(MergeArgs),
+    /// Compare image A with reference B: RMSE, PSNR, relative MSE, share of pixels over a threshold.
+    Diff(DiffArgs),
+}
+
+#[derive(Args, Debug)]
+pub struct DiffArgs {
+    /// The image to judge.
+    pub a: PathBuf,
+    /// The reference image.
+    pub b: PathBuf,
+    /// Write an error heatmap here (black = equal, white = 4 × threshold or more).
+    #[arg(long, value_name = "OUT.png")]
+    pub heatmap: Option<PathBuf>,
+    /// Channel difference (8-bit units) above which a pixel counts as differing.
+    #[arg(long, default_value_t = 8)]
+    pub threshold: u8,
 }
 
 /// Options shared by rendering and benchmarking.
@@ -35,6 +53,13 @@ pub struct TraceArgs {
     /// BVH build preset of obvhs.
     #[arg(long, value_enum, default_value_t = BvhQuality::Medium)]
     pub bvh: BvhQuality,
+    /// Test packets against each object's bounding sphere and skip the leaves of objects they
+    /// miss (scenes of 2 to 64 objects; see docs/architecture.md for what it gains).
+    #[arg(long)]
+    pub object_culling: bool,
+    /// Ray–triangle test: watertight (Woop, Benthin and Wald 2013) or Möller–Trumbore.
+    #[arg(long, value_enum, default_value_t = rt::trace::triangle::Intersection::Watertight)]
+    pub intersection: rt::trace::triangle::Intersection,
 }
 
 #[derive(Args, Debug)]
@@ -62,8 +87,41 @@ pub struct RenderArgs {
     /// Shadow samples per area light (overrides the scene's `areasamples`; default 16).
     #[arg(long, value_name = "N", value_parser = clap::value_parser!(u32).range(1..=65536))]
     pub area_samples: Option<u32>,
+    /// Render only horizontal band K of N (1-based) into a partial PNG for `rt merge`
+    /// (default name: the output's stem + `.part-K-of-N.png`).
+    #[arg(long, value_name = "K/N", value_parser = parse_tile, conflicts_with = "crop")]
+    pub tile: Option<(u32, u32)>,
+    /// Render only columns x0..x1, rows y0..y1 into a partial PNG for `rt merge`
+    /// (default name: the output's stem + `.crop-x0-y0-x1-y1.png`).
+    #[arg(long, num_args = 4, value_names = ["X0", "Y0", "X1", "Y1"])]
+    pub crop: Option<Vec<u32>>,
+    /// Write the run's figures (times per stage, rays per kind, Mrays/s) to FILE as JSON.
+    #[arg(long, value_name = "FILE")]
+    pub stats_json: Option<PathBuf>,
     #[command(flatten)]
     pub trace: TraceArgs,
+}
+
+#[derive(Args, Debug)]
+#[command(after_help = "Example:\n  rt merge -o scene.png scene.part-*-of-4.png")]
+pub struct MergeArgs {
+    /// The full image to write (.png or .ppm); byte-identical to a single render.
+    #[arg(long, short = 'o', value_name = "FILE")]
+    pub output: PathBuf,
+    /// The partial images; together they must cover the image exactly once.
+    #[arg(required = true, value_name = "PART.png")]
+    pub parts: Vec<PathBuf>,
+}
+
+/// `K/N`: band K (1-based) of N.
+fn parse_tile(s: &str) -> Result<(u32, u32), String> {
+    let (k, n) = s.split_once('/').ok_or("expected K/N, e.g. 2/8")?;
+    let k: u32 = k.trim().parse().map_err(|_| format!("K `{k}` is not a whole number"))?;
+    let n: u32 = n.trim().parse().map_err(|_| format!("N `{n}` is not a whole number"))?;
+    if n == 0 || k == 0 || k > n {
+        return Err(format!("K must be from 1 to N, found {k}/{n}"));
+    }
+    Ok((k, n))
 }
 
 #[derive(Args, Debug)]

@@ -1,5 +1,17 @@
 //! Image comparison: how far a render is from a reference, in the measures the tests and
 //! `rt diff` report.
+//!
+//! - RMSE and PSNR over 8-bit channel values (peak 255).
+//! - Relative MSE: the mean over channels of `(a − b)² / (b² + 0.01)`, with values in [0, 1] and
+//!   `b` the reference (the form of Rousselle, Knaus and Zwicker, "Adaptive sampling and
+//!   reconstruction using greedy error minimization", 2011; the 0.01 keeps dark pixels from
+//!   dominating).
+//! - The share of pixels whose largest channel difference exceeds a threshold.
+//! - [`heatmap`]: the largest channel difference per pixel through a black–red–yellow–white ramp.
+//!
+//! - [`flip_mean`]: the mean LDR-FLIP error (Andersson et al., "FLIP: A Difference Evaluator for
+//!   Alternating Images", HPG 2020), through the `nv-flip` crate (NVIDIA's C++ reference, built
+//!   from source by cargo), at its default 67 pixels per degree.
 
 /// Differences between two 8-bit RGB images of the same size.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -14,6 +26,9 @@ pub struct Comparison {
     pub rmse: f64,
     /// Largest channel difference among compared pixels.
     pub max_diff: u8,
+    /// Relative mean squared error over compared channels: mean of `(a − b)² / (b² + 0.01)`, with
+    /// `b` (the second image, the reference) and `a` in [0, 1].
+    pub rel_mse: f64,
 }
 
 impl Comparison {
@@ -59,8 +74,9 @@ pub fn compare(
     let (w, h) = (width as usize, height as usize);
     assert_eq!(a.len(), w * h * 3, "image a has the wrong size");
     assert_eq!(b.len(), w * h * 3, "image b has the wrong size");
-    let mut result = Comparison { compared: 0, edges: 0, over: 0, rmse: 0.0, max_diff: 0 };
+    let mut result = Comparison { compared: 0, edges: 0, over: 0, rmse: 0.0, max_diff: 0, rel_mse: 0.0 };
     let mut sum_sq = 0.0f64;
+    let mut sum_rel = 0.0f64;
     for y in 0..h {
         for x in 0..w {
             if exclude_edges && (is_edge(a, w, h, x, y, threshold) || is_edge(b, w, h, x, y, threshold)) {
@@ -74,6 +90,8 @@ pub fn compare(
                 let d = a[i + c].abs_diff(b[i + c]);
                 worst = worst.max(d);
                 sum_sq += f64::from(d) * f64::from(d);
+                let (x, r) = (f64::from(a[i + c]) / 255.0, f64::from(b[i + c]) / 255.0);
+                sum_rel += (x - r) * (x - r) / (r * r + 0.01);
             }
             result.max_diff = result.max_diff.max(worst);
             if worst > threshold {
@@ -82,5 +100,100 @@ pub fn compare(
         }
     }
     result.rmse = (sum_sq / (3 * result.compared.max(1)) as f64).sqrt();
+    result.rel_mse = sum_rel / (3 * result.compared.max(1)) as f64;
     result
+}
+
+/// The error image of `a` against `b`: per pixel the largest channel difference `e`, mapped from
+/// black (0) through red and yellow to white (`full_scale` and above). Interleaved 8-bit RGB.
+pub fn heatmap(a: &[u8], b: &[u8], width: u32, height: u32, full_scale: u8) -> Vec<u8> {
+    let n = width as usize * height as usize;
+    assert!(a.len() == n * 3 && b.len() == n * 3, "images of the wrong size");
+    let scale = f32::from(full_scale.max(1));
+    let mut out = Vec::with_capacity(n * 3);
+    for (pa, pb) in a.chunks_exact(3).zip(b.chunks_exact(3)) {
+        let e = (0..3).map(|c| pa[c].abs_diff(pb[c])).max().unwrap_or(0);
+        let x = (f32::from(e) / scale).min(1.0) * 3.0;
+        let ramp = |v: f32| (v.clamp(0.0, 1.0) * 255.0).round() as u8;
+        out.extend_from_slice(&[ramp(x), ramp(x - 1.0), ramp(x - 2.0)]);
+    }
+    out
+}
+
+/// What `rt diff` reports for two image files.
+#[derive(Clone, Debug)]
+pub struct FileDiff {
+    pub width: u32,
+    pub height: u32,
+    pub threshold: u8,
+    pub comparison: Comparison,
+    /// Mean FLIP error ([`flip_mean`]).
+    pub flip: f32,
+}
+
+impl std::fmt::Display for FileDiff {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let c = &self.comparison;
+        writeln!(f, "size        {}x{}", self.width, self.height)?;
+        writeln!(f, "rmse        {:.4} (8-bit units)", c.rmse)?;
+        writeln!(f, "psnr        {:.2} dB", c.psnr())?;
+        writeln!(f, "rel_mse     {:.6e} (mean (a-b)^2/(b^2+0.01), b = second image)", c.rel_mse)?;
+        writeln!(f, "max_diff    {}", c.max_diff)?;
+        writeln!(f, "flip        {:.6} (mean LDR-FLIP, 67 pixels per degree)", self.flip)?;
+        write!(
+            f,
+            "over        {:.4}% of pixels differ by more than {} in some channel",
+            100.0 * c.over_fraction(),
+            self.threshold
+        )
+    }
+}
+
+/// Errors of [`diff_files`].
+#[derive(Debug, thiserror::Error)]
+pub enum DiffError {
+    #[error("cannot read image {path}: {source}")]
+    Read { path: std::path::PathBuf, source: image::ImageError },
+    #[error("the images differ in size: {0}x{1} against {2}x{3}")]
+    Size(u32, u32, u32, u32),
+    #[error("cannot write heatmap {path}: {source}")]
+    Write { path: std::path::PathBuf, source: image::ImageError },
+}
+
+/// Compares image file `a` with reference `b` (any format the `image` crate reads), optionally
+/// writing the [`heatmap`] (full scale at 4 × `threshold`) to `heatmap_out`.
+pub fn diff_files(
+    a: &std::path::Path,
+    b: &std::path::Path,
+    threshold: u8,
+    heatmap_out: Option<&std::path::Path>,
+) -> Result<FileDiff, DiffError> {
+    let load = |p: &std::path::Path| {
+        image::open(p)
+            .map(|i| i.to_rgb8())
+            .map_err(|source| DiffError::Read { path: p.to_path_buf(), source })
+    };
+    let (ia, ib) = (load(a)?, load(b)?);
+    if ia.dimensions() != ib.dimensions() {
+        return Err(DiffError::Size(ia.width(), ia.height(), ib.width(), ib.height()));
+    }
+    let (w, h) = ia.dimensions();
+    let comparison = compare(ia.as_raw(), ib.as_raw(), w, h, threshold, false);
+    if let Some(out) = heatmap_out {
+        let map = heatmap(ia.as_raw(), ib.as_raw(), w, h, threshold.saturating_mul(4).max(1));
+        image::RgbImage::from_raw(w, h, map)
+            .expect("heatmap size")
+            .save(out)
+            .map_err(|source| DiffError::Write { path: out.to_path_buf(), source })?;
+    }
+    let flip = flip_mean(ia.as_raw(), ib.as_raw(), w, h);
+    Ok(FileDiff { width: w, height: h, threshold, comparison, flip })
+}
+
+/// The mean LDR-FLIP error of `test` against `reference` (8-bit sRGB, interleaved), in [0, 1].
+pub fn flip_mean(test: &[u8], reference: &[u8], width: u32, height: u32) -> f32 {
+    let r = nv_flip::FlipImageRgb8::with_data(width, height, reference);
+    let t = nv_flip::FlipImageRgb8::with_data(width, height, test);
+    let error = nv_flip::flip(r, t, nv_flip::DEFAULT_PIXELS_PER_DEGREE);
+    nv_flip::FlipPool::from_image(&error).mean()
 }

@@ -32,6 +32,12 @@ pub enum ImageIoError {
         #[source]
         source: image::ImageError,
     },
+    /// A partial image (`--tile`, `--crop`) is always a PNG, since its metadata is a PNG chunk.
+    #[error("{}: a partial image must be a .png file (it carries its place in the full image)", .path.display())]
+    PartialNotPng { path: PathBuf },
+    /// A file `rt merge` cannot use as a partial image.
+    #[error("{}: {message}", .path.display())]
+    BadPartial { path: PathBuf, message: String },
 }
 
 /// One channel to 8 bits: clamp to [0, 1], then truncate `255 · c`. NaN becomes 0.
@@ -59,20 +65,40 @@ pub fn format_for(path: &Path) -> Result<ImageFormat, ImageIoError> {
 /// renamed into place when complete; on any error the temporary is removed and `path` untouched.
 pub fn write_rgb8(path: &Path, width: u32, height: u32, rgb: &[u8]) -> Result<(), ImageIoError> {
     let format = format_for(path)?;
-    let tmp = temporary_path(path);
-    let write_err = |source| ImageIoError::Write { path: path.to_path_buf(), source };
-    let result = (|| {
-        let mut w = BufWriter::new(std::fs::File::create(&tmp).map_err(write_err)?);
+    write_atomically(path, |w| {
         let color = image::ExtendedColorType::Rgb8;
         let encoded = if format == ImageFormat::Pnm {
             // Binary PPM (P6); the crate's default PNM subtype would be PAM (P7).
-            PnmEncoder::new(&mut w)
+            PnmEncoder::new(w)
                 .with_subtype(PnmSubtype::Pixmap(SampleEncoding::Binary))
                 .write_image(rgb, width, height, color)
         } else {
-            image::write_buffer_with_format(&mut w, rgb, width, height, color, format)
+            image::write_buffer_with_format(w, rgb, width, height, color, format)
         };
-        encoded.map_err(|source| ImageIoError::Encode { path: path.to_path_buf(), source })?;
+        encoded.map_err(|source| ImageIoError::Encode { path: path.to_path_buf(), source })
+    })
+}
+
+/// Creates a temporary beside `path`, lets `encode` fill it, syncs it and renames it onto `path`;
+/// on any error the temporary is removed and `path` is untouched.
+fn write_atomically(
+    path: &Path,
+    encode: impl FnOnce(&mut BufWriter<std::fs::File>) -> Result<(), ImageIoError>,
+) -> Result<(), ImageIoError> {
+    let tmp = temporary_path(path);
+    let write_err = |source| ImageIoError::Write { path: path.to_path_buf(), source };
+    let result = (|| {
+        let file = std::fs::OpenOptions::new().write(true).create_new(true).open(&tmp);
+        let file = match file {
+            // A temporary left by a process of the same id that died: ours to replace.
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
+                std::fs::remove_file(&tmp).map_err(write_err)?;
+                std::fs::OpenOptions::new().write(true).create_new(true).open(&tmp)
+            }
+            other => other,
+        };
+        let mut w = BufWriter::new(file.map_err(write_err)?);
+        encode(&mut w)?;
         let file = w.into_inner().map_err(|e| write_err(e.into_error()))?;
         file.sync_all().map_err(write_err)?;
         std::fs::rename(&tmp, path).map_err(write_err)
@@ -81,6 +107,122 @@ pub fn write_rgb8(path: &Path, width: u32, height: u32, rgb: &[u8]) -> Result<()
         let _ = std::fs::remove_file(&tmp);
     }
     result
+}
+
+/// The keyword of the PNG `tEXt` chunk that makes a PNG a partial image.
+pub const PARTIAL_KEYWORD: &str = "rt-partial";
+
+/// Where a partial image belongs: the full image's size, the rectangle it holds, and a hash of the
+/// scene and settings it was rendered from. Stored in a `tEXt` chunk `rt-partial` as
+/// `v1 width=W height=H x0=.. y0=.. x1=.. y1=.. scene=<16 hex digits>`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct PartInfo {
+    pub width: u32,
+    pub height: u32,
+    pub region: crate::shade::camera::Tile,
+    pub scene: u64,
+}
+
+impl PartInfo {
+    pub fn to_text(&self) -> String {
+        let r = self.region;
+        format!(
+            "v1 width={} height={} x0={} y0={} x1={} y1={} scene={:016x}",
+            self.width, self.height, r.x0, r.y0, r.x1, r.y1, self.scene
+        )
+    }
+
+    pub fn from_text(text: &str) -> Result<PartInfo, String> {
+        let mut words = text.split_whitespace();
+        if words.next() != Some("v1") {
+            return Err(format!("unknown partial-image version in `{text}`"));
+        }
+        let mut get = |key: &str| -> Result<&str, String> {
+            let word = words.next().ok_or_else(|| format!("`{key}=` missing"))?;
+            word.strip_prefix(key)
+                .and_then(|w| w.strip_prefix('='))
+                .ok_or_else(|| format!("expected `{key}=`, found `{word}`"))
+        };
+        let num = |v: &str, key: &str| v.parse::<u32>().map_err(|_| format!("bad {key} `{v}`"));
+        let width = num(get("width")?, "width")?;
+        let height = num(get("height")?, "height")?;
+        let x0 = num(get("x0")?, "x0")?;
+        let y0 = num(get("y0")?, "y0")?;
+        let x1 = num(get("x1")?, "x1")?;
+        let y1 = num(get("y1")?, "y1")?;
+        let scene = get("scene")?;
+        let scene = u64::from_str_radix(scene, 16).map_err(|_| format!("bad scene hash `{scene}`"))?;
+        if !(x0 < x1 && y0 < y1 && x1 <= width && y1 <= height) {
+            return Err(format!("rectangle {x0} {y0} {x1} {y1} is not inside the {width}x{height} image"));
+        }
+        let region = crate::shade::camera::Tile { x0, y0, x1, y1 };
+        Ok(PartInfo { width, height, region, scene })
+    }
+}
+
+/// A partial image's name must end in `.png`.
+pub fn check_partial_name(path: &Path) -> Result<(), ImageIoError> {
+    match format_for(path) {
+        Ok(ImageFormat::Png) => Ok(()),
+        _ => Err(ImageIoError::PartialNotPng { path: path.to_path_buf() }),
+    }
+}
+
+/// Writes the pixels of `info.region` (8-bit RGB) as a PNG with its `rt-partial` chunk,
+/// atomically like [`write_rgb8`].
+pub fn write_partial(path: &Path, info: &PartInfo, rgb: &[u8]) -> Result<(), ImageIoError> {
+    check_partial_name(path)?;
+    let encode_err = |e: png::EncodingError| ImageIoError::Encode {
+        path: path.to_path_buf(),
+        source: image::ImageError::IoError(std::io::Error::other(e.to_string())),
+    };
+    write_atomically(path, |w| {
+        let mut encoder = png::Encoder::new(w, info.region.width(), info.region.height());
+        encoder.set_color(png::ColorType::Rgb);
+        encoder.set_depth(png::BitDepth::Eight);
+        encoder.add_text_chunk(PARTIAL_KEYWORD.to_string(), info.to_text()).map_err(encode_err)?;
+        let mut writer = encoder.write_header().map_err(encode_err)?;
+        writer.write_image_data(rgb).map_err(encode_err)?;
+        writer.finish().map_err(encode_err)
+    })
+}
+
+/// Reads a partial image: its metadata, checked against its own size, and its 8-bit RGB pixels.
+/// `max_pixels` bounds what is allocated for it.
+pub fn read_partial(path: &Path, max_pixels: u64) -> Result<(PartInfo, Vec<u8>), ImageIoError> {
+    let bad = |message: String| ImageIoError::BadPartial { path: path.to_path_buf(), message };
+    let file = crate::model::open_regular(path).map_err(|e| bad(format!("cannot read: {e}")))?;
+    let limits = png::Limits { bytes: usize::try_from(max_pixels.saturating_mul(3)).unwrap_or(usize::MAX) };
+    let decoder = png::Decoder::new_with_limits(std::io::BufReader::new(file), limits);
+    let mut reader = decoder.read_info().map_err(|e| bad(format!("not a PNG rt can read: {e}")))?;
+    let text = reader
+        .info()
+        .uncompressed_latin1_text
+        .iter()
+        .find(|c| c.keyword == PARTIAL_KEYWORD)
+        .map(|c| c.text.clone())
+        .ok_or_else(|| {
+            bad(format!(
+                "not a partial image (no `{PARTIAL_KEYWORD}` chunk; render it with --tile or --crop)"
+            ))
+        })?;
+    let info = PartInfo::from_text(&text).map_err(bad)?;
+    let (w, h) = (reader.info().width, reader.info().height);
+    if (w, h) != (info.region.width(), info.region.height()) {
+        return Err(bad(format!(
+            "holds {w}x{h} pixels but its chunk says {}x{}",
+            info.region.width(),
+            info.region.height()
+        )));
+    }
+    let (color, depth) = reader.output_color_type();
+    if (color, depth) != (png::ColorType::Rgb, png::BitDepth::Eight) {
+        return Err(bad(format!("is {color:?} {depth:?}, not 8-bit RGB")));
+    }
+    let mut rgb = vec![0; reader.output_buffer_size().ok_or_else(|| bad("too large".to_string()))?];
+    reader.next_frame(&mut rgb).map_err(|e| bad(format!("cannot decode: {e}")))?;
+    rgb.truncate(w as usize * h as usize * 3);
+    Ok((info, rgb))
 }
 
 /// `dir/.name.rt-<pid>.tmp` beside the destination, so the final rename stays on one file system.

@@ -12,6 +12,7 @@ pub mod compile;
 #[cfg(feature = "embree")]
 pub mod embree;
 pub mod image_io;
+pub mod merge;
 pub mod model;
 pub mod render;
 pub mod scene;

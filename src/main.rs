@@ -6,9 +6,17 @@ use anyhow::Result;
 use clap::{CommandFactory, Parser};
 use cli::{Cli, Command};
 use rt::image_io::ImageIoError;
-use rt::render::{RenderOptions, render_file};
+use rt::render::{RenderError, RenderOptions, render_file};
 use rt::scene::SceneErrors;
+use std::io::IsTerminal;
 use std::process::ExitCode;
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+
+/// Set by Ctrl-C (SIGINT); the render stops at the next tile.
+static CANCEL: AtomicBool = AtomicBool::new(false);
+
+/// Exit status of a render stopped by Ctrl-C (128 + SIGINT), as shells report it.
+const EXIT_INTERRUPTED: u8 = 130;
 
 /// Exit status for bad input (scene errors, bad arguments), as clap uses.
 const EXIT_BAD_INPUT: u8 = 2;
@@ -44,6 +52,10 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     match run(cli) {
         Ok(()) => ExitCode::SUCCESS,
+        Err(e) if e.chain().any(|c| matches!(c.downcast_ref(), Some(RenderError::Cancelled(_)))) => {
+            report(&e);
+            ExitCode::from(EXIT_INTERRUPTED)
+        }
         Err(e) => {
             report(&e);
             if is_bad_input(&e) { ExitCode::from(EXIT_BAD_INPUT) } else { ExitCode::FAILURE }
@@ -90,17 +102,51 @@ fn is_bad_input(e: &anyhow::Error) -> bool {
     // `RenderError` wraps these as its source, so they show up in the chain.
     e.chain().any(|c| {
         c.downcast_ref::<SceneErrors>().is_some()
-            || matches!(c.downcast_ref::<ImageIoError>(), Some(ImageIoError::UnsupportedFormat { .. }))
+            || matches!(
+                c.downcast_ref::<ImageIoError>(),
+                Some(
+                    ImageIoError::UnsupportedFormat { .. }
+                        | ImageIoError::PartialNotPng { .. }
+                        | ImageIoError::BadPartial { .. }
+                )
+            )
+            || matches!(
+                c.downcast_ref::<RenderError>(),
+                Some(RenderError::Part { .. } | RenderError::TooManySamples { .. })
+            )
+            || matches!(
+                c.downcast_ref::<rt::merge::MergeError>(),
+                Some(rt::merge::MergeError::Mismatch { .. } | rt::merge::MergeError::Overlap { .. })
+                    | Some(rt::merge::MergeError::Gap { .. })
+            )
     })
 }
 
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
+        Some(Command::Diff(args)) => {
+            let d = rt::compare::diff_files(&args.a, &args.b, args.threshold, args.heatmap.as_deref())?;
+            println!("{d}");
+            Ok(())
+        }
+        Some(Command::Merge(args)) => {
+            let merged = rt::merge::merge(&args.parts, &args.output)?;
+            println!(
+                "{}: {}x{}, merged from {} parts",
+                args.output.display(),
+                merged.width,
+                merged.height,
+                merged.parts
+            );
+            Ok(())
+        }
         Some(Command::Bench(args)) => {
             let options = rt::bench::BenchOptions {
                 threads: args.trace.threads.unwrap_or_else(default_threads),
                 repeats: args.repeats.max(1),
                 bvh: args.trace.bvh,
+                object_culling: args.trace.object_culling,
+                intersection: args.trace.intersection,
                 embree: args.embree,
                 dump: args.dump,
             };
@@ -117,6 +163,7 @@ fn run(cli: Cli) -> Result<()> {
             Ok(())
         }
         None => {
+            stop_render_on_ctrl_c();
             let args = cli.render;
             let Some(scene) = args.scene else {
                 // A usage error: clap prints it with the usage line and exits with status 2.
@@ -132,17 +179,78 @@ fn run(cli: Cli) -> Result<()> {
                     shadow: args.shadow_packing,
                     reflection: args.reflection_packing,
                 },
-                compile: rt::compile::CompileOptions { bvh_quality: args.trace.bvh },
+                compile: rt::compile::CompileOptions {
+                    bvh_quality: args.trace.bvh,
+                    object_culling: args.trace.object_culling,
+                    intersection: args.trace.intersection,
+                },
                 area_samples: args.area_samples,
+                part: match (args.tile, args.crop.as_deref()) {
+                    (Some((index, count)), _) => Some(rt::render::Part::Band { index, count }),
+                    (None, Some(&[x0, y0, x1, y1])) => {
+                        Some(rt::render::Part::Rect(rt::shade::camera::Tile { x0, y0, x1, y1 }))
+                    }
+                    _ => None,
+                },
                 ..RenderOptions::default()
             };
-            let summary = render_file(&scene, args.output.as_deref(), &options, None, None)?;
+            // A bar on standard error only when a person is watching it.
+            let bar = (!args.quiet && std::io::stderr().is_terminal()).then(|| {
+                let bar = indicatif::ProgressBar::with_draw_target(
+                    None,
+                    indicatif::ProgressDrawTarget::stderr_with_hz(10),
+                );
+                if let Ok(style) = indicatif::ProgressStyle::with_template(
+                    "{spinner} [{elapsed_precise}] {wide_bar} {pos}/{len} tiles, {eta} left",
+                ) {
+                    bar.set_style(style);
+                }
+                bar
+            });
+            let progress = |done: usize, all: usize| {
+                if let Some(bar) = &bar {
+                    bar.set_length(all as u64);
+                    bar.set_position(done as u64);
+                }
+            };
+            let progress: Option<&(dyn Fn(usize, usize) + Sync)> =
+                if bar.is_some() { Some(&progress) } else { None };
+            let result = render_file(&scene, args.output.as_deref(), &options, progress, Some(&CANCEL));
+            if let Some(bar) = &bar {
+                bar.finish_and_clear();
+            }
+            let summary = result?;
+            if let Some(path) = &args.stats_json {
+                write_text(path, &summary.json())?;
+            }
             if !args.quiet {
                 println!("{summary}");
             }
             Ok(())
         }
     }
+}
+
+/// Writes a small text file through a temporary and a rename, like the images.
+fn write_text(path: &std::path::Path, text: &str) -> Result<()> {
+    let tmp = rt::image_io::temporary_path(path);
+    let result = std::fs::write(&tmp, text).and_then(|()| std::fs::rename(&tmp, path));
+    if result.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    result.map_err(|e| anyhow::anyhow!("cannot write {}: {e}", path.display()))
+}
+
+/// Ctrl-C once: stop the render at the next tile, keep the old image, leave no temporary.
+/// Twice: stop at once. (Other commands keep the default: Ctrl-C stops them at once.)
+fn stop_render_on_ctrl_c() {
+    static PRESSES: AtomicUsize = AtomicUsize::new(0);
+    let _ = ctrlc::set_handler(|| {
+        CANCEL.store(true, Ordering::SeqCst);
+        if PRESSES.fetch_add(1, Ordering::SeqCst) > 0 {
+            std::process::exit(i32::from(EXIT_INTERRUPTED));
+        }
+    });
 }
 
 fn default_threads() -> usize {

@@ -24,6 +24,55 @@ pub struct RenderOptions {
     pub compile: CompileOptions,
     /// Shadow samples per area light, overriding the scene's `areasamples` (`--area-samples`).
     pub area_samples: Option<u32>,
+    /// Render only this part of the image (`--tile K/N`, `--crop`) into a partial image.
+    pub part: Option<Part>,
+}
+
+/// A part of the image for distributed rendering.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Part {
+    /// Band `index` (1-based) of `count` horizontal bands of (nearly) equal height.
+    Band { index: u32, count: u32 },
+    /// Columns `x0..x1`, rows `y0..y1`.
+    Rect(Tile),
+}
+
+impl Part {
+    /// The pixels of this part in a `width × height` image, or why it has none.
+    pub fn rect(&self, width: u32, height: u32) -> Result<Tile, String> {
+        match *self {
+            Part::Band { index, count } => {
+                if count == 0 || index == 0 || index > count {
+                    return Err(format!("tile {index}/{count}: K must be from 1 to N"));
+                }
+                if count > height {
+                    return Err(format!("tile {index}/{count}: the image has only {height} rows"));
+                }
+                let row = |k: u32| (u64::from(height) * u64::from(k) / u64::from(count)) as u32;
+                Ok(Tile { x0: 0, y0: row(index - 1), x1: width, y1: row(index) })
+            }
+            Part::Rect(t) => {
+                if t.x0 >= t.x1 || t.y0 >= t.y1 || t.x1 > width || t.y1 > height {
+                    return Err(format!(
+                        "crop {} {} {} {} is not a non-empty rectangle inside the {width}x{height} image \
+                         (x0 < x1 <= {width}, y0 < y1 <= {height})",
+                        t.x0, t.y0, t.x1, t.y1
+                    ));
+                }
+                Ok(t)
+            }
+        }
+    }
+
+    /// The default file name of the partial image, beside the full image `full`.
+    pub fn file_name(&self, full: &Path) -> PathBuf {
+        let stem = full.file_stem().map_or("out".into(), |s| s.to_string_lossy());
+        let name = match *self {
+            Part::Band { index, count } => format!("{stem}.part-{index}-of-{count}.png"),
+            Part::Rect(t) => format!("{stem}.crop-{}-{}-{}-{}.png", t.x0, t.y0, t.x1, t.y1),
+        };
+        full.with_file_name(name)
+    }
 }
 
 impl Default for RenderOptions {
@@ -35,14 +84,18 @@ impl Default for RenderOptions {
             tile_size: 16,
             compile: CompileOptions::default(),
             area_samples: None,
+            part: None,
         }
     }
 }
 
-/// A finished render: linear RGB, row-major from the top left.
+/// A finished render: linear RGB, row-major from the top left of `region`.
 pub struct Rendered {
+    /// Size of the pixels held: the region's, which is the whole image unless a part was asked for.
     pub width: u32,
     pub height: u32,
+    /// The pixels rendered, in the full image's coordinates.
+    pub region: Tile,
     pub pixels: Vec<Vec3>,
     pub counts: RayCounts,
     pub time: Duration,
@@ -57,7 +110,28 @@ pub fn render(
     cancel: Option<&AtomicBool>,
 ) -> Option<Rendered> {
     let start = Instant::now();
-    let tiles = tiles(scene.width, scene.height, options.tile_size.max(1));
+    let full = Tile { x0: 0, y0: 0, x1: scene.width, y1: scene.height };
+    // A part is clipped to the image (render_file reports a bad one before it gets here).
+    let region = match options.part.map(|p| p.rect(scene.width, scene.height)) {
+        None => full,
+        Some(Ok(r)) => r,
+        Some(Err(_)) => Tile { x0: 0, y0: 0, x1: 0, y1: 0 },
+    };
+    // The full image's tile grid, clipped to the region; a pixel's value depends only on the
+    // pixel, so any grid gives the same image.
+    let tile_size = options.tile_size.max(1).min(tile_size_for(scene).unwrap_or(1));
+    let tiles: Vec<Tile> = tiles(scene.width, scene.height, tile_size)
+        .into_iter()
+        .filter_map(|t| {
+            let c = Tile {
+                x0: t.x0.max(region.x0),
+                y0: t.y0.max(region.y0),
+                x1: t.x1.min(region.x1),
+                y1: t.y1.min(region.y1),
+            };
+            (c.x0 < c.x1 && c.y0 < c.y1).then_some(c)
+        })
+        .collect();
     let next = AtomicUsize::new(0);
     let done = AtomicUsize::new(0);
     let threads = options.threads.clamp(1, tiles.len().max(1));
@@ -93,23 +167,56 @@ pub fn render(
     if cancel.is_some_and(|c| c.load(Ordering::Relaxed)) {
         return None;
     }
-    let mut pixels = vec![Vec3::ZERO; scene.width as usize * scene.height as usize];
+    let mut pixels = vec![Vec3::ZERO; region.pixel_count()];
     let mut counts = RayCounts::default();
     for (finished, c) in results {
         counts.add(&c);
         for (t, out) in finished {
-            blit(&mut pixels, scene.width, &tiles[t], &out);
+            blit(&mut pixels, &region, &tiles[t], &out);
         }
     }
-    Some(Rendered { width: scene.width, height: scene.height, pixels, counts, time: start.elapsed() })
+    Some(Rendered {
+        width: region.width(),
+        height: region.height(),
+        region,
+        pixels,
+        counts,
+        time: start.elapsed(),
+    })
 }
 
-fn blit(image: &mut [Vec3], width: u32, tile: &Tile, out: &[Vec3]) {
+fn blit(image: &mut [Vec3], region: &Tile, tile: &Tile, out: &[Vec3]) {
     let w = tile.width() as usize;
     for (row, src) in out.chunks(w).enumerate() {
-        let start = (tile.y0 as usize + row) * width as usize + tile.x0 as usize;
+        let start = (tile.y0 - region.y0) as usize * region.width() as usize
+            + row * region.width() as usize
+            + (tile.x0 - region.x0) as usize;
         image[start..start + w].copy_from_slice(src);
     }
+}
+
+/// Bytes a worker holds per shadow ray it queues (the ray, its pixel and contribution, and the
+/// light sample position of translucent scenes).
+const SHADOW_RAY_BYTES: u64 =
+    (size_of::<crate::trace::Ray>() + size_of::<(u32, Vec3)>() + size_of::<Option<Vec3>>()) as u64;
+
+/// What one worker may hold for the shadow rays of one tile.
+pub const SHADOW_BUDGET_BYTES: u64 = 256 << 20;
+
+/// Shadow rays queued per shading point: one per light, `area_samples` per area light.
+fn shadow_rays_per_point(scene: &CompiledScene) -> u64 {
+    let area = scene.lights.iter().filter(|l| matches!(l, crate::compile::Light::Area { .. })).count() as u64;
+    let other = scene.lights.len() as u64 - area;
+    other + area * u64::from(scene.area_samples)
+}
+
+/// The largest tile edge whose shadow rays fit [`SHADOW_BUDGET_BYTES`] (pixels do not depend on
+/// the tile size, so many area-light samples shrink the tiles, not the image), or `None` if not
+/// even one pixel's do.
+fn tile_size_for(scene: &CompiledScene) -> Option<u32> {
+    let per_pixel = shadow_rays_per_point(scene).max(1) * SHADOW_RAY_BYTES;
+    let pixels = SHADOW_BUDGET_BYTES / per_pixel;
+    (pixels > 0).then(|| (pixels as f64).sqrt().floor().clamp(1.0, 4096.0) as u32)
 }
 
 /// Errors of a whole render run.
@@ -121,6 +228,18 @@ pub enum RenderError {
     Image(#[from] ImageIoError),
     #[error("render interrupted; {0} left untouched")]
     Cancelled(PathBuf),
+    /// So many lights and area-light samples that one pixel's shadow rays exceed the budget.
+    #[error(
+        "{}: {rays} shadow rays per shading point ({lights} lights, {samples} samples per area light) \
+         would need {} of memory per pixel; the limit is {}",
+        .scene.display(),
+        crate::scene::human_bytes(*.bytes),
+        crate::scene::human_bytes(SHADOW_BUDGET_BYTES)
+    )]
+    TooManySamples { scene: PathBuf, rays: u64, lights: usize, samples: u32, bytes: u64 },
+    /// A `--tile` or `--crop` that does not fit the image.
+    #[error("{}: {message}", .scene.display())]
+    Part { scene: PathBuf, message: String },
 }
 
 /// Where the image of a scene goes: `override_path` if given, else the scene's `output` relative to
@@ -139,11 +258,75 @@ pub fn output_path(desc: &SceneDesc, override_path: Option<&Path>) -> PathBuf {
     }
 }
 
-/// Figures of one run, for the summary line.
+/// Where a scene may write: its `output` must name a file in the scene's folder or below it.
+/// `-o` on the command line lifts the check (the person running rt chose the place).
+pub fn checked_output_path(desc: &SceneDesc, override_path: Option<&Path>) -> Result<PathBuf, SceneErrors> {
+    let refused = match (&desc.output, override_path) {
+        (Some((name, line)), None) => check_inside(Path::new(name))
+            .and_then(|()| check_no_link_out(&desc.path, &output_path(desc, None)))
+            .err()
+            .map(|why| (name, line, why)),
+        _ => None,
+    };
+    if let Some((name, line, why)) = refused {
+        let span = crate::scene::Span { file: desc.path.clone(), line: *line };
+        let kind = crate::scene::SceneErrorKind::Invalid(format!(
+            "`{name}` {why}; a scene may only write inside its own folder (name the file with -o to \
+             write elsewhere)"
+        ));
+        return Err(SceneErrors::Parse(vec![crate::scene::SceneError {
+            span,
+            command: "output".to_string(),
+            kind,
+        }]));
+    }
+    Ok(output_path(desc, override_path))
+}
+
+/// `Ok` unless the folder `output` goes into exists and is, through a symbolic link, outside the
+/// scene's folder.
+fn check_no_link_out(scene: &Path, output: &Path) -> Result<(), &'static str> {
+    let scene_dir = scene.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    let out_dir = output.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    match (std::fs::canonicalize(scene_dir), std::fs::canonicalize(out_dir)) {
+        (Ok(s), Ok(o)) if !o.starts_with(&s) => {
+            Err("leads out of the scene's folder through a symbolic link")
+        }
+        _ => Ok(()),
+    }
+}
+
+/// `Ok` if `path` is relative and never climbs above its starting folder (`a/../b` is fine,
+/// `../b` and `a/../../b` are not).
+pub fn check_inside(path: &Path) -> Result<(), &'static str> {
+    use std::path::Component;
+    let mut depth = 0usize;
+    for c in path.components() {
+        match c {
+            Component::Prefix(_) | Component::RootDir => return Err("is an absolute path"),
+            Component::ParentDir => {
+                depth = depth.checked_sub(1).ok_or("climbs out of the scene's folder with `..`")?
+            }
+            Component::CurDir => {}
+            Component::Normal(_) => depth += 1,
+        }
+    }
+    if depth == 0 {
+        return Err("names the scene's folder, not a file");
+    }
+    Ok(())
+}
+
+/// Figures of one run, for the summary line and `--stats-json`.
 pub struct Summary {
     pub output: PathBuf,
+    /// Size of the full image.
     pub width: u32,
     pub height: u32,
+    /// The pixels rendered when only a part was (`--tile`, `--crop`).
+    pub part: Option<Tile>,
+    /// Time to encode and write the image.
+    pub write: Duration,
     pub triangles: usize,
     pub spheres: usize,
     pub parse: Duration,
@@ -156,13 +339,59 @@ impl Summary {
     pub fn mrays_per_s(&self) -> f64 {
         self.counts.total() as f64 / self.render.as_secs_f64().max(1e-9) / 1e6
     }
+
+    /// The summary as one JSON object (`--stats-json`): times in seconds per stage, rays per kind.
+    pub fn json(&self) -> String {
+        let part = match self.part {
+            Some(t) => format!("{{\"x0\":{},\"y0\":{},\"x1\":{},\"y1\":{}}}", t.x0, t.y0, t.x1, t.y1),
+            None => "null".to_string(),
+        };
+        format!(
+            "{{\"output\":{},\"width\":{},\"height\":{},\"part\":{part},\"triangles\":{},\
+             \"spheres\":{},\"seconds\":{{\"parse\":{:.6},\"bvh\":{:.6},\"render\":{:.6},\
+             \"write\":{:.6}}},\"rays\":{{\"primary\":{},\"shadow\":{},\"reflection\":{},\
+             \"total\":{}}},\"mrays_per_s\":{:.3}}}\n",
+            json_string(&self.output.display().to_string()),
+            self.width,
+            self.height,
+            self.triangles,
+            self.spheres,
+            self.parse.as_secs_f64(),
+            self.build.as_secs_f64(),
+            self.render.as_secs_f64(),
+            self.write.as_secs_f64(),
+            self.counts.primary,
+            self.counts.shadow,
+            self.counts.reflection,
+            self.counts.total(),
+            self.mrays_per_s(),
+        )
+    }
+}
+
+fn json_string(s: &str) -> String {
+    let mut out = String::from("\"");
+    for c in s.chars() {
+        match c {
+            '"' => out.push_str("\\\""),
+            '\\' => out.push_str("\\\\"),
+            c if (c as u32) < 0x20 => out.push_str(&format!("\\u{:04x}", c as u32)),
+            c => out.push(c),
+        }
+    }
+    out.push('"');
+    out
 }
 
 impl std::fmt::Display for Summary {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let part = match self.part {
+            Some(t) => format!(" (part: columns {}..{}, rows {}..{})", t.x0, t.x1, t.y0, t.y1),
+            None => String::new(),
+        };
         write!(
             f,
-            "{}: {}x{}, {} triangles, {} spheres; parse {:.3} s, BVH {:.3} s, render {:.3} s; \
+            "{}: {}x{}{part}, {} triangles, {} spheres; parse {:.3} s, BVH {:.3} s, render {:.3} s; \
              {} rays ({} primary, {} shadow, {} reflection), {:.2} Mrays/s",
             self.output.display(),
             self.width,
@@ -191,22 +420,61 @@ pub fn render_file(
 ) -> Result<Summary, RenderError> {
     let start = Instant::now();
     let desc = parse_file(scene_path, &Limits::default())?;
-    let output = output_path(&desc, override_output);
-    image_io::format_for(&output)?;
+    let full_output = checked_output_path(&desc, override_output)?;
+    let part = match options.part {
+        Some(p) => Some(
+            p.rect(desc.width, desc.height)
+                .map_err(|message| RenderError::Part { scene: scene_path.to_path_buf(), message })?,
+        ),
+        None => None,
+    };
+    let output = match (options.part, override_output) {
+        (Some(p), None) => p.file_name(&full_output),
+        _ => full_output,
+    };
+    if part.is_some() {
+        image_io::check_partial_name(&output)?;
+    } else {
+        image_io::format_for(&output)?;
+    }
     let parse = start.elapsed();
     let mut scene = compile(&desc, &options.compile);
     if let Some(n) = options.area_samples {
         scene.area_samples = n;
     }
+    if tile_size_for(&scene).is_none() {
+        let rays = shadow_rays_per_point(&scene);
+        return Err(RenderError::TooManySamples {
+            scene: scene_path.to_path_buf(),
+            rays,
+            lights: scene.lights.len(),
+            samples: scene.area_samples,
+            bytes: rays * SHADOW_RAY_BYTES,
+        });
+    }
     let Some(rendered) = render(&scene, options, progress, cancel) else {
         return Err(RenderError::Cancelled(output));
     };
+    let written = Instant::now();
     let rgb = image_io::to_rgb8(&rendered.pixels);
-    image_io::write_rgb8(&output, rendered.width, rendered.height, &rgb)?;
+    match part {
+        Some(region) => {
+            let info = image_io::PartInfo {
+                width: scene.width,
+                height: scene.height,
+                region,
+                scene: scene_fingerprint(scene_path, &scene),
+            };
+            image_io::write_partial(&output, &info, &rgb)?
+        }
+        None => image_io::write_rgb8(&output, rendered.width, rendered.height, &rgb)?,
+    }
     Ok(Summary {
         output,
-        width: rendered.width,
-        height: rendered.height,
+        width: scene.width,
+        height: scene.height,
+        part,
+        write: written.elapsed(),
         triangles: scene.triangle_count(),
         spheres: scene.sphere_count(),
         parse,
@@ -214,4 +482,18 @@ pub fn render_file(
         render: rendered.time,
         counts: rendered.counts,
     })
+}
+
+/// A 64-bit FNV-1a hash of the scene file and of the settings that change pixels, recorded in
+/// partial images so that `rt merge` refuses parts of different renders.
+fn scene_fingerprint(scene_path: &Path, scene: &CompiledScene) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    let mut eat = |bytes: &[u8]| {
+        for &b in bytes {
+            h = (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3);
+        }
+    };
+    eat(&crate::model::read_regular(scene_path).unwrap_or_default());
+    eat(&scene.area_samples.to_le_bytes());
+    h
 }

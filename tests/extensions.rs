@@ -40,7 +40,9 @@ impl Drop for TempDir {
 
 fn linear(scene: &CompiledScene, engine: Engine, threads: usize) -> Vec<Vec3> {
     let options = RenderOptions { threads, engine, ..RenderOptions::default() };
-    render(scene, &options, None, None).expect("not cancelled").pixels
+    let pixels = render(scene, &options, None, None).expect("not cancelled").pixels;
+    assert_all_finite(&pixels, "extensions");
+    pixels
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -529,7 +531,13 @@ fn fnv1a(bytes: &[u8]) -> u64 {
 #[test]
 fn scenes_without_the_extension_render_exactly_as_before() {
     for (name, hash) in BEFORE {
-        let scene = compile_text(&scene_text(name));
+        // The hashes were taken with the Möller–Trumbore kernel, the only one then; the watertight
+        // default moves some hits by an ulp (docs/accuracy.md).
+        let options = CompileOptions {
+            intersection: rt::trace::triangle::Intersection::MollerTrumbore,
+            ..CompileOptions::default()
+        };
+        let scene = compile(&parse(&scene_text(name), "test.test"), &options);
         let f = scene.features;
         assert!(!(f.area_lights || f.translucency || f.refraction || f.textures), "{name}: {f:?}");
         assert!(scene.optics.is_none() && scene.texturing.is_none(), "{name}: extension data compiled");

@@ -213,3 +213,21 @@ fn packet_groups_equal_scalar() {
         }
     }
 }
+
+#[test]
+fn object_culling_changes_no_answer() {
+    use rt::compile::{CompileOptions, compile};
+    let mut culled = 0;
+    for name in SCENES {
+        let desc = parse(&scene_text(name), name);
+        let scene = compile(&desc, &CompileOptions { object_culling: true, ..Default::default() });
+        culled += scene.object_culling as usize;
+        let (mut rays, mut pixels) = (Vec::new(), Vec::new());
+        let tile = rt::shade::camera::Tile { x0: 0, y0: 0, x1: scene.width, y1: scene.height };
+        rt::shade::camera::primary_rays(&scene.camera, &tile, &mut rays, &mut pixels);
+        check_groups(&scene, &rays, name);
+        check_groups(&scene, &random_rays(&scene, 3000, 19), name);
+    }
+    // Scenes of 2 to 64 objects are culled: scene1 (1 object) and scene5 (1000) are not.
+    assert!(culled >= 5, "object culling was enabled for only {culled} scenes");
+}

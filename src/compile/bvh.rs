@@ -16,7 +16,8 @@ use std::time::Duration;
 ///
 /// Invariants: for an inner node, the children are `nodes[first]` and `nodes[first + 1]`, and
 /// their centroids are ordered along `axis()` (left not greater). For a leaf, `first..first + count`
-/// indexes the triangle or sphere arrays of the compiled scene.
+/// indexes the triangle or sphere arrays of the compiled scene, and all its primitives belong to
+/// one object (a leaf of obvhs's tree that mixes kinds or objects is split into a small subtree).
 #[derive(Clone, Copy, Debug, PartialEq)]
 #[repr(C, align(32))]
 pub struct Node {
@@ -34,6 +35,11 @@ const INNER: u32 = 0;
 const TRIANGLES: u32 = 1;
 const SPHERES: u32 = 2;
 const LOW_BITS: u32 = (1 << KIND_SHIFT) - 1;
+/// Leaves: bits 0–7 count the primitives, bits 8–29 name their object.
+const COUNT_BITS: u32 = 8;
+const COUNT_MASK: u32 = (1 << COUNT_BITS) - 1;
+/// The object index of leaves whose object does not fit in 22 bits: never culled.
+pub const NO_OBJECT: u32 = LOW_BITS >> COUNT_BITS;
 
 /// What a node holds.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -49,9 +55,16 @@ impl Node {
         let low = self.packed & LOW_BITS;
         match self.packed >> KIND_SHIFT {
             INNER => NodeKind::Inner { left: self.first, axis: low },
-            TRIANGLES => NodeKind::Triangles { first: self.first, count: low },
-            _ => NodeKind::Spheres { first: self.first, count: low },
+            TRIANGLES => NodeKind::Triangles { first: self.first, count: low & COUNT_MASK },
+            _ => NodeKind::Spheres { first: self.first, count: low & COUNT_MASK },
         }
+    }
+
+    /// The object every primitive of this leaf belongs to, or [`NO_OBJECT`] when its index does
+    /// not fit the node (or for inner nodes).
+    #[inline(always)]
+    pub fn object(&self) -> u32 {
+        if self.is_leaf() { (self.packed & LOW_BITS) >> COUNT_BITS } else { NO_OBJECT }
     }
 
     #[inline(always)]
@@ -98,10 +111,17 @@ pub struct Flattened {
     pub sphere_order: Vec<u32>,
 }
 
-/// Builds a BVH over `triangle_bounds.len()` triangles followed by `sphere_bounds.len()` spheres.
-/// Pre-splitting is not used: every primitive is in exactly one leaf.
-pub fn build(triangle_bounds: &[Aabb], sphere_bounds: &[Aabb], quality: BvhQuality) -> Flattened {
+/// Builds a BVH over `triangle_bounds.len()` triangles followed by `sphere_bounds.len()` spheres;
+/// `objects` gives the object of each, in the same order. Pre-splitting is not used: every
+/// primitive is in exactly one leaf.
+pub fn build(
+    triangle_bounds: &[Aabb],
+    sphere_bounds: &[Aabb],
+    objects: &[u32],
+    quality: BvhQuality,
+) -> Flattened {
     let n_tri = triangle_bounds.len();
+    assert_eq!(objects.len(), n_tri + sphere_bounds.len(), "one object per primitive");
     let all: Vec<Aabb> = triangle_bounds.iter().chain(sphere_bounds).copied().collect();
     if all.is_empty() {
         let empty = Aabb::INVALID;
@@ -114,10 +134,10 @@ pub fn build(triangle_bounds: &[Aabb], sphere_bounds: &[Aabb], quality: BvhQuali
     let mut params = quality.params();
     params.pre_split = false;
     let bvh2 = obvhs::bvh2::builder::build_bvh2(&all, params, &mut Duration::default());
-    flatten(&bvh2, &all, n_tri)
+    flatten(&bvh2, &all, objects, n_tri)
 }
 
-fn flatten(bvh2: &Bvh2, bounds: &[Aabb], n_tri: usize) -> Flattened {
+fn flatten(bvh2: &Bvh2, bounds: &[Aabb], objects: &[u32], n_tri: usize) -> Flattened {
     let mut out = Flattened {
         nodes: vec![Node::new(&Aabb::INVALID, 0, TRIANGLES, 0)],
         triangle_order: Vec::new(),
@@ -125,29 +145,21 @@ fn flatten(bvh2: &Bvh2, bounds: &[Aabb], n_tri: usize) -> Flattened {
     };
     // (obvhs node, our slot)
     let mut work = vec![(0usize, 0usize)];
-    let mut triangles = Vec::new();
-    let mut spheres = Vec::new();
+    let mut groups: Vec<(u32, u32, usize)> = Vec::new();
     while let Some((src, dst)) = work.pop() {
         let node = &bvh2.nodes[src];
         if node.is_leaf() {
-            triangles.clear();
-            spheres.clear();
+            // Group the leaf's primitives by (kind, object); each group becomes one of our leaves.
+            groups.clear();
             for k in 0..node.prim_count {
                 let prim = bvh2.primitive_indices[(node.first_index + k) as usize] as usize;
-                if prim < n_tri { triangles.push(prim) } else { spheres.push(prim - n_tri) }
+                let kind = if prim < n_tri { TRIANGLES } else { SPHERES };
+                groups.push((kind, objects[prim], prim));
             }
-            if !triangles.is_empty() && !spheres.is_empty() {
-                // A mixed leaf becomes an inner node over one leaf of each kind.
-                let pair = push_pair(&mut out.nodes);
-                out.nodes[dst] = Node::new(node.aabb(), pair, INNER, 0);
-                out.nodes[pair as usize] = leaf(&mut out, &triangles, TRIANGLES, bounds, 0);
-                out.nodes[pair as usize + 1] = leaf(&mut out, &spheres, SPHERES, bounds, n_tri);
-                fix_order(&mut out.nodes, dst);
-            } else if spheres.is_empty() {
-                out.nodes[dst] = leaf(&mut out, &triangles, TRIANGLES, bounds, 0);
-            } else {
-                out.nodes[dst] = leaf(&mut out, &spheres, SPHERES, bounds, n_tri);
-            }
+            groups.sort_unstable();
+            let mut runs: Vec<&[(u32, u32, usize)]> =
+                groups.chunk_by(|a, b| (a.0, a.1) == (b.0, b.1)).collect();
+            split_leaf(&mut out, dst, &mut runs, bounds, n_tri);
         } else {
             let pair = push_pair(&mut out.nodes);
             out.nodes[dst] = Node::new(node.aabb(), pair, INNER, 0);
@@ -171,15 +183,41 @@ fn push_pair(nodes: &mut Vec<Node>) -> u32 {
     first
 }
 
-fn leaf(out: &mut Flattened, prims: &[usize], kind: u32, bounds: &[Aabb], offset: usize) -> Node {
+/// Lays out the runs of one obvhs leaf (each run one kind and one object) at `dst`: one run is a
+/// leaf; more become a balanced subtree over them.
+fn split_leaf(
+    out: &mut Flattened,
+    dst: usize,
+    runs: &mut [&[(u32, u32, usize)]],
+    bounds: &[Aabb],
+    n_tri: usize,
+) {
+    if let [run] = runs {
+        out.nodes[dst] = leaf(out, run, bounds, n_tri);
+        return;
+    }
+    let (left, right) = runs.split_at_mut(runs.len() / 2);
+    let pair = push_pair(&mut out.nodes);
+    split_leaf(out, pair as usize, left, bounds, n_tri);
+    split_leaf(out, pair as usize + 1, right, bounds, n_tri);
+    let (a, b) = (&out.nodes[pair as usize], &out.nodes[pair as usize + 1]);
+    let union = |n: &Node| Aabb::new(Vec3::from(n.min).into(), Vec3::from(n.max).into());
+    out.nodes[dst] = Node::new(&union(a).union(&union(b)), pair, INNER, 0);
+    fix_order(&mut out.nodes, dst);
+}
+
+/// A leaf over one run of primitives of one kind and one object.
+fn leaf(out: &mut Flattened, run: &[(u32, u32, usize)], bounds: &[Aabb], n_tri: usize) -> Node {
+    let (kind, object) = (run[0].0, run[0].1);
     let order = if kind == TRIANGLES { &mut out.triangle_order } else { &mut out.sphere_order };
     let first = order.len() as u32;
     let mut aabb = Aabb::INVALID;
-    for &p in prims {
-        order.push(p as u32);
-        aabb = aabb.union(&bounds[p + offset]);
+    for &(_, _, p) in run {
+        order.push(if kind == TRIANGLES { p } else { p - n_tri } as u32);
+        aabb = aabb.union(&bounds[p]);
     }
-    Node::new(&aabb, first, kind, prims.len() as u32)
+    let object = object.min(NO_OBJECT);
+    Node::new(&aabb, first, kind, object << COUNT_BITS | run.len() as u32)
 }
 
 /// The axis with the widest centroid gap between two children, and whether they must be swapped

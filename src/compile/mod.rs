@@ -142,6 +142,12 @@ pub struct CompiledScene {
     pub wide: Vec<WideNode>,
     /// Depth of the wide tree.
     pub wide_depth: usize,
+    /// A bounding sphere per object (by the object index stored in BVH leaves).
+    pub objects: Vec<BoundingSphere>,
+    /// Packets are tested against every object's bounding sphere before traversal and skip the
+    /// leaves of objects they miss. Set from [`CompileOptions::object_culling`], and only when
+    /// the scene has from 2 to 64 objects.
+    pub object_culling: bool,
     /// Depth of the BVH, which bounds every traversal stack.
     pub bvh_depth: usize,
     pub features: Features,
@@ -187,6 +193,59 @@ impl CompiledScene {
 #[derive(Clone, Copy, Debug, Default)]
 pub struct CompileOptions {
     pub bvh_quality: BvhQuality,
+    /// Test each packet against every object's bounding sphere first and skip the leaves of the
+    /// objects it misses (see [`CompiledScene::object_culling`]).
+    pub object_culling: bool,
+    /// The ray–triangle test: watertight (default) or Möller–Trumbore.
+    pub intersection: crate::trace::triangle::Intersection,
+}
+
+/// A sphere that holds every primitive of one object.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct BoundingSphere {
+    pub center: Vec3,
+    pub radius: f32,
+}
+
+/// One bounding sphere per object: centred on the object's bounding box, with the radius of its
+/// farthest vertex (triangles) or box corner (spheres), widened by a relative 1e-5.
+fn bounding_spheres(
+    count: usize,
+    objects: &[u32],
+    tris: &[[Vec3; 3]],
+    sphere_bounds: &[Aabb],
+) -> Vec<BoundingSphere> {
+    let mut boxes = vec![Aabb::INVALID; count];
+    let n_tri = tris.len();
+    let corners = |b: &Aabb| [Vec3::from(b.min), Vec3::from(b.max)];
+    for (i, &o) in objects.iter().enumerate() {
+        let b = &mut boxes[o as usize];
+        if i < n_tri {
+            for v in tris[i] {
+                b.extend(v.into());
+            }
+        } else {
+            *b = b.union(&sphere_bounds[i - n_tri]);
+        }
+    }
+    let mut spheres: Vec<BoundingSphere> = boxes
+        .iter()
+        .map(|b| BoundingSphere { center: ((Vec3::from(b.min) + Vec3::from(b.max)) * 0.5), radius: 0.0 })
+        .collect();
+    for (i, &o) in objects.iter().enumerate() {
+        let s = &mut spheres[o as usize];
+        let far = if i < n_tri {
+            tris[i].iter().map(|v| v.distance(s.center)).fold(0.0, f32::max)
+        } else {
+            let [lo, hi] = corners(&sphere_bounds[i - n_tri]);
+            (lo - s.center).abs().max((hi - s.center).abs()).length()
+        };
+        s.radius = s.radius.max(far);
+    }
+    for s in &mut spheres {
+        s.radius = s.radius * (1.0 + 1e-5) + 1e-5 * s.center.abs().max_element();
+    }
+    spheres
 }
 
 /// Compiles a parsed scene.
@@ -265,12 +324,30 @@ pub fn compile(desc: &SceneDesc, options: &CompileOptions) -> CompiledScene {
         unit_maps.push(world_from_unit);
     }
 
+    // The object of every primitive, in the order of the bounds, and a bounding sphere of each.
+    let prim_objects: Vec<u32> = desc
+        .triangles
+        .iter()
+        .map(|t| t.object)
+        .chain(
+            desc.models
+                .iter()
+                .flat_map(|m| std::iter::repeat_n(m.object, desc.meshes[m.mesh as usize].triangles.len())),
+        )
+        .chain(desc.spheres.iter().map(|s| s.object))
+        .collect();
+    let objects = bounding_spheres(desc.objects.len(), &prim_objects, &world_tris, &sphere_bounds);
+    // Leaves are split by object only when culling uses it: the split costs nodes (a leaf per
+    // sphere in scene5) and buys nothing otherwise.
+    let object_culling = options.object_culling && (2..=64).contains(&objects.len());
+    let leaf_objects = if object_culling { prim_objects } else { vec![0; prim_objects.len()] };
+
     let bvh_start = Instant::now();
-    let flat = bvh::build(&tri_bounds, &sphere_bounds, options.bvh_quality);
+    let flat = bvh::build(&tri_bounds, &sphere_bounds, &leaf_objects, options.bvh_quality);
     let (wide, wide_depth) = bvh::widen(&flat.nodes);
     let bvh_build_time = bvh_start.elapsed();
 
-    let mut triangles = TriangleSoa::default();
+    let mut triangles = TriangleSoa { mode: options.intersection, ..TriangleSoa::default() };
     let mut spheres = SphereSoa::default();
     let mut sphere_world_from_unit = Vec::with_capacity(desc.spheres.len());
     let mut material = Vec::with_capacity(desc.triangles.len() + desc.spheres.len());
@@ -358,6 +435,8 @@ pub fn compile(desc: &SceneDesc, options: &CompileOptions) -> CompiledScene {
         nodes: flat.nodes,
         wide,
         wide_depth,
+        object_culling,
+        objects,
         bvh_depth,
         features,
         line,

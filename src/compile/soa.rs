@@ -5,15 +5,17 @@
 
 use glam::{Affine3A, Mat3, Vec3};
 
-/// Triangles as Möller–Trumbore wants them: one vertex and two edges, world space, one array per
-/// component. Every array has the same length; index `i` is triangle `i` in BVH leaf order.
+/// Triangles as the kernels read them: the three world-space vertices, one array per component.
+/// Every array has the same length; index `i` is triangle `i` in BVH leaf order. The vertices are
+/// stored, not edges, so that a vertex shared by two triangles has the same bits in both (the
+/// watertight kernel needs that); Möller–Trumbore computes its edges `v1 − v0`, `v2 − v0` from
+/// them, the same bits the compiler would have stored. `mode` says which kernel the traversal runs.
 #[derive(Clone, Debug, Default)]
 pub struct TriangleSoa {
     pub v0: [Vec<f32>; 3],
-    /// `v1 - v0`.
-    pub e1: [Vec<f32>; 3],
-    /// `v2 - v0`.
-    pub e2: [Vec<f32>; 3],
+    pub v1: [Vec<f32>; 3],
+    pub v2: [Vec<f32>; 3],
+    pub mode: crate::trace::triangle::Intersection,
 }
 
 impl TriangleSoa {
@@ -26,26 +28,25 @@ impl TriangleSoa {
     }
 
     pub fn push(&mut self, v: [Vec3; 3]) {
-        let e1 = v[1] - v[0];
-        let e2 = v[2] - v[0];
         for axis in 0..3 {
             self.v0[axis].push(v[0][axis]);
-            self.e1[axis].push(e1[axis]);
-            self.e2[axis].push(e2[axis]);
+            self.v1[axis].push(v[1][axis]);
+            self.v2[axis].push(v[2][axis]);
         }
     }
 
-    /// Vertex 0 and the two edges of triangle `i`.
+    /// Vertex 0 and the two edges `v1 − v0`, `v2 − v0` of triangle `i`.
     #[inline]
     pub fn get(&self, i: usize) -> [Vec3; 3] {
-        let at = |a: &[Vec<f32>; 3]| Vec3::new(a[0][i], a[1][i], a[2][i]);
-        [at(&self.v0), at(&self.e1), at(&self.e2)]
+        let [v0, v1, v2] = self.vertices(i);
+        [v0, v1 - v0, v2 - v0]
     }
 
     /// The three world-space vertices of triangle `i`.
+    #[inline]
     pub fn vertices(&self, i: usize) -> [Vec3; 3] {
-        let [v0, e1, e2] = self.get(i);
-        [v0, v0 + e1, v0 + e2]
+        let at = |a: &[Vec<f32>; 3]| Vec3::new(a[0][i], a[1][i], a[2][i]);
+        [at(&self.v0), at(&self.v1), at(&self.v2)]
     }
 
     pub fn bytes(&self) -> usize {

@@ -130,6 +130,11 @@ pub fn human_bytes(bytes: u64) -> String {
     human_bytes_wide(u128::from(bytes))
 }
 
+/// [`human_bytes`] for counts beyond `u64`.
+pub fn human_bytes_u128(bytes: u128) -> String {
+    human_bytes_wide(bytes)
+}
+
 fn human_bytes_wide(bytes: u128) -> String {
     const UNITS: [&str; 9] = ["B", "KiB", "MiB", "GiB", "TiB", "PiB", "EiB", "ZiB", "YiB"];
     let mut value = bytes as f64;

@@ -29,6 +29,8 @@ pub struct Limits {
     pub max_vertices: u64,
     /// Largest `areasamples`.
     pub max_area_samples: u32,
+    /// Most `tri`, `trinormal` and `sphere` primitives together.
+    pub max_primitives: u64,
 }
 
 /// Bytes a render holds per pixel: an f32 RGB accumulator and the 8-bit image.
@@ -36,13 +38,20 @@ pub const BYTES_PER_PIXEL: u64 = 12 + 3;
 
 impl Default for Limits {
     fn default() -> Self {
-        Limits { max_pixels: 1 << 28, max_depth: 64, max_vertices: 1 << 28, max_area_samples: 1 << 16 }
+        Limits {
+            max_pixels: 1 << 28,
+            max_depth: 64,
+            max_vertices: 1 << 28,
+            max_area_samples: 1 << 16,
+            max_primitives: 1 << 28,
+        }
     }
 }
 
-/// Reads and parses a scene file.
+/// Reads and parses a scene file (a regular file only: see [`crate::model::open_regular`]).
 pub fn parse_file(path: &Path, limits: &Limits) -> std::result::Result<SceneDesc, SceneErrors> {
-    let bytes = std::fs::read(path).map_err(|source| SceneErrors::Io { path: path.to_path_buf(), source })?;
+    let bytes = crate::model::read_regular(path)
+        .map_err(|source| SceneErrors::Io { path: path.to_path_buf(), source })?;
     let text = String::from_utf8_lossy(&bytes);
     parse_str(&text, path, limits)
 }
@@ -201,6 +210,7 @@ impl Parser {
                 if r <= 0.0 {
                     return Err(invalid(format!("radius must be positive, found {r}")));
                 }
+                self.check_primitive_count()?;
                 let transform = self.transform_index();
                 let object = self.new_object(transform, line);
                 let material = self.material_index();
@@ -209,7 +219,18 @@ impl Parser {
             }
             "maxverts" | "maxvertnorms" => {
                 let [n] = integers(args, signature)?;
-                if n < 0 || n as u64 > self.limits.max_vertices {
+                if n > 0 && n as u64 > self.limits.max_vertices {
+                    let bytes = u128::from(n as u64) * size_of::<(Vec3, Vec3)>() as u128;
+                    return Err(invalid(format!(
+                        "{command} {n} would need {} of memory; the limit is {} ({})",
+                        super::error::human_bytes_u128(bytes),
+                        self.limits.max_vertices,
+                        super::error::human_bytes_u128(
+                            u128::from(self.limits.max_vertices) * size_of::<(Vec3, Vec3)>() as u128
+                        ),
+                    )));
+                }
+                if n < 0 {
                     return Err(invalid(format!(
                         "{command} must be from 0 to {}, found {n}",
                         self.limits.max_vertices
@@ -234,6 +255,7 @@ impl Parser {
             "tri" => {
                 let indices = integers::<3>(args, signature)?;
                 let [a, b, c] = lookup(&self.vertices, indices, "vertex", "")?;
+                self.check_primitive_count()?;
                 self.push_triangle([*a, *b, *c], None, line);
             }
             "trinormal" => {
@@ -245,6 +267,7 @@ impl Parser {
                         ""
                     };
                 let [a, b, c] = lookup(&self.vertex_normals, indices, "vertexnormal", note)?;
+                self.check_primitive_count()?;
                 let normals = Some([a.1, b.1, c.1]);
                 self.push_triangle([a.0, b.0, c.0], normals, line);
             }
@@ -348,7 +371,12 @@ impl Parser {
                 let [n] = integers(args, signature)?;
                 let max = self.limits.max_area_samples;
                 if !(1..=i64::from(max)).contains(&n) {
-                    return Err(invalid(format!("areasamples must be from 1 to {max}, found {n}")));
+                    let work = if n > 0 {
+                        " (that many shadow rays per area light at every shading point)".to_string()
+                    } else {
+                        String::new()
+                    };
+                    return Err(invalid(format!("areasamples must be from 1 to {max}, found {n}{work}")));
                 }
                 self.area_samples = Some((n as u32, line));
             }
@@ -412,6 +440,19 @@ impl Parser {
         Ok(())
     }
 
+    fn check_primitive_count(&self) -> KindResult<()> {
+        let count = (self.triangles.len() + self.spheres.len()) as u64;
+        if count >= self.limits.max_primitives {
+            let per = size_of::<TriangleDesc>().max(size_of::<SphereDesc>()) as u128;
+            return Err(invalid(format!(
+                "more than {} triangles and spheres (at {per} bytes each, already {} of memory)",
+                self.limits.max_primitives,
+                super::error::human_bytes_u128(u128::from(count) * per)
+            )));
+        }
+        Ok(())
+    }
+
     fn top(&self) -> Mat4 {
         self.stack.last().expect("the stack always holds the base matrix").matrix
     }
@@ -452,12 +493,19 @@ impl Parser {
         // Both files are checked, so that one run reports both when both are bad.
         let texture = match self.texture_index.get(&texture_path) {
             Some(&i) => Ok(i),
-            None => Texture::load(&texture_path).map(|t| {
-                self.textures.push(t);
-                let i = (self.textures.len() - 1) as u32;
-                self.texture_index.insert(texture_path, i);
-                i
-            }),
+            // Only a regular file, opened read-only, is handed to the image decoder.
+            None => crate::model::open_regular(&texture_path)
+                .map_err(|e| crate::texture::TextureError::Read {
+                    path: texture_path.clone(),
+                    reason: e.to_string(),
+                })
+                .and_then(|_| Texture::load(&texture_path))
+                .map(|t| {
+                    self.textures.push(t);
+                    let i = (self.textures.len() - 1) as u32;
+                    self.texture_index.insert(texture_path, i);
+                    i
+                }),
         };
         let mesh = match self.mesh_index.get(&mesh_path) {
             Some(&i) => Ok(i),

@@ -201,8 +201,20 @@ pub fn scatter(
         let ray = Ray { origin, dir: r, t_min: 0.0, t_max: f32::INFINITY };
         out.reflected = Some((ray, PathState { throughput: mirror, ..*path }));
     }
+    if scene.features.translucency {
+        // Translucent surfaces split paths in two; without a floor on the weight the ray tree
+        // of facing translucent mirrors grows as 2^maxdepth.
+        let heavy = |p: &(Ray, PathState)| p.1.throughput.max_element() >= MIN_SPLIT_THROUGHPUT;
+        out.reflected = out.reflected.filter(heavy);
+        out.transmitted = out.transmitted.filter(heavy);
+    }
     out
 }
+
+/// In scenes with translucent materials, a secondary ray whose weight is below this in every
+/// channel is not traced: it could add at most a quarter of an 8-bit step to its pixel, and
+/// halving weights at every split bounds the ray tree to about 2¹⁰ rays per pixel.
+pub const MIN_SPLIT_THROUGHPUT: f32 = 1.0 / 1024.0;
 
 /// A hit to light: its surface, incoming direction, pixel, the throughput of its light terms and
 /// its diffuse colour (textured or not).

@@ -10,8 +10,12 @@ use crate::compile::{CompiledScene, Node, NodeKind};
 use crate::simd::{max1, min1, safe_recip1};
 
 /// Widens the far end of every slab interval by `1 + 2γ₃` (pbrt-v4, "Robust ray–bounds
-/// intersections"), so rounding never makes a ray miss a box that holds its hit.
-pub const BOX_FAR_SCALE: f32 = 1.0 + 2.0 * gamma(3);
+/// intersections"), so rounding never makes a ray miss a box that holds its hit, and by a further
+/// 2⁻¹⁵ for the rounding error of the triangle's own `t`: the far end is also the current closest
+/// hit, and a triangle in the box may report a `t` a few ulps below the box's computed entry (a
+/// ray at a vertex on the box's face); were such a box culled, the closest hit would depend on the
+/// order of visits, and the engines would disagree.
+pub const BOX_FAR_SCALE: f32 = 1.0 + 2.0 * gamma(3) + 1.0 / 32768.0;
 
 /// γₙ = nε / (1 − nε), the bound on the relative error of n floating-point operations.
 pub const fn gamma(n: u32) -> f32 {

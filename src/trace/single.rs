@@ -1,6 +1,6 @@
 //! Single-ray traversal of the 8-wide BVH: one ray against all eight children of a node in one
 //! `f32x8` slab test, nearest child first, and one ray against up to eight triangles of a leaf in
-//! one Möller–Trumbore test (Wald, Benthin and Boulos, "Getting Rid of Packets: Efficient SIMD
+//! one triangle test (Wald, Benthin and Boulos, "Getting Rid of Packets: Efficient SIMD
 //! Single-Ray Traversal using Multi-branching BVHs", RT 2008; Embree's BVH8 single-ray kernels do
 //! the same). For incoherent rays, where packets would run with few lanes active.
 //!
@@ -13,7 +13,7 @@ use super::sphere::{self, Sph};
 use super::traverse::with_stack;
 use super::{Hit, Ray};
 use crate::compile::{CompiledScene, NodeKind, TriangleSoa, WIDE_LEAF, WideNode};
-use crate::simd::{self, F8, LANES, V3x8, bits, safe_recip1};
+use crate::simd::{self, F8, LANES, bits, safe_recip1};
 
 /// The ray, splatted once.
 struct WideRay {
@@ -47,43 +47,12 @@ impl WideRay {
     }
 }
 
-/// Eight consecutive values of `a` from `first`, lanes past the end zero.
-#[inline(always)]
-fn load8(a: &[f32], first: usize) -> F8 {
-    match a.get(first..first + LANES) {
-        Some(s) => F8::new(s.try_into().expect("eight lanes")),
-        None => {
-            let mut lanes = [0.0; LANES];
-            let rest = &a[first..];
-            lanes[..rest.len()].copy_from_slice(rest);
-            F8::new(lanes)
-        }
-    }
-}
-
 /// One ray against triangles `first..first + count` (at most eight) of the arrays: the lanes that
-/// hit within `(t_min, t_max)`, and their `t, u, v`.
+/// hit within `(t_min, t_max)`, and their `t, u, v` ([`super::triangle::intersect_soa8`]).
 #[inline(always)]
 fn triangles8(tris: &TriangleSoa, first: usize, count: usize, ray: &Ray) -> (u32, F8, F8, F8) {
-    let ld =
-        |a: &[Vec<f32>; 3]| V3x8 { x: load8(&a[0], first), y: load8(&a[1], first), z: load8(&a[2], first) };
-    let (v0, e1, e2) = (ld(&tris.v0), ld(&tris.e1), ld(&tris.e2));
-    let o = V3x8::splat(ray.origin.to_array());
-    let d = V3x8::splat(ray.dir.to_array());
-    let p = d.cross(e2);
-    let det = e1.dot(p);
-    let inv_det = F8::ONE / det;
-    let s = o.sub(v0);
-    let u = s.dot(p) * inv_det;
-    let q = s.cross(e1);
-    let v = d.dot(q) * inv_det;
-    let t = e2.dot(q) * inv_det;
-    let zero = F8::ZERO;
-    let inside = simd::ge(u, zero) & simd::ge(v, zero) & simd::le(u + v, F8::ONE);
-    let hit =
-        inside & !simd::eq(det, zero) & simd::gt(t, F8::splat(ray.t_min)) & simd::lt(t, F8::splat(ray.t_max));
-    let lanes = if count >= LANES { u32::MAX } else { (1u32 << count) - 1 };
-    (bits(hit) & lanes, t, u, v)
+    let (o, d) = (ray.origin.to_array(), ray.dir.to_array());
+    super::triangle::intersect_soa8(tris, first, count, o, d, ray.t_min, ray.t_max)
 }
 
 /// Visits leaves nearest first; `leaf` returns false to stop.

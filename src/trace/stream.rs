@@ -29,10 +29,13 @@ pub enum Engine {
 /// How the packet engine packs a stream (ignored by the scalar engine).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
 pub enum Packing {
+    /// Packets of eight consecutive rays, 32 packets traversed together.
     Group,
+    /// The stream sorted by direction octant and origin, then packed in eights.
     Sorted,
+    /// Packets of eight consecutive rays, each traversed alone.
     Plain,
-    /// No packets: each ray alone through the 8-wide BVH ([`super::single`]).
+    /// No packets: each ray alone through the 8-wide BVH.
     Single,
 }
 

@@ -11,7 +11,7 @@ use super::scalar::BOX_FAR_SCALE;
 use super::sphere::{self, Sph};
 use super::triangle::{self, Tri};
 use crate::compile::{CompiledScene, Node, NodeKind};
-use crate::simd::{self, F8, I8, M8, bits, mask_from_bits, max1, min1};
+use crate::simd::{self, F8, I8, M8, V3x8, bits, mask_from_bits, max1, min1};
 
 /// Lanes entering the node's box within `[t_min, t_max]`.
 #[inline(always)]
@@ -254,6 +254,10 @@ pub fn intersect_group(scene: &CompiledScene, rays: &[Ray8], hits: &mut [Hit8]) 
     let group = GroupBounds::of(rays);
     let base = scene.triangle_count() as i32;
     let test = |node: &Node, p: usize, hits: &[Hit8]| bits(slab8(node, &rays[p], hits[p].t)) & rays[p].active;
+    let mut objects = [u64::MAX; MAX_GROUP];
+    if scene.object_culling {
+        object_masks(scene, rays, &mut objects);
+    }
     with_stack(scene.bvh_depth, |stack: &mut [u64]| {
         let mut sp = 1;
         stack[0] = entry(0, 0, n - 1);
@@ -291,8 +295,12 @@ pub fn intersect_group(scene: &CompiledScene, rays: &[Ray8], hits: &mut [Hit8]) 
                     sp += 2;
                 }
                 NodeKind::Triangles { first: tri0, count } => {
+                    let object = 1u64 << (node.object() & 63);
                     for p in first..=last {
                         let ray = &rays[p];
+                        if objects[p] & object == 0 {
+                            continue;
+                        }
                         let m = match p {
                             _ if p == first => lanes,
                             _ if p == last => last_lanes,
@@ -311,8 +319,12 @@ pub fn intersect_group(scene: &CompiledScene, rays: &[Ray8], hits: &mut [Hit8]) 
                     }
                 }
                 NodeKind::Spheres { first: s0, count } => {
+                    let object = 1u64 << (node.object() & 63);
                     for p in first..=last {
                         let ray = &rays[p];
+                        if objects[p] & object == 0 {
+                            continue;
+                        }
                         let m = match p {
                             _ if p == first => lanes,
                             _ if p == last => last_lanes,
@@ -355,6 +367,10 @@ pub fn occluded_group(scene: &CompiledScene, rays: &[Ray8], blocked: &mut [u32])
         return;
     }
     let group = GroupBounds::of(rays);
+    let mut objects = [u64::MAX; MAX_GROUP];
+    if scene.object_culling {
+        object_masks(scene, rays, &mut objects);
+    }
     let test = |node: &Node, p: usize, blocked: &[u32]| {
         let open = rays[p].active & !blocked[p];
         if open == 0 { 0 } else { bits(slab8(node, &rays[p], rays[p].t_max)) & open }
@@ -399,7 +415,11 @@ pub fn occluded_group(scene: &CompiledScene, rays: &[Ray8], blocked: &mut [u32])
                     sp += 2;
                 }
                 kind => {
+                    let object = 1u64 << (node.object() & 63);
                     for p in first..=last {
+                        if objects[p] & object == 0 {
+                            continue;
+                        }
                         let m = match p {
                             _ if p == first => lanes,
                             _ if p == last => last_lanes,
@@ -450,4 +470,25 @@ fn occlude_leaf(scene: &CompiledScene, kind: NodeKind, ray: &Ray8, lanes: u32) -
         NodeKind::Inner { .. } => unreachable!("leaves only"),
     }
     blocked
+}
+
+/// For each packet, the objects (bit `i` for object `i`, at most 64) whose bounding sphere some
+/// active lane's segment comes near: the point of the ray closest to the centre, clamped to
+/// `[t_min, t_max]`, lies within the radius widened by 1e-5 of the distance, which covers the
+/// rounding of the test. Leaves of the other objects are skipped.
+fn object_masks(scene: &CompiledScene, rays: &[Ray8], masks: &mut [u64]) {
+    for (mask, r) in masks.iter_mut().zip(rays) {
+        let active = mask_from_bits(r.active);
+        let dd = r.dir.dot(r.dir);
+        *mask = 0;
+        for (i, s) in scene.objects.iter().enumerate() {
+            let f = V3x8::splat(s.center.to_array()).sub(r.origin);
+            let t = simd::max(r.t_min, simd::min(f.dot(r.dir) / dd, r.t_max));
+            let gap = V3x8 { x: t * r.dir.x - f.x, y: t * r.dir.y - f.y, z: t * r.dir.z - f.z };
+            let reach = F8::splat(s.radius) * F8::splat(1.0 + 1e-5) + f.dot(f).sqrt() * F8::splat(1e-5);
+            if bits(simd::le(gap.dot(gap), reach * reach) & active) != 0 {
+                *mask |= 1 << i;
+            }
+        }
+    }
 }

@@ -1,45 +1,111 @@
-//! Ray–triangle intersection after Möller and Trumbore, "Fast, minimum storage ray-triangle
-//! intersection", JGT 1997: one vertex and two edges per triangle, no precomputed plane.
+//! Ray–triangle intersection, in two modes ([`Intersection`]):
 //!
-//! The scalar and the 8-wide kernel evaluate the same expressions in the same order, so they agree
-//! bit for bit. Edges and vertices are inclusive (`u ≥ 0`, `v ≥ 0`, `u + v ≤ 1`): a ray through a
-//! shared edge hits at least one of the two triangles.
+//! - **Watertight** (the default): Woop, Benthin and Wald, "Watertight Ray/Triangle
+//!   Intersection", JCGT 2(1), 2013. The triangle is translated to the ray origin, the axes are
+//!   permuted so that the ray's dominant axis `kz` is last, and the vertices are sheared so that
+//!   the ray becomes the +z axis; the 2-D edge functions `U, V, W` of the sheared vertices decide
+//!   the hit. Each edge function is computed from the two sheared vertices of its edge only, by
+//!   the same expression whichever triangle it belongs to (reversed orientation gives the exact
+//!   negation), so a ray through a shared edge or vertex of a mesh sees the same signs from both
+//!   sides and cannot pass between them. An edge function that is exactly zero in `f32` is
+//!   recomputed, with the other two, in `f64` (the products of two `f32` are exact there), as the
+//!   paper describes.
+//! - **Möller–Trumbore**: Möller and Trumbore, "Fast, minimum storage ray-triangle intersection",
+//!   JGT 1997: one vertex and two edges, no precomputed plane. Fewer operations, but the
+//!   barycentric tests of two triangles sharing an edge round differently, so rays can slip
+//!   through shared edges.
+//!
+//! Both are two-sided, and edges and vertices are inclusive. The scalar kernels ([`intersect1`])
+//! and the 8-wide ones ([`intersect8`]: eight rays against one triangle, per-lane axis permutation
+//! by selects; [`intersect_soa8`]: one ray against up to eight triangles, permutation by index)
+//! evaluate the same expressions in the same order, with no fused multiply-add, so they agree bit
+//! for bit. The `f64` fallback runs lane by lane through the scalar code.
 
-use crate::simd::{self, F8, M8, V3x8, cross3, dot3, sub3};
+use crate::compile::TriangleSoa;
+use crate::simd::{self, F8, LANES, M8, V3x8, bits, cross3, dot3, max1, sub3};
 
-/// A triangle as the kernels read it: vertex 0 and edges `e1 = v1 - v0`, `e2 = v2 - v0`.
-#[derive(Clone, Copy, Debug)]
-pub struct Tri {
-    pub v0: [f32; 3],
-    pub e1: [f32; 3],
-    pub e2: [f32; 3],
+/// Which ray–triangle test the traversal runs.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, clap::ValueEnum)]
+pub enum Intersection {
+    /// Woop, Benthin and Wald (JCGT 2013): no ray passes between triangles that share an edge.
+    #[default]
+    Watertight,
+    /// Möller–Trumbore (JGT 1997): fewer operations, not watertight.
+    #[value(name = "moller-trumbore", alias = "mt")]
+    MollerTrumbore,
 }
 
-/// `(t, u, v)` of the hit of ray `(o, d)` with `t_min < t < t_max`, if any.
+/// A triangle as the kernels read it: its three vertices and the kernel to use.
+#[derive(Clone, Copy, Debug)]
+pub struct Tri {
+    pub mode: Intersection,
+    pub v0: [f32; 3],
+    pub v1: [f32; 3],
+    pub v2: [f32; 3],
+}
+
+impl Tri {
+    /// Triangle `i` of the compiled arrays.
+    #[inline(always)]
+    pub fn load(soa: &TriangleSoa, i: usize) -> Tri {
+        let at = |a: &[Vec<f32>; 3]| [a[0][i], a[1][i], a[2][i]];
+        Tri { mode: soa.mode, v0: at(&soa.v0), v1: at(&soa.v1), v2: at(&soa.v2) }
+    }
+}
+
+/// `(t, u, v)` of the hit of ray `(o, d)` with `t_min < t < t_max`, if any; `u`, `v` are the
+/// weights of vertices 1 and 2.
 #[inline(always)]
 pub fn intersect1(tri: &Tri, o: [f32; 3], d: [f32; 3], t_min: f32, t_max: f32) -> Option<(f32, f32, f32)> {
-    let p = cross3(d, tri.e2);
-    let det = dot3(tri.e1, p);
-    let inv_det = 1.0 / det;
-    let s = sub3(o, tri.v0);
-    let u = dot3(s, p) * inv_det;
-    let q = cross3(s, tri.e1);
-    let v = dot3(d, q) * inv_det;
-    let t = dot3(tri.e2, q) * inv_det;
-    // A zero determinant makes every quantity below ±inf or NaN, and every test fails.
-    let inside = u >= 0.0 && v >= 0.0 && u + v <= 1.0;
-    (inside && det != 0.0 && t > t_min && t < t_max).then_some((t, u, v))
+    match tri.mode {
+        Intersection::Watertight => watertight1(tri, o, d, t_min, t_max),
+        Intersection::MollerTrumbore => moller_trumbore1(tri, o, d, t_min, t_max),
+    }
 }
 
 /// Eight rays against one triangle: the lanes that hit within their `(t_min, t_max)`, with `t, u, v`.
 #[inline(always)]
 pub fn intersect8(tri: &Tri, o: &V3x8, d: &V3x8, t_min: F8, t_max: F8) -> (M8, F8, F8, F8) {
-    let e1 = V3x8::splat(tri.e1);
-    let e2 = V3x8::splat(tri.e2);
+    match tri.mode {
+        Intersection::Watertight => watertight8(tri, o, d, t_min, t_max),
+        Intersection::MollerTrumbore => moller_trumbore8(tri, o, d, t_min, t_max),
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Möller–Trumbore
+
+#[inline(always)]
+fn moller_trumbore1(tri: &Tri, o: [f32; 3], d: [f32; 3], t_min: f32, t_max: f32) -> Option<(f32, f32, f32)> {
+    let e1 = sub3(tri.v1, tri.v0);
+    let e2 = sub3(tri.v2, tri.v0);
+    let p = cross3(d, e2);
+    let det = dot3(e1, p);
+    let inv_det = 1.0 / det;
+    let s = sub3(o, tri.v0);
+    let u = dot3(s, p) * inv_det;
+    let q = cross3(s, e1);
+    let v = dot3(d, q) * inv_det;
+    let t = dot3(e2, q) * inv_det;
+    // A zero determinant makes every quantity below ±inf or NaN, and every test fails.
+    let inside = u >= 0.0 && v >= 0.0 && u + v <= 1.0;
+    (inside && det != 0.0 && t > t_min && t < t_max).then_some((t, u, v))
+}
+
+#[inline(always)]
+fn moller_trumbore8(tri: &Tri, o: &V3x8, d: &V3x8, t_min: F8, t_max: F8) -> (M8, F8, F8, F8) {
+    let e1 = V3x8::splat(sub3(tri.v1, tri.v0));
+    let e2 = V3x8::splat(sub3(tri.v2, tri.v0));
+    mt8(V3x8::splat(tri.v0), e1, e2, o, d, t_min, t_max)
+}
+
+/// The 8-wide Möller–Trumbore expressions, for splatted or loaded triangles alike.
+#[inline(always)]
+fn mt8(v0: V3x8, e1: V3x8, e2: V3x8, o: &V3x8, d: &V3x8, t_min: F8, t_max: F8) -> (M8, F8, F8, F8) {
     let p = d.cross(e2);
     let det = e1.dot(p);
     let inv_det = F8::ONE / det;
-    let s = o.sub(V3x8::splat(tri.v0));
+    let s = o.sub(v0);
     let u = s.dot(p) * inv_det;
     let q = s.cross(e1);
     let v = d.dot(q) * inv_det;
@@ -50,11 +116,266 @@ pub fn intersect8(tri: &Tri, o: &V3x8, d: &V3x8, t_min: F8, t_max: F8) -> (M8, F
     (hit, t, u, v)
 }
 
-impl Tri {
-    /// Triangle `i` of the compiled arrays.
-    #[inline(always)]
-    pub fn load(soa: &crate::compile::TriangleSoa, i: usize) -> Tri {
-        let at = |a: &[Vec<f32>; 3]| [a[0][i], a[1][i], a[2][i]];
-        Tri { v0: at(&soa.v0), e1: at(&soa.e1), e2: at(&soa.e2) }
+// ---------------------------------------------------------------------------------------------
+// Watertight
+
+/// The ray's dominant axis: x on ties with y or z, then y on a tie with z.
+#[inline(always)]
+pub fn dominant_axis(d: [f32; 3]) -> usize {
+    let a = d.map(f32::abs);
+    if a[0] >= a[1] && a[0] >= a[2] {
+        0
+    } else if a[1] >= a[2] {
+        1
+    } else {
+        2
     }
+}
+
+/// The per-ray constants of the watertight test: axes `kx, ky, kz` (`kz` dominant,
+/// `kx = kz + 1`, `ky = kz + 2`, mod 3; the paper's swap of `kx` and `ky` for negative `d[kz]`
+/// only preserves the winding, and these kernels are two-sided) and the shear
+/// `Sz = 1/d[kz]`, `Sx = d[kx]·Sz`, `Sy = d[ky]·Sz` (one division; the paper divides three times,
+/// which is no more watertight, since every triangle sees the same shear either way).
+#[derive(Clone, Copy, Debug)]
+pub struct Shear {
+    pub k: [usize; 3],
+    pub s: [f32; 3],
+}
+
+impl Shear {
+    #[inline(always)]
+    pub fn new(d: [f32; 3]) -> Shear {
+        let kz = dominant_axis(d);
+        let (kx, ky) = ((kz + 1) % 3, (kz + 2) % 3);
+        let sz = 1.0 / d[kz];
+        Shear { k: [kx, ky, kz], s: [d[kx] * sz, d[ky] * sz, sz] }
+    }
+}
+
+/// The three edge functions from the sheared 2-D vertices, recomputed in `f64` when one of them
+/// is exactly zero.
+#[inline(always)]
+fn edges1(ax: f32, ay: f32, bx: f32, by: f32, cx: f32, cy: f32) -> (f32, f32, f32) {
+    let u = cx * by - cy * bx;
+    let v = ax * cy - ay * cx;
+    let w = bx * ay - by * ax;
+    if u == 0.0 || v == 0.0 || w == 0.0 { edges_f64(ax, ay, bx, by, cx, cy) } else { (u, v, w) }
+}
+
+/// The edge functions in double precision: each product of two `f32` is exact, so the sign of
+/// each difference is exact.
+#[inline(never)]
+#[cold]
+pub fn edges_f64(ax: f32, ay: f32, bx: f32, by: f32, cx: f32, cy: f32) -> (f32, f32, f32) {
+    let [ax, ay, bx, by, cx, cy] = [ax, ay, bx, by, cx, cy].map(f64::from);
+    let u = cx * by - cy * bx;
+    let v = ax * cy - ay * cx;
+    let w = bx * ay - by * ax;
+    (u as f32, v as f32, w as f32)
+}
+
+#[inline(always)]
+fn watertight1(tri: &Tri, o: [f32; 3], d: [f32; 3], t_min: f32, t_max: f32) -> Option<(f32, f32, f32)> {
+    let sh = Shear::new(d);
+    let [kx, ky, kz] = sh.k;
+    let [sx, sy, sz] = sh.s;
+    let a = sub3(tri.v0, o);
+    let b = sub3(tri.v1, o);
+    let c = sub3(tri.v2, o);
+    let ax = a[kx] - sx * a[kz];
+    let ay = a[ky] - sy * a[kz];
+    let bx = b[kx] - sx * b[kz];
+    let by = b[ky] - sy * b[kz];
+    let cx = c[kx] - sx * c[kz];
+    let cy = c[ky] - sy * c[kz];
+    let (u, v, w) = edges1(ax, ay, bx, by, cx, cy);
+    if (u < 0.0 || v < 0.0 || w < 0.0) && (u > 0.0 || v > 0.0 || w > 0.0) {
+        return None;
+    }
+    let det = u + v + w;
+    let (az, bz, cz) = (sz * a[kz], sz * b[kz], sz * c[kz]);
+    let t_scaled = u * az + v * bz + w * cz;
+    let inv_det = 1.0 / det;
+    let t = t_scaled * inv_det;
+    // pbrt-v4's bound on the rounding error of t: a hit closer than that may be the surface the
+    // ray leaves, so it is rejected (the ray origin is offset past the hit point's own error).
+    // In pbrt-v4's form, but with the shear's error in length units (|Sx|·|z| rather than the
+    // scaled z, so that the bound does not depend on the length of d) and each term divided by the
+    // determinant before it is multiplied by z (so that it cannot overflow for tiny directions).
+    let m3 = |x: f32, y: f32, z: f32| max1(max1(x.abs(), y.abs()), z.abs());
+    let (max_x, max_y, max_z) = (m3(ax, bx, cx), m3(ay, by, cy), m3(az, bz, cz));
+    let raw_z = m3(a[kz], b[kz], c[kz]);
+    let delta_x = G5 * (max_x + sx.abs() * raw_z);
+    let delta_y = G5 * (max_y + sy.abs() * raw_z);
+    let delta_z = G3 * max_z;
+    let delta_e = 2.0 * (G2 * max_x * max_y + delta_y * max_x + delta_x * max_y);
+    let inv = inv_det.abs();
+    let (rel_e, rel_de) = (m3(u, v, w) * inv, delta_e * inv);
+    let delta_t = 3.0 * (G3 * max_z * rel_e + max_z * rel_de + delta_z * rel_e);
+    (det != 0.0 && t > delta_t && t > t_min && t < t_max).then_some((t, v * inv_det, w * inv_det))
+}
+
+const G2: f32 = super::scalar::gamma(2);
+const G3: f32 = super::scalar::gamma(3);
+const G5: f32 = super::scalar::gamma(5);
+
+/// The lanes where the edge functions need the `f64` fallback get it, through the scalar code.
+#[inline(always)]
+fn edges8(valid: u32, [ax, ay, bx, by, cx, cy]: [F8; 6]) -> (F8, F8, F8) {
+    let u = cx * by - cy * bx;
+    let v = ax * cy - ay * cx;
+    let w = bx * ay - by * ax;
+    let zero = F8::ZERO;
+    let mut lanes = bits(simd::eq(u, zero) | simd::eq(v, zero) | simd::eq(w, zero)) & valid;
+    if lanes == 0 {
+        return (u, v, w);
+    }
+    edges8_fallback(&mut lanes, [ax, ay, bx, by, cx, cy], (u, v, w))
+}
+
+#[inline(never)]
+#[cold]
+fn edges8_fallback(lanes: &mut u32, p: [F8; 6], (u, v, w): (F8, F8, F8)) -> (F8, F8, F8) {
+    let p = p.map(|x| x.to_array());
+    let (mut u, mut v, mut w) = (u.to_array(), v.to_array(), w.to_array());
+    while *lanes != 0 {
+        let l = lanes.trailing_zeros() as usize;
+        *lanes &= *lanes - 1;
+        (u[l], v[l], w[l]) = edges_f64(p[0][l], p[1][l], p[2][l], p[3][l], p[4][l], p[5][l]);
+    }
+    (F8::new(u), F8::new(v), F8::new(w))
+}
+
+/// The watertight test after the shear, on sheared 2-D vertices and the `kz` components of the
+/// translated vertices: shared by both 8-wide kernels. Only lanes in `valid` get the `f64`
+/// fallback (the others are not used).
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn watertight_tail8(
+    valid: u32,
+    [ax, ay, az]: [F8; 3],
+    [bx, by, bz]: [F8; 3],
+    [cx, cy, cz]: [F8; 3],
+    [sx, sy, sz]: [F8; 3],
+    t_min: F8,
+    t_max: F8,
+) -> (M8, F8, F8, F8) {
+    let (u, v, w) = edges8(valid, [ax, ay, bx, by, cx, cy]);
+    let zero = F8::ZERO;
+    let outside = (simd::lt(u, zero) | simd::lt(v, zero) | simd::lt(w, zero))
+        & (simd::gt(u, zero) | simd::gt(v, zero) | simd::gt(w, zero));
+    let det = u + v + w;
+    let (raw_az, raw_bz, raw_cz) = (az, bz, cz);
+    let (az, bz, cz) = (sz * az, sz * bz, sz * cz);
+    let t_scaled = u * az + v * bz + w * cz;
+    let inv_det = F8::ONE / det;
+    let t = t_scaled * inv_det;
+    let m3 = |x: F8, y: F8, z: F8| simd::max(simd::max(x.abs(), y.abs()), z.abs());
+    let (max_x, max_y, max_z) = (m3(ax, bx, cx), m3(ay, by, cy), m3(az, bz, cz));
+    let raw_z = m3(raw_az, raw_bz, raw_cz);
+    let (g2, g3, g5) = (F8::splat(G2), F8::splat(G3), F8::splat(G5));
+    let delta_x = g5 * (max_x + sx.abs() * raw_z);
+    let delta_y = g5 * (max_y + sy.abs() * raw_z);
+    let delta_z = g3 * max_z;
+    let delta_e = F8::splat(2.0) * (g2 * max_x * max_y + delta_y * max_x + delta_x * max_y);
+    let inv = inv_det.abs();
+    let (rel_e, rel_de) = (m3(u, v, w) * inv, delta_e * inv);
+    let delta_t = F8::splat(3.0) * (g3 * max_z * rel_e + max_z * rel_de + delta_z * rel_e);
+    let hit =
+        !outside & !simd::eq(det, zero) & simd::gt(t, delta_t) & simd::gt(t, t_min) & simd::lt(t, t_max);
+    (hit, t, v * inv_det, w * inv_det)
+}
+
+/// `(x, y, z)` of `p` permuted per lane to `(kx, ky, kz)`: `kz` is x where `zx`, y where `zy`,
+/// else z.
+#[inline(always)]
+fn permute(zx: M8, zy: M8, p: &V3x8) -> [F8; 3] {
+    let pz = simd::select(zx, p.x, simd::select(zy, p.y, p.z));
+    let px = simd::select(zx, p.y, simd::select(zy, p.z, p.x));
+    let py = simd::select(zx, p.z, simd::select(zy, p.x, p.y));
+    [px, py, pz]
+}
+
+#[inline(always)]
+fn watertight8(tri: &Tri, o: &V3x8, d: &V3x8, t_min: F8, t_max: F8) -> (M8, F8, F8, F8) {
+    // The per-lane dominant axis, with the scalar tie rule (loop invariant: hoisted at leaves).
+    let (adx, ady, adz) = (d.x.abs(), d.y.abs(), d.z.abs());
+    let zx = simd::ge(adx, ady) & simd::ge(adx, adz);
+    let zy = !zx & simd::ge(ady, adz);
+    let [dx, dy, dz] = permute(zx, zy, d);
+    let sz = F8::ONE / dz;
+    let (sx, sy) = (dx * sz, dy * sz);
+    let shear = |v: [f32; 3]| {
+        let [px, py, pz] = permute(zx, zy, &V3x8::splat(v).sub(*o));
+        [px - sx * pz, py - sy * pz, pz]
+    };
+    watertight_tail8(u32::MAX, shear(tri.v0), shear(tri.v1), shear(tri.v2), [sx, sy, sz], t_min, t_max)
+}
+
+// ---------------------------------------------------------------------------------------------
+// One ray against up to eight triangles
+
+/// Eight consecutive values of `a` from `first`, lanes past the end zero.
+#[inline(always)]
+fn load8(a: &[f32], first: usize) -> F8 {
+    match a.get(first..first + LANES) {
+        Some(s) => F8::new(s.try_into().expect("eight lanes")),
+        None => {
+            let mut lanes = [0.0; LANES];
+            let rest = &a[first..];
+            lanes[..rest.len()].copy_from_slice(rest);
+            F8::new(lanes)
+        }
+    }
+}
+
+/// One ray against triangles `first..first + count` (lanes past eight ignored) of the arrays: the
+/// lanes that hit within `(t_min, t_max)` as bits, and their `t, u, v`. Each lane evaluates
+/// exactly the expressions of [`intersect1`].
+#[inline(always)]
+pub fn intersect_soa8(
+    tris: &TriangleSoa,
+    first: usize,
+    count: usize,
+    o: [f32; 3],
+    d: [f32; 3],
+    t_min: f32,
+    t_max: f32,
+) -> (u32, F8, F8, F8) {
+    let (t_min8, t_max8) = (F8::splat(t_min), F8::splat(t_max));
+    let lanes = if count >= LANES { u32::MAX } else { (1u32 << count) - 1 };
+    let (hit, t, u, v) = match tris.mode {
+        Intersection::MollerTrumbore => {
+            let ld = |a: &[Vec<f32>; 3]| V3x8 {
+                x: load8(&a[0], first),
+                y: load8(&a[1], first),
+                z: load8(&a[2], first),
+            };
+            let (v0, v1, v2) = (ld(&tris.v0), ld(&tris.v1), ld(&tris.v2));
+            mt8(v0, v1.sub(v0), v2.sub(v0), &V3x8::splat(o), &V3x8::splat(d), t_min8, t_max8)
+        }
+        Intersection::Watertight => {
+            // The ray is shared by all lanes: permute by index.
+            let sh = Shear::new(d);
+            let [kx, ky, kz] = sh.k;
+            let [sx, sy, sz] = sh.s.map(F8::splat);
+            let shear = |a: &[Vec<f32>; 3]| {
+                let px = load8(&a[kx], first) - F8::splat(o[kx]);
+                let py = load8(&a[ky], first) - F8::splat(o[ky]);
+                let pz = load8(&a[kz], first) - F8::splat(o[kz]);
+                [px - sx * pz, py - sy * pz, pz]
+            };
+            watertight_tail8(
+                lanes,
+                shear(&tris.v0),
+                shear(&tris.v1),
+                shear(&tris.v2),
+                [sx, sy, sz],
+                t_min8,
+                t_max8,
+            )
+        }
+    };
+    (bits(hit) & lanes, t, u, v)
 }

@@ -47,7 +47,15 @@ pub fn compile_text(text: &str) -> CompiledScene {
 pub fn render_rgb8(scene: &CompiledScene, engine: Engine, threads: usize) -> Vec<u8> {
     let options = RenderOptions { threads, engine, ..RenderOptions::default() };
     let rendered = render(scene, &options, None, None).expect("not cancelled");
+    assert_all_finite(&rendered.pixels, "render_rgb8");
     rt::image_io::to_rgb8(&rendered.pixels)
+}
+
+/// The NaN counter of the test suite: every render made through these helpers must have finite
+/// pixels only (a NaN would vanish in the clamp to 8 bits).
+pub fn assert_all_finite(pixels: &[glam::Vec3], what: &str) {
+    let bad = pixels.iter().filter(|p| !p.is_finite()).count();
+    assert_eq!(bad, 0, "{what}: {bad} of {} pixels are NaN or infinite", pixels.len());
 }
 
 /// A small deterministic generator (PCG-XSH-RR 64/32) so that tests need no extra crate.

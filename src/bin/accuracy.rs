@@ -1,0 +1,273 @@
+//! Measures the trade of speed against accuracy for docs/accuracy.md: for each knob (intersection
+//! mode, BVH preset, area-light samples) and scene, the render time against the error relative to a
+//! high-quality reference render, as a Markdown table on stdout, a CSV, and a log–log SVG plot of
+//! error against time. Also prints what each compiled scene contains.
+//!
+//! `cargo run --release --bin accuracy [-- --threads N --out docs/images/accuracy.svg]`
+
+use rt::compile::{BvhQuality, CompileOptions, CompiledScene, compile};
+use rt::render::{RenderOptions, render};
+use rt::scene::{Limits, parse_file};
+use rt::trace::triangle::Intersection;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+/// One setting of the knobs.
+#[derive(Clone, Copy, Debug)]
+struct Setting {
+    intersection: Intersection,
+    bvh: BvhQuality,
+    area_samples: Option<u32>,
+}
+
+const DEFAULT: Setting =
+    Setting { intersection: Intersection::Watertight, bvh: BvhQuality::Medium, area_samples: None };
+
+struct Measured {
+    scene: String,
+    knob: &'static str,
+    value: String,
+    seconds: f64,
+    rmse: f64,
+    psnr: f64,
+    rel_mse: f64,
+    flip: f32,
+    over: f64,
+}
+
+fn compile_with(path: &Path, s: Setting) -> CompiledScene {
+    let desc = parse_file(path, &Limits::default()).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let options =
+        CompileOptions { bvh_quality: s.bvh, intersection: s.intersection, ..CompileOptions::default() };
+    let mut scene = compile(&desc, &options);
+    if let Some(n) = s.area_samples {
+        scene.area_samples = n;
+    }
+    scene
+}
+
+/// Best wall time of `repeats` renders (compile excluded), and the 8-bit image.
+fn run(path: &Path, s: Setting, threads: usize, repeats: usize) -> (f64, Vec<u8>, u32, u32) {
+    let scene = compile_with(path, s);
+    let options = RenderOptions { threads, ..RenderOptions::default() };
+    let mut best = f64::INFINITY;
+    let mut image = Vec::new();
+    for _ in 0..repeats {
+        let r = render(&scene, &options, None, None).expect("not cancelled");
+        let bad = r.pixels.iter().filter(|p| !p.is_finite()).count();
+        assert_eq!(bad, 0, "{}: {bad} non-finite pixels", path.display());
+        best = best.min(r.time.as_secs_f64());
+        image = rt::image_io::to_rgb8(&r.pixels);
+    }
+    (best, image, scene.width, scene.height)
+}
+
+fn contents(name: &str, scene: &CompiledScene) -> String {
+    let f = &scene.features;
+    let mut kernels = Vec::new();
+    if f.triangles {
+        kernels.push(format!("triangle ({:?})", scene.triangles.mode));
+    }
+    if f.spheres {
+        kernels.push("sphere/ellipsoid".to_string());
+    }
+    let mut streams = vec!["primary"];
+    if f.shadows {
+        streams.push(if f.area_lights { "shadow (area samples)" } else { "shadow" });
+    }
+    if f.reflection {
+        streams.push("mirror");
+    }
+    if f.translucency {
+        streams.push(if f.refraction { "refraction" } else { "pass-through" });
+    }
+    let prims = scene.primitive_count().max(1);
+    format!(
+        "| {name} | {} | {} | {} | {} | {} | {:.1} | {} |",
+        scene.triangle_count(),
+        scene.sphere_count(),
+        kernels.join(", "),
+        streams.join(", "),
+        if f.vertex_normals { "yes" } else { "no" },
+        scene.trace_bytes() as f64 / prims as f64,
+        scene.nodes.len(),
+    )
+}
+
+fn main() {
+    let mut threads = 2;
+    let mut out = PathBuf::from("docs/images/accuracy.svg");
+    let mut args = std::env::args().skip(1);
+    while let Some(a) = args.next() {
+        match a.as_str() {
+            "--threads" => threads = args.next().and_then(|v| v.parse().ok()).expect("--threads N"),
+            "--out" => out = PathBuf::from(args.next().expect("--out FILE")),
+            other => panic!("unknown argument {other}"),
+        }
+    }
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let scenes: [(&str, PathBuf, bool); 3] = [
+        ("scene7", root.join("tests/conformance/scenes/scene7.test"), false),
+        ("chess", root.join("scenes/chess.test"), true),
+        ("spheres", root.join("scenes/spheres.test"), true),
+    ];
+    let mut rows: Vec<Measured> = Vec::new();
+    let mut inventory = Vec::new();
+    for (name, path, area) in &scenes {
+        inventory.push(contents(name, &compile_with(path, DEFAULT)));
+        // The reference: watertight, slowest BVH build, 256 area samples.
+        let reference = Setting { bvh: BvhQuality::VerySlow, area_samples: area.then_some(256), ..DEFAULT };
+        let (_, ref_image, w, h) = run(path, reference, threads, 1);
+        let mut measure = |knob: &'static str, value: String, s: Setting| {
+            let (seconds, image, ..) = run(path, s, threads, 2);
+            let c = rt::compare::compare(&image, &ref_image, w, h, 8, false);
+            let flip = rt::compare::flip_mean(&image, &ref_image, w, h);
+            eprintln!("{name} {knob} {value}: {seconds:.3} s, rmse {:.3}, flip {flip:.5}", c.rmse);
+            rows.push(Measured {
+                scene: name.to_string(),
+                knob,
+                value,
+                seconds,
+                rmse: c.rmse,
+                psnr: c.psnr(),
+                rel_mse: c.rel_mse,
+                flip,
+                over: c.over_fraction(),
+            });
+        };
+        for mode in [Intersection::Watertight, Intersection::MollerTrumbore] {
+            measure("intersection", format!("{mode:?}"), Setting { intersection: mode, ..DEFAULT });
+        }
+        for bvh in [BvhQuality::Fastest, BvhQuality::Fast, BvhQuality::Medium, BvhQuality::VerySlow] {
+            measure("bvh", format!("{bvh:?}"), Setting { bvh, ..DEFAULT });
+        }
+        if *area {
+            for n in [1, 2, 4, 8, 16, 32, 64] {
+                measure("area-samples", n.to_string(), Setting { area_samples: Some(n), ..DEFAULT });
+            }
+        }
+    }
+
+    let mut md = String::new();
+    writeln!(
+        md,
+        "| scene | triangles | spheres | kernels | streams | vertex normals | bytes/prim | BVH nodes |"
+    )
+    .unwrap();
+    writeln!(md, "| --- | ---: | ---: | --- | --- | --- | ---: | ---: |").unwrap();
+    for line in &inventory {
+        writeln!(md, "{line}").unwrap();
+    }
+    writeln!(md).unwrap();
+    writeln!(md, "| scene | knob | value | render s | RMSE | PSNR dB | relMSE | mean FLIP | pixels > 8 |")
+        .unwrap();
+    writeln!(md, "| --- | --- | --- | ---: | ---: | ---: | ---: | ---: | ---: |").unwrap();
+    let mut csv = String::from("scene,knob,value,seconds,rmse,psnr,rel_mse,flip,over\n");
+    for r in &rows {
+        writeln!(
+            md,
+            "| {} | {} | {} | {:.3} | {:.3} | {:.1} | {:.2e} | {:.4} | {:.2}% |",
+            r.scene,
+            r.knob,
+            r.value,
+            r.seconds,
+            r.rmse,
+            r.psnr,
+            r.rel_mse,
+            r.flip,
+            100.0 * r.over
+        )
+        .unwrap();
+        writeln!(
+            csv,
+            "{},{},{},{},{},{},{},{},{}",
+            r.scene, r.knob, r.value, r.seconds, r.rmse, r.psnr, r.rel_mse, r.flip, r.over
+        )
+        .unwrap();
+    }
+    print!("{md}");
+    std::fs::write(out.with_extension("csv"), csv).expect("write csv");
+    std::fs::write(&out, plot(&rows)).expect("write svg");
+    eprintln!("wrote {} and {}", out.display(), out.with_extension("csv").display());
+}
+
+/// Mean FLIP against render time, log–log, one polyline per (scene, knob). Zero errors sit on the
+/// bottom axis (at the floor of the plot).
+fn plot(rows: &[Measured]) -> String {
+    let (w, h, ml, mr, mt, mb) = (760.0, 520.0, 70.0, 220.0, 30.0, 50.0);
+    let pw = w - ml - mr;
+    let ph = h - mt - mb;
+    let floor = 1e-4f64;
+    let xs: Vec<f64> = rows.iter().map(|r| r.seconds.max(1e-3)).collect();
+    let ys: Vec<f64> = rows.iter().map(|r| (r.flip as f64).max(floor)).collect();
+    let (x0, x1) = (
+        xs.iter().copied().fold(f64::INFINITY, f64::min).log10().floor(),
+        xs.iter().copied().fold(0.0, f64::max).log10().ceil(),
+    );
+    let (y0, y1) = (floor.log10(), ys.iter().copied().fold(0.0, f64::max).log10().ceil().max(-1.0));
+    let px = |x: f64| ml + (x.log10() - x0) / (x1 - x0).max(1.0) * pw;
+    let py = |y: f64| mt + ph - (y.log10() - y0) / (y1 - y0) * ph;
+    let mut s = format!(
+        "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{w}\" height=\"{h}\" font-family=\"sans-serif\" font-size=\"12\">\n\
+         <rect width=\"100%\" height=\"100%\" fill=\"white\"/>\n"
+    );
+    for e in x0 as i32..=x1 as i32 {
+        let x = px(10f64.powi(e));
+        s += &format!("<line x1=\"{x}\" y1=\"{mt}\" x2=\"{x}\" y2=\"{}\" stroke=\"#ddd\"/>\n", mt + ph);
+        s += &format!("<text x=\"{x}\" y=\"{}\" text-anchor=\"middle\">1e{e}</text>\n", mt + ph + 16.0);
+    }
+    for e in y0 as i32..=y1 as i32 {
+        let y = py(10f64.powi(e));
+        s += &format!("<line x1=\"{ml}\" y1=\"{y}\" x2=\"{}\" y2=\"{y}\" stroke=\"#ddd\"/>\n", ml + pw);
+        s += &format!("<text x=\"{}\" y=\"{}\" text-anchor=\"end\">1e{e}</text>\n", ml - 6.0, y + 4.0);
+    }
+    s += &format!(
+        "<rect x=\"{ml}\" y=\"{mt}\" width=\"{pw}\" height=\"{ph}\" fill=\"none\" stroke=\"black\"/>\n\
+         <text x=\"{}\" y=\"{}\" text-anchor=\"middle\">render time, s (2 threads)</text>\n\
+         <text x=\"16\" y=\"{}\" transform=\"rotate(-90 16 {})\" text-anchor=\"middle\">mean FLIP against the reference (floor 1e-4 = identical)</text>\n",
+        ml + pw / 2.0,
+        h - 10.0,
+        mt + ph / 2.0,
+        mt + ph / 2.0
+    );
+    let colours =
+        ["#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#e377c2", "#17becf", "#7f7f7f"];
+    let mut series: Vec<(String, Vec<usize>)> = Vec::new();
+    for (i, r) in rows.iter().enumerate() {
+        let key = format!("{} · {}", r.scene, r.knob);
+        match series.iter_mut().find(|(k, _)| *k == key) {
+            Some((_, v)) => v.push(i),
+            None => series.push((key, vec![i])),
+        }
+    }
+    for (k, (key, idx)) in series.iter().enumerate() {
+        let c = colours[k % colours.len()];
+        let pts: Vec<String> = idx.iter().map(|&i| format!("{:.1},{:.1}", px(xs[i]), py(ys[i]))).collect();
+        s += &format!(
+            "<polyline points=\"{}\" fill=\"none\" stroke=\"{c}\" stroke-width=\"1.5\"/>\n",
+            pts.join(" ")
+        );
+        for &i in idx {
+            s += &format!(
+                "<circle cx=\"{:.1}\" cy=\"{:.1}\" r=\"3.5\" fill=\"{c}\"><title>{} {}={}: {:.3} s, FLIP {:.5}</title></circle>\n",
+                px(xs[i]),
+                py(ys[i]),
+                rows[i].scene,
+                rows[i].knob,
+                rows[i].value,
+                rows[i].seconds,
+                rows[i].flip
+            );
+        }
+        let ly = mt + 10.0 + 18.0 * k as f64;
+        s += &format!(
+            "<rect x=\"{}\" y=\"{}\" width=\"12\" height=\"12\" fill=\"{c}\"/><text x=\"{}\" y=\"{}\">{key}</text>\n",
+            ml + pw + 14.0,
+            ly - 10.0,
+            ml + pw + 32.0,
+            ly
+        );
+    }
+    s += "</svg>\n";
+    s
+}

@@ -1,0 +1,117 @@
+//! `rt merge`: partial images (`--tile K/N`, `--crop x0 y0 x1 y1`) back into the full image.
+//!
+//! Each partial image is a PNG whose `tEXt` chunk `rt-partial` records the full image's size, the
+//! rectangle the PNG holds and a hash of the scene and settings (see [`crate::image_io::PartInfo`]).
+//! Merging checks that every part agrees on size and scene, that every part's pixels match its
+//! rectangle, and that the rectangles cover the image exactly once; the full image is then written
+//! with the same encoder as a single render, so it is byte-identical to one.
+
+use crate::image_io::{self, ImageIoError, PartInfo};
+use crate::scene::Limits;
+use std::path::{Path, PathBuf};
+
+/// Why parts could not be merged.
+#[derive(Debug, thiserror::Error)]
+pub enum MergeError {
+    #[error("{0}")]
+    Image(#[from] ImageIoError),
+    #[error("{} is from another render than {}: {what}", .path.display(), .first.display())]
+    Mismatch { path: PathBuf, first: PathBuf, what: String },
+    #[error("{} overlaps {}: pixel ({x}, {y}) is in both", .path.display(), .other.display())]
+    Overlap { path: PathBuf, other: PathBuf, x: u32, y: u32 },
+    #[error(
+        "the parts leave {missing} of the {width}x{height} pixels uncovered (the first at ({x}, {y})); \
+         is a part missing?"
+    )]
+    Gap { missing: u64, width: u32, height: u32, x: u32, y: u32 },
+    #[error("no partial images given")]
+    Empty,
+}
+
+/// What was merged.
+#[derive(Debug)]
+pub struct Merged {
+    pub width: u32,
+    pub height: u32,
+    pub parts: usize,
+}
+
+/// Reads, checks and assembles `parts`, and writes the full image to `output` (PNG or PPM by
+/// extension, atomically).
+pub fn merge(parts: &[PathBuf], output: &Path) -> Result<Merged, MergeError> {
+    image_io::format_for(output)?;
+    let max_pixels = Limits::default().max_pixels;
+    let mut first: Option<(PathBuf, PartInfo)> = None;
+    let mut image: Vec<u8> = Vec::new();
+    // Which part wrote each pixel (index + 1; 0 = none yet), to report overlaps by name.
+    let mut owner: Vec<u32> = Vec::new();
+    for (index, path) in parts.iter().enumerate() {
+        let (info, rgb) = image_io::read_partial(path, max_pixels)?;
+        let (first_path, reference) = match &first {
+            Some((p, r)) => (p.clone(), *r),
+            None => {
+                let pixels = u64::from(info.width) * u64::from(info.height);
+                if pixels > max_pixels {
+                    return Err(ImageIoError::BadPartial {
+                        path: path.clone(),
+                        message: format!(
+                            "the full image of {}x{} pixels is over the limit of {max_pixels} pixels",
+                            info.width, info.height
+                        ),
+                    }
+                    .into());
+                }
+                image = vec![0; pixels as usize * 3];
+                owner = vec![0; pixels as usize];
+                first = Some((path.clone(), info));
+                (path.clone(), info)
+            }
+        };
+        let mismatch =
+            |what: String| MergeError::Mismatch { path: path.clone(), first: first_path.clone(), what };
+        if (info.width, info.height) != (reference.width, reference.height) {
+            return Err(mismatch(format!(
+                "full size {}x{}, not {}x{}",
+                info.width, info.height, reference.width, reference.height
+            )));
+        }
+        if info.scene != reference.scene {
+            return Err(mismatch(format!(
+                "scene hash {:016x}, not {:016x} (another scene file or --area-samples)",
+                info.scene, reference.scene
+            )));
+        }
+        let r = info.region;
+        let w = r.width() as usize;
+        for (row, src) in rgb.chunks_exact(w * 3).enumerate() {
+            let y = r.y0 as usize + row;
+            let start = y * info.width as usize + r.x0 as usize;
+            if let Some(dx) = owner[start..start + w].iter().position(|&o| o != 0) {
+                let other = parts[owner[start + dx] as usize - 1].clone();
+                return Err(MergeError::Overlap {
+                    path: path.clone(),
+                    other,
+                    x: r.x0 + dx as u32,
+                    y: y as u32,
+                });
+            }
+            owner[start..start + w].fill(index as u32 + 1);
+            image[start * 3..(start + w) * 3].copy_from_slice(src);
+        }
+    }
+    let Some((_, info)) = first else { return Err(MergeError::Empty) };
+    let missing = owner.iter().filter(|&&o| o == 0).count() as u64;
+    if missing > 0 {
+        let at = owner.iter().position(|&o| o == 0).unwrap_or(0) as u64;
+        let w = u64::from(info.width);
+        return Err(MergeError::Gap {
+            missing,
+            width: info.width,
+            height: info.height,
+            x: (at % w) as u32,
+            y: (at / w) as u32,
+        });
+    }
+    image_io::write_rgb8(output, info.width, info.height, &image)?;
+    Ok(Merged { width: info.width, height: info.height, parts: parts.len() })
+}

@@ -1,0 +1,519 @@
+//! Never crash, never lose an image: random and mutated scenes, limits checked before allocating,
+//! Ctrl-C, and the same bytes for every thread count.
+
+use proptest::prelude::*;
+use rt::compile::{CompileOptions, compile};
+use rt::render::{Part, RenderOptions, render};
+use rt::scene::{Limits, SceneErrors, parse_str};
+use rt::shade::camera::Tile;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output, Stdio};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::time::{Duration, Instant};
+
+const RT: &str = env!("CARGO_BIN_EXE_rt");
+
+struct TempDir(PathBuf);
+
+impl TempDir {
+    fn new(name: &str) -> TempDir {
+        static NEXT: AtomicUsize = AtomicUsize::new(0);
+        let n = NEXT.fetch_add(1, Ordering::Relaxed);
+        let dir = std::env::temp_dir().join(format!("rt-rel-{}-{n}-{name}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        TempDir(dir)
+    }
+    fn path(&self) -> &Path {
+        &self.0
+    }
+    fn names(&self) -> Vec<String> {
+        let mut names: Vec<String> = std::fs::read_dir(&self.0)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        names.sort();
+        names
+    }
+}
+
+impl Drop for TempDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+fn rt(dir: &Path, args: &[&str]) -> Output {
+    Command::new(RT).args(args).current_dir(dir).stdin(Stdio::null()).output().unwrap()
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+fn conformance(name: &str) -> String {
+    let path =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/conformance/scenes").join(format!("{name}.test"));
+    std::fs::read_to_string(path).unwrap()
+}
+
+const SCENES: [&str; 6] = ["scene1", "scene3", "scene4-specular", "scene5", "scene6", "scene7"];
+
+/// Small limits, so that whatever the parser accepts compiles and renders quickly.
+fn small_limits() -> Limits {
+    Limits {
+        max_pixels: 1 << 12,
+        max_depth: 8,
+        max_vertices: 1 << 12,
+        max_area_samples: 16,
+        max_primitives: 1 << 12,
+    }
+}
+
+/// The fuzz target's body (fuzz/fuzz_targets/scene.rs): parse; if accepted, compile and render
+/// an 8×8 corner. Must never panic.
+fn exercise(text: &str) {
+    let Ok(desc) = parse_str(text, Path::new("fuzz/scene.test"), &small_limits()) else { return };
+    let scene = compile(&desc, &CompileOptions::default());
+    let part = Part::Rect(Tile { x0: 0, y0: 0, x1: scene.width.min(8), y1: scene.height.min(8) });
+    let options = RenderOptions { threads: 1, part: Some(part), ..RenderOptions::default() };
+    let _ = render(&scene, &options, None, None);
+}
+
+/// Words the format uses, numbers of every awkward kind, and junk.
+const WORDS: &[&str] = &[
+    "size",
+    "maxdepth",
+    "output",
+    "camera",
+    "sphere",
+    "maxverts",
+    "maxvertnorms",
+    "vertex",
+    "vertexnormal",
+    "tri",
+    "trinormal",
+    "translate",
+    "rotate",
+    "scale",
+    "pushTransform",
+    "popTransform",
+    "directional",
+    "point",
+    "attenuation",
+    "ambient",
+    "diffuse",
+    "specular",
+    "emission",
+    "shininess",
+    "area",
+    "areasamples",
+    "dielectric",
+    "translucency",
+    "model",
+    "0",
+    "1",
+    "-1",
+    "2",
+    "3",
+    "8",
+    "0.5",
+    "-0.5",
+    "1e-30",
+    "1e30",
+    "3.4e38",
+    "-3.4e38",
+    "1e-45",
+    "nan",
+    "inf",
+    "-0",
+    "65536",
+    "4294967296",
+    "9223372036854775807",
+    "99999999999999999999",
+    "#",
+    "\u{feff}",
+    "x.png",
+    "../x.png",
+    "/tmp/x.png",
+    "é",
+    "\r",
+    "0x10",
+    "1.5.5",
+];
+
+fn token_scene() -> impl Strategy<Value = String> {
+    let token = prop_oneof![
+        8 => proptest::sample::select(WORDS).prop_map(str::to_string),
+        1 => any::<u32>().prop_map(|n| n.to_string()),
+        1 => any::<f32>().prop_map(|x| x.to_string()),
+    ];
+    let line = proptest::collection::vec(token, 0..12).prop_map(|t| t.join(" "));
+    // Usually with a valid header, so that the rest gets past `size` and `camera`.
+    (any::<bool>(), proptest::collection::vec(line, 0..40)).prop_map(|(header, lines)| {
+        let mut text =
+            if header { "size 9 7\ncamera 0 0 5 0 0 0 0 1 0 45\n".to_string() } else { String::new() };
+        text += &lines.join("\n");
+        text
+    })
+}
+
+#[derive(Clone, Debug)]
+enum Mutation {
+    DeleteLine(usize),
+    DuplicateLine(usize, usize),
+    ReplaceToken(usize, usize, String),
+    InsertToken(usize, String),
+    FlipByte(usize, u8),
+    Truncate(usize),
+}
+
+fn mutation() -> impl Strategy<Value = Mutation> {
+    let word = proptest::sample::select(WORDS).prop_map(str::to_string);
+    prop_oneof![
+        any::<usize>().prop_map(Mutation::DeleteLine),
+        (any::<usize>(), any::<usize>()).prop_map(|(a, b)| Mutation::DuplicateLine(a, b)),
+        (any::<usize>(), any::<usize>(), word.clone()).prop_map(|(l, t, w)| Mutation::ReplaceToken(l, t, w)),
+        (any::<usize>(), word).prop_map(|(l, w)| Mutation::InsertToken(l, w)),
+        (any::<usize>(), any::<u8>()).prop_map(|(i, b)| Mutation::FlipByte(i, b)),
+        any::<usize>().prop_map(Mutation::Truncate),
+    ]
+}
+
+fn mutate(text: &str, mutations: &[Mutation]) -> String {
+    let mut lines: Vec<String> = text.lines().map(str::to_string).collect();
+    for m in mutations {
+        if lines.is_empty() {
+            break;
+        }
+        let n = lines.len();
+        match m {
+            Mutation::DeleteLine(i) => {
+                lines.remove(i % n);
+            }
+            Mutation::DuplicateLine(i, j) => {
+                let l = lines[i % n].clone();
+                lines.insert(j % (n + 1), l);
+            }
+            Mutation::ReplaceToken(i, t, w) => {
+                let mut tokens: Vec<&str> = lines[i % n].split_whitespace().collect();
+                if !tokens.is_empty() {
+                    let k = t % tokens.len();
+                    tokens[k] = w;
+                    lines[i % n] = tokens.join(" ");
+                }
+            }
+            Mutation::InsertToken(i, w) => lines[i % n] = format!("{} {w}", lines[i % n]),
+            Mutation::FlipByte(i, b) => {
+                let mut bytes = lines[i % n].clone().into_bytes();
+                if !bytes.is_empty() {
+                    let k = i / n % bytes.len();
+                    bytes[k] ^= b;
+                }
+                lines[i % n] = String::from_utf8_lossy(&bytes).into_owned();
+            }
+            Mutation::Truncate(i) => lines.truncate(i % n + 1),
+        }
+    }
+    lines.join("\n")
+}
+
+/// The conformance scenes shrunk to 9×7, so an accepted mutant renders fast.
+fn small_scene(name: &str) -> String {
+    conformance(name)
+        .lines()
+        .map(|l| if l.trim_start().starts_with("size") { "size 9 7" } else { l })
+        .collect::<Vec<_>>()
+        .join("\n")
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 256, failure_persistence: None, ..ProptestConfig::default() })]
+
+    #[test]
+    fn random_token_streams_never_panic(text in token_scene()) {
+        exercise(&text);
+    }
+
+    #[test]
+    fn mutated_real_scenes_never_panic(
+        scene in proptest::sample::select(&SCENES[..]),
+        mutations in proptest::collection::vec(mutation(), 1..8),
+    ) {
+        exercise(&mutate(&small_scene(scene), &mutations));
+    }
+}
+
+/// The long randomized run that stands in for `cargo fuzz` where nightly is missing:
+/// `RT_FUZZ_SECS=600 cargo test --release --test reliability -- --ignored --nocapture`.
+#[test]
+#[ignore]
+fn randomized_run_for_a_while() {
+    let seconds: u64 = std::env::var("RT_FUZZ_SECS").ok().and_then(|s| s.parse().ok()).unwrap_or(60);
+    let start = Instant::now();
+    let mut runner = proptest::test_runner::TestRunner::new(ProptestConfig {
+        cases: u32::MAX,
+        failure_persistence: None,
+        ..ProptestConfig::default()
+    });
+    let mut cases = 0u64;
+    let strategy =
+        (token_scene(), proptest::sample::select(&SCENES[..]), proptest::collection::vec(mutation(), 1..16));
+    while start.elapsed() < Duration::from_secs(seconds) {
+        let tree = strategy.new_tree(&mut runner).unwrap();
+        let (tokens, scene, mutations) = proptest::strategy::ValueTree::current(&tree);
+        exercise(&tokens);
+        exercise(&mutate(&small_scene(scene), &mutations));
+        cases += 2;
+    }
+    println!("{cases} random scenes in {:.0} s, no panic", start.elapsed().as_secs_f64());
+}
+
+// ---- findings of the fuzzer and the property tests, kept as regression tests ----
+
+#[test]
+fn regression_inputs() {
+    for text in [
+        // Huge but finite coordinates: world bounds overflow to infinity.
+        "size 4 4\ncamera 0 0 5 0 0 0 0 1 0 45\nsphere 0 0 0 3.4e38\n",
+        "size 4 4\ncamera 0 0 5 0 0 0 0 1 0 45\nscale 1e30 1e30 1e30\nsphere 0 0 0 1e30\n",
+        "size 4 4\ncamera 0 0 5 0 0 0 0 1 0 45\nvertex 3e38 0 0\nvertex -3e38 0 0\nvertex 0 3e38 0\ntri 0 1 2\n",
+        // Tiny scales: degenerate (singular) transforms.
+        "size 4 4\ncamera 0 0 5 0 0 0 0 1 0 45\nscale 1e-30 1e-30 1e-30\nsphere 0 0 0 1\n",
+        "size 4 4\ncamera 0 0 5 0 0 0 0 1 0 45\nscale 1e-45 1 1\nsphere 0 0 0 1e-45\n",
+        // Degenerate triangles, lights at the eye, zero-area everything.
+        "size 4 4\ncamera 0 0 5 0 0 0 0 1 0 45\nvertex 0 0 0\ntri 0 0 0\npoint 0 0 5 1 1 1\n",
+        "size 4 4\ncamera 0 0 5 0 0 0 0 1 0 1e-30\n",
+        "size 4 4\ncamera 0 0 5 0 0 0 0 1 0 179.99999\nmaxdepth 8\nspecular 1 1 1\nsphere 0 0 0 1\n",
+        "size 4 4\ncamera 0 0 3.4e38 0 0 -3.4e38 0 1 0 45\nsphere 0 0 0 1\n",
+        "size 4 4\ncamera 0 0 5 0 0 0 0 1 0 45\narea 0 0 0 3.4e38\nareasamples 16\ndiffuse 1 1 1\nsphere 0 0 0 1\n",
+        "size 4 4\ncamera 0 0 5 0 0 0 0 1 0 45\ndielectric 1e30\ntranslucency 1\nmaxdepth 8\nsphere 0 0 0 1\n",
+        "size 4 4\ncamera 0 0 5 0 0 0 0 1 0 45\nattenuation 1e-45 0 0\npoint 0 0 1 3e38 3e38 3e38\ndiffuse 3e38 3e38 3e38\nsphere 0 0 0 1\n",
+        "size 4 4\ncamera 0 0 5 0 0 0 0 1 0 45\nrotate 1e-45 0 0 1e30\nsphere 0 0 0 1\n",
+        "\u{feff}size 1 1\ncamera 0 0 1e-45 0 0 0 0 1 0 45\nsphere 0 0 0 1e-45\n",
+    ] {
+        exercise(text);
+    }
+}
+
+// ---- limits: checked before allocating, with the memory it would have needed ----
+
+fn parse_error(text: &str) -> String {
+    match parse_str(text, Path::new("bad.test"), &Limits::default()) {
+        Err(SceneErrors::Parse(e)) => e.iter().map(|e| e.to_string()).collect::<Vec<_>>().join("\n"),
+        other => panic!("expected errors, got {:?}", other.map(|_| ())),
+    }
+}
+
+const HEADER: &str = "size 8 6\ncamera 0 0 5 0 0 0 0 1 0 45\n";
+
+#[test]
+fn absurd_sizes_and_counts_say_how_much_memory() {
+    let e = parse_error("size 1000000 1000000\ncamera 0 0 5 0 0 0 0 1 0 45\n");
+    assert!(e.contains("would need 15000000000000 bytes (13.6 TiB) of memory"), "{e}");
+    let e = parse_error(&format!("{HEADER}maxverts 1000000000000\n"));
+    assert!(e.contains("maxverts 1000000000000 would need") && e.contains("TiB"), "{e}");
+    let e = parse_error(&format!("{HEADER}maxvertnorms 9223372036854775807\n"));
+    assert!(e.contains("would need") && e.contains("of memory"), "{e}");
+    let e = parse_error(&format!("{HEADER}maxdepth 100000\n"));
+    assert!(e.contains("maxdepth must be from 1 to 64, found 100000"), "{e}");
+    let e = parse_error(&format!("{HEADER}areasamples 100000000\n"));
+    assert!(e.contains("areasamples must be from 1 to 65536, found 100000000"), "{e}");
+    // Primitive counts: the limit stops the list before it grows past it.
+    let limits = Limits { max_primitives: 3, ..Limits::default() };
+    let text = format!("{HEADER}sphere 0 0 0 1\nsphere 0 0 0 1\nsphere 0 0 0 1\nsphere 0 0 0 1\n");
+    let Err(SceneErrors::Parse(e)) = parse_str(&text, Path::new("bad.test"), &limits) else { panic!() };
+    assert_eq!(e.len(), 1);
+    let e = e[0].to_string();
+    assert!(e.starts_with("bad.test:6: sphere: more than 3 triangles and spheres"), "{e}");
+    assert!(e.contains("of memory"), "{e}");
+}
+
+#[test]
+fn absurd_area_samples_on_the_command_line_are_refused() {
+    let dir = TempDir::new("area");
+    std::fs::write(dir.path().join("s.test"), format!("{HEADER}output out.png\n")).unwrap();
+    let o = rt(dir.path(), &["--area-samples", "100000000", "s.test"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("--area-samples"), "{}", stderr(&o));
+    assert_eq!(dir.names(), ["s.test"]);
+}
+
+#[test]
+fn too_many_area_samples_say_how_much_memory_and_many_shrink_the_tiles() {
+    let dir = TempDir::new("samples");
+    let mut scene = format!("{HEADER}diffuse 1 1 1\nsphere 0 0 0 1\noutput out.png\n");
+    for i in 0..100 {
+        scene += &format!("area {} 2 4 0.1\n", i as f32 * 0.01);
+    }
+    std::fs::write(dir.path().join("s.test"), &scene).unwrap();
+    let o = rt(dir.path(), &["--area-samples", "65536", "s.test"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    let e = stderr(&o);
+    assert!(
+        e.contains("6553600 shadow rays per shading point (100 lights, 65536 samples per area light)"),
+        "{e}"
+    );
+    assert!(e.contains("would need 400.0 MiB of memory per pixel; the limit is 256.0 MiB"), "{e}");
+    assert_eq!(dir.names(), ["s.test"]);
+    // Many samples that do fit: smaller tiles, the same pixels as with the default tiles.
+    let text =
+        format!("{HEADER}diffuse 1 1 1\nsphere 0 0 0 1\narea 0 2 4 0.5\narea 1 2 4 0.5\nareasamples 4\n");
+    let scene = compile(
+        &parse_str(&text, Path::new("a.test"), &Limits::default()).unwrap(),
+        &CompileOptions::default(),
+    );
+    let big = render(&scene, &RenderOptions { threads: 2, ..RenderOptions::default() }, None, None).unwrap();
+    let small =
+        render(&scene, &RenderOptions { threads: 2, tile_size: 3, ..RenderOptions::default() }, None, None)
+            .unwrap();
+    assert!(rt::image_io::to_rgb8(&big.pixels) == rt::image_io::to_rgb8(&small.pixels));
+}
+
+// ---- the same image for every thread count and run ----
+
+#[test]
+fn same_bytes_for_every_thread_count_and_run() {
+    let dir = TempDir::new("threads");
+    let mut scene = conformance("scene6");
+    scene = scene.replace("size 640 480", "size 161 97");
+    scene += "\narea 1 1 3 0.5\nareasamples 4\n";
+    std::fs::write(dir.path().join("s.test"), scene).unwrap();
+    let mut images = Vec::new();
+    for threads in ["1", "2", "3", "7", "1"] {
+        let out = format!("t{threads}-{}.png", images.len());
+        let o = rt(dir.path(), &["-q", "--threads", threads, "-o", &out, "s.test"]);
+        assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+        images.push(std::fs::read(dir.path().join(out)).unwrap());
+    }
+    assert!(images.iter().all(|i| *i == images[0]), "images differ between thread counts or runs");
+}
+
+// ---- Ctrl-C and failures leave the old image and no temporary ----
+
+/// A scene slow enough to be interrupted: many area-light samples on a large image.
+fn slow_scene() -> String {
+    "size 2000 2000\ncamera 0 0 5 0 0 0 0 1 0 45\nareasamples 4096\narea 2 2 4 1\narea -2 2 4 1\n\
+     diffuse 0.8 0.8 0.8\nsphere 0 0 0 1.5\noutput out.png\n"
+        .to_string()
+}
+
+#[cfg(unix)]
+#[test]
+fn ctrl_c_stops_promptly_and_keeps_the_old_image() {
+    let dir = TempDir::new("sigint");
+    std::fs::write(dir.path().join("slow.test"), slow_scene()).unwrap();
+    std::fs::write(dir.path().join("out.png"), b"old image").unwrap();
+    // A signal that arrives before rt has installed its handler kills it outright (no exit
+    // status): on a very busy machine, try again with a longer wait.
+    for wait in [700, 2000, 5000] {
+        let child = Command::new(RT)
+            .args(["--threads", "2", "slow.test"])
+            .current_dir(dir.path())
+            .stdin(Stdio::null())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        // Let it get into the render (the handler is installed before the scene is read).
+        std::thread::sleep(Duration::from_millis(wait));
+        let sent = Instant::now();
+        let kill = Command::new("kill").args(["-INT", &child.id().to_string()]).status().unwrap();
+        assert!(kill.success());
+        let o = child.wait_with_output().unwrap();
+        let took = sent.elapsed();
+        assert_eq!(std::fs::read(dir.path().join("out.png")).unwrap(), b"old image");
+        assert_eq!(dir.names(), ["out.png", "slow.test"], "no temporary left behind");
+        if o.status.code().is_none() {
+            continue;
+        }
+        assert_eq!(o.status.code(), Some(130), "stderr: {}", stderr(&o));
+        assert!(stderr(&o).contains("render interrupted; out.png left untouched"), "{}", stderr(&o));
+        assert!(took < Duration::from_secs(5), "stopped {took:?} after Ctrl-C");
+        return;
+    }
+    panic!("rt never got to handle SIGINT");
+}
+
+#[test]
+fn failed_write_leaves_the_old_image_and_no_temporary() {
+    let dir = TempDir::new("failwrite");
+    std::fs::write(dir.path().join("s.test"), format!("{HEADER}output sub/out.png\n")).unwrap();
+    // The folder the image should go into does not exist: the write fails, nothing is left.
+    let o = rt(dir.path(), &["s.test"]);
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    assert_eq!(dir.names(), ["s.test"]);
+    // A folder where the image should be: the rename fails; the folder and no temporary remain.
+    std::fs::create_dir(dir.path().join("sub")).unwrap();
+    std::fs::create_dir(dir.path().join("sub/out.png")).unwrap();
+    let o = rt(dir.path(), &["s.test"]);
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    let names: Vec<_> =
+        std::fs::read_dir(dir.path().join("sub")).unwrap().map(|e| e.unwrap().file_name()).collect();
+    assert_eq!(names, ["out.png"]);
+    assert!(dir.path().join("sub/out.png").is_dir());
+}
+
+#[test]
+fn files_over_the_size_limit_are_refused_before_reading() {
+    let dir = TempDir::new("huge");
+    // Sparse: 2 GiB long, nothing on disk.
+    let f = std::fs::File::create(dir.path().join("huge.test")).unwrap();
+    f.set_len(2 << 30).unwrap();
+    let o = rt(dir.path(), &["huge.test"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        stderr(&o).contains("is 2.0 GiB (2147483648 bytes); rt reads files of at most 1.0 GiB"),
+        "{}",
+        stderr(&o)
+    );
+    let obj = std::fs::File::create(dir.path().join("huge.obj")).unwrap();
+    obj.set_len(2 << 30).unwrap();
+    let e = rt::model::Mesh::load(&dir.path().join("huge.obj"), 100).unwrap_err();
+    assert!(e.to_string().contains("rt reads files of at most 1.0 GiB"), "{e}");
+}
+
+/// The progress bar appears on a terminal (a pseudo-terminal made by `script`) and not with
+/// --quiet.
+#[cfg(target_os = "linux")]
+#[test]
+fn progress_bar_on_a_terminal_only() {
+    if Command::new("script").arg("--version").stdout(Stdio::null()).status().is_err() {
+        eprintln!("`script` (util-linux) is missing; skipping");
+        return;
+    }
+    let dir = TempDir::new("bar");
+    let scene = conformance("scene6").replace("output scene6.png", "output out.png");
+    std::fs::write(dir.path().join("s.test"), scene).unwrap();
+    let run = |extra: &str| {
+        let o = Command::new("script")
+            .args(["-qec", &format!("{RT} --threads 2 {extra} s.test"), "/dev/null"])
+            .current_dir(dir.path())
+            .stdin(Stdio::null())
+            .output()
+            .unwrap();
+        assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stdout));
+        String::from_utf8_lossy(&o.stdout).into_owned()
+    };
+    let shown = run("");
+    assert!(shown.contains("tiles"), "a bar on a terminal: {shown:?}");
+    let quiet = run("--quiet");
+    assert!(!quiet.contains("tiles") && !quiet.contains("out.png"), "nothing with --quiet: {quiet:?}");
+}
+
+/// Regression (found by review of the fuzzer's depth cap): translucent mirrors split every path
+/// in two at each bounce, so without a floor on the weight the ray tree of one pixel grew as
+/// 2^maxdepth (this 4×4 scene traced 7 million rays at maxdepth 64). `shade::scatter` now drops
+/// secondary rays below `MIN_SPLIT_THROUGHPUT`.
+#[test]
+fn translucent_mirrors_do_not_branch_without_bound() {
+    let text = "size 4 4\ncamera 0 0 5 0 0 0 0 1 0 45\nmaxdepth 64\nspecular 0.9 0.9 0.9\n\
+                translucency 0.5\ndielectric 1.5\nsphere 0 0 0 1\nsphere 0 0 2.5 0.5\n\
+                sphere 0 0 -2.5 0.5\npoint 1 1 3 1 1 1\n";
+    let scene = compile(
+        &parse_str(text, Path::new("deep.test"), &Limits::default()).unwrap(),
+        &CompileOptions::default(),
+    );
+    let r = render(&scene, &RenderOptions { threads: 1, ..RenderOptions::default() }, None, None).unwrap();
+    assert!(r.counts.total() < 100_000, "{} rays for 16 pixels", r.counts.total());
+}

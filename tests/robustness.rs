@@ -1,0 +1,685 @@
+//! Numerics at the extremes: watertight meshes, scale and translation invariance, tiny, degenerate
+//! and needle triangles, in-plane rays, near occluders, facing mirrors, camera extremes and
+//! degenerate ray directions, on the scalar oracle and every packet path alike.
+
+mod common;
+
+use common::*;
+use glam::{DVec3, Vec3};
+use rt::compile::{CompileOptions, CompiledScene, NO_HIT, compile};
+use rt::render::{RenderOptions, render};
+use rt::shade::Surface;
+use rt::trace::packet::{Hit8, Ray8};
+use rt::trace::stream::Engine;
+use rt::trace::triangle::Intersection;
+use rt::trace::{Hit, Ray, scalar, single, traverse};
+
+fn compile_with(text: &str, intersection: Intersection) -> CompiledScene {
+    compile(&parse(text, "robustness.test"), &CompileOptions { intersection, ..CompileOptions::default() })
+}
+
+/// A closed UV sphere of `rings × segments` quads (fans at the poles), centred at `c`, radius `r`,
+/// as scene commands (vertices shared by index).
+fn uv_sphere(c: Vec3, r: f32, rings: usize, segments: usize) -> (String, Vec<Vec3>, Vec<[usize; 3]>) {
+    let mut v = vec![c + Vec3::new(0.0, r, 0.0)];
+    for i in 1..rings {
+        let theta = std::f32::consts::PI * i as f32 / rings as f32;
+        for j in 0..segments {
+            let phi = std::f32::consts::TAU * j as f32 / segments as f32;
+            v.push(c + r * Vec3::new(theta.sin() * phi.cos(), theta.cos(), theta.sin() * phi.sin()));
+        }
+    }
+    v.push(c - Vec3::new(0.0, r, 0.0));
+    let ring = |i: usize, j: usize| 1 + (i - 1) * segments + j % segments;
+    let south = v.len() - 1;
+    let mut t = Vec::new();
+    for j in 0..segments {
+        t.push([0, ring(1, j + 1), ring(1, j)]);
+        t.push([south, ring(rings - 1, j), ring(rings - 1, j + 1)]);
+    }
+    for i in 1..rings - 1 {
+        for j in 0..segments {
+            t.push([ring(i, j), ring(i, j + 1), ring(i + 1, j + 1)]);
+            t.push([ring(i, j), ring(i + 1, j + 1), ring(i + 1, j)]);
+        }
+    }
+    let mut s = format!("maxverts {}\n", v.len());
+    for p in &v {
+        s += &format!("vertex {:e} {:e} {:e}\n", p.x, p.y, p.z);
+    }
+    for tri in &t {
+        s += &format!("tri {} {} {}\n", tri[0], tri[1], tri[2]);
+    }
+    (s, v, t)
+}
+
+fn header(eye: Vec3, center: Vec3, fovy: f32, size: (u32, u32)) -> String {
+    format!(
+        "size {} {}\ncamera {:e} {:e} {:e} {:e} {:e} {:e} 0 1 0 {}\noutput robustness.png\n",
+        size.0, size.1, eye.x, eye.y, eye.z, center.x, center.y, center.z, fovy
+    )
+}
+
+/// Every path's answers for `rays`, checked against the scalar oracle (same primitive, same `t`
+/// bits) and returned as the scalar closest hits.
+fn all_paths(scene: &CompiledScene, rays: &[Ray]) -> Vec<Hit> {
+    let expect: Vec<Hit> = rays.iter().map(|r| scalar::intersect(scene, r)).collect();
+    let blocked: Vec<bool> = rays.iter().map(|r| scalar::occluded(scene, r)).collect();
+    for (i, ray) in rays.iter().enumerate() {
+        assert_eq!(single::intersect1(scene, ray), expect[i], "single ray {i} {ray:?}");
+        assert_eq!(single::occluded1(scene, ray), blocked[i], "single occluded {i} {ray:?}");
+    }
+    for (p, chunk) in rays.chunks(8).enumerate() {
+        let packet = Ray8::from_rays(chunk);
+        let hits = traverse::intersect8(scene, &packet);
+        let b = traverse::occluded8(scene, &packet);
+        for lane in 0..chunk.len() {
+            let e = expect[p * 8 + lane];
+            assert_eq!(hits.lane(lane).prim, e.prim, "packet {p} lane {lane}");
+            if e.is_hit() {
+                assert_eq!(hits.lane(lane), e, "packet {p} lane {lane}");
+            }
+            assert_eq!(b & (1 << lane) != 0, blocked[p * 8 + lane], "packet occluded {p} lane {lane}");
+        }
+    }
+    for (g, group) in rays.chunks(8 * 32).enumerate() {
+        let packets: Vec<Ray8> = group.chunks(8).map(Ray8::from_rays).collect();
+        let mut hits = vec![Hit8::miss(rt::simd::F8::ZERO); packets.len()];
+        let mut b = vec![0u32; packets.len()];
+        traverse::intersect_group(scene, &packets, &mut hits);
+        traverse::occluded_group(scene, &packets, &mut b);
+        for (k, ray_hit) in expect[g * 256..g * 256 + group.len()].iter().enumerate() {
+            let got = hits[k / 8].lane(k % 8);
+            assert_eq!(got.prim, ray_hit.prim, "group {g} ray {k}");
+            if ray_hit.is_hit() {
+                assert_eq!(got, *ray_hit, "group {g} ray {k}");
+            }
+            assert_eq!(b[k / 8] & (1 << (k % 8)) != 0, blocked[g * 256 + k], "group occluded {g} ray {k}");
+        }
+    }
+    expect
+}
+
+/// Rays at every vertex and edge midpoint of the mesh: from its centre, from random points
+/// inside, and from outside along the outward normal.
+fn mesh_rays(c: Vec3, r: f32, v: &[Vec3], t: &[[usize; 3]], seed: u64) -> Vec<Ray> {
+    let mut targets: Vec<Vec3> = v.to_vec();
+    for tri in t {
+        for k in 0..3 {
+            targets.push((v[tri[k]] + v[tri[(k + 1) % 3]]) * 0.5);
+        }
+    }
+    let mut rng = Pcg::new(seed);
+    let mut rays = Vec::new();
+    for &p in &targets {
+        let inside = c + (rng.direction() * rng.range(0.0, 0.5 * r));
+        let outside = c + (p - c) * 3.0;
+        for o in [c, inside, outside] {
+            rays.push(Ray { origin: o, dir: p - o, t_min: 0.0, t_max: f32::INFINITY });
+        }
+    }
+    rays
+}
+
+#[test]
+fn closed_mesh_has_no_leaks_at_vertices_and_edges() {
+    for (c, r) in [(Vec3::ZERO, 1.0), (Vec3::new(1e3, -2e3, 5e2), 3.0), (Vec3::new(0.3, 0.1, -0.2), 1e-3)] {
+        let (mesh, v, t) = uv_sphere(c, r, 24, 48);
+        let text = header(c + Vec3::new(0.0, 0.0, 5.0 * r), c, 45.0, (8, 8)) + &mesh;
+        let rays = mesh_rays(c, r, &v, &t, 3);
+        let wt = compile_with(&text, Intersection::Watertight);
+        let hits = all_paths(&wt, &rays);
+        let leaks = hits.iter().filter(|h| !h.is_hit()).count();
+        assert_eq!(leaks, 0, "watertight: {leaks} of {} rays leak at centre {c} radius {r}", rays.len());
+        // Möller–Trumbore, for the record (it is allowed to leak); its paths must agree too.
+        let mt = compile_with(&text, Intersection::MollerTrumbore);
+        let mt_leaks = all_paths(&mt, &rays).iter().filter(|h| !h.is_hit()).count();
+        eprintln!(
+            "centre {c} radius {r}: {} rays, leaks: watertight 0, Möller–Trumbore {mt_leaks}",
+            rays.len()
+        );
+    }
+}
+
+#[test]
+fn camera_inside_a_closed_mesh_sees_only_the_mesh() {
+    let c = Vec3::new(1e3, 7.0, -3e2);
+    let (mesh, ..) = uv_sphere(c, 2.0, 16, 32);
+    let text = header(c, c + Vec3::new(0.3, 0.2, -1.0), 120.0, (96, 64)) + "ambient 1 1 1\n" + &mesh;
+    for mode in [Intersection::Watertight, Intersection::MollerTrumbore] {
+        let scene = compile_with(&text, mode);
+        let tile = rt::shade::camera::Tile { x0: 0, y0: 0, x1: scene.width, y1: scene.height };
+        let (mut rays, mut pixels) = (Vec::new(), Vec::new());
+        rt::shade::camera::primary_rays(&scene.camera, &tile, &mut rays, &mut pixels);
+        // And random rays from random points inside, in every direction.
+        let mut rng = Pcg::new(9);
+        for _ in 0..20_000 {
+            let o = c + rng.direction() * rng.range(0.0, 1.9);
+            rays.push(Ray { origin: o, dir: rng.direction(), t_min: 0.0, t_max: f32::INFINITY });
+        }
+        let leaks = all_paths(&scene, &rays).iter().filter(|h| !h.is_hit()).count();
+        if mode == Intersection::Watertight {
+            assert_eq!(leaks, 0, "{leaks} of {} rays from inside leak", rays.len());
+        }
+        eprintln!("{mode:?}: {leaks} of {} rays from inside leak", rays.len());
+        // The rendered image is white everywhere (ambient 1).
+        let image = render_rgb8(&scene, Engine::Packet, 2);
+        if mode == Intersection::Watertight {
+            assert!(image.iter().all(|&b| b == 255), "a pixel of the inside view is not the mesh");
+        }
+    }
+}
+
+/// A small scene: a tessellated sphere, an analytic sphere, an ellipsoid and a floor quad, a
+/// point and a directional light, mirrors at depth 3; every length scaled by `s` and moved by `d`.
+fn scene_at(s: f32, d: Vec3) -> String {
+    let p = |v: Vec3| v * s + d;
+    let (mesh, ..) = uv_sphere(p(Vec3::new(-0.9, 0.0, 0.0)), 0.8 * s, 12, 24);
+    let eye = p(Vec3::new(0.0, 1.5, 4.0));
+    let center = p(Vec3::new(0.0, 0.0, 0.0));
+    let light = p(Vec3::new(2.0, 4.0, 3.0));
+    let q = [
+        p(Vec3::new(-3.0, -0.8, -3.0)),
+        p(Vec3::new(3.0, -0.8, -3.0)),
+        p(Vec3::new(3.0, -0.8, 3.0)),
+        p(Vec3::new(-3.0, -0.8, 3.0)),
+    ];
+    let sph = p(Vec3::new(0.9, 0.0, 0.0));
+    let ell = p(Vec3::new(0.0, 0.2, -1.5));
+    let mut t = header(eye, center, 40.0, (96, 72));
+    t += "maxdepth 3\nambient 0.05 0.05 0.05\nspecular 0.3 0.3 0.3\nshininess 20\n";
+    t += &format!(
+        "point {:e} {:e} {:e} 0.7 0.7 0.7\ndirectional 0.3 1 0.5 0.3 0.3 0.3\n",
+        light.x, light.y, light.z
+    );
+    t += "diffuse 0.2 0.5 0.8\n";
+    t += &mesh;
+    t += "diffuse 0.8 0.3 0.2\n";
+    t += &format!("sphere {:e} {:e} {:e} {:e}\n", sph.x, sph.y, sph.z, 0.7 * s);
+    t += &format!(
+        "pushTransform\ntranslate {:e} {:e} {:e}\nscale {:e} {:e} {:e}\nsphere 0 0 0 1\npopTransform\n",
+        ell.x,
+        ell.y,
+        ell.z,
+        1.2 * s,
+        0.4 * s,
+        0.6 * s
+    );
+    t += "diffuse 0.6 0.6 0.6\nspecular 0 0 0\n";
+    t += "maxverts 4\n";
+    for v in q {
+        t += &format!("vertex {:e} {:e} {:e}\n", v.x, v.y, v.z);
+    }
+    t += &format!("tri {} {} {}\ntri {} {} {}\n", 0, 2, 1, 0, 3, 2);
+    t
+}
+
+#[test]
+fn scaled_and_translated_scenes_render_the_same() {
+    let reference = render_rgb8(&compile_text(&scene_at(1.0, Vec3::ZERO)), Engine::Packet, 2);
+    // (scale, translation): the tolerance below holds for each.
+    let cases = [
+        (1e-6, Vec3::ZERO),
+        (1e6, Vec3::ZERO),
+        (1.0, Vec3::splat(100.0)),
+        (1e-3, Vec3::new(1.0, -2.0, 0.5)),
+        (1e6, Vec3::splat(1e6)),
+        (1e-6, Vec3::splat(1e-6)),
+    ];
+    for (s, d) in cases {
+        let scene = compile_text(&scene_at(s, d));
+        for engine in [Engine::Packet, Engine::Scalar] {
+            let image = render_rgb8(&scene, engine, 2);
+            let c = rt::compare::compare(&reference, &image, scene.width, scene.height, 16, false);
+            eprintln!(
+                "scale {s:e} offset {d}: {engine:?} rmse {:.3} max {} over-16 {:.4}",
+                c.rmse,
+                c.max_diff,
+                c.over_fraction()
+            );
+            // Scaling changes the rounding of every input, so silhouettes may move by a pixel.
+            assert!(c.rmse < 4.0 && c.over_fraction() < 0.01, "scale {s:e} offset {d}: {c:?}");
+        }
+    }
+}
+
+/// A scene from `body`, with a camera that does not matter.
+fn bare(body: &str) -> CompiledScene {
+    compile_text(&(header(Vec3::new(0.0, 0.0, 5.0), Vec3::ZERO, 45.0, (16, 16)) + body))
+}
+
+fn ray(o: Vec3, d: Vec3) -> Ray {
+    Ray { origin: o, dir: d, t_min: 0.0, t_max: f32::INFINITY }
+}
+
+#[test]
+fn tiny_degenerate_and_needle_triangles() {
+    // Degenerate: a point, collinear vertices, a repeated vertex. Needle: 1 long, 1e-7 wide.
+    // Tiny: 1e-6 across.
+    let body = "maxverts 12\n\
+        vertex 0 0 0\nvertex 0 0 0\nvertex 0 0 0\n\
+        vertex 1 1 0\nvertex 2 2 0\nvertex 3 3 0\n\
+        vertex -1 2 0\nvertex -1 2 0\nvertex -2 3 0\n\
+        vertex 2 -1 0\nvertex 3 -1 0\nvertex 2 -0.9999999 0\n\
+        tri 0 1 2\ntri 3 4 5\ntri 6 7 8\ntri 9 10 11\n";
+    let scene = bare(body);
+    let z = Vec3::new(0.0, 0.0, 1.0);
+    let mut rays = vec![];
+    for target in [
+        Vec3::ZERO,
+        Vec3::new(1.5, 1.5, 0.0),
+        Vec3::new(2.0, 2.0, 0.0),
+        Vec3::new(-1.0, 2.0, 0.0),
+        Vec3::new(-1.5, 2.5, 0.0),
+    ] {
+        for k in 0..16 {
+            let o = target + z + Vec3::new(0.01 * k as f32, -0.02 * k as f32, 0.0);
+            rays.push(ray(o, target - o));
+        }
+    }
+    let n_degenerate = rays.len();
+    for k in 0..64 {
+        let target = Vec3::new(2.0 + k as f32 / 64.0, -1.0 + 0.5e-7 * (1.0 - k as f32 / 64.0), 0.0);
+        rays.push(ray(target + z * 3.0, -z));
+    }
+    let hits = all_paths(&scene, &rays);
+    for (i, h) in hits.iter().enumerate() {
+        if i < n_degenerate {
+            assert!(!h.is_hit(), "degenerate triangle hit by ray {i}: {h:?}");
+        } else if h.is_hit() {
+            assert!(h.t.is_finite() && h.u.is_finite() && h.v.is_finite(), "needle hit {h:?}");
+        }
+    }
+    let needle_hits = hits[n_degenerate..].iter().filter(|h| h.is_hit()).count();
+    eprintln!("needle: {needle_hits} of 64 rays hit");
+
+    // Triangles 1e-6 across, far from the origin too.
+    for offset in [Vec3::ZERO, Vec3::new(1.0, 2.0, 3.0)] {
+        let (a, b, c) = (offset, offset + Vec3::new(1e-6, 0.0, 0.0), offset + Vec3::new(0.0, 1e-6, 0.0));
+        let body = format!(
+            "maxverts 3\nvertex {:e} {:e} {:e}\nvertex {:e} {:e} {:e}\nvertex {:e} {:e} {:e}\ntri 0 1 2\n",
+            a.x, a.y, a.z, b.x, b.y, b.z, c.x, c.y, c.z
+        );
+        let scene = bare(&body);
+        let inside = offset + Vec3::new(2.5e-7, 2.5e-7, 0.0);
+        let outside = offset + Vec3::new(1e-6, 1e-6, 0.0);
+        let rays = [ray(inside + z, -z), ray(outside + z, -z), ray(inside + z * 1e-5, -z)];
+        let hits = all_paths(&scene, &rays);
+        assert!(hits[0].is_hit() && hits[2].is_hit(), "tiny triangle at {offset} missed: {hits:?}");
+        assert!(!hits[1].is_hit(), "tiny triangle at {offset} hit outside: {hits:?}");
+    }
+    // And a render of the degenerate scene is finite (checked by render_rgb8).
+    render_rgb8(&scene, Engine::Packet, 1);
+    render_rgb8(&scene, Engine::Scalar, 1);
+}
+
+#[test]
+fn rays_in_the_plane_of_a_triangle_and_parallel_to_it() {
+    // Axis-aligned (z = 0) and tilted triangles.
+    let body = "maxverts 6\nvertex -1 -1 0\nvertex 1 -1 0\nvertex 0 1 0\n\
+        vertex 2 0 0\nvertex 4 0 1\nvertex 3 1 0.5\ntri 0 1 2\ntri 3 4 5\n";
+    let scene = bare(body);
+    let mut rays = Vec::new();
+    for k in 0..32 {
+        let a = k as f32 * 0.2;
+        let d = Vec3::new(a.cos(), a.sin(), 0.0);
+        rays.push(ray(-3.0 * d, d)); // in the plane z = 0, through the triangle
+        rays.push(ray(-3.0 * d + Vec3::new(0.0, 0.0, 1e-6), d)); // parallel, just above
+        rays.push(ray(-3.0 * d - Vec3::new(0.0, 0.0, 1e-30), d)); // parallel, just below
+    }
+    let hits = all_paths(&scene, &rays);
+    for (i, h) in hits.iter().enumerate() {
+        assert!(!h.is_hit() || h.prim != 0, "ray {i} in or parallel to the plane z = 0 hit it: {h:?}");
+    }
+    // The tilted triangle: rays in its plane, from a vertex along an edge and across it.
+    let (a, b, c) = (Vec3::new(2.0, 0.0, 0.0), Vec3::new(4.0, 0.0, 1.0), Vec3::new(3.0, 1.0, 0.5));
+    let n = (b - a).cross(c - a).normalize();
+    let mut rays = Vec::new();
+    for (p, q) in [(a, b), (a, c), (b, c), (a, (b + c) * 0.5)] {
+        let d = q - p;
+        rays.push(ray(p - 2.0 * d, d));
+        rays.push(ray(p - 2.0 * d + n * 1e-4, d));
+    }
+    let hits = all_paths(&scene, &rays);
+    for (i, h) in hits.iter().enumerate() {
+        // In-plane hits are measure zero: allowed on an edge, but never with a non-finite value.
+        assert!(h.t.is_finite() || !h.is_hit(), "ray {i}: {h:?}");
+        if i % 2 == 1 {
+            assert!(!h.is_hit(), "parallel ray {i} above the tilted triangle hit it: {h:?}");
+        }
+    }
+}
+
+/// The surface point of the closest hit, and a shadow ray from it to `light`.
+fn shadow_ray(scene: &CompiledScene, r: &Ray, light: Vec3) -> Ray {
+    let hit = scalar::intersect(scene, r);
+    assert!(hit.is_hit(), "{r:?} missed");
+    let surface = Surface::at(scene, r, &hit);
+    let o = surface.offset_origin(light - surface.p);
+    Ray { origin: o, dir: light - o, t_min: 0.0, t_max: rt::shade::light::SHADOW_END }
+}
+
+#[test]
+fn an_occluder_just_above_a_surface_still_shadows_and_nothing_self_shadows() {
+    for (scale, offset) in
+        [(1.0, Vec3::ZERO), (1.0, Vec3::new(1e3, 0.0, -1e3)), (1e-3, Vec3::ZERO), (1e3, Vec3::splat(1e4))]
+    {
+        let p = |v: Vec3| v * scale + offset;
+        let quad = |y: f32, h: f32| -> Vec<Vec3> {
+            vec![
+                p(Vec3::new(-h, y, -h)),
+                p(Vec3::new(h, y, -h)),
+                p(Vec3::new(h, y, h)),
+                p(Vec3::new(-h, y, h)),
+            ]
+        };
+        let mut body = String::from("maxverts 8\n");
+        for v in quad(0.0, 1.0).into_iter().chain(quad(1e-5, 0.5)) {
+            body += &format!("vertex {:e} {:e} {:e}\n", v.x, v.y, v.z);
+        }
+        let floor = "tri 0 1 2\ntri 0 2 3\n";
+        let occluder = "tri 4 5 6\ntri 4 6 7\n";
+        let light = p(Vec3::new(0.1, 2.0, 0.2));
+        let with = bare(&(body.clone() + floor + occluder));
+        let without = bare(&(body + floor));
+        let mut rng = Pcg::new(4);
+        let (mut blocked_rays, mut free_rays) = (Vec::new(), Vec::new());
+        for _ in 0..256 {
+            // From below the floor, up through it at a point under the occluder.
+            let target = p(Vec3::new(rng.range(-0.3, 0.3), 0.0, rng.range(-0.3, 0.3)));
+            let o = target - Vec3::new(rng.range(-0.2, 0.2), 1.0, rng.range(-0.2, 0.2)) * scale;
+            let r = ray(o, target - o);
+            blocked_rays.push(shadow_ray(&with, &r, light));
+            free_rays.push(shadow_ray(&without, &r, light));
+        }
+        for (k, r) in blocked_rays.iter().enumerate() {
+            assert!(
+                scalar::occluded(&with, r),
+                "scale {scale}: shadow ray {k} passes an occluder 1e-5 above"
+            );
+        }
+        for (k, r) in free_rays.iter().enumerate() {
+            assert!(!scalar::occluded(&without, r), "scale {scale}: shadow ray {k} hits its own surface");
+        }
+        all_paths(&with, &blocked_rays);
+        all_paths(&without, &free_rays);
+    }
+    // Spheres, small and huge, near and far: a ray leaving the outside never hits the sphere.
+    for (c, r) in [(Vec3::ZERO, 1.0), (Vec3::new(1e4, -3e3, 2e3), 0.5), (Vec3::new(0.0, -1e6, 0.0), 1e6)] {
+        let scene = bare(&format!("sphere {:e} {:e} {:e} {:e}\n", c.x, c.y, c.z, r));
+        let mut rng = Pcg::new(6);
+        let mut rays = Vec::new();
+        for _ in 0..512 {
+            let n = rng.direction();
+            let target = c + n * r;
+            let o = target + (n + rng.direction() * 0.5) * r.min(10.0);
+            let primary = ray(o, target - o);
+            let hit = scalar::intersect(&scene, &primary);
+            if !hit.is_hit() {
+                continue;
+            }
+            let s = Surface::at(&scene, &primary, &hit);
+            let w = (rng.direction() + s.ng * 1.01).normalize();
+            rays.push(ray(s.offset_origin(w), w));
+        }
+        assert!(rays.len() > 400, "only {} of 512 rays hit the sphere at {c}", rays.len());
+        let hits = all_paths(&scene, &rays);
+        let again = hits.iter().filter(|h| h.is_hit()).count();
+        assert_eq!(again, 0, "sphere at {c} radius {r}: {again} rays leaving it hit it again");
+    }
+}
+
+#[test]
+fn shadow_rays_stop_short_of_a_light_on_a_surface() {
+    // A point light exactly on a wall: the wall does not shadow the floor from it.
+    let body = "maxverts 7\nvertex -1 0 -1\nvertex 1 0 -1\nvertex 1 0 1\nvertex -1 0 1\n\
+        vertex -1 -1 -1\nvertex 1 -1 -1\nvertex 0 2 -1\ntri 0 1 2\ntri 0 2 3\ntri 4 5 6\n";
+    let scene = bare(body);
+    let light = Vec3::new(0.0, 0.5, -1.0);
+    let r = ray(Vec3::new(0.2, 1.0, 0.5), Vec3::new(0.0, -1.0, 0.0));
+    let s = shadow_ray(&scene, &r, light);
+    assert!(!scalar::occluded(&scene, &s), "the wall under the light shadows");
+    all_paths(&scene, &[s]);
+}
+
+#[test]
+fn distant_and_huge_spheres_are_accurate() {
+    // (centre, radius, origin, target on the sphere): t is checked against f64.
+    let cases = [
+        (DVec3::new(0.0, 0.0, -1e6), 1.0, DVec3::ZERO),
+        // A ground sphere of radius 1e6, 1e3 below the origin. (1 below, the unit-sphere map
+        // leaves 1e-6 of the unit radius to f32, and t is off by several per cent: see
+        // docs/accuracy.md.)
+        (DVec3::new(0.0, -1e6, 0.0), 1e6 - 1e3, DVec3::ZERO),
+        (DVec3::new(3e5, 2e5, -7e5), 1e3, DVec3::new(1.0, 2.0, 3.0)),
+        (DVec3::new(0.0, 0.0, 0.0), 1e-4, DVec3::new(0.0, 0.0, 5.0)),
+    ];
+    for (c, radius, o) in cases {
+        let cf = c.as_vec3();
+        let scene = bare(&format!("sphere {:e} {:e} {:e} {:e}\n", cf.x, cf.y, cf.z, radius));
+        let mut rng = Pcg::new(8);
+        let mut rays = Vec::new();
+        let mut exact = Vec::new();
+        for _ in 0..256 {
+            let n = rng.direction().as_dvec3();
+            let p = c + n * radius;
+            let d = (p - o).as_vec3();
+            let (d64, o64) = (d.as_dvec3(), o.as_vec3().as_dvec3());
+            // The f64 near root of |o + t d − c|² = r² for the f32 ray.
+            let (l, cc) = (o64 - c, radius * radius);
+            let (a, b) = (d64.dot(d64), l.dot(d64));
+            let disc = b * b - a * (l.dot(l) - cc);
+            // Rays near the silhouette are left out: at 1e6 radii the f32 centre alone is
+            // uncertain by a few per cent of the radius.
+            if disc <= 0.25 * b * b {
+                continue;
+            }
+            let q = -b - disc.sqrt().copysign(b);
+            let (t0, t1) = ((l.dot(l) - cc) / q, q / a);
+            exact.push(t0.min(t1));
+            rays.push(ray(o.as_vec3(), d));
+        }
+        let hits = all_paths(&scene, &rays);
+        let mut worst: f64 = 0.0;
+        for (h, &t) in hits.iter().zip(&exact) {
+            if t > 0.0 {
+                assert!(h.is_hit(), "sphere at {c} r {radius}: ray missed, exact t {t}");
+                worst = worst.max(((h.t as f64 - t) / t).abs());
+            }
+        }
+        eprintln!("sphere at {c} radius {radius}: worst relative t error {worst:e}");
+        assert!(worst < 1e-3, "sphere at {c} radius {radius}: relative t error {worst:e}");
+    }
+}
+
+#[test]
+fn facing_mirrors_terminate_at_maxdepth() {
+    for depth in [5, 50] {
+        let body = format!(
+            "maxdepth {depth}\nambient 0.1 0.1 0.1\nspecular 0.9 0.9 0.9\npoint 0 0 0 1 1 1\n\
+             maxverts 8\nvertex -1e4 -1e4 -1\nvertex 1e4 -1e4 -1\nvertex 1e4 1e4 -1\nvertex -1e4 1e4 -1\n\
+             vertex -1e4 -1e4 1\nvertex 1e4 -1e4 1\nvertex 1e4 1e4 1\nvertex -1e4 1e4 1\n\
+             tri 0 1 2\ntri 0 2 3\ntri 4 6 5\ntri 4 7 6\n"
+        );
+        let text = header(Vec3::new(0.0, 0.0, 0.5), Vec3::new(0.1, 0.0, -1.0), 30.0, (16, 16)) + &body;
+        let scene = compile_text(&text);
+        let options = RenderOptions { threads: 2, ..RenderOptions::default() };
+        let r = render(&scene, &options, None, None).expect("renders");
+        assert_all_finite(&r.pixels, "facing mirrors");
+        assert_eq!(r.counts.primary, 256);
+        assert_eq!(
+            r.counts.reflection,
+            256 * (depth as u64 - 1),
+            "every ray bounces to maxdepth, no further"
+        );
+    }
+}
+
+#[test]
+fn camera_extremes() {
+    let body = "ambient 0.2 0.2 0.2\nsphere 0 0 0 1\n";
+    for fovy in ["1e-6", "179.9", "0.001", "90"] {
+        let text = format!("size 32 24\ncamera 0 0 5 0 0 0 0 1 0 {fovy}\n{body}");
+        let scene = compile_text(&text);
+        render_rgb8(&scene, Engine::Packet, 1);
+        render_rgb8(&scene, Engine::Scalar, 1);
+    }
+    let bad = [
+        "camera 0 0 5 0 0 0 0 1 0 180",
+        "camera 0 0 5 0 0 0 0 1 0 200",
+        "camera 0 0 5 0 0 0 0 1 0 0",
+        "camera 0 0 5 0 0 0 0 1 0 -10",
+        "camera 0 0 5 0 0 0 0 1 0 nan",
+        "camera 0 0 5 0 0 0 0 1 0 inf",
+        "camera 0 0 5 0 0 5 0 1 0 45",
+        "camera 0 0 5 0 0 0 0 0 1 45",
+        "camera 0 0 5 0 0 0 0 0 0 45",
+        "camera nan 0 5 0 0 0 0 1 0 45",
+    ];
+    for camera in bad {
+        let text = format!("size 32 24\n{camera}\n{body}");
+        let result =
+            rt::scene::parse_str(&text, std::path::Path::new("cam.test"), &rt::scene::Limits::default());
+        assert!(result.is_err(), "`{camera}` must be an error");
+    }
+}
+
+#[test]
+fn extreme_directions_and_bad_lanes_on_a_closed_mesh() {
+    let c = Vec3::new(0.25, -0.5, 0.125);
+    let (mesh, ..) = uv_sphere(c, 1.0, 12, 24);
+    for mode in [Intersection::Watertight, Intersection::MollerTrumbore] {
+        let scene = compile_with(&(header(Vec3::new(0.0, 0.0, 5.0), c, 45.0, (8, 8)) + &mesh), mode);
+        let others = [0.0f32, -0.0, 1e-20, -1e-20, 1e-40, -1e-45, f32::MIN_POSITIVE];
+        let mut rays = Vec::new();
+        let mut rng = Pcg::new(12);
+        for i in 0..1200 {
+            let axis = i % 3;
+            let mut dir = Vec3::ZERO;
+            dir[axis] = if (i / 3) % 2 == 0 { 1.0 } else { -1e-30 };
+            dir[(axis + 1) % 3] = others[(i / 6) % others.len()];
+            dir[(axis + 2) % 3] = others[(i / 42) % others.len()];
+            let o = c + rng.direction() * rng.range(0.0, 0.9);
+            rays.push(ray(o, dir));
+        }
+        let hits = all_paths(&scene, &rays);
+        if mode == Intersection::Watertight {
+            let leaks = hits.iter().filter(|h| !h.is_hit()).count();
+            assert_eq!(leaks, 0, "{leaks} axis-parallel rays from inside leak");
+        }
+        // Bad rays in every lane beside good ones.
+        let bad = [
+            Ray { origin: Vec3::new(f32::NAN, 0.0, 0.0), dir: Vec3::X, t_min: 0.0, t_max: f32::INFINITY },
+            Ray {
+                origin: Vec3::new(f32::INFINITY, 0.0, 0.0),
+                dir: Vec3::X,
+                t_min: 0.0,
+                t_max: f32::INFINITY,
+            },
+            Ray { origin: c, dir: Vec3::new(f32::NEG_INFINITY, 0.0, 0.0), t_min: 0.0, t_max: 1.0 },
+            Ray { origin: c, dir: Vec3::new(0.0, f32::NAN, 1.0), t_min: 0.0, t_max: 1.0 },
+            Ray { origin: c, dir: Vec3::ZERO, t_min: 0.0, t_max: f32::INFINITY },
+            Ray { origin: c, dir: Vec3::new(-0.0, 0.0, -0.0), t_min: 0.0, t_max: f32::INFINITY },
+            Ray { origin: c, dir: Vec3::X, t_min: f32::NAN, t_max: 1.0 },
+            Ray { origin: c, dir: Vec3::X, t_min: 1.0, t_max: 1.0 },
+        ];
+        for (k, b) in bad.iter().enumerate() {
+            for lane in 0..8 {
+                let mut chunk = rays[k * 8..k * 8 + 8].to_vec();
+                chunk[lane] = *b;
+                let hits = all_paths(&scene, &chunk);
+                assert_eq!(hits[lane].prim, NO_HIT, "bad ray {k} hit");
+            }
+        }
+    }
+}
+
+#[test]
+fn both_kernels_agree_on_clear_hits() {
+    use rt::trace::triangle::{Tri, intersect1};
+    let mut rng = Pcg::new(21);
+    let mut worst: f32 = 0.0;
+    for _ in 0..10_000 {
+        let v = [0; 3].map(|_| (rng.direction() * rng.range(0.5, 2.0)).to_array());
+        let (b1, b2) = (rng.range(0.05, 0.45), rng.range(0.05, 0.45));
+        let p: [f32; 3] =
+            std::array::from_fn(|a| v[0][a] + b1 * (v[1][a] - v[0][a]) + b2 * (v[2][a] - v[0][a]));
+        let o = (rng.direction() * 5.0).to_array();
+        let d: [f32; 3] = std::array::from_fn(|a| p[a] - o[a]);
+        let wt = Tri { mode: Intersection::Watertight, v0: v[0], v1: v[1], v2: v[2] };
+        let mt = Tri { mode: Intersection::MollerTrumbore, ..wt };
+        let (Some(a), Some(b)) =
+            (intersect1(&wt, o, d, 0.0, f32::INFINITY), intersect1(&mt, o, d, 0.0, f32::INFINITY))
+        else {
+            panic!(
+                "a clear hit missed: wt {:?} mt {:?} tri {v:?} o {o:?} d {d:?}",
+                intersect1(&wt, o, d, 0.0, f32::INFINITY),
+                intersect1(&mt, o, d, 0.0, f32::INFINITY)
+            );
+        };
+        worst = worst.max((a.0 - b.0).abs() / b.0).max((a.1 - b.1).abs()).max((a.2 - b.2).abs());
+        assert!((a.1 - b1).abs() < 1e-3 && (a.2 - b2).abs() < 1e-3, "barycentrics {a:?} vs ({b1}, {b2})");
+    }
+    assert!(worst < 2e-3, "kernels differ by {worst}");
+}
+
+#[test]
+fn shadow_rays_from_a_large_floor_seen_at_a_grazing_angle_do_not_find_it_again() {
+    // The floor of scenes/spheres.test: 60 × 60, seen from 3.6 above.
+    let body = "maxverts 4\nvertex -30 -30 0\nvertex 30 -30 0\nvertex 30 30 0\nvertex -30 30 0\ntri 0 1 2\ntri 0 2 3\n";
+    for mode in [Intersection::Watertight, Intersection::MollerTrumbore] {
+        let scene = compile_with(&(header(Vec3::new(0.0, -9.0, 3.6), Vec3::ZERO, 42.0, (8, 8)) + body), mode);
+        let mut rng = Pcg::new(31);
+        let mut rays = Vec::new();
+        for _ in 0..20_000 {
+            let target = Vec3::new(rng.range(-29.0, 29.0), rng.range(-29.0, 29.0), 0.0);
+            let o = Vec3::new(0.0, -9.0, 3.6);
+            let light = Vec3::new(-6.0, -8.0, 12.0) + rng.direction() * 1.6;
+            rays.push(shadow_ray(&scene, &ray(o, target - o), light));
+        }
+        let again = all_paths(&scene, &rays).iter().filter(|h| h.is_hit()).count();
+        assert_eq!(again, 0, "{mode:?}: {again} of {} shadow rays hit the floor they leave", rays.len());
+    }
+}
+
+#[test]
+fn rt_diff_reports_every_measure_and_writes_a_heatmap() {
+    let dir = std::env::temp_dir().join(format!("rt-diff-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let (w, h) = (64u32, 48u32);
+    let a: Vec<u8> = (0..w * h * 3).map(|i| (i % 251) as u8).collect();
+    let mut b = a.clone();
+    for px in b.iter_mut().step_by(7) {
+        *px = px.wrapping_add(40);
+    }
+    let (pa, pb, heat) = (dir.join("a.png"), dir.join("b.png"), dir.join("heat.png"));
+    image::RgbImage::from_raw(w, h, a.clone()).unwrap().save(&pa).unwrap();
+    image::RgbImage::from_raw(w, h, b.clone()).unwrap().save(&pb).unwrap();
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_rt"))
+        .args(["diff", pa.to_str().unwrap(), pb.to_str().unwrap(), "--heatmap", heat.to_str().unwrap()])
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{text} {}", String::from_utf8_lossy(&out.stderr));
+    for key in ["rmse", "psnr", "rel_mse", "flip", "over"] {
+        assert!(text.contains(key), "no {key} in {text}");
+    }
+    let c = rt::compare::compare(&a, &b, w, h, 8, false);
+    assert!(text.contains(&format!("{:.4}", c.rmse)), "{text}");
+    assert!(rt::compare::flip_mean(&a, &a, w, h) == 0.0 && rt::compare::flip_mean(&a, &b, w, h) > 0.0);
+    let map = image::open(&heat).unwrap().to_rgb8();
+    assert_eq!(map.dimensions(), (w, h));
+    // Identical images: zero error; different sizes: an error.
+    let same = std::process::Command::new(env!("CARGO_BIN_EXE_rt"))
+        .args(["diff", pa.to_str().unwrap(), pa.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(String::from_utf8_lossy(&same.stdout).contains("rmse        0.0000"));
+    image::RgbImage::new(8, 8).save(dir.join("small.png")).unwrap();
+    let bad = std::process::Command::new(env!("CARGO_BIN_EXE_rt"))
+        .args(["diff", pa.to_str().unwrap(), dir.join("small.png").to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(!bad.status.success());
+    let _ = std::fs::remove_dir_all(&dir);
+}
