@@ -411,12 +411,18 @@ fn run_desc(
     #[cfg(feature = "embree")]
     let embree_scene = match &embree_input {
         Some(input) => {
-            let (s, build) = input.build()?;
+            let robust = options.intersection == crate::trace::triangle::Intersection::Watertight;
+            let (s, build) = input.build(robust)?;
             embree_build = Some(build);
             notes.push(format!(
-                "{}; high-quality BVH built in {:.1} ms; rays traced on rt's pinned threads",
+                "{}; high-quality BVH built in {:.1} ms; {}; rays traced on rt's pinned threads",
                 input.device.description(),
-                build.as_secs_f64() * 1e3
+                build.as_secs_f64() * 1e3,
+                if robust {
+                    "RTC_SCENE_FLAG_ROBUST (watertight, as rt's default test)"
+                } else {
+                    "Embree's default, non-robust intersection (as rt's Möller–Trumbore mode)"
+                }
             ));
             Some(s)
         }
@@ -679,8 +685,10 @@ pub mod embree_bench {
             Ok(EmbreeInput { device, positions, indices, bounds, sphere_fn })
         }
 
-        /// Builds Embree's high-quality BVH; returns the scene and its build time.
-        pub fn build(&self) -> Result<(Scene<'_>, std::time::Duration), crate::embree::EmbreeError> {
+        /// Builds Embree's high-quality BVH; returns the scene and its build time. `robust` sets
+        /// `RTC_SCENE_FLAG_ROBUST` (Embree's watertight mode), the counterpart of rt's watertight
+        /// test; without it Embree runs its faster, non-watertight default.
+        pub fn build(&self, robust: bool) -> Result<(Scene<'_>, std::time::Duration), crate::embree::EmbreeError> {
             let start = std::time::Instant::now();
             let sphere_fn = (!self.bounds.is_empty()).then_some(&*self.sphere_fn);
             let scene = Scene::new(
@@ -690,7 +698,7 @@ pub mod embree_bench {
                 &self.bounds,
                 sphere_fn,
                 Quality::High,
-                false,
+                robust,
             )?;
             Ok((scene, start.elapsed()))
         }

@@ -20,7 +20,7 @@ fn rt_agrees_with_embree_on_every_conformance_scene() {
     for name in SCENES {
         let scene = compile_text(&scene_text(name));
         let input = EmbreeInput::new(&scene, 1).expect("embree device");
-        let (embree, _) = input.build().expect("embree scene");
+        let (embree, _) = input.build(true).expect("embree scene");
         let e1 = EmbreeTracer { scene: &embree, engine: BenchEngine::Embree1 };
         let e8 = EmbreeTracer { scene: &embree, engine: BenchEngine::Embree8 { coherent: true } };
         let packings = Packings::default();
