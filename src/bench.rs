@@ -688,7 +688,10 @@ pub mod embree_bench {
         /// Builds Embree's high-quality BVH; returns the scene and its build time. `robust` sets
         /// `RTC_SCENE_FLAG_ROBUST` (Embree's watertight mode), the counterpart of rt's watertight
         /// test; without it Embree runs its faster, non-watertight default.
-        pub fn build(&self, robust: bool) -> Result<(Scene<'_>, std::time::Duration), crate::embree::EmbreeError> {
+        pub fn build(
+            &self,
+            robust: bool,
+        ) -> Result<(Scene<'_>, std::time::Duration), crate::embree::EmbreeError> {
             let start = std::time::Instant::now();
             let sphere_fn = (!self.bounds.is_empty()).then_some(&*self.sphere_fn);
             let scene = Scene::new(

@@ -62,3 +62,38 @@ fn only_what_the_scene_requires_is_traced() {
     let r = rt::render::render(&scene, &options, None, None).unwrap();
     assert_eq!(r.counts.reflection, 0);
 }
+
+/// A `trinormal` triangle whose normals point against its winding is lit from the side its
+/// normals face (the geometric normal follows the interpolated one), not rendered black.
+#[test]
+fn vertex_normals_against_the_winding_still_shade() {
+    let quad = |n: &str| {
+        format!(
+            "size 8 8\ncamera 0 0 3 0 0 0 0 1 0 40\npoint 0 0 3 1 1 1\nambient 0 0 0\ndiffuse 1 1 1\n\
+             vertexnormal -1 -1 0 {n}\nvertexnormal 1 -1 0 {n}\nvertexnormal 1 1 0 {n}\n\
+             vertexnormal -1 1 0 {n}\ntrinormal 0 1 2\ntrinormal 0 2 3\n"
+        )
+    };
+    for n in ["0 0 1", "0 0 -1"] {
+        let image = render_rgb8(&compile_text(&quad(n)), Engine::Packet, 1);
+        let centre = (4 * 8 + 4) * 3;
+        assert!(image[centre] > 200, "normals {n}: centre pixel {}", image[centre]);
+    }
+}
+
+/// A directional light given with huge components still has a unit direction and lights the scene.
+#[test]
+fn huge_light_directions_are_normalised_without_overflow() {
+    let scene = compile_text(
+        "size 8 8\ncamera 0 0 3 0 0 0 0 1 0 40\ndirectional 0 0 1e20 1 1 1\nambient 0 0 0\n\
+         diffuse 1 1 1\nsphere 0 0 0 1\n",
+    );
+    match scene.lights[0] {
+        rt::compile::Light::Directional { direction, .. } => {
+            assert!((direction - glam::Vec3::Z).length() < 1e-6, "{direction:?}")
+        }
+        other => panic!("{other:?}"),
+    }
+    let image = render_rgb8(&scene, Engine::Packet, 1);
+    assert!(image[(4 * 8 + 4) * 3] > 200);
+}

@@ -389,7 +389,7 @@ pub fn compile(desc: &SceneDesc, options: &CompileOptions) -> CompiledScene {
         .iter()
         .map(|l| match *l {
             LightDesc::Directional { direction, color } => {
-                Light::Directional { direction: direction.normalize(), color }
+                Light::Directional { direction: direction.as_dvec3().normalize().as_vec3(), color }
             }
             LightDesc::Point { position, color, attenuation } => {
                 Light::Point { position, color, attenuation }

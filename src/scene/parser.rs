@@ -311,7 +311,9 @@ impl Parser {
             "directional" => {
                 let [x, y, z, r, g, b] = numbers(args, signature)?;
                 let direction = self.top().transform_vector3(Vec3::new(x, y, z));
-                if direction.length_squared() == 0.0 {
+                // In f64: the squared length of a finite f32 vector can overflow f32.
+                let length = direction.as_dvec3().length();
+                if !(length > 0.0 && (direction.as_dvec3() / length).as_vec3().is_finite()) {
                     return Err(invalid(format!("light direction must not be zero, found {x} {y} {z}")));
                 }
                 let color = colour(r, g, b)?;

@@ -86,6 +86,9 @@ impl Surface {
             let n = (pu.x * r0 + pu.y * r1 + pu.z * r2).normalize();
             (p, p_err, n, n)
         };
+        // Interpolated normals define the front: the geometric normal is turned to their side
+        // first, then both to the side the ray came from.
+        let ng = if ng.dot(n) < 0.0 { -ng } else { ng };
         let flip = if ng.dot(ray.dir) > 0.0 { -1.0 } else { 1.0 };
         Surface { p, p_err, ng: ng * flip, n: n * flip, material: scene.material[prim] }
     }
