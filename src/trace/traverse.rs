@@ -263,29 +263,13 @@ pub fn intersect_group(scene: &CompiledScene, rays: &[Ray8], hits: &mut [Hit8]) 
         stack[0] = entry(0, 0, n - 1);
         while sp > 0 {
             sp -= 1;
-            let (node_index, mut first, mut last) = unpack(stack[sp]);
+            let (node_index, first, last) = unpack(stack[sp]);
             let node = &scene.nodes[node_index];
-            // The first packet in play that enters the node; failing that, one interval test
-            // for the whole range before trying the rest one by one.
-            let mut lanes = test(node, first, hits);
-            if lanes == 0 {
-                if group.misses(node) {
-                    continue;
-                }
-                while lanes == 0 && first < last {
-                    first += 1;
-                    lanes = test(node, first, hits);
-                }
-                if lanes == 0 {
-                    continue;
-                }
-            }
-            // The last packet in play that enters it.
-            let mut last_lanes = if last == first { lanes } else { test(node, last, hits) };
-            while last_lanes == 0 {
-                last -= 1;
-                last_lanes = if last == first { lanes } else { test(node, last, hits) };
-            }
+            let Some(InPlay { first, last, lanes, last_lanes }) =
+                in_play(&group, node, first, last, |p| test(node, p, hits))
+            else {
+                continue;
+            };
             match node.kind() {
                 NodeKind::Inner { left, axis } => {
                     let right_first = first_negative(&rays[first], lanes, axis);
@@ -346,6 +330,47 @@ pub fn intersect_group(scene: &CompiledScene, rays: &[Ray8], hits: &mut [Hit8]) 
     });
 }
 
+/// The packets of a group that enter a node: the first and last of them (narrowed from the range
+/// in play), with their entering lanes.
+struct InPlay {
+    first: usize,
+    last: usize,
+    lanes: u32,
+    last_lanes: u32,
+}
+
+/// Narrows `first..=last` to the packets that enter `node`, given `test(p)`, the entering lanes
+/// of packet `p`: the first one that enters; failing that, one interval test for the whole group
+/// before trying the rest one by one; then the last one that enters. `None` if none does.
+#[inline(always)]
+fn in_play(
+    group: &GroupBounds,
+    node: &Node,
+    mut first: usize,
+    mut last: usize,
+    test: impl Fn(usize) -> u32,
+) -> Option<InPlay> {
+    let mut lanes = test(first);
+    if lanes == 0 {
+        if group.misses(node) {
+            return None;
+        }
+        while lanes == 0 && first < last {
+            first += 1;
+            lanes = test(first);
+        }
+        if lanes == 0 {
+            return None;
+        }
+    }
+    let mut last_lanes = if last == first { lanes } else { test(last) };
+    while last_lanes == 0 {
+        last -= 1;
+        last_lanes = if last == first { lanes } else { test(last) };
+    }
+    Some(InPlay { first, last, lanes, last_lanes })
+}
+
 /// A group traversal stack entry: the node and the range of packets still in play.
 #[inline(always)]
 fn entry(node: usize, first: usize, last: usize) -> u64 {
@@ -382,30 +407,17 @@ pub fn occluded_group(scene: &CompiledScene, rays: &[Ray8], blocked: &mut [u32])
         let mut done = 0;
         while sp > 0 {
             sp -= 1;
-            let (node_index, first, mut last) = unpack(stack[sp]);
-            let mut first = first.max(done);
+            let (node_index, first, last) = unpack(stack[sp]);
+            let first = first.max(done);
             if first > last {
                 continue;
             }
             let node = &scene.nodes[node_index];
-            let mut lanes = test(node, first, blocked);
-            if lanes == 0 {
-                if group.misses(node) {
-                    continue;
-                }
-                while lanes == 0 && first < last {
-                    first += 1;
-                    lanes = test(node, first, blocked);
-                }
-                if lanes == 0 {
-                    continue;
-                }
-            }
-            let mut last_lanes = if last == first { lanes } else { test(node, last, blocked) };
-            while last_lanes == 0 {
-                last -= 1;
-                last_lanes = if last == first { lanes } else { test(node, last, blocked) };
-            }
+            let Some(InPlay { first, last, lanes, last_lanes }) =
+                in_play(&group, node, first, last, |p| test(node, p, blocked))
+            else {
+                continue;
+            };
             match node.kind() {
                 NodeKind::Inner { left, axis } => {
                     let right_first = first_negative(&rays[first], lanes, axis);
