@@ -707,6 +707,15 @@ pub mod embree_bench {
         }
     }
 
+    /// rt's open interval `(t_min, t_max)` as the closed one Embree tests, `[tnear, tfar]`:
+    /// without this, a ray that starts exactly on a surface (every reflection and shadow ray of
+    /// an axis-aligned quad at z = 0, whose hit points have no rounding error to offset) hits it
+    /// at `t = 0` in Embree's robust mode and misses it in rt.
+    fn closed(r: &Ray) -> (f32, f32) {
+        let t_max = if r.t_max.is_finite() { r.t_max.next_down() } else { r.t_max };
+        (r.t_min.next_up(), t_max)
+    }
+
     pub struct EmbreeTracer<'a> {
         pub scene: &'a Scene<'a>,
         pub engine: BenchEngine,
@@ -729,9 +738,11 @@ pub mod embree_bench {
                 BenchEngine::Embree1 => {
                     for r in rays {
                         out.push(if kind.any_hit() {
-                            Answer::blocked(scene.occluded1(r.origin, r.dir, r.t_min, r.t_max))
+                            let (t_min, t_max) = closed(r);
+                            Answer::blocked(scene.occluded1(r.origin, r.dir, t_min, t_max))
                         } else {
-                            match scene.intersect1(r.origin, r.dir, r.t_min, r.t_max) {
+                            let (t_min, t_max) = closed(r);
+                            match scene.intersect1(r.origin, r.dir, t_min, t_max) {
                                 Some((prim, t)) => Answer { hit: true, prim, t },
                                 None => Answer { hit: false, prim: 0, t: 0.0 },
                             }
@@ -751,8 +762,7 @@ pub mod embree_bench {
                                 org[a][l] = r.origin[a];
                                 dir[a][l] = r.dir[a];
                             }
-                            t_min[l] = r.t_min;
-                            t_max[l] = r.t_max;
+                            (t_min[l], t_max[l]) = closed(r);
                         }
                         if kind.any_hit() {
                             let b = scene.occluded8(&valid, &org, &dir, &t_min, &t_max, coherent);
