@@ -18,8 +18,10 @@ use crate::compile::{NO_HIT, PrimId};
 use glam::Vec3;
 
 /// A ray segment: points `origin + t·dir` for `t_min < t < t_max`. `dir` need not be unit length;
-/// `t` is in units of `dir`.
+/// `t` is in units of `dir`. Eight `f32` in this order (`repr(C)`), so that eight rays transpose
+/// into a packet with vector loads.
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[repr(C)]
 pub struct Ray {
     pub origin: Vec3,
     pub dir: Vec3,

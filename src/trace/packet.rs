@@ -1,5 +1,6 @@
 //! Ray and hit packets: eight rays in SoA lanes with an active mask.
 
+use super::triangle::Shear8;
 use super::{Hit, Ray};
 use crate::compile::NO_HIT;
 use crate::simd::{self, F8, I8, LANES, V3x8, bits, mask_from_bits, safe_recip};
@@ -16,6 +17,8 @@ pub struct Ray8 {
     pub t_max: F8,
     /// Bit `i` set when lane `i` carries a ray.
     pub active: u32,
+    /// The watertight triangle test's per-packet constants.
+    pub shear: Shear8,
 }
 
 impl Ray8 {
@@ -23,20 +26,14 @@ impl Ray8 {
     #[inline]
     pub fn from_rays(rays: &[Ray]) -> Ray8 {
         debug_assert!(rays.len() <= LANES);
-        let mut a = [[0.0f32; LANES]; 8];
-        for (lane, ray) in rays.iter().enumerate() {
-            a[0][lane] = ray.origin.x;
-            a[1][lane] = ray.origin.y;
-            a[2][lane] = ray.origin.z;
-            a[3][lane] = ray.dir.x;
-            a[4][lane] = ray.dir.y;
-            a[5][lane] = ray.dir.z;
-            a[6][lane] = ray.t_min;
-            a[7][lane] = ray.t_max;
+        // One row per ray (missing rays are zeros), transposed into one vector per component.
+        let mut rows = [F8::ZERO; LANES];
+        for (row, r) in rows.iter_mut().zip(rays) {
+            *row = F8::new([r.origin.x, r.origin.y, r.origin.z, r.dir.x, r.dir.y, r.dir.z, r.t_min, r.t_max]);
         }
-        let origin = V3x8 { x: F8::new(a[0]), y: F8::new(a[1]), z: F8::new(a[2]) };
-        let dir = V3x8 { x: F8::new(a[3]), y: F8::new(a[4]), z: F8::new(a[5]) };
-        let (t_min, t_max) = (F8::new(a[6]), F8::new(a[7]));
+        let [ox, oy, oz, dx, dy, dz, t_min, t_max] = F8::transpose(rows);
+        let origin = V3x8 { x: ox, y: oy, z: oz };
+        let dir = V3x8 { x: dx, y: dy, z: dz };
         // The lanes that `Ray::is_valid` accepts: finite origin and direction (x − x is 0 only
         // for finite x), a non-zero direction, and t_min < t_max (false when either is NaN).
         let zero = F8::ZERO;
@@ -64,6 +61,7 @@ impl Ray8 {
         };
         Ray8 {
             origin,
+            shear: Shear8::new(&origin, &dir, active),
             dir,
             inv_dir: V3x8 { x: safe_recip(dir.x), y: safe_recip(dir.y), z: safe_recip(dir.z) },
             t_min: simd::select(m, t_min, zero),

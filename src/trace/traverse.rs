@@ -9,7 +9,7 @@
 use super::packet::{Hit8, Ray8};
 use super::scalar::BOX_FAR_SCALE;
 use super::sphere::{self, Sph};
-use super::triangle::{self, Tri};
+use super::triangle;
 use crate::compile::{CompiledScene, Node, NodeKind};
 use crate::simd::{self, F8, I8, M8, V3x8, bits, mask_from_bits, max1, min1};
 
@@ -82,12 +82,11 @@ pub fn intersect8(scene: &CompiledScene, ray: &Ray8) -> Hit8 {
                     sp += 2;
                 }
                 NodeKind::Triangles { first, count } => {
-                    for i in first..first + count {
-                        let tri = Tri::load(&scene.triangles, i as usize);
-                        let (h, t, u, v) =
-                            triangle::intersect8(&tri, &ray.origin, &ray.dir, ray.t_min, ray.t_max);
-                        accept(&mut hit, h & m, t, I8::splat(i as i32), u, v);
-                    }
+                    let range = first as usize..(first + count) as usize;
+                    triangle::intersect8(&scene.triangles, range, ray, lanes, |i, h, t, u, v| {
+                        accept(&mut hit, h, t, I8::splat(i as i32), u, v);
+                        lanes
+                    });
                 }
                 NodeKind::Spheres { first, count } => {
                     for i in first..first + count {
@@ -144,13 +143,13 @@ pub fn occluded8(scene: &CompiledScene, ray: &Ray8) -> u32 {
                     sp += 2;
                 }
                 NodeKind::Triangles { first, count } => {
-                    for i in first..first + count {
-                        let tri = Tri::load(&scene.triangles, i as usize);
-                        let (h, ..) = triangle::intersect8(&tri, &ray.origin, &ray.dir, ray.t_min, ray.t_max);
-                        blocked |= bits(h & m);
-                        if blocked == ray.active {
-                            return;
-                        }
+                    let range = first as usize..(first + count) as usize;
+                    triangle::intersect8(&scene.triangles, range, ray, lanes, |_, h, _, _, _| {
+                        blocked |= bits(h);
+                        lanes & !blocked
+                    });
+                    if blocked == ray.active {
+                        return;
                     }
                 }
                 NodeKind::Spheres { first, count } => {
@@ -293,13 +292,11 @@ pub fn intersect_group(scene: &CompiledScene, rays: &[Ray8], hits: &mut [Hit8]) 
                         if m == 0 {
                             continue;
                         }
-                        let m = mask_from_bits(m);
-                        for i in tri0..tri0 + count {
-                            let tri = Tri::load(&scene.triangles, i as usize);
-                            let (h, t, u, v) =
-                                triangle::intersect8(&tri, &ray.origin, &ray.dir, ray.t_min, ray.t_max);
-                            accept(&mut hits[p], h & m, t, I8::splat(i as i32), u, v);
-                        }
+                        let range = tri0 as usize..(tri0 + count) as usize;
+                        triangle::intersect8(&scene.triangles, range, ray, m, |i, h, t, u, v| {
+                            accept(&mut hits[p], h, t, I8::splat(i as i32), u, v);
+                            m
+                        });
                     }
                 }
                 NodeKind::Spheres { first: s0, count } => {
@@ -456,20 +453,18 @@ pub fn occluded_group(scene: &CompiledScene, rays: &[Ray8], blocked: &mut [u32])
 /// The lanes of `lanes` that a leaf's primitives block.
 #[inline(always)]
 fn occlude_leaf(scene: &CompiledScene, kind: NodeKind, ray: &Ray8, lanes: u32) -> u32 {
-    let m = mask_from_bits(lanes);
     let mut blocked = 0;
     match kind {
         NodeKind::Triangles { first, count } => {
-            for i in first..first + count {
-                let tri = Tri::load(&scene.triangles, i as usize);
-                let (h, ..) = triangle::intersect8(&tri, &ray.origin, &ray.dir, ray.t_min, ray.t_max);
-                blocked |= bits(h & m);
-                if blocked == lanes {
-                    break;
-                }
-            }
+            // Lanes already blocked are not tested again.
+            let range = first as usize..(first + count) as usize;
+            triangle::intersect8(&scene.triangles, range, ray, lanes, |_, h, _, _, _| {
+                blocked |= bits(h);
+                lanes & !blocked
+            });
         }
         NodeKind::Spheres { first, count } => {
+            let m = mask_from_bits(lanes);
             for i in first..first + count {
                 let s = Sph::load(&scene.spheres, i as usize);
                 let (h, _) = sphere::intersect8(&s, &ray.origin, &ray.dir, ray.t_min, ray.t_max);

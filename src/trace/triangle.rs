@@ -16,13 +16,17 @@
 //!   through shared edges.
 //!
 //! Both are two-sided, and edges and vertices are inclusive. The scalar kernels ([`intersect1`])
-//! and the 8-wide ones ([`intersect8`]: eight rays against one triangle, per-lane axis permutation
-//! by selects; [`intersect_soa8`]: one ray against up to eight triangles, permutation by index)
+//! and the 8-wide ones ([`intersect8`]: eight rays against one triangle, with the packet's shear
+//! computed once per packet ([`Shear8`]) and the vertices permuted by index when the active lanes
+//! share a dominant axis, by per-lane selects when not; [`intersect_soa8`]: one ray against up to
+//! eight triangles, permutation by index)
 //! evaluate the same expressions in the same order, with no fused multiply-add, so they agree bit
 //! for bit. The `f64` fallback runs lane by lane through the scalar code.
 
+use super::packet::Ray8;
 use crate::compile::TriangleSoa;
-use crate::simd::{self, F8, LANES, M8, V3x8, bits, cross3, dot3, max1, sub3};
+use crate::simd::{self, F8, LANES, M8, V3x8, bits, cross3, dot3, mask_from_bits, max1, sub3};
+use std::ops::Range;
 
 /// Which ray–triangle test the traversal runs.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, clap::ValueEnum)]
@@ -63,13 +67,74 @@ pub fn intersect1(tri: &Tri, o: [f32; 3], d: [f32; 3], t_min: f32, t_max: f32) -
     }
 }
 
-/// Eight rays against one triangle: the lanes that hit within their `(t_min, t_max)`, with `t, u, v`.
+/// Eight rays against the triangles `range` of the arrays, in order: for each triangle that some
+/// lane of `active` hits within its `(t_min, t_max)`, `on_hit(i, lanes, t, u, v)` (`t, u, v`
+/// meaningful on `lanes` only) returns the lanes to test against the next triangles; none left
+/// ends the loop.
 #[inline(always)]
-pub fn intersect8(tri: &Tri, o: &V3x8, d: &V3x8, t_min: F8, t_max: F8) -> (M8, F8, F8, F8) {
-    match tri.mode {
-        Intersection::Watertight => watertight8(tri, o, d, t_min, t_max),
-        Intersection::MollerTrumbore => moller_trumbore8(tri, o, d, t_min, t_max),
+pub fn intersect8(
+    tris: &TriangleSoa,
+    range: Range<usize>,
+    ray: &Ray8,
+    mut active: u32,
+    mut on_hit: impl FnMut(usize, M8, F8, F8, F8) -> u32,
+) {
+    let sh = &ray.shear;
+    let mut next = |active: u32, i: usize, (hit, t, u, v): (M8, F8, F8, F8)| {
+        if bits(hit) != 0 { on_hit(i, hit, t, u, v) } else { active }
+    };
+    match tris.mode {
+        Intersection::Watertight if sh.uniform != MIXED => {
+            // Every active lane has the same axes: permute the leaf's arrays, not the lanes.
+            let kz = sh.uniform as usize;
+            let k = [(kz + 1) % 3, (kz + 2) % 3, kz];
+            let leaf = |a| permuted(a, k, range.clone());
+            let (v0, v1, v2) = (leaf(&tris.v0), leaf(&tris.v1), leaf(&tris.v2));
+            for j in 0..range.len() {
+                let vertex =
+                    |c: &[&[f32]; 3]| sh.shear([F8::splat(c[0][j]), F8::splat(c[1][j]), F8::splat(c[2][j])]);
+                let (a, b, c) = (vertex(&v0), vertex(&v1), vertex(&v2));
+                active = next(
+                    active,
+                    range.start + j,
+                    watertight_tail8(active, a, b, c, sh.s, ray.t_min, ray.t_max),
+                );
+                if active == 0 {
+                    return;
+                }
+            }
+        }
+        Intersection::Watertight => {
+            for i in range {
+                let tri = Tri::load(tris, i);
+                let vertex = |v: [f32; 3]| sh.shear(permute(sh.zx, sh.zy, &V3x8::splat(v)));
+                let (a, b, c) = (vertex(tri.v0), vertex(tri.v1), vertex(tri.v2));
+                active = next(active, i, watertight_tail8(active, a, b, c, sh.s, ray.t_min, ray.t_max));
+                if active == 0 {
+                    return;
+                }
+            }
+        }
+        Intersection::MollerTrumbore => {
+            for i in range {
+                let tri = Tri::load(tris, i);
+                let (hit, t, u, v) = moller_trumbore8(&tri, &ray.origin, &ray.dir, ray.t_min, ray.t_max);
+                active = next(active, i, (hit & mask_from_bits(active), t, u, v));
+                if active == 0 {
+                    return;
+                }
+            }
+        }
     }
+}
+
+/// The components `k` of one vertex array, sliced to `range`.
+#[inline(always)]
+fn permuted(a: &[Vec<f32>; 3], k: [usize; 3], range: Range<usize>) -> [&[f32]; 3] {
+    // Sliced to exactly `range.len()`, so that the loop over the leaf needs no bounds checks.
+    let n = range.len();
+    let at = |c: usize| &a[c][range.start..][..n];
+    [at(k[0]), at(k[1]), at(k[2])]
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -150,6 +215,52 @@ impl Shear {
         let (kx, ky) = ((kz + 1) % 3, (kz + 2) % 3);
         let sz = 1.0 / d[kz];
         Shear { k: [kx, ky, kz], s: [d[kx] * sz, d[ky] * sz, sz] }
+    }
+}
+
+/// [`Shear`] for the eight rays of a packet, computed once per packet: the per-lane dominant axis
+/// (`kz` is x where `zx`, y where `zy`, else z), the origin permuted to `(kx, ky, kz)` and the
+/// shear. When every active lane has the same `kz`, `uniform` names it and the kernel permutes
+/// the vertices by index instead of by per-lane selects.
+#[derive(Clone, Copy, Debug)]
+pub struct Shear8 {
+    zx: M8,
+    zy: M8,
+    /// The `kz` of every active lane, or [`MIXED`].
+    uniform: u8,
+    origin: [F8; 3],
+    s: [F8; 3],
+}
+
+/// [`Shear8::uniform`] when the active lanes do not share a dominant axis.
+const MIXED: u8 = 3;
+
+impl Shear8 {
+    /// The constants of rays `(o, d)`; only the lanes of `active` decide `uniform`.
+    #[inline(always)]
+    pub fn new(o: &V3x8, d: &V3x8, active: u32) -> Shear8 {
+        // The scalar tie rule of `dominant_axis`.
+        let (adx, ady, adz) = (d.x.abs(), d.y.abs(), d.z.abs());
+        let zx = simd::ge(adx, ady) & simd::ge(adx, adz);
+        let zy = !zx & simd::ge(ady, adz);
+        let (on_x, on_y) = (bits(zx) & active, bits(zy) & active);
+        let uniform = match () {
+            _ if on_x == active => 0,
+            _ if on_y == active => 1,
+            _ if on_x | on_y == 0 => 2,
+            _ => MIXED,
+        };
+        let [dx, dy, dz] = permute(zx, zy, d);
+        let sz = F8::ONE / dz;
+        Shear8 { zx, zy, uniform, origin: permute(zx, zy, o), s: [dx * sz, dy * sz, sz] }
+    }
+
+    /// A vertex already permuted to `(kx, ky, kz)`, translated to the origin and sheared.
+    #[inline(always)]
+    fn shear(&self, [px, py, pz]: [F8; 3]) -> [F8; 3] {
+        let ([ox, oy, oz], [sx, sy, _]) = (self.origin, self.s);
+        let (px, py, pz) = (px - ox, py - oy, pz - oz);
+        [px - sx * pz, py - sy * pz, pz]
     }
 }
 
@@ -248,8 +359,8 @@ fn edges8_fallback(lanes: &mut u32, p: [F8; 6], (u, v, w): (F8, F8, F8)) -> (F8,
 }
 
 /// The watertight test after the shear, on sheared 2-D vertices and the `kz` components of the
-/// translated vertices: shared by both 8-wide kernels. Only lanes in `valid` get the `f64`
-/// fallback (the others are not used).
+/// translated vertices: shared by both 8-wide kernels. Only lanes in `valid` can hit (and get the
+/// `f64` fallback); the error bound on `t` is computed only when one of them passes every other test.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 fn watertight_tail8(
@@ -265,12 +376,21 @@ fn watertight_tail8(
     let zero = F8::ZERO;
     let outside = (simd::lt(u, zero) | simd::lt(v, zero) | simd::lt(w, zero))
         & (simd::gt(u, zero) | simd::gt(v, zero) | simd::gt(w, zero));
+    // Most tests end here: no valid lane inside the edges.
+    let inside = bits(!outside) & valid;
+    if inside == 0 {
+        return (zero, zero, zero, zero);
+    }
     let det = u + v + w;
     let (raw_az, raw_bz, raw_cz) = (az, bz, cz);
     let (az, bz, cz) = (sz * az, sz * bz, sz * cz);
     let t_scaled = u * az + v * bz + w * cz;
     let inv_det = F8::ONE / det;
     let t = t_scaled * inv_det;
+    let hit = mask_from_bits(inside) & !simd::eq(det, zero) & simd::gt(t, t_min) & simd::lt(t, t_max);
+    if bits(hit) == 0 {
+        return (zero, zero, zero, zero);
+    }
     let m3 = |x: F8, y: F8, z: F8| simd::max(simd::max(x.abs(), y.abs()), z.abs());
     let (max_x, max_y, max_z) = (m3(ax, bx, cx), m3(ay, by, cy), m3(az, bz, cz));
     let raw_z = m3(raw_az, raw_bz, raw_cz);
@@ -282,9 +402,7 @@ fn watertight_tail8(
     let inv = inv_det.abs();
     let (rel_e, rel_de) = (m3(u, v, w) * inv, delta_e * inv);
     let delta_t = F8::splat(3.0) * (g3 * max_z * rel_e + max_z * rel_de + delta_z * rel_e);
-    let hit =
-        !outside & !simd::eq(det, zero) & simd::gt(t, delta_t) & simd::gt(t, t_min) & simd::lt(t, t_max);
-    (hit, t, v * inv_det, w * inv_det)
+    (hit & simd::gt(t, delta_t), t, v * inv_det, w * inv_det)
 }
 
 /// `(x, y, z)` of `p` permuted per lane to `(kx, ky, kz)`: `kz` is x where `zx`, y where `zy`,
@@ -295,22 +413,6 @@ fn permute(zx: M8, zy: M8, p: &V3x8) -> [F8; 3] {
     let px = simd::select(zx, p.y, simd::select(zy, p.z, p.x));
     let py = simd::select(zx, p.z, simd::select(zy, p.x, p.y));
     [px, py, pz]
-}
-
-#[inline(always)]
-fn watertight8(tri: &Tri, o: &V3x8, d: &V3x8, t_min: F8, t_max: F8) -> (M8, F8, F8, F8) {
-    // The per-lane dominant axis, with the scalar tie rule (loop invariant: hoisted at leaves).
-    let (adx, ady, adz) = (d.x.abs(), d.y.abs(), d.z.abs());
-    let zx = simd::ge(adx, ady) & simd::ge(adx, adz);
-    let zy = !zx & simd::ge(ady, adz);
-    let [dx, dy, dz] = permute(zx, zy, d);
-    let sz = F8::ONE / dz;
-    let (sx, sy) = (dx * sz, dy * sz);
-    let shear = |v: [f32; 3]| {
-        let [px, py, pz] = permute(zx, zy, &V3x8::splat(v).sub(*o));
-        [px - sx * pz, py - sy * pz, pz]
-    };
-    watertight_tail8(u32::MAX, shear(tri.v0), shear(tri.v1), shear(tri.v2), [sx, sy, sz], t_min, t_max)
 }
 
 // ---------------------------------------------------------------------------------------------
