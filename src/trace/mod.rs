@@ -43,8 +43,10 @@ impl Ray {
 }
 
 /// The closest hit of a ray: the smallest `(t, prim)` pair, so that ties between primitives at the
-/// same distance resolve the same way whatever the traversal order.
+/// same distance resolve the same way whatever the traversal order. Four 32-bit fields in this
+/// order (`repr(C)`), so that a packet's hits store as rows.
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[repr(C)]
 pub struct Hit {
     pub t: f32,
     pub prim: PrimId,

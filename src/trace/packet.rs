@@ -61,7 +61,7 @@ impl Ray8 {
         };
         Ray8 {
             origin,
-            shear: Shear8::new(&origin, &dir, active),
+            shear: Shear8::new(&dir, active),
             dir,
             inv_dir: V3x8 { x: safe_recip(dir.x), y: safe_recip(dir.y), z: safe_recip(dir.z) },
             t_min: simd::select(m, t_min, zero),
@@ -89,9 +89,17 @@ impl Hit8 {
     /// The hits of the first `out.len()` lanes.
     #[inline]
     pub fn write(&self, out: &mut [Hit]) {
-        let (t, prim, u, v) = (self.t.to_array(), self.prim.to_array(), self.u.to_array(), self.v.to_array());
-        for (lane, o) in out.iter_mut().enumerate() {
-            *o = Hit { t: t[lane], prim: prim[lane] as u32, u: u[lane], v: v[lane] };
+        // Transposed so that lane `i` becomes row `i`: (t, prim bits, u, v, 0, 0, 0, 0).
+        let prim: F8 = bytemuck::cast(self.prim);
+        let zero = F8::ZERO;
+        let rows = F8::transpose([self.t, prim, self.u, self.v, zero, zero, zero, zero]);
+        let hit = |r: &F8| {
+            let r = r.as_array();
+            Hit { t: r[0], prim: r[1].to_bits(), u: r[2], v: r[3] }
+        };
+        match <&mut [Hit; LANES]>::try_from(&mut *out) {
+            Ok(full) => *full = rows.each_ref().map(hit),
+            Err(_) => out.iter_mut().zip(&rows).for_each(|(o, r)| *o = hit(r)),
         }
     }
 

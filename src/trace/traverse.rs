@@ -9,7 +9,7 @@
 use super::packet::{Hit8, Ray8};
 use super::scalar::BOX_FAR_SCALE;
 use super::sphere::{self, Sph};
-use super::triangle;
+use super::triangle::{self, Leaf};
 use crate::compile::{CompiledScene, Node, NodeKind};
 use crate::simd::{self, F8, I8, M8, V3x8, bits, mask_from_bits, max1, min1};
 
@@ -82,8 +82,8 @@ pub fn intersect8(scene: &CompiledScene, ray: &Ray8) -> Hit8 {
                     sp += 2;
                 }
                 NodeKind::Triangles { first, count } => {
-                    let range = first as usize..(first + count) as usize;
-                    triangle::intersect8(&scene.triangles, range, ray, lanes, |i, h, t, u, v| {
+                    let leaf = Leaf::new(&scene.triangles, first as usize..(first + count) as usize);
+                    triangle::intersect8(&leaf, ray, lanes, |i, h, t, u, v| {
                         accept(&mut hit, h, t, I8::splat(i as i32), u, v);
                         lanes
                     });
@@ -143,8 +143,8 @@ pub fn occluded8(scene: &CompiledScene, ray: &Ray8) -> u32 {
                     sp += 2;
                 }
                 NodeKind::Triangles { first, count } => {
-                    let range = first as usize..(first + count) as usize;
-                    triangle::intersect8(&scene.triangles, range, ray, lanes, |_, h, _, _, _| {
+                    let leaf = Leaf::new(&scene.triangles, first as usize..(first + count) as usize);
+                    triangle::intersect8(&leaf, ray, lanes, |_, h, _, _, _| {
                         blocked |= bits(h);
                         lanes & !blocked
                     });
@@ -279,6 +279,7 @@ pub fn intersect_group(scene: &CompiledScene, rays: &[Ray8], hits: &mut [Hit8]) 
                 }
                 NodeKind::Triangles { first: tri0, count } => {
                     let object = 1u64 << (node.object() & 63);
+                    let leaf = Leaf::new(&scene.triangles, tri0 as usize..(tri0 + count) as usize);
                     for p in first..=last {
                         let ray = &rays[p];
                         if objects[p] & object == 0 {
@@ -292,8 +293,7 @@ pub fn intersect_group(scene: &CompiledScene, rays: &[Ray8], hits: &mut [Hit8]) 
                         if m == 0 {
                             continue;
                         }
-                        let range = tri0 as usize..(tri0 + count) as usize;
-                        triangle::intersect8(&scene.triangles, range, ray, m, |i, h, t, u, v| {
+                        triangle::intersect8(&leaf, ray, m, |i, h, t, u, v| {
                             accept(&mut hits[p], h, t, I8::splat(i as i32), u, v);
                             m
                         });
@@ -425,6 +425,7 @@ pub fn occluded_group(scene: &CompiledScene, rays: &[Ray8], blocked: &mut [u32])
                 }
                 kind => {
                     let object = 1u64 << (node.object() & 63);
+                    let prims = LeafPrims::of(scene, kind);
                     for p in first..=last {
                         if objects[p] & object == 0 {
                             continue;
@@ -435,7 +436,7 @@ pub fn occluded_group(scene: &CompiledScene, rays: &[Ray8], blocked: &mut [u32])
                             _ => test(node, p, blocked),
                         };
                         if m != 0 {
-                            blocked[p] |= occlude_leaf(scene, kind, &rays[p], m);
+                            blocked[p] |= occlude_leaf(scene, &prims, &rays[p], m);
                         }
                     }
                     while done < n && rays[done].active & !blocked[done] == 0 {
@@ -450,23 +451,42 @@ pub fn occluded_group(scene: &CompiledScene, rays: &[Ray8], blocked: &mut [u32])
     });
 }
 
+/// A leaf's primitives, prepared once for every packet that enters it.
+enum LeafPrims<'a> {
+    Triangles(Leaf<'a>),
+    Spheres(std::ops::Range<usize>),
+}
+
+impl<'a> LeafPrims<'a> {
+    #[inline(always)]
+    fn of(scene: &'a CompiledScene, kind: NodeKind) -> LeafPrims<'a> {
+        let range = |first: u32, count: u32| first as usize..(first + count) as usize;
+        match kind {
+            NodeKind::Triangles { first, count } => {
+                LeafPrims::Triangles(Leaf::new(&scene.triangles, range(first, count)))
+            }
+            NodeKind::Spheres { first, count } => LeafPrims::Spheres(range(first, count)),
+            NodeKind::Inner { .. } => unreachable!("leaves only"),
+        }
+    }
+}
+
 /// The lanes of `lanes` that a leaf's primitives block.
 #[inline(always)]
-fn occlude_leaf(scene: &CompiledScene, kind: NodeKind, ray: &Ray8, lanes: u32) -> u32 {
+fn occlude_leaf(scene: &CompiledScene, prims: &LeafPrims, ray: &Ray8, lanes: u32) -> u32 {
     let mut blocked = 0;
-    match kind {
-        NodeKind::Triangles { first, count } => {
+    match prims {
+        LeafPrims::Triangles(leaf) => {
             // Lanes already blocked are not tested again.
-            let range = first as usize..(first + count) as usize;
-            triangle::intersect8(&scene.triangles, range, ray, lanes, |_, h, _, _, _| {
+            triangle::intersect8(leaf, ray, lanes, |_, h, _, _, _| {
                 blocked |= bits(h);
                 lanes & !blocked
             });
         }
-        NodeKind::Spheres { first, count } => {
+        LeafPrims::Spheres(range) => {
             let m = mask_from_bits(lanes);
-            for i in first..first + count {
-                let s = Sph::load(&scene.spheres, i as usize);
+            for i in range.clone() {
+                let s = Sph::load(&scene.spheres, i);
                 let (h, _) = sphere::intersect8(&s, &ray.origin, &ray.dir, ray.t_min, ray.t_max);
                 blocked |= bits(h & m);
                 if blocked == lanes {
@@ -474,7 +494,6 @@ fn occlude_leaf(scene: &CompiledScene, kind: NodeKind, ray: &Ray8, lanes: u32) -
                 }
             }
         }
-        NodeKind::Inner { .. } => unreachable!("leaves only"),
     }
     blocked
 }

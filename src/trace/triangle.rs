@@ -67,74 +67,126 @@ pub fn intersect1(tri: &Tri, o: [f32; 3], d: [f32; 3], t_min: f32, t_max: f32) -
     }
 }
 
-/// Eight rays against the triangles `range` of the arrays, in order: for each triangle that some
-/// lane of `active` hits within its `(t_min, t_max)`, `on_hit(i, lanes, t, u, v)` (`t, u, v`
-/// meaningful on `lanes` only) returns the lanes to test against the next triangles; none left
-/// ends the loop.
+/// The triangles of one BVH leaf, each vertex component sliced to the leaf: made once per leaf
+/// visit, shared by every packet that enters the leaf.
+#[derive(Clone, Copy)]
+pub struct Leaf<'a> {
+    /// Index of the leaf's first triangle in the arrays.
+    pub first: usize,
+    /// `v[vertex][axis]`, every slice of the same length.
+    v: [[&'a [f32]; 3]; 3],
+    mode: Intersection,
+}
+
+impl<'a> Leaf<'a> {
+    #[inline(always)]
+    pub fn new(tris: &'a TriangleSoa, range: Range<usize>) -> Leaf<'a> {
+        // Sliced to exactly `n`, so that the loops over the leaf need no bounds checks.
+        let n = range.len();
+        let cut = |a: &'a [Vec<f32>; 3]| {
+            let c = |axis: usize| &a[axis][range.start..][..n];
+            [c(0), c(1), c(2)]
+        };
+        Leaf { first: range.start, v: [cut(&tris.v0), cut(&tris.v1), cut(&tris.v2)], mode: tris.mode }
+    }
+
+    /// The arrays, each re-sliced to `len()` in the caller so that the compiler sees one length.
+    #[inline(always)]
+    fn arrays(&self) -> [[&'a [f32]; 3]; 3] {
+        let n = self.len();
+        let c = |v: &[&'a [f32]; 3]| [&v[0][..n], &v[1][..n], &v[2][..n]];
+        [c(&self.v[0]), c(&self.v[1]), c(&self.v[2])]
+    }
+
+    #[inline(always)]
+    pub fn len(&self) -> usize {
+        self.v[0][0].len()
+    }
+
+    #[inline(always)]
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Triangle `j` of the leaf.
+    #[inline(always)]
+    fn tri(arrays: &[[&[f32]; 3]; 3], mode: Intersection, j: usize) -> Tri {
+        let at = |v: &[&[f32]; 3]| [v[0][j], v[1][j], v[2][j]];
+        Tri { mode, v0: at(&arrays[0]), v1: at(&arrays[1]), v2: at(&arrays[2]) }
+    }
+}
+
+/// Eight rays against the triangles of a leaf, in order: for each triangle `i` (index in the
+/// arrays) that some lane of `active` hits within its `(t_min, t_max)`, `on_hit(i, lanes, t, u, v)`
+/// (`t, u, v` meaningful on `lanes` only) returns the lanes to test against the next triangles;
+/// none left ends the loop.
 #[inline(always)]
-pub fn intersect8(
-    tris: &TriangleSoa,
-    range: Range<usize>,
-    ray: &Ray8,
-    mut active: u32,
-    mut on_hit: impl FnMut(usize, M8, F8, F8, F8) -> u32,
-) {
-    let sh = &ray.shear;
-    let mut next = |active: u32, i: usize, (hit, t, u, v): (M8, F8, F8, F8)| {
-        if bits(hit) != 0 { on_hit(i, hit, t, u, v) } else { active }
-    };
-    match tris.mode {
-        Intersection::Watertight if sh.uniform != MIXED => {
-            // Every active lane has the same axes: permute the leaf's arrays, not the lanes.
-            let kz = sh.uniform as usize;
-            let k = [(kz + 1) % 3, (kz + 2) % 3, kz];
-            let leaf = |a| permuted(a, k, range.clone());
-            let (v0, v1, v2) = (leaf(&tris.v0), leaf(&tris.v1), leaf(&tris.v2));
-            for j in 0..range.len() {
-                let vertex =
-                    |c: &[&[f32]; 3]| sh.shear([F8::splat(c[0][j]), F8::splat(c[1][j]), F8::splat(c[2][j])]);
-                let (a, b, c) = (vertex(&v0), vertex(&v1), vertex(&v2));
-                active = next(
-                    active,
-                    range.start + j,
-                    watertight_tail8(active, a, b, c, sh.s, ray.t_min, ray.t_max),
-                );
-                if active == 0 {
-                    return;
-                }
-            }
-        }
-        Intersection::Watertight => {
-            for i in range {
-                let tri = Tri::load(tris, i);
-                let vertex = |v: [f32; 3]| sh.shear(permute(sh.zx, sh.zy, &V3x8::splat(v)));
+pub fn intersect8(leaf: &Leaf, ray: &Ray8, active: u32, on_hit: impl FnMut(usize, M8, F8, F8, F8) -> u32) {
+    match (leaf.mode, ray.shear.uniform) {
+        // Every active lane has the same axes: the leaf's arrays are permuted, not the lanes.
+        (Intersection::Watertight, 0) => watertight_leaf8::<0>(leaf, ray, active, on_hit),
+        (Intersection::Watertight, 1) => watertight_leaf8::<1>(leaf, ray, active, on_hit),
+        (Intersection::Watertight, 2) => watertight_leaf8::<2>(leaf, ray, active, on_hit),
+        (Intersection::Watertight, _) => {
+            let sh = &ray.shear;
+            let (zx, zy) = sh.masks();
+            let o = permute(zx, zy, &ray.origin);
+            let arrays = leaf.arrays();
+            leaf8(leaf, active, on_hit, |j, active| {
+                let tri = Leaf::tri(&arrays, leaf.mode, j);
+                let vertex = |v: [f32; 3]| sh.shear(o, permute(zx, zy, &V3x8::splat(v)));
                 let (a, b, c) = (vertex(tri.v0), vertex(tri.v1), vertex(tri.v2));
-                active = next(active, i, watertight_tail8(active, a, b, c, sh.s, ray.t_min, ray.t_max));
-                if active == 0 {
-                    return;
-                }
-            }
+                watertight_tail8(active, a, b, c, sh.s, ray.t_min, ray.t_max)
+            })
         }
-        Intersection::MollerTrumbore => {
-            for i in range {
-                let tri = Tri::load(tris, i);
+        (Intersection::MollerTrumbore, _) => {
+            let arrays = leaf.arrays();
+            leaf8(leaf, active, on_hit, |j, active| {
+                let tri = Leaf::tri(&arrays, leaf.mode, j);
                 let (hit, t, u, v) = moller_trumbore8(&tri, &ray.origin, &ray.dir, ray.t_min, ray.t_max);
-                active = next(active, i, (hit & mask_from_bits(active), t, u, v));
-                if active == 0 {
-                    return;
-                }
-            }
+                (hit & mask_from_bits(active), t, u, v)
+            })
         }
     }
 }
 
-/// The components `k` of one vertex array, sliced to `range`.
+/// The watertight leaf loop for packets whose active lanes all have dominant axis `KZ`.
 #[inline(always)]
-fn permuted(a: &[Vec<f32>; 3], k: [usize; 3], range: Range<usize>) -> [&[f32]; 3] {
-    // Sliced to exactly `range.len()`, so that the loop over the leaf needs no bounds checks.
-    let n = range.len();
-    let at = |c: usize| &a[c][range.start..][..n];
-    [at(k[0]), at(k[1]), at(k[2])]
+fn watertight_leaf8<const KZ: usize>(
+    leaf: &Leaf,
+    ray: &Ray8,
+    active: u32,
+    on_hit: impl FnMut(usize, M8, F8, F8, F8) -> u32,
+) {
+    let sh = &ray.shear;
+    let (kx, ky) = ((KZ + 1) % 3, (KZ + 2) % 3);
+    let v = leaf.arrays();
+    let o = [ray.origin.x, ray.origin.y, ray.origin.z];
+    let o = [o[kx], o[ky], o[KZ]];
+    let vertex = |v: &[&[f32]; 3], j: usize| sh.shear(o, [v[kx][j], v[ky][j], v[KZ][j]].map(F8::splat));
+    leaf8(leaf, active, on_hit, |j, active| {
+        let (a, b, c) = (vertex(&v[0], j), vertex(&v[1], j), vertex(&v[2], j));
+        watertight_tail8(active, a, b, c, sh.s, ray.t_min, ray.t_max)
+    })
+}
+
+/// The loop over a leaf: `test(j, active)` gives the hits of triangle `j` among `active`.
+#[inline(always)]
+fn leaf8(
+    leaf: &Leaf,
+    mut active: u32,
+    mut on_hit: impl FnMut(usize, M8, F8, F8, F8) -> u32,
+    test: impl Fn(usize, u32) -> (M8, F8, F8, F8),
+) {
+    for j in 0..leaf.len() {
+        let (hit, t, u, v) = test(j, active);
+        if bits(hit) != 0 {
+            active = on_hit(leaf.first + j, hit, t, u, v);
+            if active == 0 {
+                return;
+            }
+        }
+    }
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -219,16 +271,15 @@ impl Shear {
 }
 
 /// [`Shear`] for the eight rays of a packet, computed once per packet: the per-lane dominant axis
-/// (`kz` is x where `zx`, y where `zy`, else z), the origin permuted to `(kx, ky, kz)` and the
-/// shear. When every active lane has the same `kz`, `uniform` names it and the kernel permutes
+/// (`kz` is x where `zx`, y where `zy`, else z) and the shear. When every active lane has the same `kz`, `uniform` names it and the kernel permutes
 /// the vertices by index instead of by per-lane selects.
 #[derive(Clone, Copy, Debug)]
 pub struct Shear8 {
-    zx: M8,
-    zy: M8,
+    /// The lanes whose `kz` is x, and those whose `kz` is y, as bits.
+    zx: u8,
+    zy: u8,
     /// The `kz` of every active lane, or [`MIXED`].
     uniform: u8,
-    origin: [F8; 3],
     s: [F8; 3],
 }
 
@@ -236,9 +287,9 @@ pub struct Shear8 {
 const MIXED: u8 = 3;
 
 impl Shear8 {
-    /// The constants of rays `(o, d)`; only the lanes of `active` decide `uniform`.
+    /// The constants of directions `d`; only the lanes of `active` decide `uniform`.
     #[inline(always)]
-    pub fn new(o: &V3x8, d: &V3x8, active: u32) -> Shear8 {
+    pub fn new(d: &V3x8, active: u32) -> Shear8 {
         // The scalar tie rule of `dominant_axis`.
         let (adx, ady, adz) = (d.x.abs(), d.y.abs(), d.z.abs());
         let zx = simd::ge(adx, ady) & simd::ge(adx, adz);
@@ -252,13 +303,20 @@ impl Shear8 {
         };
         let [dx, dy, dz] = permute(zx, zy, d);
         let sz = F8::ONE / dz;
-        Shear8 { zx, zy, uniform, origin: permute(zx, zy, o), s: [dx * sz, dy * sz, sz] }
+        Shear8 { zx: bits(zx) as u8, zy: bits(zy) as u8, uniform, s: [dx * sz, dy * sz, sz] }
     }
 
-    /// A vertex already permuted to `(kx, ky, kz)`, translated to the origin and sheared.
+    /// The per-lane axis masks.
     #[inline(always)]
-    fn shear(&self, [px, py, pz]: [F8; 3]) -> [F8; 3] {
-        let ([ox, oy, oz], [sx, sy, _]) = (self.origin, self.s);
+    fn masks(&self) -> (M8, M8) {
+        (mask_from_bits(self.zx as u32), mask_from_bits(self.zy as u32))
+    }
+
+    /// A vertex `p` translated to the origin `o` and sheared, both already permuted to
+    /// `(kx, ky, kz)`.
+    #[inline(always)]
+    fn shear(&self, [ox, oy, oz]: [F8; 3], [px, py, pz]: [F8; 3]) -> [F8; 3] {
+        let [sx, sy, _] = self.s;
         let (px, py, pz) = (px - ox, py - oy, pz - oz);
         [px - sx * pz, py - sy * pz, pz]
     }
