@@ -222,6 +222,11 @@ pub fn share_edge(scene: &CompiledScene, a: u32, b: u32) -> bool {
 /// Traces one tile's rays with one engine.
 pub trait TileTracer: Sync {
     fn trace(&self, kind: Kind, rays: &[Ray], out: &mut Vec<Answer>);
+
+    /// The tracer of one worker thread, which may keep buffers from tile to tile.
+    fn worker(&self) -> Box<dyn FnMut(Kind, &[Ray], &mut Vec<Answer>) + '_> {
+        Box::new(move |kind, rays, out| self.trace(kind, rays, out))
+    }
 }
 
 /// rt as a bench engine.
@@ -233,17 +238,23 @@ pub struct RtTracer<'a> {
 
 impl TileTracer for RtTracer<'_> {
     fn trace(&self, kind: Kind, rays: &[Ray], out: &mut Vec<Answer>) {
+        self.worker()(kind, rays, out)
+    }
+
+    fn worker(&self) -> Box<dyn FnMut(Kind, &[Ray], &mut Vec<Answer>) + '_> {
+        // One tracer and one result buffer per worker, reused from tile to tile as in a render.
         let mut tracer = Tracer::new(self.scene, self.engine);
-        out.clear();
-        if kind.any_hit() {
-            let mut blocked = Vec::new();
-            tracer.occluded(rays, self.packing, &mut blocked);
-            out.extend(blocked.iter().map(|&b| Answer::blocked(b)));
-        } else {
-            let mut hits = Vec::new();
-            tracer.intersect(rays, self.packing, &mut hits);
-            out.extend(hits.iter().map(Answer::from_hit));
-        }
+        let (mut hits, mut blocked) = (Vec::new(), Vec::new());
+        Box::new(move |kind, rays, out| {
+            out.clear();
+            if kind.any_hit() {
+                tracer.occluded(rays, self.packing, &mut blocked);
+                out.extend(blocked.iter().map(|&b| Answer::blocked(b)));
+            } else {
+                tracer.intersect(rays, self.packing, &mut hits);
+                out.extend(hits.iter().map(Answer::from_hit));
+            }
+        })
     }
 }
 
@@ -268,10 +279,11 @@ fn run_once(
                     }
                     let mut mine = Vec::new();
                     let mut out = Vec::new();
+                    let mut trace = tracer.worker();
                     loop {
                         let t = next.fetch_add(1, Ordering::Relaxed);
                         let Some(rays) = set.tiles.get(t) else { break };
-                        tracer.trace(set.kind, rays, &mut out);
+                        trace(set.kind, rays, &mut out);
                         if keep {
                             mine.push((t, std::mem::take(&mut out)));
                         }

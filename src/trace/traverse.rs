@@ -31,6 +31,15 @@ fn slab8(node: &Node, ray: &Ray8, t_max: F8) -> M8 {
     simd::le(near, far * F8::splat(BOX_FAR_SCALE))
 }
 
+/// The lanes of `lanes` that enter the node's box within `[t_min, t_max]`, as bits. Not inlined
+/// into [`intersect_group`], which tests packets from several places: one shared copy keeps its
+/// loops small (inlined, scene7's primary rays ran 19% slower for 20% fewer instructions;
+/// [`occluded_group`] runs faster with the test inlined).
+#[inline(never)]
+fn entering(node: &Node, ray: &Ray8, t_max: F8, lanes: u32) -> u32 {
+    bits(slab8(node, ray, t_max)) & lanes
+}
+
 /// Runs `f` with a traversal stack deep enough for the scene's BVH.
 #[inline(always)]
 pub(crate) fn with_stack<T: Copy + Default, R>(depth: usize, f: impl FnOnce(&mut [T]) -> R) -> R {
@@ -252,7 +261,7 @@ pub fn intersect_group(scene: &CompiledScene, rays: &[Ray8], hits: &mut [Hit8]) 
     }
     let group = GroupBounds::of(rays);
     let base = scene.triangle_count() as i32;
-    let test = |node: &Node, p: usize, hits: &[Hit8]| bits(slab8(node, &rays[p], hits[p].t)) & rays[p].active;
+    let test = |node: &Node, p: usize, hits: &[Hit8]| entering(node, &rays[p], hits[p].t, rays[p].active);
     let mut objects = [u64::MAX; MAX_GROUP];
     if scene.object_culling {
         object_masks(scene, rays, &mut objects);
