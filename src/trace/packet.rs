@@ -21,6 +21,9 @@ pub struct Ray8 {
     pub shear: Shear8,
 }
 
+/// [`Ray8::active`] with every lane set.
+pub const FULL: u32 = (1 << LANES) - 1;
+
 impl Ray8 {
     /// Packs up to eight rays; missing lanes are inactive.
     #[inline]
@@ -47,25 +50,25 @@ impl Ray8 {
             & !(simd::eq(dir.x, zero) & simd::eq(dir.y, zero) & simd::eq(dir.z, zero))
             & simd::lt(t_min, t_max);
         let active = bits(valid) & ((1u32 << rays.len()) - 1);
-        // Inactive lanes get a harmless ray so that no kernel computes with garbage.
-        let m = mask_from_bits(active);
-        let dir = V3x8 {
-            x: simd::select(m, dir.x, F8::ONE),
-            y: simd::select(m, dir.y, F8::ONE),
-            z: simd::select(m, dir.z, F8::ONE),
-        };
-        let origin = V3x8 {
-            x: simd::select(m, origin.x, zero),
-            y: simd::select(m, origin.y, zero),
-            z: simd::select(m, origin.z, zero),
-        };
+        let (mut origin, mut dir, mut t_min, mut t_max) = (origin, dir, t_min, t_max);
+        if active != FULL {
+            // Inactive lanes get a harmless ray so that no kernel computes with garbage.
+            let m = mask_from_bits(active);
+            let keep = |v: V3x8, other: F8| V3x8 {
+                x: simd::select(m, v.x, other),
+                y: simd::select(m, v.y, other),
+                z: simd::select(m, v.z, other),
+            };
+            (origin, dir) = (keep(origin, zero), keep(dir, F8::ONE));
+            (t_min, t_max) = (simd::select(m, t_min, zero), simd::select(m, t_max, zero));
+        }
         Ray8 {
             origin,
             shear: Shear8::new(&dir, active),
             dir,
             inv_dir: V3x8 { x: safe_recip(dir.x), y: safe_recip(dir.y), z: safe_recip(dir.z) },
-            t_min: simd::select(m, t_min, zero),
-            t_max: simd::select(m, t_max, zero),
+            t_min,
+            t_max,
             active,
         }
     }

@@ -6,7 +6,7 @@
 //! with [`super::scalar`] bit for bit; only the order of visits differs, and [`Hit::beaten_by`]
 //! makes the closest hit independent of that order.
 
-use super::packet::{Hit8, Ray8};
+use super::packet::{FULL, Hit8, Ray8};
 use super::scalar::BOX_FAR_SCALE;
 use super::sphere::{self, Sph};
 use super::triangle::{self, Leaf};
@@ -195,12 +195,19 @@ impl GroupBounds {
         let mut lo = [inf; 8];
         let mut hi = [ninf; 8];
         for r in rays {
-            let m = mask_from_bits(r.active);
             let values =
                 [r.origin.x, r.origin.y, r.origin.z, r.inv_dir.x, r.inv_dir.y, r.inv_dir.z, r.t_min, r.t_max];
-            for (k, v) in values.into_iter().enumerate() {
-                lo[k] = simd::min(simd::select(m, v, inf), lo[k]);
-                hi[k] = simd::max(simd::select(m, v, ninf), hi[k]);
+            if r.active == FULL {
+                for (k, v) in values.into_iter().enumerate() {
+                    lo[k] = simd::min(v, lo[k]);
+                    hi[k] = simd::max(v, hi[k]);
+                }
+            } else {
+                let m = mask_from_bits(r.active);
+                for (k, v) in values.into_iter().enumerate() {
+                    lo[k] = simd::min(simd::select(m, v, inf), lo[k]);
+                    hi[k] = simd::max(simd::select(m, v, ninf), hi[k]);
+                }
             }
         }
         let low = |k: usize| lo[k].to_array().into_iter().fold(f32::INFINITY, f32::min);
