@@ -221,13 +221,19 @@ pub fn share_edge(scene: &CompiledScene, a: u32, b: u32) -> bool {
 
 /// Traces one tile's rays with one engine.
 pub trait TileTracer: Sync {
-    fn trace(&self, kind: Kind, rays: &[Ray], out: &mut Vec<Answer>);
-
-    /// The tracer of one worker thread, which may keep buffers from tile to tile.
-    fn worker(&self) -> Box<dyn FnMut(Kind, &[Ray], &mut Vec<Answer>) + '_> {
-        Box::new(move |kind, rays, out| self.trace(kind, rays, out))
+    /// The answers for `rays` into `out` (cleared first).
+    fn trace(&self, kind: Kind, rays: &[Ray], out: &mut Vec<Answer>) {
+        self.worker()(kind, rays, Some(out))
     }
+
+    /// The tracer of one worker thread, which keeps its buffers from tile to tile. It converts
+    /// its results to answers only when given somewhere to put them: timed runs measure the
+    /// tracing, not the bench's bookkeeping.
+    fn worker(&self) -> Box<Worker<'_>>;
 }
+
+/// A worker's tracer: traces one tile, and writes the answers when given a buffer.
+pub type Worker<'a> = dyn FnMut(Kind, &[Ray], Option<&mut Vec<Answer>>) + 'a;
 
 /// rt as a bench engine.
 pub struct RtTracer<'a> {
@@ -237,22 +243,23 @@ pub struct RtTracer<'a> {
 }
 
 impl TileTracer for RtTracer<'_> {
-    fn trace(&self, kind: Kind, rays: &[Ray], out: &mut Vec<Answer>) {
-        self.worker()(kind, rays, out)
-    }
-
-    fn worker(&self) -> Box<dyn FnMut(Kind, &[Ray], &mut Vec<Answer>) + '_> {
+    fn worker(&self) -> Box<Worker<'_>> {
         // One tracer and one result buffer per worker, reused from tile to tile as in a render.
         let mut tracer = Tracer::new(self.scene, self.engine);
         let (mut hits, mut blocked) = (Vec::new(), Vec::new());
         Box::new(move |kind, rays, out| {
-            out.clear();
             if kind.any_hit() {
                 tracer.occluded(rays, self.packing, &mut blocked);
-                out.extend(blocked.iter().map(|&b| Answer::blocked(b)));
+                if let Some(out) = out {
+                    out.clear();
+                    out.extend(blocked.iter().map(|&b| Answer::blocked(b)));
+                }
             } else {
                 tracer.intersect(rays, self.packing, &mut hits);
-                out.extend(hits.iter().map(Answer::from_hit));
+                if let Some(out) = out {
+                    out.clear();
+                    out.extend(hits.iter().map(Answer::from_hit));
+                }
             }
         })
     }
@@ -278,14 +285,16 @@ fn run_once(
                         core_affinity::set_for_current(cores[i % cores.len()]);
                     }
                     let mut mine = Vec::new();
-                    let mut out = Vec::new();
                     let mut trace = tracer.worker();
                     loop {
                         let t = next.fetch_add(1, Ordering::Relaxed);
                         let Some(rays) = set.tiles.get(t) else { break };
-                        trace(set.kind, rays, &mut out);
                         if keep {
-                            mine.push((t, std::mem::take(&mut out)));
+                            let mut out = Vec::new();
+                            trace(set.kind, rays, Some(&mut out));
+                            mine.push((t, out));
+                        } else {
+                            trace(set.kind, rays, None);
                         }
                     }
                     mine
@@ -653,7 +662,7 @@ pub mod embree_bench {
     //! Embree as a bench engine: the same compiled triangles (and spheres as user geometry calling
     //! rt's own sphere test), the same rays, the same packets.
 
-    use super::{Answer, BenchEngine, Kind, TileTracer};
+    use super::{Answer, BenchEngine, Kind, TileTracer, Worker};
     use crate::compile::CompiledScene;
     use crate::embree::{Device, Quality, Scene, SphereFn};
     use crate::trace::Ray;
@@ -743,22 +752,48 @@ pub mod embree_bench {
     }
 
     impl TileTracer for EmbreeTracer<'_> {
-        fn trace(&self, kind: Kind, rays: &[Ray], out: &mut Vec<Answer>) {
+        fn worker(&self) -> Box<Worker<'_>> {
+            // Embree's own results, kept per worker; converted to answers only when asked.
+            let mut hits: Vec<Option<(u32, f32)>> = Vec::new();
+            let mut blocked: Vec<bool> = Vec::new();
+            Box::new(move |kind, rays, out| {
+                hits.clear();
+                blocked.clear();
+                self.trace_native(kind, rays, &mut hits, &mut blocked);
+                if let Some(out) = out {
+                    out.clear();
+                    if kind.any_hit() {
+                        out.extend(blocked.iter().map(|&b| Answer::blocked(b)));
+                    } else {
+                        out.extend(hits.iter().map(|h| match *h {
+                            Some((prim, t)) => Answer { hit: true, prim, t },
+                            None => Answer { hit: false, prim: 0, t: 0.0 },
+                        }));
+                    }
+                }
+            })
+        }
+    }
+
+    impl EmbreeTracer<'_> {
+        /// Traces `rays`, appending to `blocked` (shadow rays) or `hits` (the others).
+        fn trace_native(
+            &self,
+            kind: Kind,
+            rays: &[Ray],
+            hits: &mut Vec<Option<(u32, f32)>>,
+            blocked: &mut Vec<bool>,
+        ) {
             let scene = self.scene;
-            out.clear();
             match self.engine {
                 BenchEngine::Embree1 => {
                     for r in rays {
-                        out.push(if kind.any_hit() {
-                            let (t_min, t_max) = closed(r);
-                            Answer::blocked(scene.occluded1(r.origin, r.dir, t_min, t_max))
+                        let (t_min, t_max) = closed(r);
+                        if kind.any_hit() {
+                            blocked.push(scene.occluded1(r.origin, r.dir, t_min, t_max));
                         } else {
-                            let (t_min, t_max) = closed(r);
-                            match scene.intersect1(r.origin, r.dir, t_min, t_max) {
-                                Some((prim, t)) => Answer { hit: true, prim, t },
-                                None => Answer { hit: false, prim: 0, t: 0.0 },
-                            }
-                        });
+                            hits.push(scene.intersect1(r.origin, r.dir, t_min, t_max));
+                        }
                     }
                 }
                 BenchEngine::Embree8 { coherent } => {
@@ -778,13 +813,10 @@ pub mod embree_bench {
                         }
                         if kind.any_hit() {
                             let b = scene.occluded8(&valid, &org, &dir, &t_min, &t_max, coherent);
-                            out.extend(b[..chunk.len()].iter().map(|&b| Answer::blocked(b)));
+                            blocked.extend_from_slice(&b[..chunk.len()]);
                         } else {
                             let h = scene.intersect8(&valid, &org, &dir, &t_min, &t_max, coherent);
-                            out.extend(h[..chunk.len()].iter().map(|h| match h {
-                                Some((prim, t)) => Answer { hit: true, prim: *prim, t: *t },
-                                None => Answer { hit: false, prim: 0, t: 0.0 },
-                            }));
+                            hits.extend_from_slice(&h[..chunk.len()]);
                         }
                     }
                 }

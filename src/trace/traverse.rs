@@ -269,6 +269,8 @@ pub fn intersect_group(scene: &CompiledScene, rays: &[Ray8], hits: &mut [Hit8]) 
     let group = GroupBounds::of(rays);
     let base = scene.triangle_count() as i32;
     let test = |node: &Node, p: usize, hits: &[Hit8]| entering(node, &rays[p], hits[p].t, rays[p].active);
+    let test_inline =
+        |node: &Node, p: usize, hits: &[Hit8]| bits(slab8(node, &rays[p], hits[p].t)) & rays[p].active;
     let mut objects = [u64::MAX; MAX_GROUP];
     if scene.object_culling {
         object_masks(scene, rays, &mut objects);
@@ -304,7 +306,7 @@ pub fn intersect_group(scene: &CompiledScene, rays: &[Ray8], hits: &mut [Hit8]) 
                         let m = match p {
                             _ if p == first => lanes,
                             _ if p == last => last_lanes,
-                            _ => test(node, p, hits),
+                            _ => test_inline(node, p, hits),
                         };
                         if m == 0 {
                             continue;
@@ -325,7 +327,7 @@ pub fn intersect_group(scene: &CompiledScene, rays: &[Ray8], hits: &mut [Hit8]) 
                         let m = match p {
                             _ if p == first => lanes,
                             _ if p == last => last_lanes,
-                            _ => test(node, p, hits),
+                            _ => test_inline(node, p, hits),
                         };
                         if m == 0 {
                             continue;
