@@ -40,6 +40,43 @@ fn entering(node: &Node, ray: &Ray8, t_max: F8, lanes: u32) -> u32 {
     bits(slab8(node, ray, t_max)) & lanes
 }
 
+/// A node's planes relative to an origin shared by every active ray of a group: `b − o` for the
+/// min planes (0–2) and the max planes (3–5), computed once per node visit for all the packets
+/// tested against it. Each lane of [`slab8`] computes the same `b − o`, so the results agree.
+#[derive(Clone, Copy)]
+struct Relative([f32; 6]);
+
+impl Relative {
+    #[inline(always)]
+    fn new(node: &Node, o: [f32; 3]) -> Relative {
+        let (a, b) = (node.min, node.max);
+        Relative([a[0] - o[0], a[1] - o[1], a[2] - o[2], b[0] - o[0], b[1] - o[1], b[2] - o[2]])
+    }
+}
+
+/// [`slab8`] for a packet whose active lanes all start at the origin of `rel`.
+#[inline(always)]
+fn slab8_relative(rel: &Relative, ray: &Ray8, t_max: F8) -> M8 {
+    let inv = &ray.inv_dir;
+    let d = &rel.0;
+    let axis = |lo: f32, hi: f32, inv: F8| {
+        let (t0, t1) = (F8::splat(lo) * inv, F8::splat(hi) * inv);
+        (simd::min(t0, t1), simd::max(t0, t1))
+    };
+    let (nx, fx) = axis(d[0], d[3], inv.x);
+    let (ny, fy) = axis(d[1], d[4], inv.y);
+    let (nz, fz) = axis(d[2], d[5], inv.z);
+    let near = simd::max(nz, simd::max(ny, simd::max(nx, ray.t_min)));
+    let far = simd::min(fz, simd::min(fy, simd::min(fx, t_max)));
+    simd::le(near, far * F8::splat(BOX_FAR_SCALE))
+}
+
+/// [`entering`] for a packet whose active lanes all start at the origin of `rel`.
+#[inline(never)]
+fn entering_relative(rel: &Relative, ray: &Ray8, t_max: F8, lanes: u32) -> u32 {
+    bits(slab8_relative(rel, ray, t_max)) & lanes
+}
+
 /// Runs `f` with a traversal stack deep enough for the scene's BVH.
 #[inline(always)]
 pub(crate) fn with_stack<T: Copy + Default, R>(depth: usize, f: impl FnOnce(&mut [T]) -> R) -> R {
@@ -187,6 +224,8 @@ struct GroupBounds {
     inv_hi: [f32; 3],
     t_min_lo: f32,
     t_max_hi: f32,
+    /// The origin of every active ray, if they share one (a pinhole camera's primary rays).
+    origin: Option<[f32; 3]>,
 }
 
 impl GroupBounds {
@@ -212,7 +251,9 @@ impl GroupBounds {
         }
         let low = |k: usize| lo[k].to_array().into_iter().fold(f32::INFINITY, f32::min);
         let high = |k: usize| hi[k].to_array().into_iter().fold(f32::NEG_INFINITY, f32::max);
+        let (o_lo, o_hi) = ([low(0), low(1), low(2)], [high(0), high(1), high(2)]);
         GroupBounds {
+            origin: (o_lo == o_hi).then_some(o_lo),
             o_lo: [low(0), low(1), low(2)],
             o_hi: [high(0), high(1), high(2)],
             inv_lo: [low(3), low(4), low(5)],
@@ -268,9 +309,21 @@ pub fn intersect_group(scene: &CompiledScene, rays: &[Ray8], hits: &mut [Hit8]) 
     }
     let group = GroupBounds::of(rays);
     let base = scene.triangle_count() as i32;
-    let test = |node: &Node, p: usize, hits: &[Hit8]| entering(node, &rays[p], hits[p].t, rays[p].active);
-    let test_inline =
-        |node: &Node, p: usize, hits: &[Hit8]| bits(slab8(node, &rays[p], hits[p].t)) & rays[p].active;
+    let test = |node: &Node, rel: &Option<Relative>, p: usize, hits: &[Hit8]| {
+        let (ray, t) = (&rays[p], hits[p].t);
+        match rel {
+            Some(rel) => entering_relative(rel, ray, t, ray.active),
+            None => entering(node, ray, t, ray.active),
+        }
+    };
+    let test_inline = |node: &Node, rel: &Option<Relative>, p: usize, hits: &[Hit8]| {
+        let (ray, t) = (&rays[p], hits[p].t);
+        let m = match rel {
+            Some(rel) => slab8_relative(rel, ray, t),
+            None => slab8(node, ray, t),
+        };
+        bits(m) & ray.active
+    };
     let mut objects = [u64::MAX; MAX_GROUP];
     if scene.object_culling {
         object_masks(scene, rays, &mut objects);
@@ -282,8 +335,9 @@ pub fn intersect_group(scene: &CompiledScene, rays: &[Ray8], hits: &mut [Hit8]) 
             sp -= 1;
             let (node_index, first, last) = unpack(stack[sp]);
             let node = &scene.nodes[node_index];
+            let rel = group.origin.map(|o| Relative::new(node, o));
             let Some(InPlay { first, last, lanes, last_lanes }) =
-                in_play(&group, node, first, last, |p| test(node, p, hits))
+                in_play(&group, node, first, last, |p| test(node, &rel, p, hits))
             else {
                 continue;
             };
@@ -306,7 +360,7 @@ pub fn intersect_group(scene: &CompiledScene, rays: &[Ray8], hits: &mut [Hit8]) 
                         let m = match p {
                             _ if p == first => lanes,
                             _ if p == last => last_lanes,
-                            _ => test_inline(node, p, hits),
+                            _ => test_inline(node, &rel, p, hits),
                         };
                         if m == 0 {
                             continue;
@@ -327,7 +381,7 @@ pub fn intersect_group(scene: &CompiledScene, rays: &[Ray8], hits: &mut [Hit8]) 
                         let m = match p {
                             _ if p == first => lanes,
                             _ if p == last => last_lanes,
-                            _ => test_inline(node, p, hits),
+                            _ => test_inline(node, &rel, p, hits),
                         };
                         if m == 0 {
                             continue;
