@@ -186,7 +186,16 @@ fn check_groups(scene: &rt::compile::CompiledScene, rays: &[Ray], name: &str) {
         for (p, rays8) in chunk.chunks(8).enumerate() {
             for (lane, ray) in rays8.iter().enumerate() {
                 let expect = scalar::intersect(scene, ray);
-                assert_eq!(hits[p].lane(lane), expect, "{name}: group {g} packet {p} lane {lane} {ray:?}");
+                if ray.is_valid() {
+                    assert_eq!(
+                        hits[p].lane(lane),
+                        expect,
+                        "{name}: group {g} packet {p} lane {lane} {ray:?}"
+                    );
+                } else {
+                    // An invalid ray hits nothing; the t of a miss is not specified.
+                    assert!(!hits[p].lane(lane).is_hit() && !expect.is_hit(), "{name}: {g}/{p}/{lane}");
+                }
                 assert_eq!(
                     blocked[p] & (1 << lane) != 0,
                     scalar::occluded(scene, ray),
@@ -211,6 +220,24 @@ fn packet_groups_equal_scalar() {
         for len in [1, 7, 9, 63, 65, 255, 257] {
             check_groups(&scene, &random[..len], name);
         }
+        // Groups whose rays share one origin (the traversal subtracts it once per node), with
+        // incoherent and axis-parallel directions and NaN lanes that must not break the sharing.
+        let origin = random[1].origin;
+        let shared: Vec<Ray> = random
+            .iter()
+            .enumerate()
+            .map(|(i, r)| {
+                let mut dir = r.dir;
+                if i % 11 == 0 {
+                    dir.x = 0.0;
+                }
+                if i % 97 == 5 {
+                    dir = glam::Vec3::NAN;
+                }
+                Ray { origin, dir, ..*r }
+            })
+            .collect();
+        check_groups(&scene, &shared, name);
     }
 }
 
