@@ -74,11 +74,12 @@ impl<'a> Tracer<'a> {
 
     /// Closest hits of `rays` into `hits` (cleared first), one per ray, in stream order.
     pub fn intersect(&mut self, rays: &[Ray], packing: Packing, hits: &mut Vec<Hit>) {
-        hits.clear();
         if self.engine == Engine::Scalar {
+            hits.clear();
             hits.extend(rays.iter().map(|r| scalar::intersect(self.scene, r)));
             return;
         }
+        // Every element is written below; resizing without clearing writes only new ones.
         hits.resize(rays.len(), Hit::miss(0.0));
         let scene = self.scene;
         match packing {
@@ -92,7 +93,7 @@ impl<'a> Tracer<'a> {
                 for (chunk, out) in rays.chunks(LANES * GROUP).zip(hits.chunks_mut(LANES * GROUP)) {
                     s.packets.clear();
                     s.packets.extend(chunk.chunks(LANES).map(Ray8::from_rays));
-                    s.group_hits.clear();
+                    // intersect_group initialises every hit.
                     s.group_hits.resize(s.packets.len(), Hit8::miss(F8::ZERO));
                     traverse::intersect_group(scene, &s.packets, &mut s.group_hits);
                     for (o, h) in out.chunks_mut(LANES).zip(&s.group_hits) {
@@ -120,11 +121,12 @@ impl<'a> Tracer<'a> {
 
     /// Whether each ray is blocked, into `blocked` (cleared first), in stream order.
     pub fn occluded(&mut self, rays: &[Ray], packing: Packing, blocked: &mut Vec<bool>) {
-        blocked.clear();
         if self.engine == Engine::Scalar {
+            blocked.clear();
             blocked.extend(rays.iter().map(|r| scalar::occluded(self.scene, r)));
             return;
         }
+        // Every element is written below.
         blocked.resize(rays.len(), false);
         let scene = self.scene;
         match packing {
@@ -138,7 +140,7 @@ impl<'a> Tracer<'a> {
                 for (chunk, out) in rays.chunks(LANES * GROUP).zip(blocked.chunks_mut(LANES * GROUP)) {
                     s.packets.clear();
                     s.packets.extend(chunk.chunks(LANES).map(Ray8::from_rays));
-                    s.group_blocked.clear();
+                    // occluded_group initialises every mask.
                     s.group_blocked.resize(s.packets.len(), 0);
                     traverse::occluded_group(scene, &s.packets, &mut s.group_blocked);
                     for (o, b) in out.chunks_mut(LANES).zip(&s.group_blocked) {
