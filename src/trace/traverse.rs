@@ -6,12 +6,12 @@
 //! with [`super::scalar`] bit for bit; only the order of visits differs, and [`Hit::beaten_by`]
 //! makes the closest hit independent of that order.
 
-use super::packet::{FULL, Hit8, Ray8};
+use super::packet::{Hit8, Ray8};
 use super::scalar::BOX_FAR_SCALE;
 use super::sphere::{self, Sph};
 use super::triangle::{self, Leaf};
 use crate::compile::{CompiledScene, Node, NodeKind};
-use crate::simd::{self, F8, I8, M8, V3x8, bits, mask_from_bits, max1, min1};
+use crate::simd::{self, F8, I8, M8, V3x8, bits, mask_from_bits};
 
 /// Lanes entering the node's box within `[t_min, t_max]`.
 #[inline(always)]
@@ -29,52 +29,6 @@ fn slab8(node: &Node, ray: &Ray8, t_max: F8) -> M8 {
     let near = simd::max(nz, simd::max(ny, simd::max(nx, ray.t_min)));
     let far = simd::min(fz, simd::min(fy, simd::min(fx, t_max)));
     simd::le(near, far * F8::splat(BOX_FAR_SCALE))
-}
-
-/// The lanes of `lanes` that enter the node's box within `[t_min, t_max]`, as bits. Not inlined
-/// into [`intersect_group`], which tests packets from several places: one shared copy keeps its
-/// loops small (inlined, scene7's primary rays ran 19% slower for 20% fewer instructions;
-/// [`occluded_group`] runs faster with the test inlined).
-#[inline(never)]
-fn entering(node: &Node, ray: &Ray8, t_max: F8, lanes: u32) -> u32 {
-    bits(slab8(node, ray, t_max)) & lanes
-}
-
-/// A node's planes relative to an origin shared by every active ray of a group: `b − o` for the
-/// min planes (0–2) and the max planes (3–5), computed once per node visit for all the packets
-/// tested against it. Each lane of [`slab8`] computes the same `b − o`, so the results agree.
-#[derive(Clone, Copy)]
-struct Relative([f32; 6]);
-
-impl Relative {
-    #[inline(always)]
-    fn new(node: &Node, o: [f32; 3]) -> Relative {
-        let (a, b) = (node.min, node.max);
-        Relative([a[0] - o[0], a[1] - o[1], a[2] - o[2], b[0] - o[0], b[1] - o[1], b[2] - o[2]])
-    }
-}
-
-/// [`slab8`] for a packet whose active lanes all start at the origin of `rel`.
-#[inline(always)]
-fn slab8_relative(rel: &Relative, ray: &Ray8, t_max: F8) -> M8 {
-    let inv = &ray.inv_dir;
-    let d = &rel.0;
-    let axis = |lo: f32, hi: f32, inv: F8| {
-        let (t0, t1) = (F8::splat(lo) * inv, F8::splat(hi) * inv);
-        (simd::min(t0, t1), simd::max(t0, t1))
-    };
-    let (nx, fx) = axis(d[0], d[3], inv.x);
-    let (ny, fy) = axis(d[1], d[4], inv.y);
-    let (nz, fz) = axis(d[2], d[5], inv.z);
-    let near = simd::max(nz, simd::max(ny, simd::max(nx, ray.t_min)));
-    let far = simd::min(fz, simd::min(fy, simd::min(fx, t_max)));
-    simd::le(near, far * F8::splat(BOX_FAR_SCALE))
-}
-
-/// [`entering`] for a packet whose active lanes all start at the origin of `rel`.
-#[inline(never)]
-fn entering_relative(rel: &Relative, ray: &Ray8, t_max: F8, lanes: u32) -> u32 {
-    bits(slab8_relative(rel, ray, t_max)) & lanes
 }
 
 /// Runs `f` with a traversal stack deep enough for the scene's BVH.
@@ -214,183 +168,82 @@ pub fn occluded8(scene: &CompiledScene, ray: &Ray8) -> u32 {
     blocked
 }
 
-/// Conservative bounds of a group of packets: the ranges of their origins, inverse directions and
-/// intervals, for culling a node for every ray of the group with one test.
-#[derive(Clone, Copy, Debug)]
-struct GroupBounds {
-    o_lo: [f32; 3],
-    o_hi: [f32; 3],
-    inv_lo: [f32; 3],
-    inv_hi: [f32; 3],
-    t_min_lo: f32,
-    t_max_hi: f32,
-    /// The origin of every active ray, if they share one (a pinhole camera's primary rays).
-    origin: Option<[f32; 3]>,
-}
-
-impl GroupBounds {
-    fn of(rays: &[Ray8]) -> GroupBounds {
-        let (inf, ninf) = (F8::splat(f32::INFINITY), F8::splat(f32::NEG_INFINITY));
-        let mut lo = [inf; 8];
-        let mut hi = [ninf; 8];
-        for r in rays {
-            let values =
-                [r.origin.x, r.origin.y, r.origin.z, r.inv_dir.x, r.inv_dir.y, r.inv_dir.z, r.t_min, r.t_max];
-            if r.active == FULL {
-                for (k, v) in values.into_iter().enumerate() {
-                    lo[k] = simd::min(v, lo[k]);
-                    hi[k] = simd::max(v, hi[k]);
-                }
-            } else {
-                let m = mask_from_bits(r.active);
-                for (k, v) in values.into_iter().enumerate() {
-                    lo[k] = simd::min(simd::select(m, v, inf), lo[k]);
-                    hi[k] = simd::max(simd::select(m, v, ninf), hi[k]);
-                }
-            }
-        }
-        let low = |k: usize| lo[k].to_array().into_iter().fold(f32::INFINITY, f32::min);
-        let high = |k: usize| hi[k].to_array().into_iter().fold(f32::NEG_INFINITY, f32::max);
-        let (o_lo, o_hi) = ([low(0), low(1), low(2)], [high(0), high(1), high(2)]);
-        GroupBounds {
-            origin: (o_lo == o_hi).then_some(o_lo),
-            o_lo: [low(0), low(1), low(2)],
-            o_hi: [high(0), high(1), high(2)],
-            inv_lo: [low(3), low(4), low(5)],
-            inv_hi: [high(3), high(4), high(5)],
-            t_min_lo: low(6),
-            t_max_hi: high(7),
-        }
-    }
-
-    /// True only if no ray of the group can enter the node's box: interval arithmetic over the
-    /// slab test. Correctly rounded operations are monotone, so each interval end bounds the
-    /// rounded value every ray computes, and the test is exact in its conservativeness.
-    #[inline(always)]
-    fn misses(&self, node: &Node) -> bool {
-        let mut near = self.t_min_lo;
-        let mut far = self.t_max_hi;
-        for a in 0..3 {
-            let span = |b: f32| {
-                let (d_lo, d_hi) = (b - self.o_hi[a], b - self.o_lo[a]);
-                let p = [
-                    d_lo * self.inv_lo[a],
-                    d_lo * self.inv_hi[a],
-                    d_hi * self.inv_lo[a],
-                    d_hi * self.inv_hi[a],
-                ];
-                (p[0].min(p[1]).min(p[2].min(p[3])), p[0].max(p[1]).max(p[2].max(p[3])))
-            };
-            let (lo0, hi0) = span(node.min[a]);
-            let (lo1, hi1) = span(node.max[a]);
-            near = max1(near, min1(lo0, lo1));
-            far = min1(far, max1(hi0, hi1));
-        }
-        near > far * BOX_FAR_SCALE
-    }
-}
-
 /// Most packets traced together as one group.
 pub const MAX_GROUP: usize = 64;
 
-/// Closest hits of a group of coherent packets (up to [`MAX_GROUP`]), traversed together: a node is
-/// tested against the first packet still in play; only when that packet misses is the whole group
-/// culled by [`GroupBounds`] or the next packet tried (Wald, Boulos and Shirley, "Ray Tracing
-/// Deformable Scenes Using Dynamic Bounding Volume Hierarchies", ACM TOG 2007). Each lane's result
-/// is exactly what [`intersect8`] gives it.
+/// Closest hits of a group of packets (up to [`MAX_GROUP`]) traversed together: each stack entry
+/// carries the mask of the packets that entered its parent, every one of them is tested against
+/// the node, and only those that enter it go on to its children. Each lane's result is exactly
+/// what [`intersect8`] gives it.
 pub fn intersect_group(scene: &CompiledScene, rays: &[Ray8], hits: &mut [Hit8]) {
     assert!(rays.len() <= MAX_GROUP && hits.len() == rays.len());
-    for (h, r) in hits.iter_mut().zip(rays) {
+    let mut all = 0u64;
+    for (p, (h, r)) in hits.iter_mut().zip(rays).enumerate() {
         *h = Hit8::miss(r.t_max);
+        if r.active != 0 {
+            all |= 1 << p;
+        }
     }
-    let n = rays.len();
-    if n == 0 {
+    if all == 0 {
         return;
     }
-    let group = GroupBounds::of(rays);
     let base = scene.triangle_count() as i32;
-    let test = |node: &Node, rel: &Option<Relative>, p: usize, hits: &[Hit8]| {
-        let (ray, t) = (&rays[p], hits[p].t);
-        match rel {
-            Some(rel) => entering_relative(rel, ray, t, ray.active),
-            None => entering(node, ray, t, ray.active),
-        }
-    };
-    let test_inline = |node: &Node, rel: &Option<Relative>, p: usize, hits: &[Hit8]| {
-        let (ray, t) = (&rays[p], hits[p].t);
-        let m = match rel {
-            Some(rel) => slab8_relative(rel, ray, t),
-            None => slab8(node, ray, t),
-        };
-        bits(m) & ray.active
-    };
     let mut objects = [u64::MAX; MAX_GROUP];
     if scene.object_culling {
         object_masks(scene, rays, &mut objects);
     }
-    with_stack(scene.bvh_depth, |stack: &mut [u64]| {
+    let mut lanes_of = [0u32; MAX_GROUP];
+    with_stack(scene.bvh_depth, |stack: &mut [(u64, u32)]| {
         let mut sp = 1;
-        stack[0] = entry(0, 0, n - 1);
+        stack[0] = (all, 0);
         while sp > 0 {
             sp -= 1;
-            let (node_index, first, last) = unpack(stack[sp]);
-            let node = &scene.nodes[node_index];
-            let rel = group.origin.map(|o| Relative::new(node, o));
-            let Some(InPlay { first, last, lanes, last_lanes }) =
-                in_play(&group, node, first, last, |p| test(node, &rel, p, hits))
-            else {
+            let (mask, node_index) = stack[sp];
+            let node = &scene.nodes[node_index as usize];
+            let mut entered = 0u64;
+            let mut m = mask;
+            while m != 0 {
+                let p = m.trailing_zeros() as usize;
+                m &= m - 1;
+                let lanes = bits(slab8(node, &rays[p], hits[p].t)) & rays[p].active;
+                lanes_of[p] = lanes;
+                entered |= ((lanes != 0) as u64) << p;
+            }
+            if entered == 0 {
                 continue;
-            };
+            }
             match node.kind() {
                 NodeKind::Inner { left, axis } => {
-                    let right_first = first_negative(&rays[first], lanes, axis);
+                    let p = entered.trailing_zeros() as usize;
+                    let right_first = first_negative(&rays[p], lanes_of[p], axis);
                     let (near, far) = if right_first { (left + 1, left) } else { (left, left + 1) };
-                    stack[sp] = entry(far as usize, first, last);
-                    stack[sp + 1] = entry(near as usize, first, last);
+                    stack[sp] = (entered, far);
+                    stack[sp + 1] = (entered, near);
                     sp += 2;
                 }
                 NodeKind::Triangles { first: tri0, count } => {
-                    let object = 1u64 << (node.object() & 63);
                     let leaf = Leaf::new(&scene.triangles, tri0 as usize..(tri0 + count) as usize);
-                    for p in first..=last {
-                        let ray = &rays[p];
-                        if objects[p] & object == 0 {
-                            continue;
-                        }
-                        let m = match p {
-                            _ if p == first => lanes,
-                            _ if p == last => last_lanes,
-                            _ => test_inline(node, &rel, p, hits),
-                        };
-                        if m == 0 {
-                            continue;
-                        }
-                        triangle::intersect8(&leaf, ray, m, |i, h, t, u, v| {
+                    let mut m = entered & in_object(scene, &objects, node);
+                    while m != 0 {
+                        let p = m.trailing_zeros() as usize;
+                        m &= m - 1;
+                        let lanes = lanes_of[p];
+                        triangle::intersect8(&leaf, &rays[p], lanes, |i, h, t, u, v| {
                             accept(&mut hits[p], h, t, I8::splat(i as i32), u, v);
-                            m
+                            lanes
                         });
                     }
                 }
                 NodeKind::Spheres { first: s0, count } => {
-                    let object = 1u64 << (node.object() & 63);
-                    for p in first..=last {
-                        let ray = &rays[p];
-                        if objects[p] & object == 0 {
-                            continue;
-                        }
-                        let m = match p {
-                            _ if p == first => lanes,
-                            _ if p == last => last_lanes,
-                            _ => test_inline(node, &rel, p, hits),
-                        };
-                        if m == 0 {
-                            continue;
-                        }
-                        let m = mask_from_bits(m);
+                    let mut m = entered & in_object(scene, &objects, node);
+                    while m != 0 {
+                        let p = m.trailing_zeros() as usize;
+                        m &= m - 1;
+                        let (ray, lm) = (&rays[p], mask_from_bits(lanes_of[p]));
                         for i in s0..s0 + count {
                             let s = Sph::load(&scene.spheres, i as usize);
                             let (h, t) = sphere::intersect8(&s, &ray.origin, &ray.dir, ray.t_min, ray.t_max);
-                            accept(&mut hits[p], h & m, t, I8::splat(base + i as i32), F8::ZERO, F8::ZERO);
+                            accept(&mut hits[p], h & lm, t, I8::splat(base + i as i32), F8::ZERO, F8::ZERO);
                         }
                     }
                 }
@@ -399,122 +252,77 @@ pub fn intersect_group(scene: &CompiledScene, rays: &[Ray8], hits: &mut [Hit8]) 
     });
 }
 
-/// The packets of a group that enter a node: the first and last of them (narrowed from the range
-/// in play), with their entering lanes.
-struct InPlay {
-    first: usize,
-    last: usize,
-    lanes: u32,
-    last_lanes: u32,
-}
-
-/// Narrows `first..=last` to the packets that enter `node`, given `test(p)`, the entering lanes
-/// of packet `p`: the first one that enters; failing that, one interval test for the whole group
-/// before trying the rest one by one; then the last one that enters. `None` if none does.
+/// The packets (as a mask) whose segments come near the object of leaf `node`
+/// ([`object_masks`]): every packet when object culling is off.
 #[inline(always)]
-fn in_play(
-    group: &GroupBounds,
-    node: &Node,
-    mut first: usize,
-    mut last: usize,
-    test: impl Fn(usize) -> u32,
-) -> Option<InPlay> {
-    let mut lanes = test(first);
-    if lanes == 0 {
-        if group.misses(node) {
-            return None;
-        }
-        while lanes == 0 && first < last {
-            first += 1;
-            lanes = test(first);
-        }
-        if lanes == 0 {
-            return None;
-        }
+fn in_object(scene: &CompiledScene, objects: &[u64; MAX_GROUP], node: &Node) -> u64 {
+    if !scene.object_culling {
+        return u64::MAX;
     }
-    let mut last_lanes = if last == first { lanes } else { test(last) };
-    while last_lanes == 0 {
-        last -= 1;
-        last_lanes = if last == first { lanes } else { test(last) };
-    }
-    Some(InPlay { first, last, lanes, last_lanes })
+    let object = 1u64 << (node.object() & 63);
+    objects.iter().enumerate().fold(0, |m, (p, &o)| m | (((o & object != 0) as u64) << p))
 }
 
-/// A group traversal stack entry: the node and the range of packets still in play.
-#[inline(always)]
-fn entry(node: usize, first: usize, last: usize) -> u64 {
-    (node as u64) << 16 | (first as u64) << 8 | last as u64
-}
-
-#[inline(always)]
-fn unpack(e: u64) -> (usize, usize, usize) {
-    ((e >> 16) as usize, ((e >> 8) & 0xff) as usize, (e & 0xff) as usize)
-}
-
-/// Occlusion of a group of coherent packets, traversed together as in [`intersect_group`];
-/// `blocked[p]` gets the blocked lanes of packet `p`. Packets whose lanes are all blocked drop out.
+/// Occlusion of a group of packets traversed together as in [`intersect_group`]; packets whose
+/// lanes are all blocked drop out of every mask, and the traversal ends when none is left.
 pub fn occluded_group(scene: &CompiledScene, rays: &[Ray8], blocked: &mut [u32]) {
     assert!(rays.len() <= MAX_GROUP && blocked.len() == rays.len());
     blocked.fill(0);
-    let n = rays.len();
-    if n == 0 {
+    let mut live = 0u64;
+    for (p, r) in rays.iter().enumerate() {
+        if r.active != 0 {
+            live |= 1 << p;
+        }
+    }
+    if live == 0 {
         return;
     }
-    let group = GroupBounds::of(rays);
     let mut objects = [u64::MAX; MAX_GROUP];
     if scene.object_culling {
         object_masks(scene, rays, &mut objects);
     }
-    let test = |node: &Node, p: usize, blocked: &[u32]| {
-        let open = rays[p].active & !blocked[p];
-        if open == 0 { 0 } else { bits(slab8(node, &rays[p], rays[p].t_max)) & open }
-    };
-    with_stack(scene.bvh_depth, |stack: &mut [u64]| {
+    let mut lanes_of = [0u32; MAX_GROUP];
+    with_stack(scene.bvh_depth, |stack: &mut [(u64, u32)]| {
         let mut sp = 1;
-        stack[0] = entry(0, 0, n - 1);
-        // Packets before `done` have every active lane blocked.
-        let mut done = 0;
+        stack[0] = (live, 0);
         while sp > 0 {
             sp -= 1;
-            let (node_index, first, last) = unpack(stack[sp]);
-            let first = first.max(done);
-            if first > last {
+            let (mask, node_index) = stack[sp];
+            let node = &scene.nodes[node_index as usize];
+            let mut entered = 0u64;
+            let mut m = mask & live;
+            while m != 0 {
+                let p = m.trailing_zeros() as usize;
+                m &= m - 1;
+                let open = rays[p].active & !blocked[p];
+                let lanes = bits(slab8(node, &rays[p], rays[p].t_max)) & open;
+                lanes_of[p] = lanes;
+                entered |= ((lanes != 0) as u64) << p;
+            }
+            if entered == 0 {
                 continue;
             }
-            let node = &scene.nodes[node_index];
-            let Some(InPlay { first, last, lanes, last_lanes }) =
-                in_play(&group, node, first, last, |p| test(node, p, blocked))
-            else {
-                continue;
-            };
             match node.kind() {
                 NodeKind::Inner { left, axis } => {
-                    let right_first = first_negative(&rays[first], lanes, axis);
+                    let p = entered.trailing_zeros() as usize;
+                    let right_first = first_negative(&rays[p], lanes_of[p], axis);
                     let (near, far) = if right_first { (left + 1, left) } else { (left, left + 1) };
-                    stack[sp] = entry(far as usize, first, last);
-                    stack[sp + 1] = entry(near as usize, first, last);
+                    stack[sp] = (entered, far);
+                    stack[sp + 1] = (entered, near);
                     sp += 2;
                 }
                 kind => {
-                    let object = 1u64 << (node.object() & 63);
                     let prims = LeafPrims::of(scene, kind);
-                    for p in first..=last {
-                        if objects[p] & object == 0 {
-                            continue;
-                        }
-                        let m = match p {
-                            _ if p == first => lanes,
-                            _ if p == last => last_lanes,
-                            _ => test(node, p, blocked),
-                        };
-                        if m != 0 {
-                            blocked[p] |= occlude_leaf(scene, &prims, &rays[p], m);
+                    let mut m = entered & in_object(scene, &objects, node);
+                    while m != 0 {
+                        let p = m.trailing_zeros() as usize;
+                        m &= m - 1;
+                        blocked[p] |= occlude_leaf(scene, &prims, &rays[p], lanes_of[p]);
+                        if blocked[p] == rays[p].active {
+                            live &= !(1 << p);
                         }
                     }
-                    while done < n && rays[done].active & !blocked[done] == 0 {
-                        done += 1;
-                    }
-                    if done == n {
+                    if live == 0 {
                         return;
                     }
                 }
