@@ -238,6 +238,21 @@ fn packet_groups_equal_scalar() {
             })
             .collect();
         check_groups(&scene, &shared, name);
+        // Groups whose rays share every direction sign (each axis's entry plane is then chosen
+        // once per node), with and without a shared origin, with +0 components among them.
+        for octant in [[1.0, 1.0, 1.0], [-1.0, 1.0, -1.0], [-1.0, -1.0, -1.0]] {
+            let signed = |(i, r): (usize, &Ray)| {
+                let mut dir = glam::Vec3::from(octant) * r.dir.abs();
+                if i % 13 == 0 && octant[1] > 0.0 {
+                    dir.y = 0.0;
+                }
+                Ray { dir, ..*r }
+            };
+            let one_octant: Vec<Ray> = random.iter().enumerate().map(signed).collect();
+            check_groups(&scene, &one_octant, name);
+            let from_one_point: Vec<Ray> = shared.iter().enumerate().map(signed).collect();
+            check_groups(&scene, &from_one_point, name);
+        }
     }
 }
 

@@ -31,6 +31,137 @@ fn slab8(node: &Node, ray: &Ray8, t_max: F8) -> M8 {
     simd::le(near, far * F8::splat(BOX_FAR_SCALE))
 }
 
+/// What a group's rays share, for cheaper box tests: the sign of each inverse-direction component
+/// (then each axis's entry plane is known) and, for primary rays, the origin.
+#[derive(Clone, Copy, Debug)]
+struct Frame {
+    /// Per axis, whether every active lane's inverse direction is negative; `None` if the signs
+    /// differ on some axis.
+    negative: Option<[bool; 3]>,
+    origin: Option<[f32; 3]>,
+}
+
+/// A node's box as [`Frame`] lets a group test it.
+enum Planes {
+    /// Entry and exit plane of each axis, minus the shared origin.
+    Relative { near: [f32; 3], far: [f32; 3] },
+    /// Entry and exit plane of each axis.
+    Octant { near: [f32; 3], far: [f32; 3] },
+    /// Nothing shared: [`slab8`].
+    General,
+}
+
+impl Frame {
+    fn of(rays: &[Ray8]) -> Frame {
+        let (mut pos, mut neg) = ([false; 3], [false; 3]);
+        for r in rays {
+            for (a, inv) in [r.inv_dir.x, r.inv_dir.y, r.inv_dir.z].into_iter().enumerate() {
+                // inv_dir is never zero or NaN.
+                let negative = bits(simd::lt(inv, F8::ZERO)) & r.active;
+                pos[a] |= negative != r.active;
+                neg[a] |= negative != 0;
+            }
+        }
+        let shared = (0..3).all(|a| !(pos[a] && neg[a]));
+        Frame { negative: shared.then_some(neg), origin: common_origin(rays) }
+    }
+
+    /// On an axis where `inv > 0`, `min ≤ max` gives `(min − o)·inv ≤ (max − o)·inv`, since
+    /// rounding is monotone: the minimum [`slab8`] takes is the min plane's distance, and the
+    /// maximum the max plane's; mirrored where `inv < 0`. So the planes can be chosen once per node.
+    /// With a shared origin, `b − o` is the same in every lane and is computed once too.
+    #[inline(always)]
+    fn planes(&self, node: &Node) -> Planes {
+        let Some(negative) = self.negative else { return Planes::General };
+        let pick = |a: usize, entry: bool| if negative[a] == entry { node.max[a] } else { node.min[a] };
+        let near = [pick(0, true), pick(1, true), pick(2, true)];
+        let far = [pick(0, false), pick(1, false), pick(2, false)];
+        match self.origin {
+            Some(o) => Planes::Relative {
+                near: [near[0] - o[0], near[1] - o[1], near[2] - o[2]],
+                far: [far[0] - o[0], far[1] - o[1], far[2] - o[2]],
+            },
+            None => Planes::Octant { near, far },
+        }
+    }
+}
+
+/// [`slab8`] given each axis's entry and exit plane (already minus the origin when `relative`).
+#[inline(always)]
+fn slab8_planes<const RELATIVE: bool>(near: &[f32; 3], far: &[f32; 3], ray: &Ray8, t_max: F8) -> M8 {
+    let (o, inv) = (&ray.origin, &ray.inv_dir);
+    let t = |plane: f32, o: F8, inv: F8| {
+        if RELATIVE { F8::splat(plane) * inv } else { (F8::splat(plane) - o) * inv }
+    };
+    let t_near = simd::max(
+        t(near[2], o.z, inv.z),
+        simd::max(t(near[1], o.y, inv.y), simd::max(t(near[0], o.x, inv.x), ray.t_min)),
+    );
+    let t_far = simd::min(
+        t(far[2], o.z, inv.z),
+        simd::min(t(far[1], o.y, inv.y), simd::min(t(far[0], o.x, inv.x), t_max)),
+    );
+    simd::le(t_near, t_far * F8::splat(BOX_FAR_SCALE))
+}
+
+/// The packets of `mask` whose lanes of `open(p)` enter the node by `test`; their entering lanes
+/// go to `lanes_of`.
+#[inline(always)]
+fn enter(
+    mask: u64,
+    rays: &[Ray8],
+    lanes_of: &mut [u32; MAX_GROUP],
+    open: impl Fn(usize) -> (u32, F8),
+    test: impl Fn(&Ray8, F8) -> M8,
+) -> u64 {
+    let mut entered = 0u64;
+    let mut m = mask;
+    while m != 0 {
+        let p = m.trailing_zeros() as usize;
+        m &= m - 1;
+        let (lanes, t_max) = open(p);
+        let lanes = bits(test(&rays[p], t_max)) & lanes;
+        lanes_of[p] = lanes;
+        entered |= ((lanes != 0) as u64) << p;
+    }
+    entered
+}
+
+/// [`enter`] with the box test that `planes` allows.
+#[inline(always)]
+fn enter_node(
+    node: &Node,
+    planes: &Planes,
+    mask: u64,
+    rays: &[Ray8],
+    lanes_of: &mut [u32; MAX_GROUP],
+    open: impl Fn(usize) -> (u32, F8),
+) -> u64 {
+    match planes {
+        Planes::Relative { near, far } => {
+            enter(mask, rays, lanes_of, open, |r, t| slab8_planes::<true>(near, far, r, t))
+        }
+        Planes::Octant { near, far } => {
+            enter(mask, rays, lanes_of, open, |r, t| slab8_planes::<false>(near, far, r, t))
+        }
+        Planes::General => enter(mask, rays, lanes_of, open, |r, t| slab8(node, r, t)),
+    }
+}
+
+/// The origin of every active lane of `rays`, if they share one (a pinhole camera's primary rays).
+fn common_origin(rays: &[Ray8]) -> Option<[f32; 3]> {
+    let first = rays.iter().find(|r| r.active != 0)?;
+    let lane = first.active.trailing_zeros() as usize;
+    let o = [first.origin.x, first.origin.y, first.origin.z].map(|c| c.as_array()[lane]);
+    let same = rays.iter().all(|r| {
+        let eq = simd::eq(r.origin.x, F8::splat(o[0]))
+            & simd::eq(r.origin.y, F8::splat(o[1]))
+            & simd::eq(r.origin.z, F8::splat(o[2]));
+        bits(eq) & r.active == r.active
+    });
+    same.then_some(o)
+}
+
 /// Runs `f` with a traversal stack deep enough for the scene's BVH.
 #[inline(always)]
 pub(crate) fn with_stack<T: Copy + Default, R>(depth: usize, f: impl FnOnce(&mut [T]) -> R) -> R {
@@ -193,6 +324,7 @@ pub fn intersect_group(scene: &CompiledScene, rays: &[Ray8], hits: &mut [Hit8]) 
         object_masks(scene, rays, &mut objects);
     }
     let mut lanes_of = [0u32; MAX_GROUP];
+    let frame = Frame::of(rays);
     with_stack(scene.bvh_depth, |stack: &mut [(u64, u32)]| {
         let mut sp = 1;
         stack[0] = (all, 0);
@@ -200,15 +332,9 @@ pub fn intersect_group(scene: &CompiledScene, rays: &[Ray8], hits: &mut [Hit8]) 
             sp -= 1;
             let (mask, node_index) = stack[sp];
             let node = &scene.nodes[node_index as usize];
-            let mut entered = 0u64;
-            let mut m = mask;
-            while m != 0 {
-                let p = m.trailing_zeros() as usize;
-                m &= m - 1;
-                let lanes = bits(slab8(node, &rays[p], hits[p].t)) & rays[p].active;
-                lanes_of[p] = lanes;
-                entered |= ((lanes != 0) as u64) << p;
-            }
+            let planes = frame.planes(node);
+            let entered =
+                enter_node(node, &planes, mask, rays, &mut lanes_of, |p| (rays[p].active, hits[p].t));
             if entered == 0 {
                 continue;
             }
@@ -282,6 +408,7 @@ pub fn occluded_group(scene: &CompiledScene, rays: &[Ray8], blocked: &mut [u32])
         object_masks(scene, rays, &mut objects);
     }
     let mut lanes_of = [0u32; MAX_GROUP];
+    let frame = Frame::of(rays);
     with_stack(scene.bvh_depth, |stack: &mut [(u64, u32)]| {
         let mut sp = 1;
         stack[0] = (live, 0);
@@ -289,16 +416,9 @@ pub fn occluded_group(scene: &CompiledScene, rays: &[Ray8], blocked: &mut [u32])
             sp -= 1;
             let (mask, node_index) = stack[sp];
             let node = &scene.nodes[node_index as usize];
-            let mut entered = 0u64;
-            let mut m = mask & live;
-            while m != 0 {
-                let p = m.trailing_zeros() as usize;
-                m &= m - 1;
-                let open = rays[p].active & !blocked[p];
-                let lanes = bits(slab8(node, &rays[p], rays[p].t_max)) & open;
-                lanes_of[p] = lanes;
-                entered |= ((lanes != 0) as u64) << p;
-            }
+            let planes = frame.planes(node);
+            let open = |p: usize| (rays[p].active & !blocked[p], rays[p].t_max);
+            let entered = enter_node(node, &planes, mask & live, rays, &mut lanes_of, open);
             if entered == 0 {
                 continue;
             }
