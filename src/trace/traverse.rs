@@ -3,10 +3,10 @@
 //! EG 2001), children ordered by the direction of the first active ray. Groups of up to
 //! [`MAX_GROUP`] packets traverse together ([`intersect_group`], [`occluded_group`]), each stack
 //! entry carrying the mask of the packets still in play, with cheaper box tests when the group's
-//! rays share direction signs or an origin ([`Frame`]).
+//! rays share direction signs or an origin (`Frame`).
 //!
 //! Every lane computes exactly what the scalar path computes for its ray, so the results agree
-//! with [`super::scalar`] bit for bit; only the order of visits differs, and [`Hit::beaten_by`]
+//! with [`super::scalar`] bit for bit; only the order of visits differs, and [`super::Hit::beaten_by`]
 //! makes the closest hit independent of that order.
 
 use super::packet::{Hit8, Ray8};
