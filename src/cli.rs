@@ -95,6 +95,20 @@ pub struct RenderArgs {
     /// (default name: the output's stem + `.crop-x0-y0-x1-y1.png`).
     #[arg(long, num_args = 4, value_names = ["X0", "Y0", "X1", "Y1"])]
     pub crop: Option<Vec<u32>>,
+    /// Look through this camera instead of the scene's: the ten numbers of a `camera` line,
+    /// "EYEX EYEY EYEZ CENTERX CENTERY CENTERZ UPX UPY UPZ FOVY".
+    #[arg(long, value_name = "CAMERA", value_parser = parse_view, allow_hyphen_values = true,
+          conflicts_with_all = ["camera", "all_cameras"])]
+    pub view: Option<rt::scene::CameraDesc>,
+    /// Render from camera position N (1-based, in file order) of the scene's `camera` lines and
+    /// `#camera` comment lines; default: the last `camera` line.
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u32).range(1..),
+          conflicts_with = "all_cameras")]
+    pub camera: Option<u32>,
+    /// Render one image per camera position of the scene (`camera` and `#camera` lines), named
+    /// `<output stem>.camera-N.<ext>`.
+    #[arg(long)]
+    pub all_cameras: bool,
     /// Write the run's figures (times per stage, rays per kind, Mrays/s) to FILE as JSON.
     #[arg(long, value_name = "FILE")]
     pub stats_json: Option<PathBuf>,
@@ -111,6 +125,34 @@ pub struct MergeArgs {
     /// The partial images; together they must cover the image exactly once.
     #[arg(required = true, value_name = "PART.png")]
     pub parts: Vec<PathBuf>,
+}
+
+/// `--view`: the ten numbers of a `camera` line, separated by spaces or commas, checked like one.
+fn parse_view(s: &str) -> Result<rt::scene::CameraDesc, String> {
+    let words: Vec<&str> =
+        s.split(|c: char| c.is_whitespace() || c == ',').filter(|w| !w.is_empty()).collect();
+    if words.len() != 10 {
+        return Err(format!(
+            "expected the ten numbers of a camera line (eye, center, up, fovy), found {}",
+            words.len()
+        ));
+    }
+    let mut v = [0.0f32; 10];
+    for (value, word) in v.iter_mut().zip(&words) {
+        *value = word
+            .parse()
+            .ok()
+            .filter(|x: &f32| x.is_finite())
+            .ok_or(format!("`{word}` is not a finite number"))?;
+    }
+    let camera = rt::scene::CameraDesc {
+        eye: glam::Vec3::new(v[0], v[1], v[2]),
+        center: glam::Vec3::new(v[3], v[4], v[5]),
+        up: glam::Vec3::new(v[6], v[7], v[8]),
+        fovy_deg: v[9],
+    };
+    rt::scene::check_camera(&camera)?;
+    Ok(camera)
 }
 
 /// `K/N`: band K (1-based) of N.

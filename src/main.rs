@@ -112,7 +112,11 @@ fn is_bad_input(e: &anyhow::Error) -> bool {
             )
             || matches!(
                 c.downcast_ref::<RenderError>(),
-                Some(RenderError::Part { .. } | RenderError::TooManySamples { .. })
+                Some(
+                    RenderError::Part { .. }
+                        | RenderError::TooManySamples { .. }
+                        | RenderError::Camera { .. }
+                )
             )
             || matches!(
                 c.downcast_ref::<rt::merge::MergeError>(),
@@ -192,6 +196,12 @@ fn run(cli: Cli) -> Result<()> {
                     }
                     _ => None,
                 },
+                camera: match (args.view, args.camera, args.all_cameras) {
+                    (Some(view), _, _) => rt::render::CameraChoice::View(view),
+                    (None, Some(n), _) => rt::render::CameraChoice::Index(n),
+                    (None, None, true) => rt::render::CameraChoice::All,
+                    (None, None, false) => rt::render::CameraChoice::Scene,
+                },
                 ..RenderOptions::default()
             };
             // A bar on standard error only when a person is watching it.
@@ -219,12 +229,15 @@ fn run(cli: Cli) -> Result<()> {
             if let Some(bar) = &bar {
                 bar.finish_and_clear();
             }
-            let summary = result?;
+            let summaries = result?;
             if let Some(path) = &args.stats_json {
-                write_text(path, &summary.json())?;
+                let json: String = summaries.iter().map(|s| s.json()).collect();
+                write_text(path, &json)?;
             }
             if !args.quiet {
-                println!("{summary}");
+                for summary in &summaries {
+                    println!("{summary}");
+                }
             }
             Ok(())
         }

@@ -2,7 +2,7 @@
 
 use crate::compile::{CompileOptions, CompiledScene, compile};
 use crate::image_io::{self, ImageIoError};
-use crate::scene::{Limits, SceneDesc, SceneErrors, parse_file};
+use crate::scene::{CameraDesc, Limits, SceneDesc, SceneErrors, parse_file};
 use crate::shade::camera::{Tile, tiles};
 use crate::shade::{RayCounts, TileScratch, shade_tile};
 use crate::trace::stream::{Engine, Packings, Tracer};
@@ -26,6 +26,25 @@ pub struct RenderOptions {
     pub area_samples: Option<u32>,
     /// Render only this part of the image (`--tile K/N`, `--crop`) into a partial image.
     pub part: Option<Part>,
+    /// Which camera of the scene to render from (`--camera`, `--all-cameras`, `--view`).
+    pub camera: CameraChoice,
+}
+
+/// Which camera a render looks through.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub enum CameraChoice {
+    /// The scene's camera: its last `camera` line, as in the course.
+    #[default]
+    Scene,
+    /// Camera position `n` (1-based) of [`SceneDesc::cameras`], in file order, `#camera`
+    /// comments included (`--camera N`).
+    Index(u32),
+    /// Every camera position of the file, one image each, named `<stem>.camera-N.<ext>`
+    /// (`--all-cameras`).
+    All,
+    /// A camera given on the command line (`--view`), already checked with
+    /// [`crate::scene::check_camera`].
+    View(CameraDesc),
 }
 
 /// A part of the image for distributed rendering.
@@ -85,6 +104,7 @@ impl Default for RenderOptions {
             compile: CompileOptions::default(),
             area_samples: None,
             part: None,
+            camera: CameraChoice::Scene,
         }
     }
 }
@@ -240,6 +260,9 @@ pub enum RenderError {
     /// A `--tile` or `--crop` that does not fit the image.
     #[error("{}: {message}", .scene.display())]
     Part { scene: PathBuf, message: String },
+    /// A `--camera N` the scene does not have.
+    #[error("{}: {message}", .scene.display())]
+    Camera { scene: PathBuf, message: String },
 }
 
 /// Where the image of a scene goes: `override_path` if given, else the scene's `output` relative to
@@ -410,17 +433,70 @@ impl std::fmt::Display for Summary {
     }
 }
 
-/// Parses, compiles and renders a scene file and writes its image.
+/// The cameras a choice renders from: each with its 1-based number among the file's camera
+/// positions when there are several images to name (`--all-cameras`), or why the choice fails.
+pub fn chosen_cameras(
+    desc: &SceneDesc,
+    choice: CameraChoice,
+) -> Result<Vec<(Option<u32>, CameraDesc)>, RenderError> {
+    let pick = |n: u32| -> Result<CameraDesc, RenderError> {
+        let count = desc.cameras.len();
+        let Some(c) = n.checked_sub(1).and_then(|i| desc.cameras.get(i as usize)) else {
+            let lines: Vec<String> = desc.cameras.iter().map(|c| c.line.to_string()).collect();
+            return Err(RenderError::Camera {
+                scene: desc.path.clone(),
+                message: format!(
+                    "--camera {n}: the scene has {count} camera position{} (`camera` and `#camera` \
+                     lines {}), numbered from 1 in file order",
+                    if count == 1 { "" } else { "s" },
+                    lines.join(", ")
+                ),
+            });
+        };
+        if let Some(why) = &c.invalid {
+            let span = crate::scene::Span { file: desc.path.clone(), line: c.line };
+            let kind = crate::scene::SceneErrorKind::Invalid(format!("{why} (chosen with --camera {n})"));
+            return Err(SceneErrors::Parse(vec![crate::scene::SceneError {
+                span,
+                command: "#camera".to_string(),
+                kind,
+            }])
+            .into());
+        }
+        Ok(c.camera)
+    };
+    Ok(match choice {
+        CameraChoice::Scene => vec![(None, desc.camera)],
+        CameraChoice::View(c) => vec![(None, c)],
+        CameraChoice::Index(n) => vec![(None, pick(n)?)],
+        CameraChoice::All => (1..=desc.cameras.len() as u32)
+            .map(|n| pick(n).map(|c| (Some(n), c)))
+            .collect::<Result<_, _>>()?,
+    })
+}
+
+/// `dir/stem.camera-N.ext` for image `path` (`--all-cameras`).
+pub fn camera_file_name(path: &Path, n: u32) -> PathBuf {
+    let stem = path.file_stem().map_or("out".into(), |s| s.to_string_lossy());
+    match path.extension() {
+        Some(ext) => path.with_file_name(format!("{stem}.camera-{n}.{}", ext.to_string_lossy())),
+        None => path.with_file_name(format!("{stem}.camera-{n}")),
+    }
+}
+
+/// Parses, compiles and renders a scene file and writes its image (one per camera with
+/// [`CameraChoice::All`]); one summary per image written.
 pub fn render_file(
     scene_path: &Path,
     override_output: Option<&Path>,
     options: &RenderOptions,
     progress: Option<&(dyn Fn(usize, usize) + Sync)>,
     cancel: Option<&AtomicBool>,
-) -> Result<Summary, RenderError> {
+) -> Result<Vec<Summary>, RenderError> {
     let start = Instant::now();
-    let desc = parse_file(scene_path, &Limits::default())?;
+    let mut desc = parse_file(scene_path, &Limits::default())?;
     let full_output = checked_output_path(&desc, override_output)?;
+    let cameras = chosen_cameras(&desc, options.camera)?;
     let part = match options.part {
         Some(p) => Some(
             p.rect(desc.width, desc.height)
@@ -428,16 +504,29 @@ pub fn render_file(
         ),
         None => None,
     };
-    let output = match (options.part, override_output) {
-        (Some(p), None) => p.file_name(&full_output),
-        _ => full_output,
-    };
-    if part.is_some() {
-        image_io::check_partial_name(&output)?;
-    } else {
-        image_io::format_for(&output)?;
+    // Every name is checked before any work.
+    let outputs: Vec<PathBuf> = cameras
+        .iter()
+        .map(|(n, _)| {
+            let full = match n {
+                Some(n) => camera_file_name(&full_output, *n),
+                None => full_output.clone(),
+            };
+            match (options.part, override_output, n) {
+                (Some(p), None, _) | (Some(p), Some(_), Some(_)) => p.file_name(&full),
+                _ => full,
+            }
+        })
+        .collect();
+    for output in &outputs {
+        if part.is_some() {
+            image_io::check_partial_name(output)?;
+        } else {
+            image_io::format_for(output)?;
+        }
     }
     let parse = start.elapsed();
+    desc.camera = cameras[0].1;
     let mut scene = compile(&desc, &options.compile);
     if let Some(n) = options.area_samples {
         scene.area_samples = n;
@@ -452,36 +541,41 @@ pub fn render_file(
             bytes: rays * SHADOW_RAY_BYTES,
         });
     }
-    let Some(rendered) = render(&scene, options, progress, cancel) else {
-        return Err(RenderError::Cancelled(output));
-    };
-    let written = Instant::now();
-    let rgb = image_io::to_rgb8(&rendered.pixels);
-    match part {
-        Some(region) => {
-            let info = image_io::PartInfo {
-                width: scene.width,
-                height: scene.height,
-                region,
-                scene: scene_fingerprint(scene_path, &scene),
-            };
-            image_io::write_partial(&output, &info, &rgb)?
+    let mut summaries = Vec::with_capacity(cameras.len());
+    for ((_, camera), output) in cameras.iter().zip(outputs) {
+        scene.camera = crate::compile::camera(camera, scene.width, scene.height);
+        let Some(rendered) = render(&scene, options, progress, cancel) else {
+            return Err(RenderError::Cancelled(output));
+        };
+        let written = Instant::now();
+        let rgb = image_io::to_rgb8(&rendered.pixels);
+        match part {
+            Some(region) => {
+                let info = image_io::PartInfo {
+                    width: scene.width,
+                    height: scene.height,
+                    region,
+                    scene: scene_fingerprint(scene_path, &scene),
+                };
+                image_io::write_partial(&output, &info, &rgb)?
+            }
+            None => image_io::write_rgb8(&output, rendered.width, rendered.height, &rgb)?,
         }
-        None => image_io::write_rgb8(&output, rendered.width, rendered.height, &rgb)?,
+        summaries.push(Summary {
+            output,
+            width: scene.width,
+            height: scene.height,
+            part,
+            write: written.elapsed(),
+            triangles: scene.triangle_count(),
+            spheres: scene.sphere_count(),
+            parse,
+            build: scene.build_time,
+            render: rendered.time,
+            counts: rendered.counts,
+        });
     }
-    Ok(Summary {
-        output,
-        width: scene.width,
-        height: scene.height,
-        part,
-        write: written.elapsed(),
-        triangles: scene.triangle_count(),
-        spheres: scene.sphere_count(),
-        parse,
-        build: scene.build_time,
-        render: rendered.time,
-        counts: rendered.counts,
-    })
+    Ok(summaries)
 }
 
 /// A 64-bit FNV-1a hash of the scene file and of the settings that change pixels, recorded in
@@ -495,5 +589,12 @@ fn scene_fingerprint(scene_path: &Path, scene: &CompiledScene) -> u64 {
     };
     eat(&crate::model::read_regular(scene_path).unwrap_or_default());
     eat(&scene.area_samples.to_le_bytes());
+    // The camera (`--camera`, `--view`): its basis and field of view.
+    let c = &scene.camera;
+    for v in [c.eye, c.u, c.v, c.w] {
+        eat(bytemuck::bytes_of(&v.to_array()));
+    }
+    eat(&c.tan_half_fov.0.to_le_bytes());
+    eat(&c.tan_half_fov.1.to_le_bytes());
     h
 }

@@ -248,17 +248,21 @@ fn bounding_spheres(
     spheres
 }
 
-/// Compiles a parsed scene.
-pub fn compile(desc: &SceneDesc, options: &CompileOptions) -> CompiledScene {
-    let start = Instant::now();
-    let c = &desc.camera;
+/// The camera basis of `c` for a `width × height` image (the vertical field of view is the
+/// scene's; the horizontal one follows from the aspect ratio).
+pub fn camera(c: &crate::scene::CameraDesc, width: u32, height: u32) -> Camera {
     let w = (c.eye - c.center).normalize();
     let u = c.up.cross(w).normalize();
     let v = w.cross(u);
     let tan_y = (c.fovy_deg.to_radians() * 0.5).tan();
-    let tan_x = tan_y * desc.width as f32 / desc.height as f32;
-    let camera =
-        Camera { eye: c.eye, u, v, w, tan_half_fov: (tan_x, tan_y), width: desc.width, height: desc.height };
+    let tan_x = tan_y * width as f32 / height as f32;
+    Camera { eye: c.eye, u, v, w, tan_half_fov: (tan_x, tan_y), width, height }
+}
+
+/// Compiles a parsed scene.
+pub fn compile(desc: &SceneDesc, options: &CompileOptions) -> CompiledScene {
+    let start = Instant::now();
+    let camera = camera(&desc.camera, desc.width, desc.height);
 
     // World-space triangles, their normals and bounds, in declaration order.
     let mut world_tris = Vec::with_capacity(desc.triangles.len());

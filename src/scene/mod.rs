@@ -8,7 +8,7 @@ mod error;
 mod parser;
 
 pub use error::{SceneError, SceneErrorKind, SceneErrors, Span, human_bytes};
-pub use parser::{Limits, parse_file, parse_str};
+pub use parser::{Limits, check_camera, parse_file, parse_str};
 
 use crate::model::Mesh;
 use crate::texture::Texture;
@@ -27,6 +27,19 @@ pub struct CameraDesc {
     pub up: Vec3,
     /// Vertical field of view in degrees, in (0, 180).
     pub fovy_deg: f32,
+}
+
+/// A camera position of the file: a `camera` line, or a comment line `#camera` followed by the
+/// same ten numbers (the course files list their other camera positions that way: scene1.test
+/// says "This file has 4 camera positions"). `--camera N` picks the N-th of them in file order.
+#[derive(Clone, Debug, PartialEq)]
+pub struct CameraLine {
+    pub camera: CameraDesc,
+    pub line: u32,
+    /// A `#camera` comment, not a command.
+    pub commented: bool,
+    /// Why a commented camera cannot be used (the same checks as a `camera` command), if so.
+    pub invalid: Option<String>,
 }
 
 /// Surface properties current when a primitive was declared. Colours are linear RGB in [0, ∞).
@@ -162,6 +175,9 @@ pub struct SceneDesc {
     /// `output` as written, relative to the scene file's folder, with its line.
     pub output: Option<(String, u32)>,
     pub camera: CameraDesc,
+    /// Every camera position of the file in file order, `camera` lines and `#camera` comments
+    /// (see [`CameraLine`]); `camera` is the last `camera` line among them.
+    pub cameras: Vec<CameraLine>,
     /// `world_from_object` matrices; index 0 is the identity.
     pub transforms: Vec<Mat4>,
     pub materials: Vec<Material>,

@@ -7,8 +7,8 @@
 
 use super::error::{SceneError, SceneErrorKind, SceneErrors, Span};
 use super::{
-    AreaLightDesc, CameraDesc, DEFAULT_MAX_DEPTH, LightDesc, Material, ModelDesc, ObjectDesc, Optics,
-    SceneDesc, SphereDesc, TriangleDesc,
+    AreaLightDesc, CameraDesc, CameraLine, DEFAULT_MAX_DEPTH, LightDesc, Material, ModelDesc, ObjectDesc,
+    Optics, SceneDesc, SphereDesc, TriangleDesc,
 };
 use crate::model::Mesh;
 use crate::texture::Texture;
@@ -68,6 +68,7 @@ pub fn parse_str(text: &str, path: &Path, limits: &Limits) -> std::result::Resul
             continue;
         };
         if command.starts_with('#') {
+            parser.comment(&tokens, line);
             continue;
         }
         if let Err(kind) = parser.command(command, args, line) {
@@ -96,6 +97,7 @@ struct Parser {
     output: Option<(String, u32)>,
     camera: Option<CameraDesc>,
     camera_seen: bool,
+    cameras: Vec<CameraLine>,
     vertices: Vec<Vec3>,
     vertex_normals: Vec<(Vec3, Vec3)>,
     stack: Vec<StackEntry>,
@@ -137,6 +139,7 @@ impl Parser {
             output: None,
             camera: None,
             camera_seen: false,
+            cameras: Vec::new(),
             vertices: Vec::new(),
             vertex_normals: Vec::new(),
             stack: vec![StackEntry { matrix: Mat4::IDENTITY, index: Some(0) }],
@@ -202,8 +205,9 @@ impl Parser {
                     up: Vec3::new(v[6], v[7], v[8]),
                     fovy_deg: v[9],
                 };
-                check_camera(&camera)?;
+                check_camera(&camera).map_err(invalid)?;
                 self.camera = Some(camera);
+                self.cameras.push(CameraLine { camera, line, commented: false, invalid: None });
             }
             "sphere" => {
                 let [x, y, z, r] = numbers(args, signature)?;
@@ -566,6 +570,24 @@ impl Parser {
         self.triangles.push(TriangleDesc { vertices, normals, transform, material, object, line });
     }
 
+    /// A comment line `#camera` (or `# camera`) followed by exactly ten numbers is a camera position
+    /// the file offers (see [`CameraLine`]); any other comment is ignored.
+    fn comment(&mut self, tokens: &[&str], line: u32) {
+        let rest = match tokens {
+            ["#camera", rest @ ..] | ["#", "camera", rest @ ..] => rest,
+            _ => return,
+        };
+        let Ok(v) = numbers::<10>(rest, "") else { return };
+        let camera = CameraDesc {
+            eye: Vec3::new(v[0], v[1], v[2]),
+            center: Vec3::new(v[3], v[4], v[5]),
+            up: Vec3::new(v[6], v[7], v[8]),
+            fovy_deg: v[9],
+        };
+        let invalid = check_camera(&camera).err();
+        self.cameras.push(CameraLine { camera, line, commented: true, invalid });
+    }
+
     fn set_material(
         &mut self,
         set: impl Fn(&mut Material, Vec3),
@@ -597,6 +619,7 @@ impl Parser {
             max_depth: self.max_depth,
             output: self.output,
             camera: self.camera.expect("checked above"),
+            cameras: self.cameras,
             transforms: self.transforms,
             materials: self.materials,
             objects: self.objects,
@@ -767,31 +790,30 @@ fn colour(r: f32, g: f32, b: f32) -> KindResult<Vec3> {
     Ok(Vec3::new(r, g, b))
 }
 
-fn check_camera(camera: &CameraDesc) -> KindResult<()> {
+/// Checks a camera as the `camera` command does: eye and center apart, `up` not zero nor parallel
+/// to the view direction, `fovy` in (0, 180) degrees. The message says what is wrong.
+pub fn check_camera(camera: &CameraDesc) -> Result<(), String> {
     // In f64, so that large but finite coordinates do not overflow.
     let eye = camera.eye.as_dvec3();
     let center = camera.center.as_dvec3();
     let up = camera.up.as_dvec3();
     let view = center - eye;
     if view.length_squared() == 0.0 {
-        return Err(invalid(format!("eye and center are the same point ({})", triple(camera.eye))));
+        return Err(format!("eye and center are the same point ({})", triple(camera.eye)));
     }
     if up.length_squared() == 0.0 {
-        return Err(invalid("up must not be zero".to_string()));
+        return Err("up must not be zero".to_string());
     }
     let side = up.normalize().cross(view.normalize());
     if side.length_squared() <= 1e-12 {
-        return Err(invalid(format!(
+        return Err(format!(
             "up ({}) is parallel to the view direction from eye to center ({})",
             triple(camera.up),
             triple(camera.center - camera.eye)
-        )));
+        ));
     }
     if !(camera.fovy_deg > 0.0 && camera.fovy_deg < 180.0) {
-        return Err(invalid(format!(
-            "fovy must be more than 0 and less than 180 degrees, found {}",
-            camera.fovy_deg
-        )));
+        return Err(format!("fovy must be more than 0 and less than 180 degrees, found {}", camera.fovy_deg));
     }
     Ok(())
 }
