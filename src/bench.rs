@@ -8,12 +8,13 @@
 //! repeated and the engines alternate between repeats, so drift on a shared machine affects all
 //! alike. Throughput is rays over wall-clock time of the whole set.
 
+use crate::compile::camera::primary_rays;
 use crate::compile::{BvhQuality, CompileOptions, CompiledScene, compile};
 use crate::scene::{Limits, SceneErrors, parse_file};
-use crate::shade::camera::{primary_rays, tiles};
 use crate::shade::{Surface, light};
 use crate::trace::stream::{Engine, Packing, Packings, Tracer};
 use crate::trace::{Hit, Ray, scalar};
+use crate::util::rect::tiles;
 use std::fmt::Write as _;
 use std::io::Write as _;
 use std::path::Path;
@@ -29,7 +30,7 @@ pub struct BenchOptions {
     /// Compile with object culling (see [`crate::compile::CompileOptions::object_culling`]).
     pub object_culling: bool,
     /// The ray–triangle test.
-    pub intersection: crate::trace::triangle::Intersection,
+    pub intersection: crate::compile::Intersection,
     /// Also trace through Embree (only with the `embree` feature).
     pub embree: bool,
     /// Write every ray on which an engine disagrees with the reference to this file.
@@ -432,7 +433,7 @@ fn run_desc(
     #[cfg(feature = "embree")]
     let embree_scene = match &embree_input {
         Some(input) => {
-            let robust = options.intersection == crate::trace::triangle::Intersection::Watertight;
+            let robust = options.intersection == crate::compile::Intersection::Watertight;
             let (s, build) = input.build(robust)?;
             embree_build = Some(build);
             notes.push(format!(

@@ -1,9 +1,76 @@
 //! The command line: `rt [OPTIONS] SCENE` renders; `rt bench` measures the tracers.
 
-use clap::{Args, Parser, Subcommand};
-use rt::compile::BvhQuality;
-use rt::trace::stream::{Engine, Packing, Packings};
+use clap::{Args, Parser, Subcommand, ValueEnum};
+use rt::trace::stream::Packings;
 use std::path::PathBuf;
+
+/// A command-line mirror of a library enum: the library stays free of clap, and each variant
+/// converts both ways (the library's defaults become the command line's).
+macro_rules! value_enum {
+    ($(#[$meta:meta])* $name:ident => $lib:path { $($(#[$vmeta:meta])* $variant:ident),+ $(,)? }) => {
+        $(#[$meta])*
+        #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+        pub enum $name {
+            $($(#[$vmeta])* $variant),+
+        }
+
+        impl From<$name> for $lib {
+            fn from(v: $name) -> $lib {
+                match v {
+                    $($name::$variant => <$lib>::$variant),+
+                }
+            }
+        }
+
+        impl From<$lib> for $name {
+            fn from(v: $lib) -> $name {
+                match v {
+                    $(<$lib>::$variant => $name::$variant),+
+                }
+            }
+        }
+    };
+}
+
+value_enum!(
+    /// `--bvh`: the obvhs build preset.
+    BvhArg => rt::compile::BvhQuality { Fastest, VeryFast, Fast, Medium, Slow, VerySlow }
+);
+
+value_enum!(
+    /// `--intersection`: the ray–triangle test.
+    IntersectionArg => rt::compile::Intersection {
+        /// Woop, Benthin and Wald (JCGT 2013): no ray passes between triangles that share an edge.
+        Watertight,
+        /// Möller–Trumbore (JGT 1997): fewer operations, not watertight.
+        #[value(alias = "mt")]
+        MollerTrumbore,
+    }
+);
+
+value_enum!(
+    /// `--engine`: which tracer runs the rays.
+    EngineArg => rt::trace::stream::Engine {
+        /// One ray at a time: the oracle.
+        Scalar,
+        /// Eight-ray packets.
+        Packet,
+    }
+);
+
+value_enum!(
+    /// `--*-packing`: how the packet engine packs a stream.
+    PackingArg => rt::trace::stream::Packing {
+        /// Packets of eight consecutive rays, 32 packets traversed together.
+        Group,
+        /// The stream sorted by direction octant and origin, then packed in eights.
+        Sorted,
+        /// Packets of eight consecutive rays, each traversed alone.
+        Plain,
+        /// No packets: each ray alone through the 8-wide BVH.
+        Single,
+    }
+);
 
 #[derive(Parser, Debug)]
 #[command(
@@ -51,15 +118,15 @@ pub struct TraceArgs {
     #[arg(long, short = 't')]
     pub threads: Option<usize>,
     /// BVH build preset of obvhs.
-    #[arg(long, value_enum, default_value_t = BvhQuality::Medium)]
-    pub bvh: BvhQuality,
+    #[arg(long, value_enum, default_value_t = BvhArg::from(rt::compile::BvhQuality::default()))]
+    pub bvh: BvhArg,
     /// Test packets against each object's bounding sphere and skip the leaves of objects they
     /// miss (scenes of 2 to 64 objects; see docs/architecture.md for what it gains).
     #[arg(long)]
     pub object_culling: bool,
     /// Ray–triangle test: watertight (Woop, Benthin and Wald 2013) or Möller–Trumbore.
-    #[arg(long, value_enum, default_value_t = rt::trace::triangle::Intersection::Watertight)]
-    pub intersection: rt::trace::triangle::Intersection,
+    #[arg(long, value_enum, default_value_t = IntersectionArg::from(rt::compile::Intersection::default()))]
+    pub intersection: IntersectionArg,
 }
 
 #[derive(Args, Debug)]
@@ -73,17 +140,17 @@ pub struct RenderArgs {
     #[arg(long, short = 'q')]
     pub quiet: bool,
     /// Tracer: the packet engine or the scalar oracle.
-    #[arg(long, value_enum, default_value_t = Engine::Packet)]
-    pub engine: Engine,
+    #[arg(long, value_enum, default_value_t = EngineArg::Packet)]
+    pub engine: EngineArg,
     /// Packing of primary rays in the packet engine.
-    #[arg(long, value_enum, default_value_t = Packings::default().primary)]
-    pub primary_packing: Packing,
+    #[arg(long, value_enum, default_value_t = PackingArg::from(Packings::default().primary))]
+    pub primary_packing: PackingArg,
     /// Packing of shadow rays in the packet engine.
-    #[arg(long, value_enum, default_value_t = Packings::default().shadow)]
-    pub shadow_packing: Packing,
+    #[arg(long, value_enum, default_value_t = PackingArg::from(Packings::default().shadow))]
+    pub shadow_packing: PackingArg,
     /// Packing of reflection rays in the packet engine.
-    #[arg(long, value_enum, default_value_t = Packings::default().reflection)]
-    pub reflection_packing: Packing,
+    #[arg(long, value_enum, default_value_t = PackingArg::from(Packings::default().reflection))]
+    pub reflection_packing: PackingArg,
     /// Shadow samples per area light (overrides the scene's `areasamples`; default 16).
     #[arg(long, value_name = "N", value_parser = clap::value_parser!(u32).range(1..=65536))]
     pub area_samples: Option<u32>,

@@ -119,7 +119,7 @@ pub const PARTIAL_KEYWORD: &str = "rt-partial";
 pub struct PartInfo {
     pub width: u32,
     pub height: u32,
-    pub region: crate::shade::camera::Tile,
+    pub region: crate::util::rect::PixelRect,
     pub scene: u64,
 }
 
@@ -155,7 +155,7 @@ impl PartInfo {
         if !(x0 < x1 && y0 < y1 && x1 <= width && y1 <= height) {
             return Err(format!("rectangle {x0} {y0} {x1} {y1} is not inside the {width}x{height} image"));
         }
-        let region = crate::shade::camera::Tile { x0, y0, x1, y1 };
+        let region = crate::util::rect::PixelRect { x0, y0, x1, y1 };
         Ok(PartInfo { width, height, region, scene })
     }
 }
@@ -191,7 +191,7 @@ pub fn write_partial(path: &Path, info: &PartInfo, rgb: &[u8]) -> Result<(), Ima
 /// `max_pixels` bounds what is allocated for it.
 pub fn read_partial(path: &Path, max_pixels: u64) -> Result<(PartInfo, Vec<u8>), ImageIoError> {
     let bad = |message: String| ImageIoError::BadPartial { path: path.to_path_buf(), message };
-    let file = crate::model::open_regular(path).map_err(|e| bad(format!("cannot read: {e}")))?;
+    let file = crate::util::fs::open_regular(path).map_err(|e| bad(format!("cannot read: {e}")))?;
     let limits = png::Limits { bytes: usize::try_from(max_pixels.saturating_mul(3)).unwrap_or(usize::MAX) };
     let decoder = png::Decoder::new_with_limits(std::io::BufReader::new(file), limits);
     let mut reader = decoder.read_info().map_err(|e| bad(format!("not a PNG rt can read: {e}")))?;

@@ -4,7 +4,8 @@
 //! [`scene`] (text → description) → [`compile`] (flat arrays and BVH) → [`simd`] and [`trace`]
 //! (rays → hits) → [`shade`] (hits → colours) → [`image_io`] (colours → file), with [`render`]
 //! tying them together and [`bench`] measuring the tracers. [`model`] (OBJ meshes) and [`texture`]
-//! (images) are the files the scene's `model` command loads.
+//! (images) are the files the scene's `model` command loads. [`util`] sits below every stage: float
+//! error bounds, the ray segment, pixel rectangles and safe file reading.
 
 pub mod bench;
 pub mod compare;
@@ -20,3 +21,4 @@ pub mod shade;
 pub mod simd;
 pub mod texture;
 pub mod trace;
+pub mod util;

@@ -148,9 +148,9 @@ fn run(cli: Cli) -> Result<()> {
             let options = rt::bench::BenchOptions {
                 threads: args.trace.threads.unwrap_or_else(default_threads),
                 repeats: args.repeats.max(1),
-                bvh: args.trace.bvh,
+                bvh: args.trace.bvh.into(),
                 object_culling: args.trace.object_culling,
-                intersection: args.trace.intersection,
+                intersection: args.trace.intersection.into(),
                 embree: args.embree,
                 dump: args.dump,
             };
@@ -177,22 +177,22 @@ fn run(cli: Cli) -> Result<()> {
             };
             let options = RenderOptions {
                 threads: args.trace.threads.unwrap_or_else(default_threads),
-                engine: args.engine,
+                engine: args.engine.into(),
                 packings: rt::trace::stream::Packings {
-                    primary: args.primary_packing,
-                    shadow: args.shadow_packing,
-                    reflection: args.reflection_packing,
+                    primary: args.primary_packing.into(),
+                    shadow: args.shadow_packing.into(),
+                    reflection: args.reflection_packing.into(),
                 },
                 compile: rt::compile::CompileOptions {
-                    bvh_quality: args.trace.bvh,
+                    bvh_quality: args.trace.bvh.into(),
                     object_culling: args.trace.object_culling,
-                    intersection: args.trace.intersection,
+                    intersection: args.trace.intersection.into(),
                 },
                 area_samples: args.area_samples,
                 part: match (args.tile, args.crop.as_deref()) {
                     (Some((index, count)), _) => Some(rt::render::Part::Band { index, count }),
                     (None, Some(&[x0, y0, x1, y1])) => {
-                        Some(rt::render::Part::Rect(rt::shade::camera::Tile { x0, y0, x1, y1 }))
+                        Some(rt::render::Part::Rect(rt::util::rect::PixelRect { x0, y0, x1, y1 }))
                     }
                     _ => None,
                 },

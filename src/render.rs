@@ -3,9 +3,10 @@
 use crate::compile::{CompileOptions, CompiledScene, compile};
 use crate::image_io::{self, ImageIoError};
 use crate::scene::{CameraDesc, Limits, SceneDesc, SceneErrors, parse_file};
-use crate::shade::camera::{Tile, tiles};
 use crate::shade::{RayCounts, TileScratch, shade_tile};
 use crate::trace::stream::{Engine, Packings, Tracer};
+use crate::util::fs::{human_bytes, read_regular};
+use crate::util::rect::{PixelRect, tiles};
 use glam::Vec3;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
@@ -53,12 +54,12 @@ pub enum Part {
     /// Band `index` (1-based) of `count` horizontal bands of (nearly) equal height.
     Band { index: u32, count: u32 },
     /// Columns `x0..x1`, rows `y0..y1`.
-    Rect(Tile),
+    Rect(PixelRect),
 }
 
 impl Part {
     /// The pixels of this part in a `width × height` image, or why it has none.
-    pub fn rect(&self, width: u32, height: u32) -> Result<Tile, String> {
+    pub fn rect(&self, width: u32, height: u32) -> Result<PixelRect, String> {
         match *self {
             Part::Band { index, count } => {
                 if count == 0 || index == 0 || index > count {
@@ -68,7 +69,7 @@ impl Part {
                     return Err(format!("tile {index}/{count}: the image has only {height} rows"));
                 }
                 let row = |k: u32| (u64::from(height) * u64::from(k) / u64::from(count)) as u32;
-                Ok(Tile { x0: 0, y0: row(index - 1), x1: width, y1: row(index) })
+                Ok(PixelRect { x0: 0, y0: row(index - 1), x1: width, y1: row(index) })
             }
             Part::Rect(t) => {
                 if t.x0 >= t.x1 || t.y0 >= t.y1 || t.x1 > width || t.y1 > height {
@@ -115,7 +116,7 @@ pub struct Rendered {
     pub width: u32,
     pub height: u32,
     /// The pixels rendered, in the full image's coordinates.
-    pub region: Tile,
+    pub region: PixelRect,
     pub pixels: Vec<Vec3>,
     pub counts: RayCounts,
     pub time: Duration,
@@ -130,20 +131,20 @@ pub fn render(
     cancel: Option<&AtomicBool>,
 ) -> Option<Rendered> {
     let start = Instant::now();
-    let full = Tile { x0: 0, y0: 0, x1: scene.width, y1: scene.height };
+    let full = PixelRect { x0: 0, y0: 0, x1: scene.width, y1: scene.height };
     // A part is clipped to the image (render_file reports a bad one before it gets here).
     let region = match options.part.map(|p| p.rect(scene.width, scene.height)) {
         None => full,
         Some(Ok(r)) => r,
-        Some(Err(_)) => Tile { x0: 0, y0: 0, x1: 0, y1: 0 },
+        Some(Err(_)) => PixelRect { x0: 0, y0: 0, x1: 0, y1: 0 },
     };
     // The full image's tile grid, clipped to the region; a pixel's value depends only on the
     // pixel, so any grid gives the same image.
     let tile_size = options.tile_size.max(1).min(tile_size_for(scene).unwrap_or(1));
-    let tiles: Vec<Tile> = tiles(scene.width, scene.height, tile_size)
+    let tiles: Vec<PixelRect> = tiles(scene.width, scene.height, tile_size)
         .into_iter()
         .filter_map(|t| {
-            let c = Tile {
+            let c = PixelRect {
                 x0: t.x0.max(region.x0),
                 y0: t.y0.max(region.y0),
                 x1: t.x1.min(region.x1),
@@ -205,7 +206,7 @@ pub fn render(
     })
 }
 
-fn blit(image: &mut [Vec3], region: &Tile, tile: &Tile, out: &[Vec3]) {
+fn blit(image: &mut [Vec3], region: &PixelRect, tile: &PixelRect, out: &[Vec3]) {
     let w = tile.width() as usize;
     for (row, src) in out.chunks(w).enumerate() {
         let start = (tile.y0 - region.y0) as usize * region.width() as usize
@@ -253,8 +254,8 @@ pub enum RenderError {
         "{}: {rays} shadow rays per shading point ({lights} lights, {samples} samples per area light) \
          would need {} of memory per pixel; the limit is {}",
         .scene.display(),
-        crate::scene::human_bytes(*.bytes),
-        crate::scene::human_bytes(SHADOW_BUDGET_BYTES)
+        human_bytes(*.bytes),
+        human_bytes(SHADOW_BUDGET_BYTES)
     )]
     TooManySamples { scene: PathBuf, rays: u64, lights: usize, samples: u32, bytes: u64 },
     /// A `--tile` or `--crop` that does not fit the image.
@@ -347,7 +348,7 @@ pub struct Summary {
     pub width: u32,
     pub height: u32,
     /// The pixels rendered when only a part was (`--tile`, `--crop`).
-    pub part: Option<Tile>,
+    pub part: Option<PixelRect>,
     /// Time to encode and write the image.
     pub write: Duration,
     pub triangles: usize,
@@ -543,7 +544,7 @@ pub fn render_file(
     }
     let mut summaries = Vec::with_capacity(cameras.len());
     for ((_, camera), output) in cameras.iter().zip(outputs) {
-        scene.camera = crate::compile::camera(camera, scene.width, scene.height);
+        scene.camera = crate::compile::Camera::new(camera, scene.width, scene.height);
         let Some(rendered) = render(&scene, options, progress, cancel) else {
             return Err(RenderError::Cancelled(output));
         };
@@ -587,7 +588,7 @@ fn scene_fingerprint(scene_path: &Path, scene: &CompiledScene) -> u64 {
             h = (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3);
         }
     };
-    eat(&crate::model::read_regular(scene_path).unwrap_or_default());
+    eat(&read_regular(scene_path).unwrap_or_default());
     eat(&scene.area_samples.to_le_bytes());
     // The camera (`--camera`, `--view`): its basis and field of view.
     let c = &scene.camera;

@@ -534,7 +534,7 @@ fn scenes_without_the_extension_render_exactly_as_before() {
         // The hashes were taken with the Möller–Trumbore kernel, the only one then; the watertight
         // default moves some hits by an ulp (docs/accuracy.md).
         let options = CompileOptions {
-            intersection: rt::trace::triangle::Intersection::MollerTrumbore,
+            intersection: rt::compile::Intersection::MollerTrumbore,
             ..CompileOptions::default()
         };
         let scene = compile(&parse(&scene_text(name), "test.test"), &options);

@@ -76,8 +76,8 @@ fn packets_equal_scalar_on_every_primary_ray() {
     for name in SCENES {
         let scene = compile_text(&scene_text(name));
         let (mut rays, mut pixels) = (Vec::new(), Vec::new());
-        let tile = rt::shade::camera::Tile { x0: 0, y0: 0, x1: scene.width, y1: scene.height };
-        rt::shade::camera::primary_rays(&scene.camera, &tile, &mut rays, &mut pixels);
+        let tile = rt::util::rect::PixelRect { x0: 0, y0: 0, x1: scene.width, y1: scene.height };
+        rt::compile::camera::primary_rays(&scene.camera, &tile, &mut rays, &mut pixels);
         check_packets(&scene, &rays, name);
     }
 }
@@ -211,8 +211,8 @@ fn packet_groups_equal_scalar() {
     for name in SCENES {
         let scene = compile_text(&scene_text(name));
         let (mut rays, mut pixels) = (Vec::new(), Vec::new());
-        let tile = rt::shade::camera::Tile { x0: 0, y0: 0, x1: scene.width, y1: scene.height };
-        rt::shade::camera::primary_rays(&scene.camera, &tile, &mut rays, &mut pixels);
+        let tile = rt::util::rect::PixelRect { x0: 0, y0: 0, x1: scene.width, y1: scene.height };
+        rt::compile::camera::primary_rays(&scene.camera, &tile, &mut rays, &mut pixels);
         check_groups(&scene, &rays, name);
         // Incoherent groups, and groups of every size up to 33 packets with a partial last packet.
         let random = random_rays(&scene, 3000, 17);
@@ -265,8 +265,8 @@ fn object_culling_changes_no_answer() {
         let scene = compile(&desc, &CompileOptions { object_culling: true, ..Default::default() });
         culled += scene.object_culling as usize;
         let (mut rays, mut pixels) = (Vec::new(), Vec::new());
-        let tile = rt::shade::camera::Tile { x0: 0, y0: 0, x1: scene.width, y1: scene.height };
-        rt::shade::camera::primary_rays(&scene.camera, &tile, &mut rays, &mut pixels);
+        let tile = rt::util::rect::PixelRect { x0: 0, y0: 0, x1: scene.width, y1: scene.height };
+        rt::compile::camera::primary_rays(&scene.camera, &tile, &mut rays, &mut pixels);
         check_groups(&scene, &rays, name);
         check_groups(&scene, &random_rays(&scene, 3000, 19), name);
     }

@@ -5,7 +5,7 @@ use proptest::prelude::*;
 use rt::compile::{CompileOptions, compile};
 use rt::render::{Part, RenderOptions, render};
 use rt::scene::{Limits, SceneErrors, parse_str};
-use rt::shade::camera::Tile;
+use rt::util::rect::PixelRect;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -75,7 +75,7 @@ fn small_limits() -> Limits {
 fn exercise(text: &str) {
     let Ok(desc) = parse_str(text, Path::new("fuzz/scene.test"), &small_limits()) else { return };
     let scene = compile(&desc, &CompileOptions::default());
-    let part = Part::Rect(Tile { x0: 0, y0: 0, x1: scene.width.min(8), y1: scene.height.min(8) });
+    let part = Part::Rect(PixelRect { x0: 0, y0: 0, x1: scene.width.min(8), y1: scene.height.min(8) });
     let options = RenderOptions { threads: 1, part: Some(part), ..RenderOptions::default() };
     let _ = render(&scene, &options, None, None);
 }

@@ -6,12 +6,12 @@ mod common;
 
 use common::*;
 use glam::{DVec3, Vec3};
+use rt::compile::Intersection;
 use rt::compile::{CompileOptions, CompiledScene, NO_HIT, compile};
 use rt::render::{RenderOptions, render};
 use rt::shade::Surface;
 use rt::trace::packet::{Hit8, Ray8};
 use rt::trace::stream::Engine;
-use rt::trace::triangle::Intersection;
 use rt::trace::{Hit, Ray, scalar, single, traverse};
 
 fn compile_with(text: &str, intersection: Intersection) -> CompiledScene {
@@ -148,9 +148,9 @@ fn camera_inside_a_closed_mesh_sees_only_the_mesh() {
     let text = header(c, c + Vec3::new(0.3, 0.2, -1.0), 120.0, (96, 64)) + "ambient 1 1 1\n" + &mesh;
     for mode in [Intersection::Watertight, Intersection::MollerTrumbore] {
         let scene = compile_with(&text, mode);
-        let tile = rt::shade::camera::Tile { x0: 0, y0: 0, x1: scene.width, y1: scene.height };
+        let tile = rt::util::rect::PixelRect { x0: 0, y0: 0, x1: scene.width, y1: scene.height };
         let (mut rays, mut pixels) = (Vec::new(), Vec::new());
-        rt::shade::camera::primary_rays(&scene.camera, &tile, &mut rays, &mut pixels);
+        rt::compile::camera::primary_rays(&scene.camera, &tile, &mut rays, &mut pixels);
         // And random rays from random points inside, in every direction.
         let mut rng = Pcg::new(9);
         for _ in 0..20_000 {

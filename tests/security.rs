@@ -230,7 +230,7 @@ fn files_a_scene_reads_are_opened_read_only() {
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
     assert_eq!(std::fs::read_to_string(&obj).unwrap(), OBJ);
     assert_eq!(std::fs::metadata(&obj).unwrap().modified().unwrap(), before);
-    let f = rt::model::open_regular(&obj).unwrap();
+    let f = rt::util::fs::open_regular(&obj).unwrap();
     use std::io::Write;
     assert!((&f).write(b"x").is_err(), "open_regular gives a read-only handle");
 }

@@ -5,10 +5,10 @@
 //!
 //! `cargo run --release --bin accuracy [-- --threads N --out docs/images/accuracy.svg]`
 
+use rt::compile::Intersection;
 use rt::compile::{BvhQuality, CompileOptions, CompiledScene, compile};
 use rt::render::{RenderOptions, render};
 use rt::scene::{Limits, parse_file};
-use rt::trace::triangle::Intersection;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 

@@ -78,7 +78,7 @@ impl Node {
 }
 
 /// The obvhs build presets, from fastest build to best tree.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, clap::ValueEnum)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub enum BvhQuality {
     Fastest,
     VeryFast,

@@ -10,43 +10,18 @@
 //! `None` otherwise.
 
 pub mod bvh;
+pub mod camera;
 pub mod soa;
 
 pub use bvh::{BvhQuality, Node, NodeKind, WIDE_LEAF, WideNode};
-pub use soa::{SphereSoa, TriangleSoa};
+pub use camera::Camera;
+pub use soa::{Intersection, SphereSoa, TriangleSoa};
 
 use crate::scene::{DEFAULT_AREA_SAMPLES, LightDesc, Material, Optics, SceneDesc};
 use crate::texture::Texture;
 use glam::{Affine3A, Mat3, Vec2, Vec3};
 use obvhs::aabb::Aabb;
 use std::time::{Duration, Instant};
-
-/// The camera basis, from the course's construction: `w` points back from the view direction,
-/// `u = normalize(up × w)`, `v = w × u`.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Camera {
-    pub eye: Vec3,
-    pub u: Vec3,
-    pub v: Vec3,
-    pub w: Vec3,
-    /// tan(fovx / 2) and tan(fovy / 2).
-    pub tan_half_fov: (f32, f32),
-    pub width: u32,
-    pub height: u32,
-}
-
-impl Camera {
-    /// The normalised direction of the ray through image point (x, y), in pixels from the top left
-    /// corner (pixel centres at i + 0.5).
-    #[inline]
-    pub fn direction(&self, x: f32, y: f32) -> Vec3 {
-        let half_w = self.width as f32 * 0.5;
-        let half_h = self.height as f32 * 0.5;
-        let a = self.tan_half_fov.0 * ((x - half_w) / half_w);
-        let b = self.tan_half_fov.1 * ((half_h - y) / half_h);
-        (a * self.u + b * self.v - self.w).normalize()
-    }
-}
 
 /// A light, world space, ready for shading.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -197,7 +172,7 @@ pub struct CompileOptions {
     /// objects it misses (see [`CompiledScene::object_culling`]).
     pub object_culling: bool,
     /// The ray–triangle test: watertight (default) or Möller–Trumbore.
-    pub intersection: crate::trace::triangle::Intersection,
+    pub intersection: Intersection,
 }
 
 /// A sphere that holds every primitive of one object.
@@ -248,21 +223,10 @@ fn bounding_spheres(
     spheres
 }
 
-/// The camera basis of `c` for a `width × height` image (the vertical field of view is the
-/// scene's; the horizontal one follows from the aspect ratio).
-pub fn camera(c: &crate::scene::CameraDesc, width: u32, height: u32) -> Camera {
-    let w = (c.eye - c.center).normalize();
-    let u = c.up.cross(w).normalize();
-    let v = w.cross(u);
-    let tan_y = (c.fovy_deg.to_radians() * 0.5).tan();
-    let tan_x = tan_y * width as f32 / height as f32;
-    Camera { eye: c.eye, u, v, w, tan_half_fov: (tan_x, tan_y), width, height }
-}
-
 /// Compiles a parsed scene.
 pub fn compile(desc: &SceneDesc, options: &CompileOptions) -> CompiledScene {
     let start = Instant::now();
-    let camera = camera(&desc.camera, desc.width, desc.height);
+    let camera = Camera::new(&desc.camera, desc.width, desc.height);
 
     // World-space triangles, their normals and bounds, in declaration order.
     let mut world_tris = Vec::with_capacity(desc.triangles.len());

@@ -5,6 +5,16 @@
 
 use glam::{Affine3A, Mat3, Vec3};
 
+/// Which ray–triangle test the traversal runs.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Intersection {
+    /// Woop, Benthin and Wald (JCGT 2013): no ray passes between triangles that share an edge.
+    #[default]
+    Watertight,
+    /// Möller–Trumbore (JGT 1997): fewer operations, not watertight.
+    MollerTrumbore,
+}
+
 /// Triangles as the kernels read them: the three world-space vertices, one array per component.
 /// Every array has the same length; index `i` is triangle `i` in BVH leaf order. The vertices are
 /// stored, not edges, so that a vertex shared by two triangles has the same bits in both (the
@@ -15,7 +25,7 @@ pub struct TriangleSoa {
     pub v0: [Vec<f32>; 3],
     pub v1: [Vec<f32>; 3],
     pub v2: [Vec<f32>; 3],
-    pub mode: crate::trace::triangle::Intersection,
+    pub mode: Intersection,
 }
 
 impl TriangleSoa {

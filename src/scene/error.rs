@@ -55,8 +55,8 @@ pub enum SceneErrorKind {
     #[error(
         "image of {width}x{height} pixels would need {bytes} bytes ({}) of memory; the limit is \
          {limit} pixels ({})",
-        human_bytes_wide(*.bytes),
-        human_bytes_wide(u128::from(*.limit) * u128::from(*.bytes_per_pixel))
+        crate::util::fs::human_bytes(*.bytes),
+        crate::util::fs::human_bytes(u128::from(*.limit) * u128::from(*.bytes_per_pixel))
     )]
     ImageTooLarge { width: u64, height: u64, bytes: u128, limit: u64, bytes_per_pixel: u64 },
     #[error("{0}")]
@@ -123,25 +123,4 @@ pub enum SceneErrors {
 fn list(errors: &[SceneError]) -> String {
     let lines: Vec<String> = errors.iter().map(|e| e.to_string()).collect();
     lines.join("\n")
-}
-
-/// Byte counts as a person reads them: 1.5 GiB.
-pub fn human_bytes(bytes: u64) -> String {
-    human_bytes_wide(u128::from(bytes))
-}
-
-/// [`human_bytes`] for counts beyond `u64`.
-pub fn human_bytes_u128(bytes: u128) -> String {
-    human_bytes_wide(bytes)
-}
-
-fn human_bytes_wide(bytes: u128) -> String {
-    const UNITS: [&str; 9] = ["B", "KiB", "MiB", "GiB", "TiB", "PiB", "EiB", "ZiB", "YiB"];
-    let mut value = bytes as f64;
-    let mut unit = 0;
-    while value >= 1024.0 && unit + 1 < UNITS.len() {
-        value /= 1024.0;
-        unit += 1;
-    }
-    if unit == 0 { format!("{bytes} B") } else { format!("{value:.1} {}", UNITS[unit]) }
 }

@@ -7,7 +7,7 @@
 mod error;
 mod parser;
 
-pub use error::{SceneError, SceneErrorKind, SceneErrors, Span, human_bytes};
+pub use error::{SceneError, SceneErrorKind, SceneErrors, Span};
 pub use parser::{Limits, check_camera, parse_file, parse_str};
 
 use crate::model::Mesh;

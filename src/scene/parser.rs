@@ -12,6 +12,7 @@ use super::{
 };
 use crate::model::Mesh;
 use crate::texture::Texture;
+use crate::util::fs::{human_bytes, open_regular, read_regular};
 use glam::{DVec3, Mat4, Vec3};
 use std::collections::HashMap;
 use std::num::IntErrorKind;
@@ -48,10 +49,9 @@ impl Default for Limits {
     }
 }
 
-/// Reads and parses a scene file (a regular file only: see [`crate::model::open_regular`]).
+/// Reads and parses a scene file (a regular file only: see [`open_regular`]).
 pub fn parse_file(path: &Path, limits: &Limits) -> std::result::Result<SceneDesc, SceneErrors> {
-    let bytes = crate::model::read_regular(path)
-        .map_err(|source| SceneErrors::Io { path: path.to_path_buf(), source })?;
+    let bytes = read_regular(path).map_err(|source| SceneErrors::Io { path: path.to_path_buf(), source })?;
     let text = String::from_utf8_lossy(&bytes);
     parse_str(&text, path, limits)
 }
@@ -227,11 +227,9 @@ impl Parser {
                     let bytes = u128::from(n as u64) * size_of::<(Vec3, Vec3)>() as u128;
                     return Err(invalid(format!(
                         "{command} {n} would need {} of memory; the limit is {} ({})",
-                        super::error::human_bytes_u128(bytes),
+                        human_bytes(bytes),
                         self.limits.max_vertices,
-                        super::error::human_bytes_u128(
-                            u128::from(self.limits.max_vertices) * size_of::<(Vec3, Vec3)>() as u128
-                        ),
+                        human_bytes(u128::from(self.limits.max_vertices) * size_of::<(Vec3, Vec3)>() as u128),
                     )));
                 }
                 if n < 0 {
@@ -453,7 +451,7 @@ impl Parser {
             return Err(invalid(format!(
                 "more than {} triangles and spheres (at {per} bytes each, already {} of memory)",
                 self.limits.max_primitives,
-                super::error::human_bytes_u128(u128::from(count) * per)
+                human_bytes(u128::from(count) * per)
             )));
         }
         Ok(())
@@ -500,7 +498,7 @@ impl Parser {
         let texture = match self.texture_index.get(&texture_path) {
             Some(&i) => Ok(i),
             // Only a regular file, opened read-only, is handed to the image decoder.
-            None => crate::model::open_regular(&texture_path)
+            None => open_regular(&texture_path)
                 .map_err(|e| crate::texture::TextureError::Read {
                     path: texture_path.clone(),
                     reason: e.to_string(),

@@ -21,16 +21,16 @@
 //! - Shadow rays pass translucent occluders, keeping `t` of the light at each surface they cross
 //!   (straight on, unrefracted), up to [`MAX_SHADOW_CROSSINGS`] surfaces.
 
-pub mod camera;
 pub mod light;
 pub mod optics;
 
+use crate::compile::camera::primary_rays;
 use crate::compile::{CompiledScene, Light, NO_HIT};
-use crate::trace::scalar::gamma;
 use crate::trace::sphere::Sph;
 use crate::trace::stream::{Packing, Packings, Tracer};
 use crate::trace::{Hit, Ray};
-use camera::Tile;
+use crate::util::float::gamma;
+use crate::util::rect::PixelRect;
 use glam::Vec3;
 
 /// Surfaces a shadow ray may cross before it counts as blocked.
@@ -260,7 +260,7 @@ pub struct TileScratch {
 pub fn shade_tile(
     tracer: &mut Tracer,
     packings: &Packings,
-    tile: &Tile,
+    tile: &PixelRect,
     s: &mut TileScratch,
     out: &mut Vec<Vec3>,
 ) -> RayCounts {
@@ -272,7 +272,7 @@ pub fn shade_tile(
 
     s.rays.clear();
     s.pixels.clear();
-    camera::primary_rays(&scene.camera, tile, &mut s.rays, &mut s.pixels);
+    primary_rays(&scene.camera, tile, &mut s.rays, &mut s.pixels);
     s.paths.clear();
     s.paths.extend(s.pixels.iter().map(|&pixel| PathState { pixel, throughput: Vec3::ONE, medium: 1.0 }));
     counts.primary = s.rays.len() as u64;

@@ -8,20 +8,7 @@ use super::triangle::{self, Tri};
 use super::{Hit, Ray};
 use crate::compile::{CompiledScene, Node, NodeKind};
 use crate::simd::{max1, min1, safe_recip1};
-
-/// Widens the far end of every slab interval by `1 + 2γ₃` (pbrt-v4, "Robust ray–bounds
-/// intersections"), so rounding never makes a ray miss a box that holds its hit, and by a further
-/// 2⁻¹⁵ for the rounding error of the triangle's own `t`: the far end is also the current closest
-/// hit, and a triangle in the box may report a `t` a few ulps below the box's computed entry (a
-/// ray at a vertex on the box's face); were such a box culled, the closest hit would depend on the
-/// order of visits, and the engines would disagree.
-pub const BOX_FAR_SCALE: f32 = 1.0 + 2.0 * gamma(3) + 1.0 / 32768.0;
-
-/// γₙ = nε / (1 − nε), the bound on the relative error of n floating-point operations.
-pub const fn gamma(n: u32) -> f32 {
-    let e = f32::EPSILON * 0.5;
-    (n as f32 * e) / (1.0 - n as f32 * e)
-}
+use crate::util::float::BOX_FAR_SCALE;
 
 /// The entry distance of the ray into the node's box, if it enters within `[t_min, t_max]`.
 #[inline(always)]

@@ -8,12 +8,12 @@
 //! [`super::triangle::intersect1`], and the slab test those of [`super::scalar::slab1`], so hits
 //! agree with the scalar oracle bit for bit.
 
-use super::scalar::BOX_FAR_SCALE;
 use super::sphere::{self, Sph};
 use super::traverse::with_stack;
 use super::{Hit, Ray};
 use crate::compile::{CompiledScene, NodeKind, TriangleSoa, WIDE_LEAF, WideNode};
 use crate::simd::{self, F8, LANES, bits, safe_recip1};
+use crate::util::float::BOX_FAR_SCALE;
 
 /// The ray, splatted once.
 struct WideRay {

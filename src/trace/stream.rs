@@ -18,7 +18,7 @@ use crate::compile::CompiledScene;
 use crate::simd::{F8, LANES};
 
 /// Which tracer runs a stream.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Engine {
     /// One ray at a time: the oracle.
     Scalar,
@@ -27,7 +27,7 @@ pub enum Engine {
 }
 
 /// How the packet engine packs a stream (ignored by the scalar engine).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Packing {
     /// Packets of eight consecutive rays, 32 packets traversed together.
     Group,

@@ -10,11 +10,11 @@
 //! makes the closest hit independent of that order.
 
 use super::packet::{Hit8, Ray8};
-use super::scalar::BOX_FAR_SCALE;
 use super::sphere::{self, Sph};
 use super::triangle::{self, Leaf};
 use crate::compile::{CompiledScene, Node, NodeKind};
 use crate::simd::{self, F8, I8, M8, V3x8, bits, mask_from_bits};
+use crate::util::float::BOX_FAR_SCALE;
 
 /// Lanes entering the node's box within `[t_min, t_max]`.
 #[inline(always)]

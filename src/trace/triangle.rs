@@ -24,20 +24,10 @@
 //! for bit. The `f64` fallback runs lane by lane through the scalar code.
 
 use super::packet::Ray8;
-use crate::compile::TriangleSoa;
+use crate::compile::{Intersection, TriangleSoa};
 use crate::simd::{self, F8, LANES, M8, V3x8, bits, cross3, dot3, mask_from_bits, max1, sub3};
+use crate::util::float::gamma;
 use std::ops::Range;
-
-/// Which ray–triangle test the traversal runs.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, clap::ValueEnum)]
-pub enum Intersection {
-    /// Woop, Benthin and Wald (JCGT 2013): no ray passes between triangles that share an edge.
-    #[default]
-    Watertight,
-    /// Möller–Trumbore (JGT 1997): fewer operations, not watertight.
-    #[value(name = "moller-trumbore", alias = "mt")]
-    MollerTrumbore,
-}
 
 /// A triangle as the kernels read it: its three vertices and the kernel to use.
 #[derive(Clone, Copy, Debug)]
@@ -385,9 +375,9 @@ fn watertight1(tri: &Tri, o: [f32; 3], d: [f32; 3], t_min: f32, t_max: f32) -> O
     (det != 0.0 && t > delta_t && t > t_min && t < t_max).then_some((t, v * inv_det, w * inv_det))
 }
 
-const G2: f32 = super::scalar::gamma(2);
-const G3: f32 = super::scalar::gamma(3);
-const G5: f32 = super::scalar::gamma(5);
+const G2: f32 = gamma(2);
+const G3: f32 = gamma(3);
+const G5: f32 = gamma(5);
 
 /// The lanes where the edge functions need the `f64` fallback get it, through the scalar code.
 #[inline(always)]

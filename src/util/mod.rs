@@ -1,0 +1,8 @@
+//! The vocabulary below the stages, used by any of them and using none: floating-point error
+//! bounds ([`float`]), the ray segment ([`ray`]), pixel rectangles ([`rect`]) and safe file reading
+//! ([`fs`]), as pbrt-v4's `util/` holds what its stages share.
+
+pub mod float;
+pub mod fs;
+pub mod ray;
+pub mod rect;
