@@ -638,7 +638,7 @@ fn transforms_right_multiply_in_opengl_order() {
     // Scale first, then translate: (1, 0, 0) goes to (3, 2, 3), not (4, 4, 6).
     assert_eq!(m.transform_point3(Vec3::X), Vec3::new(3.0, 2.0, 3.0));
     // Geometry stays in object space.
-    assert_eq!(tri.vertices, [Vec3::ZERO, Vec3::X, Vec3::Y]);
+    assert_eq!(scene.triangle_vertices(&tri), [Vec3::ZERO, Vec3::X, Vec3::Y]);
     assert_eq!(tri.line, 8);
 }
 
@@ -687,8 +687,8 @@ fn trinormal_keeps_its_normals() {
     let scene =
         good("vertexnormal 0 0 0 0 0 1\nvertexnormal 1 0 0 0 1 0\nvertexnormal 0 1 0 1 0 0\ntrinormal 0 1 2");
     let t = scene.triangles[0];
-    assert_eq!(t.vertices, [Vec3::ZERO, Vec3::X, Vec3::Y]);
-    assert_eq!(t.normals, Some([Vec3::Z, Vec3::Y, Vec3::X]));
+    assert_eq!(scene.triangle_vertices(&t), [Vec3::ZERO, Vec3::X, Vec3::Y]);
+    assert_eq!(scene.triangle_normals(&t), Some([Vec3::Z, Vec3::Y, Vec3::X]));
 }
 
 #[test]

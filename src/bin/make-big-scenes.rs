@@ -59,7 +59,8 @@ fn write(path: &Path, text: &str) -> std::io::Result<()> {
 /// `world_from_object` of each copy: normalised to a unit box, turned about y by a different
 /// angle (and tipped a little about x), placed on a grid of 4 columns in the z = 0 plane.
 fn placements(mesh: &rt::model::Mesh) -> Vec<Mat4> {
-    let copies = (TARGET_TRIANGLES as f64 / mesh.triangles.len() as f64).round().clamp(1.0, MAX_COPIES as f64) as usize;
+    let copies = (TARGET_TRIANGLES as f64 / mesh.triangles.len() as f64).round().clamp(1.0, MAX_COPIES as f64)
+        as usize;
     let rows = copies.div_ceil(4) as f32;
     let (lo, hi) = mesh.bounds();
     let size = (hi - lo).max_element().max(f32::MIN_POSITIVE);
@@ -69,7 +70,9 @@ fn placements(mesh: &rt::model::Mesh) -> Vec<Mat4> {
         .map(|k| {
             let (i, j) = ((k % 4) as f32, (k / 4) as f32);
             let turn = Mat4::from_rotation_y(k as f32 * 0.41) * Mat4::from_rotation_x(0.1 * (k % 3) as f32);
-            Mat4::from_translation(Vec3::new((i - 1.5) * 1.1, (j - (rows - 1.0) * 0.5) * 1.1, 0.0)) * turn * normalise
+            Mat4::from_translation(Vec3::new((i - 1.5) * 1.1, (j - (rows - 1.0) * 0.5) * 1.1, 0.0))
+                * turn
+                * normalise
         })
         .collect()
 }
@@ -82,7 +85,8 @@ fn header(s: &mut String) {
 }
 
 fn copies(mesh: &rt::model::Mesh, placements: &[Mat4]) -> String {
-    let mut s = String::with_capacity(placements.len() * (mesh.positions.len() * 40 + mesh.triangles.len() * 24));
+    let mut s =
+        String::with_capacity(placements.len() * (mesh.positions.len() * 40 + mesh.triangles.len() * 24));
     header(&mut s);
     let mut base = 0;
     for m in placements {
@@ -91,7 +95,8 @@ fn copies(mesh: &rt::model::Mesh, placements: &[Mat4]) -> String {
             let _ = writeln!(s, "vertex {:.5} {:.5} {:.5}", p.x, p.y, p.z);
         }
         for t in &mesh.triangles {
-            let _ = writeln!(s, "tri {} {} {}", base + t[0] as usize, base + t[1] as usize, base + t[2] as usize);
+            let _ =
+                writeln!(s, "tri {} {} {}", base + t[0] as usize, base + t[1] as usize, base + t[2] as usize);
         }
         base += mesh.positions.len();
     }

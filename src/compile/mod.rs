@@ -233,16 +233,16 @@ pub fn compile(desc: &SceneDesc, options: &CompileOptions) -> CompiledScene {
     let mut tri_bounds = Vec::with_capacity(desc.triangles.len());
     let normal_from_object: Vec<Mat3> =
         desc.transforms.iter().map(|m| Mat3::from_mat4(*m).inverse().transpose()).collect();
-    let vertex_normals = desc.triangles.iter().any(|t| t.normals.is_some())
+    let vertex_normals = desc.triangles.iter().any(|t| t.smooth)
         || desc.models.iter().any(|m| desc.meshes[m.mesh as usize].normals.is_some());
     let mut world_normals = Vec::new();
     for t in &desc.triangles {
         let m = desc.transforms[t.transform as usize];
-        let p = t.vertices.map(|p| m.transform_point3(p));
+        let p = desc.triangle_vertices(t).map(|p| m.transform_point3(p));
         tri_bounds.push(Aabb::from_points(&p.map(Into::into)));
         world_tris.push(p);
         if vertex_normals {
-            let n = match t.normals {
+            let n = match desc.triangle_normals(t) {
                 Some(n) => n.map(|n| (normal_from_object[t.transform as usize] * n).normalize_or_zero()),
                 None => [(p[1] - p[0]).cross(p[2] - p[0]).normalize_or_zero(); 3],
             };

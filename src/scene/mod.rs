@@ -6,9 +6,12 @@
 
 mod error;
 mod parser;
+mod scan;
 
 pub use error::{SceneError, SceneErrorKind, SceneErrors, Span};
-pub use parser::{Limits, check_camera, parse_file, parse_str};
+pub use parser::{
+    Chunks, Limits, check_camera, parse_chunked, parse_file, parse_file_with, parse_str, parse_str_with,
+};
 
 use crate::model::Mesh;
 use crate::texture::Texture;
@@ -120,11 +123,13 @@ pub struct ModelDesc {
     pub line: u32,
 }
 
-/// A triangle in object space. `normals` is set for `trinormal`.
-#[derive(Clone, Copy, Debug, PartialEq)]
+/// A triangle in object space: three corners of [`SceneDesc::vertices`] (`tri`), or of
+/// [`SceneDesc::vertex_normals`] when `smooth` (`trinormal`). 32 bytes, where the vertices
+/// themselves would take 36 (and their normals 40 more).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct TriangleDesc {
-    pub vertices: [Vec3; 3],
-    pub normals: Option<[Vec3; 3]>,
+    pub corners: [u32; 3],
+    pub smooth: bool,
     /// Index into [`SceneDesc::transforms`].
     pub transform: u32,
     /// Index into [`SceneDesc::materials`].
@@ -178,6 +183,10 @@ pub struct SceneDesc {
     /// Every camera position of the file in file order, `camera` lines and `#camera` comments
     /// (see [`CameraLine`]); `camera` is the last `camera` line among them.
     pub cameras: Vec<CameraLine>,
+    /// `vertex` positions in object space, in file order (a bad `vertex` line holds 0 0 0).
+    pub vertices: Vec<Vec3>,
+    /// `vertexnormal` positions and normals in object space, in file order.
+    pub vertex_normals: Vec<(Vec3, Vec3)>,
     /// `world_from_object` matrices; index 0 is the identity.
     pub transforms: Vec<Mat4>,
     pub materials: Vec<Material>,
@@ -195,4 +204,22 @@ pub struct SceneDesc {
     pub meshes: Vec<Mesh>,
     pub textures: Vec<Texture>,
     pub models: Vec<ModelDesc>,
+}
+
+impl SceneDesc {
+    /// The object-space corners of a triangle.
+    #[inline]
+    pub fn triangle_vertices(&self, t: &TriangleDesc) -> [Vec3; 3] {
+        if t.smooth {
+            t.corners.map(|i| self.vertex_normals[i as usize].0)
+        } else {
+            t.corners.map(|i| self.vertices[i as usize])
+        }
+    }
+
+    /// The object-space vertex normals of a `trinormal` triangle, `None` for a `tri`.
+    #[inline]
+    pub fn triangle_normals(&self, t: &TriangleDesc) -> Option<[Vec3; 3]> {
+        t.smooth.then(|| t.corners.map(|i| self.vertex_normals[i as usize].1))
+    }
 }

@@ -4,8 +4,14 @@
 //! The reader never stops at the first error: it reports every bad line it finds, each with the
 //! file, the line, the command and what was expected, and checks limits before anything is
 //! allocated from a number in the file.
+//!
+//! Big scenes are read in two halves: [`super::scan`] decodes the bulk of the lines on every
+//! thread, then [`Parser`] applies all lines in file order, reading any line the scanner left
+//! alone with the same code as a one-thread read. The result and the error list do not depend on
+//! the number of threads.
 
 use super::error::{SceneError, SceneErrorKind, SceneErrors, Span};
+use super::scan::{self, Op};
 use super::{
     AreaLightDesc, CameraDesc, CameraLine, DEFAULT_MAX_DEPTH, LightDesc, Material, ModelDesc, ObjectDesc,
     Optics, SceneDesc, SphereDesc, TriangleDesc,
@@ -49,33 +55,84 @@ impl Default for Limits {
     }
 }
 
-/// Reads and parses a scene file (a regular file only: see [`open_regular`]).
+/// Reads and parses a scene file (a regular file only: see [`open_regular`]) on
+/// one thread per core.
 pub fn parse_file(path: &Path, limits: &Limits) -> std::result::Result<SceneDesc, SceneErrors> {
-    let bytes = read_regular(path).map_err(|source| SceneErrors::Io { path: path.to_path_buf(), source })?;
-    let text = String::from_utf8_lossy(&bytes);
-    parse_str(&text, path, limits)
+    parse_file_with(path, limits, default_threads())
 }
 
-/// Parses scene text; `path` names it in errors and anchors relative paths.
+/// [`parse_file`] on `threads` threads (the result is the same for any number).
+pub fn parse_file_with(
+    path: &Path,
+    limits: &Limits,
+    threads: usize,
+) -> std::result::Result<SceneDesc, SceneErrors> {
+    let bytes = read_regular(path).map_err(|source| SceneErrors::Io { path: path.to_path_buf(), source })?;
+    let text = String::from_utf8_lossy(&bytes);
+    parse_str_with(&text, path, limits, threads)
+}
+
+/// Parses scene text on one thread per core; `path` names it in errors and anchors relative
+/// paths.
 pub fn parse_str(text: &str, path: &Path, limits: &Limits) -> std::result::Result<SceneDesc, SceneErrors> {
-    let mut parser = Parser::new(path, *limits);
+    parse_str_with(text, path, limits, default_threads())
+}
+
+/// [`parse_str`] on `threads` threads. Text under a megabyte is read on one.
+pub fn parse_str_with(
+    text: &str,
+    path: &Path,
+    limits: &Limits,
+    threads: usize,
+) -> std::result::Result<SceneDesc, SceneErrors> {
+    let chunks = if text.len() < scan::MIN_PARALLEL_BYTES { 1 } else { threads };
+    parse_chunked(text, path, limits, Chunks::Parallel(chunks))
+}
+
+/// How [`parse_chunked`] reads: the text cut into so many chunks, each scanned on a thread of its
+/// own (whatever its size), or every line by the plain serial reader.
+#[doc(hidden)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Chunks {
+    Parallel(usize),
+    Serial,
+}
+
+/// [`parse_str`] with a chosen cut of the text, for the tests that hold the parallel read to the
+/// serial one.
+#[doc(hidden)]
+pub fn parse_chunked(
+    text: &str,
+    path: &Path,
+    limits: &Limits,
+    chunks: Chunks,
+) -> std::result::Result<SceneDesc, SceneErrors> {
     // A byte order mark, as some Windows editors write, is not part of the first command.
     let text = text.strip_prefix('\u{feff}').unwrap_or(text);
-    for (index, raw) in text.lines().enumerate() {
-        let line = u32::try_from(index + 1).unwrap_or(u32::MAX);
-        let tokens: Vec<&str> = raw.split_whitespace().collect();
-        let Some((&command, args)) = tokens.split_first() else {
-            continue;
-        };
-        if command.starts_with('#') {
-            parser.comment(&tokens, line);
-            continue;
+    if text.len() > u32::MAX as usize {
+        // Files are capped at 1 GiB before they get here; a string this long has no line numbers
+        // that fit either.
+        let mut parser = Parser::new(path, *limits);
+        parser.error(0, "", SceneErrorKind::Invalid("scene text over 4 GiB".to_string()));
+        return parser.finish();
+    }
+    let chunks = match chunks {
+        Chunks::Serial => scan::scan_serial(text),
+        Chunks::Parallel(n) => scan::scan(text, n),
+    };
+    let mut parser = Parser::new(path, *limits);
+    let mut first_line = 1u32;
+    for chunk in chunks {
+        for (offset, op) in chunk.ops {
+            parser.apply(text, op, first_line.saturating_add(offset));
         }
-        if let Err(kind) = parser.command(command, args, line) {
-            parser.error(line, command, kind);
-        }
+        first_line = first_line.saturating_add(chunk.newlines);
     }
     parser.finish()
+}
+
+fn default_threads() -> usize {
+    std::thread::available_parallelism().map_or(1, |n| n.get())
 }
 
 /// The matrix stack entry: the matrix and, once a primitive needed it, its index in the scene's
@@ -127,6 +184,21 @@ struct Parser {
 
 type KindResult<T> = std::result::Result<T, SceneErrorKind>;
 
+/// The families of commands, each applied by its own method of [`Parser`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Family {
+    /// `size`, `maxdepth`, `output`, `camera`.
+    Image,
+    /// `sphere`, `maxverts`, `maxvertnorms`, `vertex`, `vertexnormal`, `tri`, `trinormal`, `model`.
+    Geometry,
+    /// `translate`, `rotate`, `scale`, `pushTransform`, `popTransform`.
+    Transform,
+    /// `directional`, `point`, `attenuation`, `area`, `areasamples`.
+    Light,
+    /// `ambient`, `diffuse`, `specular`, `emission`, `shininess`, `dielectric`, `translucency`.
+    Material,
+}
+
 impl Parser {
     fn new(path: &Path, limits: Limits) -> Self {
         Parser {
@@ -171,13 +243,52 @@ impl Parser {
         self.errors.push(SceneError { span, command: command.to_string(), kind });
     }
 
+    /// Applies one scanned line of `text`, recording its error if it has one.
+    fn apply(&mut self, text: &str, op: Op, line: u32) {
+        let (command, result) = match op {
+            Op::Vertex(v) => ("vertex", self.vertex(Ok(v))),
+            Op::VertexNormal(v) => ("vertexnormal", self.vertex_normal(Ok(v))),
+            Op::Tri(i) => ("tri", self.tri(i.map(i64::from), line)),
+            Op::TriNormal(i) => ("trinormal", self.tri_normal(i.map(i64::from), line)),
+            Op::Other { start, end } => {
+                let raw = &text[start as usize..end as usize];
+                let tokens: Vec<&str> = raw.split_whitespace().collect();
+                let Some((&command, args)) = tokens.split_first() else { return };
+                if command.starts_with('#') {
+                    self.comment(&tokens, line);
+                    return;
+                }
+                (command, self.command(command, args, line))
+            }
+        };
+        if let Err(kind) = result {
+            self.error(line, command, kind);
+        }
+    }
+
     fn command(&mut self, command: &str, args: &[&str], line: u32) -> KindResult<()> {
-        let Some(signature) = signature(command) else {
+        let Some((family, signature)) = lookup_command(command) else {
             return Err(SceneErrorKind::UnknownCommand {
                 command: command.to_string(),
                 suggestion: suggest(command),
             });
         };
+        match family {
+            Family::Image => self.image_command(command, args, signature, line),
+            Family::Geometry => self.geometry_command(command, args, signature, line),
+            Family::Transform => self.transform_command(command, args, signature),
+            Family::Light => self.light_command(command, args, signature, line),
+            Family::Material => self.material_command(command, args, signature),
+        }
+    }
+
+    fn image_command(
+        &mut self,
+        command: &str,
+        args: &[&str],
+        signature: &'static str,
+        line: u32,
+    ) -> KindResult<()> {
         match command {
             "size" => {
                 self.size_seen = true;
@@ -209,6 +320,19 @@ impl Parser {
                 self.camera = Some(camera);
                 self.cameras.push(CameraLine { camera, line, commented: false, invalid: None });
             }
+            _ => unreachable!("not an image command: {command}"),
+        }
+        Ok(())
+    }
+
+    fn geometry_command(
+        &mut self,
+        command: &str,
+        args: &[&str],
+        signature: &'static str,
+        line: u32,
+    ) -> KindResult<()> {
+        match command {
             "sphere" => {
                 let [x, y, z, r] = numbers(args, signature)?;
                 if r <= 0.0 {
@@ -239,40 +363,55 @@ impl Parser {
                     )));
                 }
             }
-            "vertex" => {
-                self.check_vertex_count()?;
-                // A bad vertex still takes its number, so later `tri` lines are not misreported.
-                let parsed = numbers(args, signature);
-                let [x, y, z] = *parsed.as_ref().unwrap_or(&[0.0; 3]);
-                self.vertices.push(Vec3::new(x, y, z));
-                parsed?;
+            "vertex" => self.vertex(numbers(args, signature))?,
+            "vertexnormal" => self.vertex_normal(numbers(args, signature))?,
+            "tri" => self.tri(integers::<3>(args, signature)?, line)?,
+            "trinormal" => self.tri_normal(integers::<3>(args, signature)?, line)?,
+            "model" => {
+                let [texture, mesh] = count(args, signature)?;
+                self.model(texture, mesh, line)?;
             }
-            "vertexnormal" => {
-                self.check_vertex_count()?;
-                let parsed = numbers(args, signature);
-                let [x, y, z, nx, ny, nz] = *parsed.as_ref().unwrap_or(&[0.0; 6]);
-                self.vertex_normals.push((Vec3::new(x, y, z), Vec3::new(nx, ny, nz)));
-                parsed?;
-            }
-            "tri" => {
-                let indices = integers::<3>(args, signature)?;
-                let [a, b, c] = lookup(&self.vertices, indices, "vertex", "")?;
-                self.check_primitive_count()?;
-                self.push_triangle([*a, *b, *c], None, line);
-            }
-            "trinormal" => {
-                let indices = integers::<3>(args, signature)?;
-                let note =
-                    if indices.iter().all(|&i| usize::try_from(i).is_ok_and(|i| i < self.vertices.len())) {
-                        "; trinormal indexes the vertexnormal list, not the vertex list"
-                    } else {
-                        ""
-                    };
-                let [a, b, c] = lookup(&self.vertex_normals, indices, "vertexnormal", note)?;
-                self.check_primitive_count()?;
-                let normals = Some([a.1, b.1, c.1]);
-                self.push_triangle([a.0, b.0, c.0], normals, line);
-            }
+            _ => unreachable!("not a geometry command: {command}"),
+        }
+        Ok(())
+    }
+
+    /// `vertex`: a bad vertex still takes its number, so later `tri` lines are not misreported.
+    fn vertex(&mut self, parsed: KindResult<[f32; 3]>) -> KindResult<()> {
+        self.check_vertex_count()?;
+        let [x, y, z] = *parsed.as_ref().unwrap_or(&[0.0; 3]);
+        self.vertices.push(Vec3::new(x, y, z));
+        parsed.map(|_| ())
+    }
+
+    fn vertex_normal(&mut self, parsed: KindResult<[f32; 6]>) -> KindResult<()> {
+        self.check_vertex_count()?;
+        let [x, y, z, nx, ny, nz] = *parsed.as_ref().unwrap_or(&[0.0; 6]);
+        self.vertex_normals.push((Vec3::new(x, y, z), Vec3::new(nx, ny, nz)));
+        parsed.map(|_| ())
+    }
+
+    fn tri(&mut self, indices: [i64; 3], line: u32) -> KindResult<()> {
+        let corners = lookup(self.vertices.len(), indices, "vertex", "")?;
+        self.check_primitive_count()?;
+        self.push_triangle(corners, false, line);
+        Ok(())
+    }
+
+    fn tri_normal(&mut self, indices: [i64; 3], line: u32) -> KindResult<()> {
+        let note = if indices.iter().all(|&i| usize::try_from(i).is_ok_and(|i| i < self.vertices.len())) {
+            "; trinormal indexes the vertexnormal list, not the vertex list"
+        } else {
+            ""
+        };
+        let corners = lookup(self.vertex_normals.len(), indices, "vertexnormal", note)?;
+        self.check_primitive_count()?;
+        self.push_triangle(corners, true, line);
+        Ok(())
+    }
+
+    fn transform_command(&mut self, command: &str, args: &[&str], signature: &'static str) -> KindResult<()> {
+        match command {
             "translate" => {
                 let [x, y, z] = numbers(args, signature)?;
                 self.multiply(Mat4::from_translation(Vec3::new(x, y, z)));
@@ -310,6 +449,19 @@ impl Parser {
                 self.object = None;
                 let [] = count(args, signature)?;
             }
+            _ => unreachable!("not a transform command: {command}"),
+        }
+        Ok(())
+    }
+
+    fn light_command(
+        &mut self,
+        command: &str,
+        args: &[&str],
+        signature: &'static str,
+        line: u32,
+    ) -> KindResult<()> {
+        match command {
             "directional" => {
                 let [x, y, z, r, g, b] = numbers(args, signature)?;
                 let direction = self.top().transform_vector3(Vec3::new(x, y, z));
@@ -336,18 +488,6 @@ impl Parser {
                     )));
                 }
                 self.attenuation = Vec3::new(c0, c1, c2);
-            }
-            "ambient" => self.set_material(|m, v| m.ambient = v, args, signature)?,
-            "diffuse" => self.set_material(|m, v| m.diffuse = v, args, signature)?,
-            "specular" => self.set_material(|m, v| m.specular = v, args, signature)?,
-            "emission" => self.set_material(|m, v| m.emission = v, args, signature)?,
-            "shininess" => {
-                let [s] = numbers(args, signature)?;
-                if s < 0.0 {
-                    return Err(invalid(format!("shininess must be non-negative, found {s}")));
-                }
-                self.material.shininess = s;
-                self.material_index = None;
             }
             "area" => {
                 // `area x y z r` (white) or `area x y z r  R G B`.
@@ -384,6 +524,25 @@ impl Parser {
                 }
                 self.area_samples = Some((n as u32, line));
             }
+            _ => unreachable!("not a light command: {command}"),
+        }
+        Ok(())
+    }
+
+    fn material_command(&mut self, command: &str, args: &[&str], signature: &'static str) -> KindResult<()> {
+        match command {
+            "ambient" => self.set_material(|m, v| m.ambient = v, args, signature)?,
+            "diffuse" => self.set_material(|m, v| m.diffuse = v, args, signature)?,
+            "specular" => self.set_material(|m, v| m.specular = v, args, signature)?,
+            "emission" => self.set_material(|m, v| m.emission = v, args, signature)?,
+            "shininess" => {
+                let [s] = numbers(args, signature)?;
+                if s < 0.0 {
+                    return Err(invalid(format!("shininess must be non-negative, found {s}")));
+                }
+                self.material.shininess = s;
+                self.material_index = None;
+            }
             "dielectric" => {
                 let [n] = numbers(args, signature)?;
                 if n < 0.0 {
@@ -400,16 +559,7 @@ impl Parser {
                 self.optics.translucency = t;
                 self.material_index = None;
             }
-            "model" => {
-                let [texture, mesh] = count(args, signature)?;
-                self.model(texture, mesh, line)?;
-            }
-            _ => {
-                return Err(SceneErrorKind::UnknownCommand {
-                    command: command.to_string(),
-                    suggestion: None,
-                });
-            }
+            _ => unreachable!("not a material command: {command}"),
         }
         Ok(())
     }
@@ -554,7 +704,8 @@ impl Parser {
         (self.objects.len() - 1) as u32
     }
 
-    fn push_triangle(&mut self, vertices: [Vec3; 3], normals: Option<[Vec3; 3]>, line: u32) {
+    /// A triangle over `corners` of the vertex list, or of the vertex-normal list if `smooth`.
+    fn push_triangle(&mut self, corners: [u32; 3], smooth: bool, line: u32) {
         let transform = self.transform_index();
         let object = match self.object {
             Some(object) => object,
@@ -565,7 +716,7 @@ impl Parser {
             }
         };
         let material = self.material_index();
-        self.triangles.push(TriangleDesc { vertices, normals, transform, material, object, line });
+        self.triangles.push(TriangleDesc { corners, smooth, transform, material, object, line });
     }
 
     /// A comment line `#camera` (or `# camera`) followed by exactly ten numbers is a camera position
@@ -618,6 +769,8 @@ impl Parser {
             output: self.output,
             camera: self.camera.expect("checked above"),
             cameras: self.cameras,
+            vertices: self.vertices,
+            vertex_normals: self.vertex_normals,
             transforms: self.transforms,
             materials: self.materials,
             objects: self.objects,
@@ -638,49 +791,49 @@ fn invalid(message: String) -> SceneErrorKind {
     SceneErrorKind::Invalid(message)
 }
 
-/// Every command of the format with the names of its parameters.
-const COMMANDS: [(&str, &str); 29] = [
-    ("size", "width height"),
-    ("maxdepth", "depth"),
-    ("output", "file name"),
-    ("camera", "eyex eyey eyez centerx centery centerz upx upy upz fovy"),
-    ("sphere", "x y z radius"),
-    ("maxverts", "count"),
-    ("maxvertnorms", "count"),
-    ("vertex", "x y z"),
-    ("vertexnormal", "x y z nx ny nz"),
-    ("tri", "v1 v2 v3"),
-    ("trinormal", "v1 v2 v3"),
-    ("translate", "x y z"),
-    ("rotate", "x y z angle"),
-    ("scale", "x y z"),
-    ("pushTransform", ""),
-    ("popTransform", ""),
-    ("directional", "x y z r g b"),
-    ("point", "x y z r g b"),
-    ("attenuation", "const linear quadratic"),
-    ("ambient", "r g b"),
-    ("diffuse", "r g b"),
-    ("specular", "r g b"),
-    ("emission", "r g b"),
-    ("shininess", "exponent"),
+/// Every command of the format with its family and the names of its parameters.
+const COMMANDS: [(&str, Family, &str); 29] = [
+    ("size", Family::Image, "width height"),
+    ("maxdepth", Family::Image, "depth"),
+    ("output", Family::Image, "file name"),
+    ("camera", Family::Image, "eyex eyey eyez centerx centery centerz upx upy upz fovy"),
+    ("sphere", Family::Geometry, "x y z radius"),
+    ("maxverts", Family::Geometry, "count"),
+    ("maxvertnorms", Family::Geometry, "count"),
+    ("vertex", Family::Geometry, "x y z"),
+    ("vertexnormal", Family::Geometry, "x y z nx ny nz"),
+    ("tri", Family::Geometry, "v1 v2 v3"),
+    ("trinormal", Family::Geometry, "v1 v2 v3"),
+    ("translate", Family::Transform, "x y z"),
+    ("rotate", Family::Transform, "x y z angle"),
+    ("scale", Family::Transform, "x y z"),
+    ("pushTransform", Family::Transform, ""),
+    ("popTransform", Family::Transform, ""),
+    ("directional", Family::Light, "x y z r g b"),
+    ("point", Family::Light, "x y z r g b"),
+    ("attenuation", Family::Light, "const linear quadratic"),
+    ("ambient", Family::Material, "r g b"),
+    ("diffuse", Family::Material, "r g b"),
+    ("specular", Family::Material, "r g b"),
+    ("emission", Family::Material, "r g b"),
+    ("shininess", Family::Material, "exponent"),
     // The extension: area lights, refraction, translucency, textured OBJ models.
-    ("area", "x y z radius r g b"),
-    ("areasamples", "count"),
-    ("dielectric", "index"),
-    ("translucency", "share"),
-    ("model", "texture mesh"),
+    ("area", Family::Light, "x y z radius r g b"),
+    ("areasamples", Family::Light, "count"),
+    ("dielectric", Family::Material, "index"),
+    ("translucency", Family::Material, "share"),
+    ("model", Family::Geometry, "texture mesh"),
 ];
 
-/// The parameter names of a command, `None` for an unknown command.
-fn signature(command: &str) -> Option<&'static str> {
-    COMMANDS.iter().find(|(name, _)| *name == command).map(|(_, signature)| *signature)
+/// The family and the parameter names of a command, `None` for an unknown command.
+fn lookup_command(command: &str) -> Option<(Family, &'static str)> {
+    COMMANDS.iter().find(|(name, ..)| *name == command).map(|&(_, family, signature)| (family, signature))
 }
 
 /// A known command that `command` is probably a misspelling of: the same but for letter case, or
 /// at most two edits away.
 fn suggest(command: &str) -> Option<&'static str> {
-    let names = COMMANDS.iter().map(|(name, _)| *name);
+    let names = COMMANDS.iter().map(|(name, ..)| *name);
     if let Some(name) = names.clone().find(|n| n.eq_ignore_ascii_case(command)) {
         return Some(name);
     }
@@ -727,54 +880,60 @@ fn numbers<const N: usize>(args: &[&str], signature: &'static str) -> KindResult
     let tokens: [&str; N] = count(args, signature)?;
     let mut values = [0.0; N];
     for (i, (value, text)) in values.iter_mut().zip(tokens).enumerate() {
-        let (index, name, text) = (i + 1, name(signature, i), text.to_string());
-        let Ok(parsed) = text.parse::<f32>() else {
-            return Err(SceneErrorKind::NotANumber { index, name, text });
-        };
-        if !parsed.is_finite() {
-            // `nan`, `inf` and `infinity` are words; anything else that parses to infinity is a
-            // number too large for f32 (1e40).
-            let word = text.trim_start_matches(['+', '-']).to_ascii_lowercase();
-            if parsed.is_nan() || word.starts_with("inf") {
-                return Err(SceneErrorKind::NotFinite { index, name, text });
-            }
-            return Err(SceneErrorKind::TooLarge { index, name, text, max: "about 3.4e38" });
+        match text.parse::<f32>() {
+            Ok(parsed) if parsed.is_finite() => *value = parsed,
+            parsed => return Err(not_a_finite_number(parsed.ok(), i, signature, text)),
         }
-        *value = parsed;
     }
     Ok(values)
+}
+
+/// The error of parameter `i` (0-based), `text`, that is not a finite number (`parsed` is what
+/// it parsed to, if anything).
+#[cold]
+fn not_a_finite_number(parsed: Option<f32>, i: usize, signature: &'static str, text: &str) -> SceneErrorKind {
+    let (index, name, text) = (i + 1, name(signature, i), text.to_string());
+    let Some(parsed) = parsed else {
+        return SceneErrorKind::NotANumber { index, name, text };
+    };
+    // `nan`, `inf` and `infinity` are words; anything else that parses to infinity is a number
+    // too large for f32 (1e40).
+    let word = text.trim_start_matches(['+', '-']).to_ascii_lowercase();
+    if parsed.is_nan() || word.starts_with("inf") {
+        return SceneErrorKind::NotFinite { index, name, text };
+    }
+    SceneErrorKind::TooLarge { index, name, text, max: "about 3.4e38" }
 }
 
 fn integers<const N: usize>(args: &[&str], signature: &'static str) -> KindResult<[i64; N]> {
     let tokens: [&str; N] = count(args, signature)?;
     let mut values = [0; N];
     for (i, (value, text)) in values.iter_mut().zip(tokens).enumerate() {
-        let (index, name, text) = (i + 1, name(signature, i), text.to_string());
         *value = match text.parse::<i64>() {
             Ok(v) => v,
-            Err(e) if matches!(e.kind(), IntErrorKind::PosOverflow | IntErrorKind::NegOverflow) => {
-                return Err(SceneErrorKind::TooLarge { index, name, text, max: "9223372036854775807" });
+            Err(e) => {
+                let (index, name, text) = (i + 1, name(signature, i), text.to_string());
+                if matches!(e.kind(), IntErrorKind::PosOverflow | IntErrorKind::NegOverflow) {
+                    return Err(SceneErrorKind::TooLarge { index, name, text, max: "9223372036854775807" });
+                }
+                return Err(SceneErrorKind::NotAnInteger { index, name, text });
             }
-            Err(_) => return Err(SceneErrorKind::NotAnInteger { index, name, text }),
         };
     }
     Ok(values)
 }
 
-fn lookup<'a, T>(
-    pile: &'a [T],
-    indices: [i64; 3],
-    what: &'static str,
-    note: &'static str,
-) -> KindResult<[&'a T; 3]> {
+/// Checks three indices into a list of `len` items (vertices or vertex normals).
+fn lookup(len: usize, indices: [i64; 3], what: &'static str, note: &'static str) -> KindResult<[u32; 3]> {
     let get = |index: i64| {
         if index < 0 {
             return Err(SceneErrorKind::NegativeIndex { what, index });
         }
-        usize::try_from(index).ok().and_then(|i| pile.get(i)).ok_or(SceneErrorKind::IndexOutOfRange {
+        // The lists never hold more than u32::MAX items (`max_vertices` is at most that).
+        u32::try_from(index).ok().filter(|&i| (i as usize) < len).ok_or(SceneErrorKind::IndexOutOfRange {
             what,
             index,
-            count: pile.len(),
+            count: len,
             note,
         })
     };

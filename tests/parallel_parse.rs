@@ -1,0 +1,195 @@
+//! The parallel reader against the serial one: the same description (bit for bit), the same
+//! image and the same list of errors (text, file:line, order), however the text is cut into
+//! chunks, with errors on the lines around every cut.
+
+mod common;
+
+use proptest::prelude::*;
+use rt::compile::{CompileOptions, compile};
+use rt::scene::{Chunks, Limits, SceneDesc, SceneErrors, parse_chunked, parse_str_with};
+use std::path::Path;
+
+/// The description as text: `{:?}` prints every float so that it reads back to the same bits.
+fn describe(result: &Result<SceneDesc, SceneErrors>) -> String {
+    match result {
+        Ok(desc) => format!("{desc:?}"),
+        Err(SceneErrors::Parse(errors)) => errors.iter().map(|e| format!("{e}\n")).collect(),
+        Err(e) => format!("other error: {e}"),
+    }
+}
+
+fn read(text: &str, chunks: Chunks) -> String {
+    describe(&parse_chunked(text, Path::new("cut.test"), &Limits::default(), chunks))
+}
+
+/// Holds every cut of `text` into 1 to `max` chunks to the serial read.
+fn assert_same_for_every_cut(text: &str, max: usize) {
+    let serial = read(text, Chunks::Serial);
+    for n in 1..=max {
+        let parallel = read(text, Chunks::Parallel(n));
+        assert!(parallel == serial, "{n} chunks differ from the serial read:\n{parallel}\n---\n{serial}");
+    }
+}
+
+/// Lines the fast path decodes, lines it must leave to the serial half, and bad lines of both.
+const LINES: &[&str] = &[
+    "vertex 0 0 0",
+    "vertex 1 0 0",
+    "vertex 0 1 0.5",
+    "vertex -1.5e-3 +2 .5",
+    "vertex 1. 2e1 -0",
+    "vertexnormal 0 0 0 0 0 1",
+    "vertexnormal 1 0 0 0 1 0",
+    "tri 0 1 2",
+    "tri 2 1 0",
+    "tri +1 2 3",
+    "tri 0 0 0",
+    "trinormal 0 1 1",
+    "  tri\t0 1 2  ",
+    "tri 0 1 2\r",
+    "tri 0 1\u{a0}2",
+    "vertex 1\u{2003}2 3",
+    "tri 0 1 -2",
+    "tri 0 1 99999",
+    "tri 0 1 4294967296",
+    "tri 0 1 99999999999999999999",
+    "tri 0 1 2.0",
+    "tri 0 1",
+    "tri 0 1 2 3",
+    "trinormal 0 1 7",
+    "vertex 1e40 0 0",
+    "vertex nan 0 0",
+    "vertex inf 0 0",
+    "vertex 0x10 0 0",
+    "vertex 1,5 0 0",
+    "vertex 0 0",
+    "vertex 0 0 0 0",
+    "vertexnormal 0 0 0 0 0",
+    "vertex\u{b}0 0 0",
+    "vertex\u{c}0 0 0",
+    "# a comment",
+    "#camera 0 0 5 0 0 0 0 1 0 30",
+    "# camera 0 0 5 0 0 0 0 1 0 30",
+    "#camera 0 0 5 0 0 0 0 1 0",
+    "#camera 0 0 0 0 0 0 0 1 0 30",
+    "camera 0 0 3 0 0 0 0 1 0 50",
+    "#tri 0 1 2",
+    "   # indented comment",
+    "",
+    "   ",
+    "translate 1 0 0",
+    "rotate 0 0 1 30",
+    "scale 2 2 2",
+    "scale 0 1 1",
+    "pushTransform",
+    "popTransform",
+    "popTransform",
+    "ambient 0.1 0.2 0.3",
+    "diffuse 1 0 0",
+    "specular -1 0 0",
+    "shininess 10",
+    "sphere 0 0 0 1",
+    "sphere 0 0 0 -1",
+    "point 1 1 1 1 1 1",
+    "directional 0 0 0 1 1 1",
+    "attenuation 1 0 0",
+    "maxverts 10",
+    "trii 0 1 2",
+    "Vertex 0 0 0",
+    "größe 1 2",
+];
+
+const HEADER: &str = "size 32 24\ncamera 0 0 4 0 0 0 0 1 0 45\noutput o.png\n";
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 200, ..ProptestConfig::default() })]
+
+    /// Random scenes of good and bad lines, with `\n` or `\r\n` line ends.
+    #[test]
+    fn random_scenes_read_the_same_in_chunks(
+        lines in proptest::collection::vec(proptest::sample::select(LINES), 0..60),
+        crlf in any::<bool>(),
+        header in any::<bool>(),
+    ) {
+        let end = if crlf { "\r\n" } else { "\n" };
+        let mut text = if header { HEADER.replace('\n', end) } else { String::new() };
+        for line in lines {
+            text.push_str(line);
+            text.push_str(end);
+        }
+        assert_same_for_every_cut(&text, 9);
+    }
+}
+
+/// Errors right before and after each cut: with two chunks of a long file, the cut falls near
+/// the middle, so bad lines are placed on every line around it.
+#[test]
+fn errors_near_the_cut_are_reported_once_and_in_order() {
+    let mut lines: Vec<String> = HEADER.lines().map(str::to_string).collect();
+    for i in 0..400 {
+        lines.push(format!("vertex {i} 0 0"));
+        lines.push(format!("tri {} {} {}", i, i / 2, i / 3));
+    }
+    let middle = lines.len() / 2;
+    for (k, at) in (middle - 12..middle + 12).enumerate() {
+        lines[at] = match k % 4 {
+            0 => "tri 0 1 77777".to_string(),
+            1 => "vertex 1 2".to_string(),
+            2 => "bogus 1".to_string(),
+            _ => "vertex 1 x 3".to_string(),
+        };
+    }
+    let text = lines.join("\n");
+    let serial = read(&text, Chunks::Serial);
+    assert!(serial.lines().count() >= 24, "every bad line is reported: {serial}");
+    assert!(serial.starts_with("cut.test:"), "{serial}");
+    for n in 1..=16 {
+        assert_eq!(read(&text, Chunks::Parallel(n)), serial, "{n} chunks");
+    }
+}
+
+/// A scene over the size at which the default reader goes parallel: the description and the
+/// rendered image are the same on 1 and on 4 threads.
+#[test]
+fn a_big_scene_renders_the_same_image_read_on_one_or_four_threads() {
+    let mut text = String::from("size 48 36\ncamera 0 -3 1.2 0 0 0 0 0 1 45\npoint 4 -4 6 1 1 1\n");
+    text.push_str("ambient .1 .1 .1\ndiffuse .6 .5 .4\nspecular .3 .3 .3\nshininess 30\n");
+    let n = 160;
+    for i in 0..=n {
+        let theta = std::f32::consts::PI * i as f32 / n as f32;
+        for j in 0..n {
+            let phi = std::f32::consts::TAU * j as f32 / n as f32;
+            let r = 1.0 + 0.05 * (7.0 * phi).sin();
+            text += &format!(
+                "vertex {} {} {}\n",
+                r * theta.sin() * phi.cos(),
+                r * theta.sin() * phi.sin(),
+                r * theta.cos()
+            );
+        }
+        if i % 40 == 20 {
+            text += "pushTransform\nrotate 0 0 1 10\ndiffuse .2 .7 .3\n";
+        }
+    }
+    for i in 0..n {
+        for j in 0..n {
+            let (a, b) = (i * n + j, i * n + (j + 1) % n);
+            text += &format!("tri {a} {} {}\ntri {a} {} {b}\n", a + n, b + n, b + n);
+        }
+        if i % 50 == 25 {
+            text += "popTransform\n";
+        }
+    }
+    assert!(text.len() > 1 << 20, "big enough to be read in parallel: {} bytes", text.len());
+    let path = Path::new("big.test");
+    let one = parse_str_with(&text, path, &Limits::default(), 1).expect("good scene");
+    let four = parse_str_with(&text, path, &Limits::default(), 4).expect("good scene");
+    assert_eq!(format!("{one:?}"), format!("{four:?}"));
+    assert_eq!(one.triangles.len(), 2 * n * n);
+    let image = |desc: &SceneDesc| {
+        common::render_rgb8(&compile(desc, &CompileOptions::default()), rt::trace::stream::Engine::Packet, 2)
+    };
+    let (a, b) = (image(&one), image(&four));
+    assert!(a.iter().any(|&c| c > 0), "the mesh is in view");
+    assert!(a == b, "the images differ");
+}
