@@ -8,15 +8,20 @@ use cli::{Cli, Command};
 use rt::image_io::ImageIoError;
 use rt::render::{RenderError, RenderOptions, render_file};
 use rt::scene::SceneErrors;
-use std::io::IsTerminal;
+use std::io::{IsTerminal, Write};
 use std::process::ExitCode;
-use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicI32, Ordering};
 
-/// Set by Ctrl-C (SIGINT); the render stops at the next tile.
+/// Set by Ctrl-C (SIGINT), SIGTERM or SIGHUP; the render stops at the next tile.
 static CANCEL: AtomicBool = AtomicBool::new(false);
 
-/// Exit status of a render stopped by Ctrl-C (128 + SIGINT), as shells report it.
-const EXIT_INTERRUPTED: u8 = 130;
+/// The signal that set [`CANCEL`]; a render it stopped exits with 128 + its number, as shells
+/// report a process the signal ended (130 for SIGINT, 143 for SIGTERM, 129 for SIGHUP).
+static SIGNAL: AtomicI32 = AtomicI32::new(0);
+
+/// Exit status when standard output or standard error cannot be written (a closed pipe, a full
+/// device): EX_IOERR of sysexits.h. Whatever image the command wrote is complete and kept.
+const EXIT_OUTPUT: u8 = 74;
 
 /// Exit status for bad input (scene errors, bad arguments), as clap uses.
 const EXIT_BAD_INPUT: u8 = 2;
@@ -46,15 +51,23 @@ fn check_cpu() -> Result<(), String> {
 
 fn main() -> ExitCode {
     if let Err(message) = check_cpu() {
-        eprintln!("rt: {message}");
+        let _ = writeln!(std::io::stderr(), "rt: {message}");
         return ExitCode::FAILURE;
     }
-    let cli = Cli::parse();
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(e) => return clap_exit(&e),
+    };
     match run(cli) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) if e.chain().any(|c| matches!(c.downcast_ref(), Some(RenderError::Cancelled(_)))) => {
             report(&e);
-            ExitCode::from(EXIT_INTERRUPTED)
+            let signal = SIGNAL.load(Ordering::SeqCst);
+            ExitCode::from(u8::try_from(128 + signal).unwrap_or(130))
+        }
+        Err(e) if e.chain().any(|c| c.downcast_ref::<OutputFailed>().is_some()) => {
+            report(&e);
+            ExitCode::from(EXIT_OUTPUT)
         }
         Err(e) => {
             report(&e);
@@ -63,15 +76,48 @@ fn main() -> ExitCode {
     }
 }
 
+/// Prints clap's help, version or usage error where clap would, with the status clap uses, or
+/// [`EXIT_OUTPUT`] when that stream cannot be written.
+fn clap_exit(e: &clap::Error) -> ExitCode {
+    let text = e.render().ansi().to_string();
+    let written = if e.use_stderr() {
+        std::io::stderr().lock().write_all(text.as_bytes())
+    } else {
+        let mut out = std::io::stdout().lock();
+        out.write_all(text.as_bytes()).and_then(|()| out.flush())
+    };
+    match written {
+        Ok(()) => ExitCode::from(u8::try_from(e.exit_code()).unwrap_or(EXIT_BAD_INPUT)),
+        Err(_) => ExitCode::from(EXIT_OUTPUT),
+    }
+}
+
+/// Standard output could not be written; what the command wrote to files is complete.
+#[derive(Debug, thiserror::Error)]
+#[error("cannot write to standard output: {0}")]
+struct OutputFailed(std::io::Error);
+
+/// Writes `text` to standard output and flushes it, as an error instead of a panic when stdout is
+/// a closed pipe or a full device.
+fn print_out(text: &str) -> Result<(), OutputFailed> {
+    let mut out = std::io::stdout().lock();
+    out.write_all(text.as_bytes()).and_then(|()| out.flush()).map_err(OutputFailed)
+}
+
 /// Prints an error on stderr: scene errors one per line as `file:line: command: message` (the
 /// form editors jump to), anything else as one `rt: ` line with its causes.
+/// A standard error that cannot be written (closed, full) is ignored: the exit status still tells.
 fn report(e: &anyhow::Error) {
+    let mut err = std::io::stderr().lock();
     if let Some(SceneErrors::Parse(errors)) = e.chain().find_map(|c| c.downcast_ref()) {
         for error in errors {
-            eprintln!("{error}");
+            if writeln!(err, "{error}").is_err() {
+                return;
+            }
         }
         let file = errors.first().map(|e| e.span.file.display().to_string());
-        eprintln!(
+        let _ = writeln!(
+            err,
             "rt: {} error{} in {}; no image written",
             errors.len(),
             if errors.len() == 1 { "" } else { "s" },
@@ -79,7 +125,7 @@ fn report(e: &anyhow::Error) {
         );
         return;
     }
-    eprintln!("rt: {}", message(e));
+    let _ = writeln!(err, "rt: {}", message(e));
 }
 
 /// The error and its causes joined by `: `, leaving out a cause whose text the message already
@@ -130,18 +176,18 @@ fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Some(Command::Diff(args)) => {
             let d = rt::compare::diff_files(&args.a, &args.b, args.threshold, args.heatmap.as_deref())?;
-            println!("{d}");
+            print_out(&format!("{d}\n"))?;
             Ok(())
         }
         Some(Command::Merge(args)) => {
             let merged = rt::merge::merge(&args.parts, &args.output)?;
-            println!(
-                "{}: {}x{}, merged from {} parts",
+            print_out(&format!(
+                "{}: {}x{}, merged from {} parts\n",
                 args.output.display(),
                 merged.width,
                 merged.height,
                 merged.parts
-            );
+            ))?;
             Ok(())
         }
         Some(Command::Bench(args)) => {
@@ -159,15 +205,11 @@ fn run(cli: Cli) -> Result<()> {
                 (Some(scene), None) => rt::bench::run(scene, &options)?,
                 (None, None) => unreachable!("clap requires a scene or --mesh"),
             };
-            if args.json {
-                print!("{}", report.json())
-            } else {
-                print!("{}", report.table())
-            }
+            print_out(&if args.json { report.json() } else { report.table() })?;
             Ok(())
         }
         None => {
-            stop_render_on_ctrl_c();
+            stop_render_on_signals();
             let args = cli.render;
             let Some(scene) = args.scene else {
                 // A usage error: clap prints it with the usage line and exits with status 2.
@@ -236,7 +278,7 @@ fn run(cli: Cli) -> Result<()> {
             }
             if !args.quiet {
                 for summary in &summaries {
-                    println!("{summary}");
+                    print_out(&format!("{summary}\n"))?;
                 }
             }
             Ok(())
@@ -254,14 +296,22 @@ fn write_text(path: &std::path::Path, text: &str) -> Result<()> {
     result.map_err(|e| anyhow::anyhow!("cannot write {}: {e}", path.display()))
 }
 
-/// Ctrl-C once: stop the render at the next tile, keep the old image, leave no temporary.
-/// Twice: stop at once. (Other commands keep the default: Ctrl-C stops them at once.)
-fn stop_render_on_ctrl_c() {
-    static PRESSES: AtomicUsize = AtomicUsize::new(0);
-    let _ = ctrlc::set_handler(|| {
-        CANCEL.store(true, Ordering::SeqCst);
-        if PRESSES.fetch_add(1, Ordering::SeqCst) > 0 {
-            std::process::exit(i32::from(EXIT_INTERRUPTED));
+/// Ctrl-C (SIGINT), SIGTERM (`timeout`, Slurm, `kill`) and SIGHUP (a closed terminal) alike:
+/// the first stops the render at the next tile, keeps the old image and leaves no temporary; a
+/// second ends rt at once (a temporary it leaves then is removed by the next run that writes
+/// the same image). Other commands keep the default: a signal ends them at once.
+fn stop_render_on_signals() {
+    use signal_hook::consts::{SIGHUP, SIGINT, SIGTERM};
+    let Ok(mut signals) = signal_hook::iterator::Signals::new([SIGINT, SIGTERM, SIGHUP]) else {
+        return;
+    };
+    std::thread::spawn(move || {
+        for signal in signals.forever() {
+            if CANCEL.load(Ordering::SeqCst) {
+                std::process::exit(128 + signal);
+            }
+            SIGNAL.store(signal, Ordering::SeqCst);
+            CANCEL.store(true, Ordering::SeqCst);
         }
     });
 }

@@ -401,7 +401,21 @@ fn slow_scene() -> String {
 #[cfg(unix)]
 #[test]
 fn ctrl_c_stops_promptly_and_keeps_the_old_image() {
-    let dir = TempDir::new("sigint");
+    interrupt("INT", 130);
+}
+
+/// SIGTERM (what `timeout`, `kill` and Slurm send) and SIGHUP (a closed terminal) behave as
+/// Ctrl-C: old image kept, no temporary left, status 128 + the signal's number.
+#[cfg(unix)]
+#[test]
+fn sigterm_and_sighup_stop_like_ctrl_c() {
+    interrupt("TERM", 143);
+    interrupt("HUP", 129);
+}
+
+/// Sends SIGsignal to a render and checks what it leaves and its status.
+fn interrupt(signal: &str, status: i32) {
+    let dir = TempDir::new("signal");
     std::fs::write(dir.path().join("slow.test"), slow_scene()).unwrap();
     std::fs::write(dir.path().join("out.png"), b"old image").unwrap();
     // A signal that arrives before rt has installed its handler kills it outright (no exit
@@ -418,7 +432,8 @@ fn ctrl_c_stops_promptly_and_keeps_the_old_image() {
         // Let it get into the render (the handler is installed before the scene is read).
         std::thread::sleep(Duration::from_millis(wait));
         let sent = Instant::now();
-        let kill = Command::new("kill").args(["-INT", &child.id().to_string()]).status().unwrap();
+        let kill =
+            Command::new("kill").args([&format!("-{signal}"), &child.id().to_string()]).status().unwrap();
         assert!(kill.success());
         let o = child.wait_with_output().unwrap();
         let took = sent.elapsed();
@@ -427,12 +442,12 @@ fn ctrl_c_stops_promptly_and_keeps_the_old_image() {
         if o.status.code().is_none() {
             continue;
         }
-        assert_eq!(o.status.code(), Some(130), "stderr: {}", stderr(&o));
+        assert_eq!(o.status.code(), Some(status), "SIG{signal}; stderr: {}", stderr(&o));
         assert!(stderr(&o).contains("render interrupted; out.png left untouched"), "{}", stderr(&o));
-        assert!(took < Duration::from_secs(5), "stopped {took:?} after Ctrl-C");
+        assert!(took < Duration::from_secs(5), "stopped {took:?} after SIG{signal}");
         return;
     }
-    panic!("rt never got to handle SIGINT");
+    panic!("rt never got to handle SIG{signal}");
 }
 
 #[test]
@@ -516,4 +531,44 @@ fn translucent_mirrors_do_not_branch_without_bound() {
     );
     let r = render(&scene, &RenderOptions { threads: 1, ..RenderOptions::default() }, None, None).unwrap();
     assert!(r.counts.total() < 100_000, "{} rays for 16 pixels", r.counts.total());
+}
+
+// ---- round two (issue 13): standard streams, signals, temporaries ----
+
+/// A closed pipe or a full device on stdout or stderr is an exit status (74), never a panic
+/// (101), and the image is written all the same.
+#[cfg(target_os = "linux")]
+#[test]
+fn closed_or_full_standard_streams_are_a_status_not_a_panic() {
+    let dir = TempDir::new("streams");
+    std::fs::write(dir.path().join("s.test"), format!("{HEADER}sphere 0 0 0 1\noutput out.png\n")).unwrap();
+    let full = || Stdio::from(std::fs::OpenOptions::new().write(true).open("/dev/full").unwrap());
+    let run = |stdout: Stdio, stderr: Stdio, args: &[&str]| {
+        let mut c = Command::new(RT);
+        c.args(args).current_dir(dir.path()).stdin(Stdio::null()).stdout(stdout).stderr(stderr);
+        c
+    };
+    // Full stdout: the summary cannot be written; the image is.
+    let o = run(full(), Stdio::piped(), &["s.test"]).output().unwrap();
+    assert_eq!(o.status.code(), Some(74), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("rt: cannot write to standard output: No space left on device"),
+        "{}",
+        stderr(&o)
+    );
+    assert!(dir.path().join("out.png").is_file());
+    // A closed pipe (`rt s.test | true`): the reader is gone before rt writes.
+    let mut child = run(Stdio::piped(), Stdio::piped(), &["s.test"]).spawn().unwrap();
+    drop(child.stdout.take());
+    let o = child.wait_with_output().unwrap();
+    assert_eq!(o.status.code(), Some(74), "{}", stderr(&o));
+    assert!(stderr(&o).contains("Broken pipe"), "{}", stderr(&o));
+    // Full stderr with a bad scene: still status 2; --help into a full stdout: 74.
+    std::fs::write(dir.path().join("bad.test"), "size 1 1\nbogus\n").unwrap();
+    let o = run(Stdio::null(), full(), &["bad.test"]).output().unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    for args in [&["--help"][..], &["diff", "--help"], &["--version"]] {
+        let o = run(full(), Stdio::piped(), args).output().unwrap();
+        assert_eq!(o.status.code(), Some(74), "{args:?}: {}", stderr(&o));
+    }
 }
