@@ -162,6 +162,7 @@ fn is_bad_input(e: &anyhow::Error) -> bool {
                     RenderError::Part { .. }
                         | RenderError::TooManySamples { .. }
                         | RenderError::Camera { .. }
+                        | RenderError::TooManyRays { .. }
                 )
             )
             || matches!(
@@ -275,6 +276,9 @@ fn run(cli: Cli) -> Result<()> {
             if let Some(path) = &args.stats_json {
                 let json: String = summaries.iter().map(|s| s.json()).collect();
                 write_text(path, &json)?;
+            }
+            for warning in summaries.iter().filter_map(|s| s.warning()) {
+                let _ = writeln!(std::io::stderr(), "rt: warning: {warning}");
             }
             if !args.quiet {
                 for summary in &summaries {

@@ -3,7 +3,7 @@
 use crate::compile::{CompileOptions, CompiledScene, compile};
 use crate::image_io::{self, ImageIoError};
 use crate::scene::{CameraDesc, Limits, SceneDesc, SceneErrors, parse_file};
-use crate::shade::{RayCounts, TileScratch, shade_tile};
+use crate::shade::{RayCounts, TileScratch, shade_tile, shadow_rays_per_point};
 use crate::trace::stream::{Engine, Packings, Tracer};
 use crate::util::fs::{human_bytes, read_regular};
 use crate::util::rect::{PixelRect, tiles};
@@ -224,20 +224,47 @@ const SHADOW_RAY_BYTES: u64 =
 /// What one worker may hold for the shadow rays of one tile.
 pub const SHADOW_BUDGET_BYTES: u64 = 256 << 20;
 
-/// Shadow rays queued per shading point: one per light, `area_samples` per area light.
-fn shadow_rays_per_point(scene: &CompiledScene) -> u64 {
-    let area = scene.lights.iter().filter(|l| matches!(l, crate::compile::Light::Area { .. })).count() as u64;
-    let other = scene.lights.len() as u64 - area;
-    other + area * u64::from(scene.area_samples)
+/// Rays of one pixel's ray tree at its widest depth: 1 without translucency (a hit spawns at
+/// most one secondary ray), else `2^(maxdepth − 1)` up to [`crate::shade::MAX_LEVEL_WIDTH`].
+fn tree_width(scene: &CompiledScene) -> u64 {
+    if !scene.features.translucency {
+        return 1;
+    }
+    let doubling = 1u64.checked_shl(scene.max_depth.saturating_sub(1)).unwrap_or(u64::MAX);
+    doubling.min(crate::shade::MAX_LEVEL_WIDTH)
 }
 
-/// The largest tile edge whose shadow rays fit [`SHADOW_BUDGET_BYTES`] (pixels do not depend on
-/// the tile size, so many area-light samples shrink the tiles, not the image), or `None` if not
-/// even one pixel's do.
+/// The largest tile edge whose shadow rays fit [`SHADOW_BUDGET_BYTES`] at the widest depth of
+/// the ray tree (pixels do not depend on the tile size, so many area-light samples and deep
+/// translucent trees shrink the tiles, not the image), or `None` if not even the rays of one
+/// shading point fit.
 fn tile_size_for(scene: &CompiledScene) -> Option<u32> {
-    let per_pixel = shadow_rays_per_point(scene).max(1) * SHADOW_RAY_BYTES;
-    let pixels = SHADOW_BUDGET_BYTES / per_pixel;
-    (pixels > 0).then(|| (pixels as f64).sqrt().floor().clamp(1.0, 4096.0) as u32)
+    let point = shadow_rays_per_point(scene).max(1);
+    if point.saturating_mul(SHADOW_RAY_BYTES) > SHADOW_BUDGET_BYTES {
+        return None;
+    }
+    // The ray cap bounds what one pixel holds, however wide its tree.
+    let rays = tree_width(scene).saturating_mul(1 + point).min(crate::shade::MAX_RAYS_PER_PIXEL + point);
+    let pixels = (SHADOW_BUDGET_BYTES / rays.saturating_mul(SHADOW_RAY_BYTES)).max(1);
+    Some((pixels as f64).sqrt().floor().clamp(1.0, 4096.0) as u32)
+}
+
+/// The lines that make shading points expensive, each after `; `: `areasamples` (or
+/// `--area-samples`) and the area lights.
+fn sample_lines(desc: &SceneDesc, override_samples: Option<u32>) -> String {
+    let mut parts = Vec::new();
+    match (override_samples, desc.area_samples) {
+        (Some(n), _) => parts.push(format!("--area-samples {n}")),
+        (None, Some((n, line))) => parts.push(format!("areasamples {n} at line {line}")),
+        (None, None) => {}
+    }
+    let lines: Vec<String> = desc.area_lights.iter().take(8).map(|l| l.line.to_string()).collect();
+    if !lines.is_empty() {
+        let more = if desc.area_lights.len() > 8 { ", …" } else { "" };
+        let (noun, at) = if lines.len() == 1 { ("area light", "line") } else { ("area lights", "lines") };
+        parts.push(format!("{noun} at {at} {}{more}", lines.join(", ")));
+    }
+    parts.iter().map(|p| format!("; {p}")).collect()
 }
 
 /// Errors of a whole render run.
@@ -251,13 +278,21 @@ pub enum RenderError {
     Cancelled(PathBuf),
     /// So many lights and area-light samples that one pixel's shadow rays exceed the budget.
     #[error(
-        "{}: {rays} shadow rays per shading point ({lights} lights, {samples} samples per area light) \
+        "{}: {rays} shadow rays per shading point ({lights} lights, {samples} samples per area light{lines}) \
          would need {} of memory per pixel; the limit is {}",
         .scene.display(),
         human_bytes(*.bytes),
         human_bytes(SHADOW_BUDGET_BYTES)
     )]
-    TooManySamples { scene: PathBuf, rays: u64, lights: usize, samples: u32, bytes: u64 },
+    TooManySamples { scene: PathBuf, rays: u64, lights: usize, samples: u32, bytes: u64, lines: String },
+    /// One shading point alone would trace more rays than a pixel may.
+    #[error(
+        "{}: {rays} shadow rays per shading point ({lights} lights, {samples} samples per area light{lines}) \
+         are over the cap of {} rays per pixel",
+        .scene.display(),
+        crate::shade::MAX_RAYS_PER_PIXEL
+    )]
+    TooManyRays { scene: PathBuf, rays: u64, lights: usize, samples: u32, lines: String },
     /// A `--tile` or `--crop` that does not fit the image.
     #[error("{}: {message}", .scene.display())]
     Part { scene: PathBuf, message: String },
@@ -357,9 +392,25 @@ pub struct Summary {
     pub build: Duration,
     pub render: Duration,
     pub counts: RayCounts,
+    /// When some pixels reached [`crate::shade::MAX_RAYS_PER_PIXEL`]: what in the scene made
+    /// their ray trees so large, with lines.
+    pub capped_by: Option<String>,
 }
 
 impl Summary {
+    /// The warning to print when pixels reached the ray cap.
+    pub fn warning(&self) -> Option<String> {
+        self.capped_by.as_ref().map(|cause| {
+            format!(
+                "{} pixel{} reached the cap of {} rays per pixel ({cause}); their deepest rays were \
+                 not traced",
+                self.counts.capped,
+                if self.counts.capped == 1 { "" } else { "s" },
+                crate::shade::MAX_RAYS_PER_PIXEL
+            )
+        })
+    }
+
     pub fn mrays_per_s(&self) -> f64 {
         self.counts.total() as f64 / self.render.as_secs_f64().max(1e-9) / 1e6
     }
@@ -532,14 +583,24 @@ pub fn render_file(
     if let Some(n) = options.area_samples {
         scene.area_samples = n;
     }
+    let rays = shadow_rays_per_point(&scene);
     if tile_size_for(&scene).is_none() {
-        let rays = shadow_rays_per_point(&scene);
         return Err(RenderError::TooManySamples {
             scene: scene_path.to_path_buf(),
             rays,
             lights: scene.lights.len(),
             samples: scene.area_samples,
-            bytes: rays * SHADOW_RAY_BYTES,
+            bytes: rays.saturating_mul(SHADOW_RAY_BYTES),
+            lines: sample_lines(&desc, options.area_samples),
+        });
+    }
+    if rays >= crate::shade::MAX_RAYS_PER_PIXEL {
+        return Err(RenderError::TooManyRays {
+            scene: scene_path.to_path_buf(),
+            rays,
+            lights: scene.lights.len(),
+            samples: scene.area_samples,
+            lines: sample_lines(&desc, options.area_samples),
         });
     }
     let mut summaries = Vec::with_capacity(cameras.len());
@@ -574,9 +635,38 @@ pub fn render_file(
             build: scene.build_time,
             render: rendered.time,
             counts: rendered.counts,
+            capped_by: (rendered.counts.capped > 0).then(|| tree_lines(&desc, options.area_samples)),
         });
     }
     Ok(summaries)
+}
+
+/// The lines that make ray trees large: `maxdepth`, the first translucent and the first
+/// reflective primitive, and what makes shading points expensive.
+fn tree_lines(desc: &SceneDesc, override_samples: Option<u32>) -> String {
+    let mut parts = vec![match desc.max_depth_line {
+        0 => format!("maxdepth {} by default", desc.max_depth),
+        line => format!("maxdepth {} at line {line}", desc.max_depth),
+    }];
+    let first = |pick: &dyn Fn(u32) -> bool| {
+        let prims = desc.triangles.iter().map(|t| (t.material, t.line));
+        let prims = prims.chain(desc.spheres.iter().map(|s| (s.material, s.line)));
+        let prims = prims.chain(desc.models.iter().map(|m| (m.material, m.line)));
+        prims.filter(|&(m, _)| pick(m)).map(|(_, line)| line).min()
+    };
+    let translucent = |m: u32| desc.optics.get(m as usize).is_some_and(|o| !o.is_opaque());
+    if let Some(line) = first(&translucent) {
+        parts.push(format!("translucent surfaces from line {line}"));
+    }
+    let reflective = |m: u32| desc.materials.get(m as usize).is_some_and(|m| m.specular != Vec3::ZERO);
+    if let Some(line) = first(&reflective) {
+        parts.push(format!("mirrors from line {line}"));
+    }
+    let samples = sample_lines(desc, override_samples);
+    if !samples.is_empty() {
+        parts.push(samples.trim_start_matches("; ").to_string());
+    }
+    parts.join(", ")
 }
 
 /// A 64-bit FNV-1a hash of the scene file and of the settings that change pixels, recorded in

@@ -11,6 +11,8 @@ use std::process::{Command, Output, Stdio};
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::{Duration, Instant};
 
+mod limited;
+
 const RT: &str = env!("CARGO_BIN_EXE_rt");
 
 struct TempDir(PathBuf);
@@ -351,7 +353,10 @@ fn too_many_area_samples_say_how_much_memory_and_many_shrink_the_tiles() {
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     let e = stderr(&o);
     assert!(
-        e.contains("6553600 shadow rays per shading point (100 lights, 65536 samples per area light)"),
+        e.contains(
+            "6553600 shadow rays per shading point (100 lights, 65536 samples per area light; \
+             --area-samples 65536; area lights at lines 6, 7, 8, 9, 10, 11, 12, 13, …)"
+        ),
         "{e}"
     );
     assert!(e.contains("would need 400.0 MiB of memory per pixel; the limit is 256.0 MiB"), "{e}");
@@ -571,4 +576,104 @@ fn closed_or_full_standard_streams_are_a_status_not_a_panic() {
         let o = run(full(), Stdio::piped(), args).output().unwrap();
         assert_eq!(o.status.code(), Some(74), "{args:?}: {}", stderr(&o));
     }
+}
+
+// ---- round two (issue 13): the ray budget ----
+
+/// Three nested translucent dielectric mirrors with a specular colour of 4: each split gives its
+/// two rays 2.5 times the parent's weight, so the old floor (weights halve at each split) never
+/// stopped the tree, which grew ~1.8x per level (7.6 GB after 30 s at maxdepth 64).
+const AMPLIFYING: &str = "size 16 16\ncamera 0 0 5 0 0 0 0 1 0 45\nmaxdepth 64\ntranslucency 0.5\n\
+                          dielectric 1.5\nspecular 4 4 4\nsphere 0 0 0 1\nsphere 0 0 0 0.6\n\
+                          sphere 0 0 0 0.3\noutput out.png\n";
+
+#[test]
+fn coefficients_above_one_keep_the_ray_tree_bounded() {
+    let scene = compile(
+        &parse_str(AMPLIFYING, Path::new("amp.test"), &Limits::default()).unwrap(),
+        &CompileOptions::default(),
+    );
+    assert_eq!(rt::shade::split_gain(&scene), 2.5);
+    let r = render(&scene, &RenderOptions { threads: 1, ..RenderOptions::default() }, None, None).unwrap();
+    // The floor's bound: at most 3072 rays per pixel at each depth.
+    let per_pixel = r.counts.reflection / 256;
+    assert!(per_pixel <= 63 * rt::shade::MAX_LEVEL_WIDTH, "{per_pixel} secondary rays per pixel");
+    assert_eq!(r.counts.capped, 0);
+    // From the command line, under 2 GiB of address space: it renders.
+    let dir = TempDir::new("amplify");
+    std::fs::write(dir.path().join("amp.test"), AMPLIFYING).unwrap();
+    let o = limited::rt_limited(dir.path(), &["--threads", "2", "amp.test"], 60);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    assert!(dir.path().join("out.png").is_file());
+}
+
+/// With a gain of at most 1 the floor is the old one: the scene of the first round's regression
+/// traces exactly the rays it traced then.
+#[test]
+fn the_floor_is_unchanged_for_coefficients_up_to_one() {
+    let text = "size 4 4\ncamera 0 0 5 0 0 0 0 1 0 45\nmaxdepth 64\nspecular 0.9 0.9 0.9\n\
+                translucency 0.5\ndielectric 1.5\nsphere 0 0 0 1\nsphere 0 0 2.5 0.5\n\
+                sphere 0 0 -2.5 0.5\npoint 1 1 3 1 1 1\n";
+    let scene = compile(
+        &parse_str(text, Path::new("d.test"), &Limits::default()).unwrap(),
+        &CompileOptions::default(),
+    );
+    assert_eq!(rt::shade::split_gain(&scene), 1.0);
+    assert_eq!(rt::shade::split_floor(1.0, 40), rt::shade::MIN_SPLIT_THROUGHPUT);
+}
+
+/// A tiny image whose every pixel needs more than the cap: 65536 area-light samples make each
+/// secondary ray cost 65537 rays. The capped pixels are the same for every thread count and tile
+/// size, and the command line names the lines that cause it.
+#[test]
+fn pixels_over_the_ray_cap_stop_their_trees_and_name_the_lines() {
+    let text = "size 2 2\ncamera 0 0 5 0 0 0 0 1 0 10\nmaxdepth 64\nareasamples 65536\narea 1 1 3 0.2\n\
+                specular 0.9 0.9 0.9\ndiffuse 0.5 0.5 0.5\ntranslucency 0.5\ndielectric 1.5\n\
+                sphere 0 0 0 1\nsphere 0 0 2.5 0.5\nsphere 0 0 -2.5 0.5\noutput out.png\n";
+    let scene = compile(
+        &parse_str(text, Path::new("c.test"), &Limits::default()).unwrap(),
+        &CompileOptions::default(),
+    );
+    let a = render(&scene, &RenderOptions { threads: 2, ..RenderOptions::default() }, None, None).unwrap();
+    let b =
+        render(&scene, &RenderOptions { threads: 1, tile_size: 1, ..RenderOptions::default() }, None, None)
+            .unwrap();
+    assert_eq!(a.counts, b.counts);
+    assert_eq!(a.counts.capped, 4);
+    // Each secondary ray costs 65537 of the 1048576: at most 15 per pixel.
+    assert!(a.counts.reflection <= 4 * 15, "{:?}", a.counts);
+    assert!(rt::image_io::to_rgb8(&a.pixels) == rt::image_io::to_rgb8(&b.pixels));
+    let dir = TempDir::new("cap");
+    std::fs::write(dir.path().join("c.test"), text).unwrap();
+    let o = limited::rt_limited(dir.path(), &["c.test"], 60);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains(
+            "rt: warning: 4 pixels reached the cap of 1048576 rays per pixel (maxdepth 64 at line 3, \
+             translucent surfaces from line 10, mirrors from line 10, areasamples 65536 at line 4; \
+             area light at line 5); their deepest rays were not traced"
+        ),
+        "{}",
+        stderr(&o)
+    );
+}
+
+/// One shading point whose shadow rays alone pass the cap is refused before the render.
+#[test]
+fn a_shading_point_over_the_ray_cap_is_refused_before_the_render() {
+    let dir = TempDir::new("capstatic");
+    let mut text = format!("{HEADER}diffuse 1 1 1\nsphere 0 0 0 1\noutput out.png\nareasamples 65536\n");
+    for i in 0..16 {
+        text += &format!("area {i} 2 4 0.1\n");
+    }
+    std::fs::write(dir.path().join("s.test"), &text).unwrap();
+    limited::refused(
+        dir.path(),
+        &["s.test"],
+        30,
+        "s.test: 1048576 shadow rays per shading point (16 lights, 65536 samples per area light; \
+         areasamples 65536 at line 6; area lights at lines 7, 8, 9, 10, 11, 12, 13, 14, …) are \
+         over the cap of 1048576 rays per pixel",
+    );
+    assert_eq!(dir.names(), ["s.test"]);
 }

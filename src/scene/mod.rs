@@ -177,6 +177,8 @@ pub struct SceneDesc {
     pub height: u32,
     /// Depth of the ray tree, counting the primary ray: 1 means no reflection rays.
     pub max_depth: u32,
+    /// The line of the `maxdepth` command (0 if the scene has none), for messages.
+    pub max_depth_line: u32,
     /// `output` as written, relative to the scene file's folder, with its line.
     pub output: Option<(String, u32)>,
     pub camera: CameraDesc,

@@ -151,6 +151,7 @@ struct Parser {
     /// A `size` line was seen, good or bad (a bad one is reported on its line, not as missing).
     size_seen: bool,
     max_depth: u32,
+    max_depth_line: u32,
     output: Option<(String, u32)>,
     camera: Option<CameraDesc>,
     camera_seen: bool,
@@ -208,6 +209,7 @@ impl Parser {
             size: None,
             size_seen: false,
             max_depth: DEFAULT_MAX_DEPTH,
+            max_depth_line: 0,
             output: None,
             camera: None,
             camera_seen: false,
@@ -302,6 +304,7 @@ impl Parser {
                     return Err(invalid(format!("maxdepth must be from 1 to {max}, found {d}")));
                 }
                 self.max_depth = d as u32;
+                self.max_depth_line = line;
             }
             "output" => {
                 let [name] = count(args, signature)?;
@@ -766,6 +769,7 @@ impl Parser {
             width,
             height,
             max_depth: self.max_depth,
+            max_depth_line: self.max_depth_line,
             output: self.output,
             camera: self.camera.expect("checked above"),
             cameras: self.cameras,

@@ -122,6 +122,8 @@ pub struct RayCounts {
     pub primary: u64,
     pub shadow: u64,
     pub reflection: u64,
+    /// Pixels whose rays reached [`MAX_RAYS_PER_PIXEL`] (not rays; not in [`RayCounts::total`]).
+    pub capped: u64,
 }
 
 impl RayCounts {
@@ -133,6 +135,7 @@ impl RayCounts {
         self.primary += o.primary;
         self.shadow += o.shadow;
         self.reflection += o.reflection;
+        self.capped += o.capped;
     }
 }
 
@@ -204,20 +207,69 @@ pub fn scatter(
         let ray = Ray { origin, dir: r, t_min: 0.0, t_max: f32::INFINITY };
         out.reflected = Some((ray, PathState { throughput: mirror, ..*path }));
     }
-    if scene.features.translucency {
-        // Translucent surfaces split paths in two; without a floor on the weight the ray tree
-        // of facing translucent mirrors grows as 2^maxdepth.
-        let heavy = |p: &(Ray, PathState)| p.1.throughput.max_element() >= MIN_SPLIT_THROUGHPUT;
-        out.reflected = out.reflected.filter(heavy);
-        out.transmitted = out.transmitted.filter(heavy);
-    }
     out
 }
 
-/// In scenes with translucent materials, a secondary ray whose weight is below this in every
-/// channel is not traced: it could add at most a quarter of an 8-bit step to its pixel, and
-/// halving weights at every split bounds the ray tree to about 2¹⁰ rays per pixel.
+/// In scenes with translucent materials, a secondary ray at depth `k` whose weight is below
+/// `MIN_SPLIT_THROUGHPUT · gᵏ` in every channel is not traced ([`split_floor`]), where `g` is the
+/// scene's [`split_gain`] (1 unless some coefficient exceeds 1). A split never gives its two
+/// rays more than `g` times the parent's weight in any channel, so the weights of one pixel's
+/// rays at depth `k` sum to at most `gᵏ` per channel, and at most `3 / MIN_SPLIT_THROUGHPUT`
+/// (3072, [`MAX_LEVEL_WIDTH`]) of them pass the floor: the ray tree of a pixel is bounded
+/// whatever the coefficients. With `g = 1` a dropped ray could add at most a quarter of an 8-bit
+/// step to its pixel, and the image is what it was before the gain was introduced.
 pub const MIN_SPLIT_THROUGHPUT: f32 = 1.0 / 1024.0;
+
+/// Most rays of one pixel's ray tree at one depth in a translucent scene (see
+/// [`MIN_SPLIT_THROUGHPUT`]); 1 in other scenes, where a hit spawns at most one secondary ray.
+pub const MAX_LEVEL_WIDTH: u64 = 3 * 1024;
+
+/// The cap on the rays one pixel may trace beyond its primary ray and that ray's shadow rays:
+/// every secondary ray counts with the shadow rays its hit will queue ([`shadow_rays_per_point`]),
+/// the continuations of shadow rays through translucent surfaces (at most
+/// [`MAX_SHADOW_CROSSINGS`] each) do not. A secondary ray that
+/// would pass the cap is not traced; [`RayCounts::capped`] counts the pixels that reached it.
+/// The order in which one pixel's rays are spawned does not depend on the tile or the thread,
+/// so capped pixels are the same in every run.
+pub const MAX_RAYS_PER_PIXEL: u64 = 1 << 20;
+
+/// Shadow rays queued per shading point: one per light, `area_samples` per area light.
+pub fn shadow_rays_per_point(scene: &CompiledScene) -> u64 {
+    if !scene.features.shadows {
+        return 0;
+    }
+    let area = scene.lights.iter().filter(|l| matches!(l, Light::Area { .. })).count() as u64;
+    let other = scene.lights.len() as u64 - area;
+    other.saturating_add(area.saturating_mul(u64::from(scene.area_samples)))
+}
+
+/// The most a split multiplies a path's weight by, summed over the two rays it spawns, in any
+/// channel: `max((1 − t)·S + t)` over the scene's materials (`S` the largest specular channel,
+/// `t` the translucency; reflectance and transmittance share `t` between the two rays), and at
+/// least 1.
+pub fn split_gain(scene: &CompiledScene) -> f32 {
+    if !scene.features.translucency {
+        return 1.0;
+    }
+    let reflection = scene.features.reflection;
+    (0..scene.materials.len())
+        .map(|i| {
+            let t = scene.optics_of(i as u32).translucency;
+            let s = if reflection { scene.materials[i].specular.max_element() } else { 0.0 };
+            (1.0 - t) * s + t
+        })
+        .fold(1.0, f32::max)
+}
+
+/// The weight below which a ray at depth `depth` of a scene of gain `gain` is not traced.
+#[inline]
+pub fn split_floor(gain: f32, depth: u32) -> f32 {
+    if gain == 1.0 {
+        MIN_SPLIT_THROUGHPUT
+    } else {
+        MIN_SPLIT_THROUGHPUT * gain.powi(depth.min(i32::MAX as u32) as i32)
+    }
+}
 
 /// A hit to light: its surface, incoming direction, pixel, the throughput of its light terms and
 /// its diffuse colour (textured or not).
@@ -254,6 +306,10 @@ pub struct TileScratch {
     next_rays: Vec<Ray>,
     next_paths: Vec<PathState>,
     pixels: Vec<u32>,
+    /// What each pixel of the tile may still trace (see [`MAX_RAYS_PER_PIXEL`]).
+    budget: Vec<u32>,
+    /// The scene's [`split_gain`], computed at the first tile (keyed by the scene's address).
+    gain: Option<(usize, f32)>,
 }
 
 /// Renders one tile into `out` (linear RGB, row-major within the tile, unclamped).
@@ -278,6 +334,19 @@ pub fn shade_tile(
     counts.primary = s.rays.len() as u64;
     let secondary_rays = features.reflection || features.translucency;
     let inv_samples = 1.0 / scene.area_samples as f32;
+    let key = std::ptr::from_ref(scene) as usize;
+    let gain = match s.gain {
+        Some((k, g)) if k == key => g,
+        _ => {
+            let g = split_gain(scene);
+            s.gain = Some((key, g));
+            g
+        }
+    };
+    // A secondary ray costs itself and the shadow rays its hit queues.
+    let ray_cost = 1 + shadow_rays_per_point(scene);
+    s.budget.clear();
+    s.budget.resize(tile.pixel_count(), MAX_RAYS_PER_PIXEL as u32);
 
     for depth in 0..scene.max_depth {
         if s.rays.is_empty() {
@@ -286,6 +355,7 @@ pub fn shade_tile(
         let packing = if depth == 0 { packings.primary } else { packings.reflection };
         tracer.intersect(&s.rays, packing, &mut s.hits);
         let secondary = secondary_rays && depth + 1 < scene.max_depth;
+        let floor = split_floor(gain, depth + 1);
         s.shadow_rays.clear();
         s.shadow_paths.clear();
         s.shadow_targets.clear();
@@ -310,6 +380,20 @@ pub fn shade_tile(
             let sc = scatter(scene, &surface, d, path, secondary);
             out[path.pixel as usize] += sc.local * (ambient + m.emission);
             for (ray, next) in [sc.reflected, sc.transmitted].into_iter().flatten() {
+                // Translucent surfaces split paths in two: the floor bounds the tree.
+                if features.translucency && next.throughput.max_element() < floor {
+                    continue;
+                }
+                let budget = &mut s.budget[path.pixel as usize];
+                // Strictly below, so a budget spent by rays is never 0, the mark of a capped pixel.
+                if u64::from(*budget) <= ray_cost {
+                    if *budget != 0 {
+                        *budget = 0;
+                        counts.capped += 1;
+                    }
+                    continue;
+                }
+                *budget -= ray_cost as u32;
                 s.next_rays.push(ray);
                 s.next_paths.push(next);
             }
