@@ -79,7 +79,7 @@ fn main() -> ExitCode {
 /// Prints clap's help, version or usage error where clap would, with the status clap uses, or
 /// [`EXIT_OUTPUT`] when that stream cannot be written.
 fn clap_exit(e: &clap::Error) -> ExitCode {
-    let text = e.render().ansi().to_string();
+    let text = e.render().to_string();
     let written = if e.use_stderr() {
         std::io::stderr().lock().write_all(text.as_bytes())
     } else {
