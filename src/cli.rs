@@ -154,6 +154,11 @@ pub struct RenderArgs {
     /// Shadow samples per area light (overrides the scene's `areasamples`; default 16).
     #[arg(long, value_name = "N", value_parser = clap::value_parser!(u32).range(1..=65536))]
     pub area_samples: Option<u32>,
+    /// Samples per pixel, stratified (correlated multi-jittered per pixel) and the same for every
+    /// thread count and engine; 1 (the default) traces through pixel centres, the course's image.
+    /// Area lights take their samples per pixel sample.
+    #[arg(long, value_name = "N", default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=65536))]
+    pub spp: u32,
     /// Render only horizontal band K of N (1-based) into a partial PNG for `rt merge`
     /// (default name: the output's stem + `.part-K-of-N.png`).
     #[arg(long, value_name = "K/N", value_parser = parse_tile, conflicts_with = "crop")]

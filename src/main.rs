@@ -232,6 +232,7 @@ fn run(cli: Cli) -> Result<()> {
                     intersection: args.trace.intersection.into(),
                 },
                 area_samples: args.area_samples,
+                spp: args.spp,
                 part: match (args.tile, args.crop.as_deref()) {
                     (Some((index, count)), _) => Some(rt::render::Part::Band { index, count }),
                     (None, Some(&[x0, y0, x1, y1])) => {

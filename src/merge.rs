@@ -77,7 +77,7 @@ pub fn merge(parts: &[PathBuf], output: &Path) -> Result<Merged, MergeError> {
         }
         if info.scene != reference.scene {
             return Err(mismatch(format!(
-                "scene hash {:016x}, not {:016x} (another scene file or --area-samples)",
+                "scene hash {:016x}, not {:016x} (another scene file, camera, --spp or --area-samples)",
                 info.scene, reference.scene
             )));
         }

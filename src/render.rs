@@ -3,7 +3,7 @@
 use crate::compile::{CompileOptions, CompiledScene, compile};
 use crate::image_io::{self, ImageIoError};
 use crate::scene::{CameraDesc, Limits, SceneDesc, SceneErrors, parse_file};
-use crate::shade::{RayCounts, TileScratch, shade_tile, shadow_rays_per_point};
+use crate::shade::{PixelSample, RayCounts, TileScratch, shade_tile, shadow_rays_per_point};
 use crate::trace::stream::{Engine, Packings, Tracer};
 use crate::util::fs::{human_bytes, read_regular};
 use crate::util::rect::{PixelRect, tiles};
@@ -29,6 +29,8 @@ pub struct RenderOptions {
     pub part: Option<Part>,
     /// Which camera of the scene to render from (`--camera`, `--all-cameras`, `--view`).
     pub camera: CameraChoice,
+    /// Samples per pixel (`--spp`), at least 1; 1 traces through pixel centres (the course's image).
+    pub spp: u32,
 }
 
 /// Which camera a render looks through.
@@ -106,6 +108,7 @@ impl Default for RenderOptions {
             area_samples: None,
             part: None,
             camera: CameraChoice::Scene,
+            spp: 1,
         }
     }
 }
@@ -164,6 +167,7 @@ pub fn render(
         let mut tracer = Tracer::new(scene, options.engine);
         let mut scratch = TileScratch::default();
         let mut finished: Vec<(usize, Vec<Vec3>)> = Vec::new();
+        let mut sample_out = Vec::new();
         let mut counts = RayCounts::default();
         loop {
             if cancel.is_some_and(|c| c.load(Ordering::Relaxed)) {
@@ -172,7 +176,23 @@ pub fn render(
             let t = next.fetch_add(1, Ordering::Relaxed);
             let Some(tile) = tiles.get(t) else { break };
             let mut out = Vec::new();
-            counts.add(&shade_tile(&mut tracer, &options.packings, tile, &mut scratch, &mut out));
+            let spp = options.spp.max(1);
+            for index in 0..spp {
+                let sample = PixelSample { index, count: spp };
+                let into = if index == 0 { &mut out } else { &mut sample_out };
+                counts.add(&shade_tile(&mut tracer, &options.packings, tile, sample, &mut scratch, into));
+                if index > 0 {
+                    for (sum, c) in out.iter_mut().zip(&sample_out) {
+                        *sum += *c;
+                    }
+                }
+            }
+            if spp > 1 {
+                let scale = 1.0 / spp as f32;
+                for c in &mut out {
+                    *c *= scale;
+                }
+            }
             finished.push((t, out));
             let n = done.fetch_add(1, Ordering::Relaxed) + 1;
             if let Some(p) = progress {
@@ -617,7 +637,7 @@ pub fn render_file(
                     width: scene.width,
                     height: scene.height,
                     region,
-                    scene: scene_fingerprint(scene_path, &scene),
+                    scene: scene_fingerprint(scene_path, &scene, options.spp.max(1)),
                 };
                 image_io::write_partial(&output, &info, &rgb)?
             }
@@ -671,7 +691,7 @@ fn tree_lines(desc: &SceneDesc, override_samples: Option<u32>) -> String {
 
 /// A 64-bit FNV-1a hash of the scene file and of the settings that change pixels, recorded in
 /// partial images so that `rt merge` refuses parts of different renders.
-fn scene_fingerprint(scene_path: &Path, scene: &CompiledScene) -> u64 {
+fn scene_fingerprint(scene_path: &Path, scene: &CompiledScene, spp: u32) -> u64 {
     let mut h: u64 = 0xcbf2_9ce4_8422_2325;
     let mut eat = |bytes: &[u8]| {
         for &b in bytes {
@@ -680,6 +700,7 @@ fn scene_fingerprint(scene_path: &Path, scene: &CompiledScene) -> u64 {
     };
     eat(&read_regular(scene_path).unwrap_or_default());
     eat(&scene.area_samples.to_le_bytes());
+    eat(&spp.to_le_bytes());
     // The camera (`--camera`, `--view`): its basis and field of view.
     let c = &scene.camera;
     for v in [c.eye, c.u, c.v, c.w] {

@@ -51,11 +51,25 @@ pub const BLOCK: (u32, u32) = (4, 2);
 /// Appends the primary rays of `tile` to `rays` and the tile-local index of each ray's pixel
 /// (`(y - y0) · width + (x - x0)`) to `pixels`.
 pub fn primary_rays(camera: &Camera, tile: &PixelRect, rays: &mut Vec<Ray>, pixels: &mut Vec<u32>) {
+    primary_rays_for(camera, tile, |_, _| (0.5, 0.5), rays, pixels)
+}
+
+/// [`primary_rays`] through point `offset(x, y)` of each pixel (x, y), in [0, 1)² from the pixel's
+/// top left corner: one sample of each pixel (`--spp`, see `shade::PixelSample`).
+#[inline]
+pub fn primary_rays_for(
+    camera: &Camera,
+    tile: &PixelRect,
+    offset: impl Fn(u32, u32) -> (f32, f32),
+    rays: &mut Vec<Ray>,
+    pixels: &mut Vec<u32>,
+) {
     for by in (tile.y0..tile.y1).step_by(BLOCK.1 as usize) {
         for bx in (tile.x0..tile.x1).step_by(BLOCK.0 as usize) {
             for y in by..(by + BLOCK.1).min(tile.y1) {
                 for x in bx..(bx + BLOCK.0).min(tile.x1) {
-                    let dir = camera.direction(x as f32 + 0.5, y as f32 + 0.5);
+                    let (dx, dy) = offset(x, y);
+                    let dir = camera.direction(x as f32 + dx, y as f32 + dy);
                     rays.push(Ray { origin: camera.eye, dir, t_min: 0.0, t_max: f32::INFINITY });
                     pixels.push((y - tile.y0) * tile.width() + (x - tile.x0));
                 }

@@ -24,7 +24,37 @@
 pub mod light;
 pub mod optics;
 
-use crate::compile::camera::primary_rays;
+/// Which of a pixel's samples a pass traces (`--spp`): sample `index` of `count`.
+///
+/// With one sample per pixel (the course's image) the ray passes through the pixel centre. With
+/// `n` samples, sample `k` of pixel (x, y) is point `k` of a correlated multi-jittered pattern of
+/// `n` points (Kensler, "Correlated Multi-Jittered Sampling", Pixar 2013) chosen by a hash of the
+/// pixel alone: stratified in 2D and in each axis, and the same whatever the tile, thread or engine.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct PixelSample {
+    pub index: u32,
+    pub count: u32,
+}
+
+impl PixelSample {
+    /// The one sample of the course's image: through the pixel centre.
+    pub const CENTRE: PixelSample = PixelSample { index: 0, count: 1 };
+
+    /// The sample's position in pixel (x, y), in [0, 1)² from the pixel's top left corner.
+    #[inline]
+    pub fn offset(&self, x: u32, y: u32) -> (f32, f32) {
+        if self.count <= 1 {
+            return (0.5, 0.5);
+        }
+        let [u, v] = light::cmj(self.index, self.count, light::hash(&[x, y, PIXEL_SALT]));
+        (u, v)
+    }
+}
+
+/// Keeps the pixel patterns apart from the area-light patterns, which hash the pixel too.
+const PIXEL_SALT: u32 = 0x5bd1_e995;
+
+use crate::compile::camera::primary_rays_for;
 use crate::compile::{CompiledScene, Light, NO_HIT};
 use crate::trace::sphere::Sph;
 use crate::trace::stream::{Packing, Packings, Tracer};
@@ -312,11 +342,14 @@ pub struct TileScratch {
     gain: Option<(usize, f32)>,
 }
 
-/// Renders one tile into `out` (linear RGB, row-major within the tile, unclamped).
+/// Renders one sample of each pixel of a tile into `out` (linear RGB, row-major within the tile,
+/// unclamped). Area lights take `areasamples` samples per pixel sample, from patterns that differ
+/// per pixel sample when there are several.
 pub fn shade_tile(
     tracer: &mut Tracer,
     packings: &Packings,
     tile: &PixelRect,
+    sample: PixelSample,
     s: &mut TileScratch,
     out: &mut Vec<Vec3>,
 ) -> RayCounts {
@@ -328,7 +361,7 @@ pub fn shade_tile(
 
     s.rays.clear();
     s.pixels.clear();
-    primary_rays(&scene.camera, tile, &mut s.rays, &mut s.pixels);
+    primary_rays_for(&scene.camera, tile, |x, y| sample.offset(x, y), &mut s.rays, &mut s.pixels);
     s.paths.clear();
     s.paths.extend(s.pixels.iter().map(|&pixel| PathState { pixel, throughput: Vec3::ONE, medium: 1.0 }));
     counts.primary = s.rays.len() as u64;
@@ -410,7 +443,12 @@ pub fn shade_tile(
                     for lit in &s.surfaces {
                         let m = &scene.materials[lit.surface.material as usize];
                         let (x, y) = (lit.pixel % tile.width(), lit.pixel / tile.width());
-                        let pattern = light::hash(&[tile.x0 + x, tile.y0 + y, index as u32, depth]);
+                        let (px, py) = (tile.x0 + x, tile.y0 + y);
+                        let pattern = if sample.count <= 1 {
+                            light::hash(&[px, py, index as u32, depth])
+                        } else {
+                            light::hash(&[px, py, index as u32, depth, sample.index])
+                        };
                         for k in 0..n {
                             let xi = light::cmj(k, n, pattern);
                             let ls =
