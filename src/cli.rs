@@ -94,6 +94,8 @@ pub enum Command {
     /// Assemble partial images (from --tile or --crop) into the full image.
     Merge(MergeArgs),
     /// Compare image A with reference B: RMSE, PSNR, relative MSE, share of pixels over a threshold.
+    /// With --max-rmse, --max-share-over or --min-psnr: exit status 1 when a limit is exceeded,
+    /// 0 otherwise; 2 for usage and I/O errors.
     Diff(DiffArgs),
 }
 
@@ -109,6 +111,38 @@ pub struct DiffArgs {
     /// Channel difference (8-bit units) above which a pixel counts as differing.
     #[arg(long, default_value_t = 8)]
     pub threshold: u8,
+    /// Exit with status 1 if the RMSE (8-bit units) is above this.
+    #[arg(long, value_name = "RMSE", value_parser = parse_non_negative)]
+    pub max_rmse: Option<f64>,
+    /// Exit with status 1 if more than P percent of pixels differ by more than T (8-bit units) in
+    /// some channel; may be given several times.
+    #[arg(long, value_name = "T:P", value_parser = parse_share_over)]
+    pub max_share_over: Vec<(u8, f64)>,
+    /// Exit with status 1 if the PSNR (dB) is below this.
+    #[arg(long, value_name = "DB", value_parser = parse_non_negative)]
+    pub min_psnr: Option<f64>,
+    /// Print the measures and the gates as one JSON object.
+    #[arg(long)]
+    pub json: bool,
+}
+
+fn parse_non_negative(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(v) if v >= 0.0 && v.is_finite() => Ok(v),
+        _ => Err(format!("expected a non-negative number, found `{s}`")),
+    }
+}
+
+/// `T:P`: channel threshold T (0 to 255), share P in percent (0 to 100).
+fn parse_share_over(s: &str) -> Result<(u8, f64), String> {
+    let (t, p) = s.split_once(':').ok_or("expected T:P, e.g. 16:0.5 (threshold 16, at most 0.5%)")?;
+    let t: u8 =
+        t.trim().parse().map_err(|_| format!("threshold `{t}` is not a whole number from 0 to 255"))?;
+    let p = parse_non_negative(p.trim().trim_end_matches('%'))?;
+    if p > 100.0 {
+        return Err(format!("P is a percentage from 0 to 100, found {p}"));
+    }
+    Ok((t, p))
 }
 
 /// Options shared by rendering and benchmarking.

@@ -129,6 +129,113 @@ pub struct FileDiff {
     pub comparison: Comparison,
     /// Mean FLIP error ([`flip_mean`]).
     pub flip: f32,
+    /// `worst[d]`: pixels whose largest channel difference is `d` (8-bit units).
+    pub worst: Box<[u64; 256]>,
+}
+
+impl FileDiff {
+    /// Share of pixels, in [0, 1], whose largest channel difference exceeds `threshold`.
+    pub fn share_over(&self, threshold: u8) -> f64 {
+        let over: u64 = self.worst[usize::from(threshold) + 1..].iter().sum();
+        over as f64 / (u64::from(self.width) * u64::from(self.height)).max(1) as f64
+    }
+
+    /// Each gate with the measured value and whether it holds.
+    pub fn check(&self, gates: &[Gate]) -> Vec<GateResult> {
+        gates
+            .iter()
+            .map(|&gate| {
+                let (value, pass) = match gate {
+                    Gate::MaxRmse(max) => (self.comparison.rmse, self.comparison.rmse <= max),
+                    Gate::MinPsnr(min) => (self.comparison.psnr(), self.comparison.psnr() >= min),
+                    Gate::MaxShareOver { threshold, percent } => {
+                        let share = 100.0 * self.share_over(threshold);
+                        (share, share <= percent)
+                    }
+                };
+                GateResult { gate, value, pass }
+            })
+            .collect()
+    }
+
+    /// The report and the gates as one JSON object (`rt diff --json`); infinite PSNR is `null`.
+    pub fn json(&self, results: &[GateResult]) -> String {
+        let c = &self.comparison;
+        let num = |v: f64| if v.is_finite() { format!("{v}") } else { "null".to_string() };
+        let gates: Vec<String> = results
+            .iter()
+            .map(|r| {
+                let limit = match r.gate {
+                    Gate::MaxRmse(m) => format!("\"gate\":\"max_rmse\",\"limit\":{}", num(m)),
+                    Gate::MinPsnr(m) => format!("\"gate\":\"min_psnr\",\"limit\":{}", num(m)),
+                    Gate::MaxShareOver { threshold, percent } => format!(
+                        "\"gate\":\"max_share_over\",\"threshold\":{threshold},\"limit\":{}",
+                        num(percent)
+                    ),
+                };
+                format!("{{{limit},\"value\":{},\"pass\":{}}}", num(r.value), r.pass)
+            })
+            .collect();
+        format!(
+            "{{\"width\":{},\"height\":{},\"rmse\":{},\"psnr\":{},\"rel_mse\":{},\"max_diff\":{},\
+             \"flip\":{},\"threshold\":{},\"over_percent\":{},\"gates\":[{}],\"pass\":{}}}\n",
+            self.width,
+            self.height,
+            num(c.rmse),
+            num(c.psnr()),
+            num(c.rel_mse),
+            c.max_diff,
+            num(f64::from(self.flip)),
+            self.threshold,
+            num(100.0 * c.over_fraction()),
+            gates.join(","),
+            results.iter().all(|r| r.pass)
+        )
+    }
+}
+
+/// A limit `rt diff` holds the images to (`--max-rmse`, `--min-psnr`, `--max-share-over`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Gate {
+    /// RMSE in 8-bit units at most this.
+    MaxRmse(f64),
+    /// PSNR in dB at least this.
+    MinPsnr(f64),
+    /// At most `percent` % of pixels with some channel off by more than `threshold` (8-bit units).
+    MaxShareOver { threshold: u8, percent: f64 },
+}
+
+impl std::fmt::Display for Gate {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match *self {
+            Gate::MaxRmse(m) => write!(f, "rmse <= {m}"),
+            Gate::MinPsnr(m) => write!(f, "psnr >= {m} dB"),
+            Gate::MaxShareOver { threshold, percent } => {
+                write!(f, "pixels over {threshold} <= {percent}%")
+            }
+        }
+    }
+}
+
+/// A gate with what was measured.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct GateResult {
+    pub gate: Gate,
+    /// RMSE, PSNR (dB) or share over (percent), as the gate measures.
+    pub value: f64,
+    pub pass: bool,
+}
+
+impl std::fmt::Display for GateResult {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let verdict = if self.pass { "pass" } else { "FAIL" };
+        let value = match self.gate {
+            Gate::MaxRmse(_) => format!("{:.4}", self.value),
+            Gate::MinPsnr(_) => format!("{:.2} dB", self.value),
+            Gate::MaxShareOver { .. } => format!("{:.4}%", self.value),
+        };
+        write!(f, "{verdict:<11} {} (measured {value})", self.gate)
+    }
 }
 
 impl std::fmt::Display for FileDiff {
@@ -187,7 +294,12 @@ pub fn diff_files(
             .map_err(|source| DiffError::Write { path: out.to_path_buf(), source })?;
     }
     let flip = flip_mean(ia.as_raw(), ib.as_raw(), w, h);
-    Ok(FileDiff { width: w, height: h, threshold, comparison, flip })
+    let mut worst = Box::new([0u64; 256]);
+    for (pa, pb) in ia.as_raw().chunks_exact(3).zip(ib.as_raw().chunks_exact(3)) {
+        let e = (0..3).map(|c| pa[c].abs_diff(pb[c])).max().unwrap_or(0);
+        worst[usize::from(e)] += 1;
+    }
+    Ok(FileDiff { width: w, height: h, threshold, comparison, flip, worst })
 }
 
 /// The mean LDR-FLIP error of `test` against `reference` (8-bit sRGB, interleaved), in [0, 1].

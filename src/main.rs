@@ -104,6 +104,11 @@ fn print_out(text: &str) -> Result<(), OutputFailed> {
     out.write_all(text.as_bytes()).and_then(|()| out.flush()).map_err(OutputFailed)
 }
 
+/// `rt diff` found the images further apart than a gate allows (exit status 1).
+#[derive(Debug, thiserror::Error)]
+#[error("{0} of the diff's limits exceeded")]
+struct GatesFailed(usize);
+
 /// Prints an error on stderr: scene errors one per line as `file:line: command: message` (the
 /// form editors jump to), anything else as one `rt: ` line with its causes.
 /// A standard error that cannot be written (closed, full) is ignored: the exit status still tells.
@@ -148,6 +153,9 @@ fn is_bad_input(e: &anyhow::Error) -> bool {
     // `RenderError` wraps these as its source, so they show up in the chain.
     e.chain().any(|c| {
         c.downcast_ref::<SceneErrors>().is_some()
+            // `rt diff`: unreadable images, different sizes, a heatmap it cannot write (status 1
+            // is for images that fail a limit).
+            || c.downcast_ref::<rt::compare::DiffError>().is_some()
             || matches!(
                 c.downcast_ref::<ImageIoError>(),
                 Some(
@@ -176,9 +184,34 @@ fn is_bad_input(e: &anyhow::Error) -> bool {
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Some(Command::Diff(args)) => {
+            use rt::compare::Gate;
             let d = rt::compare::diff_files(&args.a, &args.b, args.threshold, args.heatmap.as_deref())?;
-            print_out(&format!("{d}\n"))?;
-            Ok(())
+            let gates: Vec<Gate> = args
+                .max_rmse
+                .map(Gate::MaxRmse)
+                .into_iter()
+                .chain(
+                    args.max_share_over
+                        .iter()
+                        .map(|&(threshold, percent)| Gate::MaxShareOver { threshold, percent }),
+                )
+                .chain(args.min_psnr.map(Gate::MinPsnr))
+                .collect();
+            let results = d.check(&gates);
+            if args.json {
+                print_out(&d.json(&results))?;
+            } else {
+                let mut text = format!("{d}\n");
+                for r in &results {
+                    text.push_str(&format!("{r}\n"));
+                }
+                print_out(&text)?;
+            }
+            if results.iter().all(|r| r.pass) {
+                Ok(())
+            } else {
+                Err(GatesFailed(results.iter().filter(|r| !r.pass).count()).into())
+            }
         }
         Some(Command::Merge(args)) => {
             let merged = rt::merge::merge(&args.parts, &args.output)?;
