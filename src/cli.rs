@@ -105,8 +105,9 @@ pub struct DiffArgs {
     pub a: PathBuf,
     /// The reference image.
     pub b: PathBuf,
-    /// Write an error heatmap here (black = equal, white = 4 × threshold or more).
-    #[arg(long, value_name = "OUT.png")]
+    /// Write an error heatmap here (black = equal, white = 4 × threshold or more); the extension
+    /// picks the format, as for renders.
+    #[arg(long, value_name = "FILE")]
     pub heatmap: Option<PathBuf>,
     /// Channel difference (8-bit units) above which a pixel counts as differing.
     #[arg(long, default_value_t = 8)]
@@ -167,7 +168,8 @@ pub struct TraceArgs {
 pub struct RenderArgs {
     /// The scene file.
     pub scene: Option<PathBuf>,
-    /// Write the image here instead of the scene's `output` (.png or .ppm).
+    /// Write the image here instead of the scene's `output`: .png or .ppm (8-bit, the course's
+    /// truncation), .exr or .pfm (linear 32-bit float, unclamped).
     #[arg(long, short = 'o')]
     pub output: Option<PathBuf>,
     /// Print nothing but errors.

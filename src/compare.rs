@@ -263,8 +263,9 @@ pub enum DiffError {
     Read { path: std::path::PathBuf, source: image::ImageError },
     #[error("the images differ in size: {0}x{1} against {2}x{3}")]
     Size(u32, u32, u32, u32),
-    #[error("cannot write heatmap {path}: {source}")]
-    Write { path: std::path::PathBuf, source: image::ImageError },
+    /// The heatmap's name has an unknown extension, or it cannot be written.
+    #[error("heatmap: {0}")]
+    Heatmap(#[from] crate::image_io::ImageIoError),
 }
 
 /// Compares image file `a` with reference `b` (any format the `image` crate reads), optionally
@@ -280,6 +281,9 @@ pub fn diff_files(
             .map(|i| i.to_rgb8())
             .map_err(|source| DiffError::Read { path: p.to_path_buf(), source })
     };
+    if let Some(out) = heatmap_out {
+        crate::image_io::format_for(out)?;
+    }
     let (ia, ib) = (load(a)?, load(b)?);
     if ia.dimensions() != ib.dimensions() {
         return Err(DiffError::Size(ia.width(), ia.height(), ib.width(), ib.height()));
@@ -288,10 +292,7 @@ pub fn diff_files(
     let comparison = compare(ia.as_raw(), ib.as_raw(), w, h, threshold, false);
     if let Some(out) = heatmap_out {
         let map = heatmap(ia.as_raw(), ib.as_raw(), w, h, threshold.saturating_mul(4).max(1));
-        image::RgbImage::from_raw(w, h, map)
-            .expect("heatmap size")
-            .save(out)
-            .map_err(|source| DiffError::Write { path: out.to_path_buf(), source })?;
+        crate::image_io::write_rgb8(out, w, h, &map)?;
     }
     let flip = flip_mean(ia.as_raw(), ib.as_raw(), w, h);
     let mut worst = Box::new([0u64; 256]);

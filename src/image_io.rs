@@ -1,7 +1,10 @@
-//! The image at the end of the pipeline: linear RGB → 8 bits → PNG or PPM on disk.
+//! The image at the end of the pipeline: linear RGB → PNG or PPM (8 bits) or OpenEXR or PFM
+//! (32-bit float, linear, unclamped) on disk.
 //!
-//! Conversion follows the course: clamp each channel to [0, 1], scale by 255 and truncate (0.7 is
-//! stored as 178). A file is written under a temporary name in the destination folder and renamed
+//! One rule for every image rt writes (renders, `rt merge`, `rt diff --heatmap`): the extension
+//! picks the format ([`format_for`]), and an unknown one is refused before any work. 8-bit
+//! conversion follows the course: clamp each channel to [0, 1], scale by 255 and truncate (0.7 is
+//! stored as 178). Float formats hold the renderer's values as they are. A file is written under a temporary name in the destination folder and renamed
 //! into place only once complete, so an existing image is never left half-written.
 
 use glam::Vec3;
@@ -12,7 +15,7 @@ use std::path::{Path, PathBuf};
 
 #[derive(Debug, thiserror::Error)]
 pub enum ImageIoError {
-    #[error("{}: unsupported image type {} (expected .png or .ppm)", .path.display(), if .ext.is_empty() { "(no extension)".to_string() } else { format!("`.{}`", .ext) })]
+    #[error("{}: unsupported image type {} (expected .png or .ppm for 8 bits, .exr or .pfm for linear float)", .path.display(), if .ext.is_empty() { "(no extension)".to_string() } else { format!("`.{}`", .ext) })]
     UnsupportedFormat { path: PathBuf, ext: String },
     #[error("cannot write image {path}: {source}")]
     Write {
@@ -51,31 +54,97 @@ pub fn to_rgb8(pixels: &[Vec3]) -> Vec<u8> {
     pixels.iter().flat_map(|p| [to_u8(p.x), to_u8(p.y), to_u8(p.z)]).collect()
 }
 
-/// The format for a file name, from its extension.
-pub fn format_for(path: &Path) -> Result<ImageFormat, ImageIoError> {
+/// The image formats rt writes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum OutputFormat {
+    /// `.png`: 8-bit RGB.
+    Png,
+    /// `.ppm`: binary PPM (`P6`, maxval 255).
+    Ppm,
+    /// `.exr`: OpenEXR, 32-bit float RGB, linear (the `image` crate's encoder).
+    Exr,
+    /// `.pfm`: Portable Float Map (`PF`), 32-bit float RGB little-endian, rows bottom to top.
+    Pfm,
+}
+
+impl OutputFormat {
+    /// Whether the format holds linear floats (unclamped, unquantised) rather than 8 bits.
+    pub fn is_float(self) -> bool {
+        matches!(self, OutputFormat::Exr | OutputFormat::Pfm)
+    }
+}
+
+/// The format for a file name, from its extension (any case).
+pub fn format_for(path: &Path) -> Result<OutputFormat, ImageIoError> {
     let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
     match ext.as_str() {
-        "png" => Ok(ImageFormat::Png),
-        "ppm" => Ok(ImageFormat::Pnm),
+        "png" => Ok(OutputFormat::Png),
+        "ppm" => Ok(OutputFormat::Ppm),
+        "exr" => Ok(OutputFormat::Exr),
+        "pfm" => Ok(OutputFormat::Pfm),
         _ => Err(ImageIoError::UnsupportedFormat { path: path.to_path_buf(), ext }),
     }
 }
 
-/// Writes 8-bit RGB to `path` (PNG or binary PPM by extension) through a temporary file that is
+/// Writes a render (linear RGB, row-major from the top left) in the format of `path`'s
+/// extension: 8 bits with the course's truncation, or the floats as they are; atomically like
+/// [`write_rgb8`].
+pub fn write_image(path: &Path, width: u32, height: u32, pixels: &[Vec3]) -> Result<(), ImageIoError> {
+    match format_for(path)? {
+        OutputFormat::Png | OutputFormat::Ppm => write_rgb8(path, width, height, &to_rgb8(pixels)),
+        format => {
+            let floats: Vec<f32> = pixels.iter().flat_map(|p| p.to_array()).collect();
+            write_float(path, format, width, height, &floats)
+        }
+    }
+}
+
+/// Writes 8-bit RGB to `path` in the format of its extension through a temporary file that is
 /// renamed into place when complete; on any error the temporary is removed and `path` untouched.
+/// A float format gets the values divided by 255.
 pub fn write_rgb8(path: &Path, width: u32, height: u32, rgb: &[u8]) -> Result<(), ImageIoError> {
     let format = format_for(path)?;
+    if format.is_float() {
+        let floats: Vec<f32> = rgb.iter().map(|&c| f32::from(c) / 255.0).collect();
+        return write_float(path, format, width, height, &floats);
+    }
     write_atomically(path, |w| {
         let color = image::ExtendedColorType::Rgb8;
-        let encoded = if format == ImageFormat::Pnm {
+        let encoded = if format == OutputFormat::Ppm {
             // Binary PPM (P6); the crate's default PNM subtype would be PAM (P7).
             PnmEncoder::new(w)
                 .with_subtype(PnmSubtype::Pixmap(SampleEncoding::Binary))
                 .write_image(rgb, width, height, color)
         } else {
-            image::write_buffer_with_format(w, rgb, width, height, color, format)
+            image::write_buffer_with_format(w, rgb, width, height, color, ImageFormat::Png)
         };
         encoded.map_err(|source| ImageIoError::Encode { path: path.to_path_buf(), source })
+    })
+}
+
+/// Writes interleaved float RGB as OpenEXR or PFM, atomically.
+fn write_float(
+    path: &Path,
+    format: OutputFormat,
+    width: u32,
+    height: u32,
+    rgb: &[f32],
+) -> Result<(), ImageIoError> {
+    write_atomically(path, |w| match format {
+        OutputFormat::Exr => image::codecs::openexr::OpenExrEncoder::new(w)
+            .write_image(bytemuck::cast_slice(rgb), width, height, image::ExtendedColorType::Rgb32F)
+            .map_err(|source| ImageIoError::Encode { path: path.to_path_buf(), source }),
+        _ => {
+            use std::io::Write;
+            let write_err = |source| ImageIoError::Write { path: path.to_path_buf(), source };
+            // A negative scale says little-endian; rows run from the bottom of the image up.
+            write!(w, "PF\n{width} {height}\n-1.0\n").map_err(write_err)?;
+            for row in rgb.chunks_exact(width as usize * 3).rev() {
+                let bytes: Vec<u8> = row.iter().flat_map(|v| v.to_le_bytes()).collect();
+                w.write_all(&bytes).map_err(write_err)?;
+            }
+            Ok(())
+        }
     })
 }
 
@@ -163,7 +232,7 @@ impl PartInfo {
 /// A partial image's name must end in `.png`.
 pub fn check_partial_name(path: &Path) -> Result<(), ImageIoError> {
     match format_for(path) {
-        Ok(ImageFormat::Png) => Ok(()),
+        Ok(OutputFormat::Png) => Ok(()),
         _ => Err(ImageIoError::PartialNotPng { path: path.to_path_buf() }),
     }
 }

@@ -170,13 +170,14 @@ fn is_bad_input(e: &anyhow::Error) -> bool {
                     RenderError::Part { .. }
                         | RenderError::TooManySamples { .. }
                         | RenderError::Camera { .. }
+                        | RenderError::OutputPlace { .. }
                         | RenderError::TooManyRays { .. }
                 )
             )
             || matches!(
                 c.downcast_ref::<rt::merge::MergeError>(),
                 Some(rt::merge::MergeError::Mismatch { .. } | rt::merge::MergeError::Overlap { .. })
-                    | Some(rt::merge::MergeError::Gap { .. })
+                    | Some(rt::merge::MergeError::Gap { .. } | rt::merge::MergeError::FloatOutput(_))
             )
     })
 }

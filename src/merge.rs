@@ -26,6 +26,13 @@ pub enum MergeError {
     Gap { missing: u64, width: u32, height: u32, x: u32, y: u32 },
     #[error("no partial images given")]
     Empty,
+    /// Partial images hold 8-bit pixels, so a float image merged from them would not be a float render.
+    #[error(
+        "{}: rt merge writes .png or .ppm: partial images hold 8-bit pixels (render the whole image \
+         to get .exr or .pfm)",
+        .0.display()
+    )]
+    FloatOutput(PathBuf),
 }
 
 /// What was merged.
@@ -39,7 +46,9 @@ pub struct Merged {
 /// Reads, checks and assembles `parts`, and writes the full image to `output` (PNG or PPM by
 /// extension, atomically).
 pub fn merge(parts: &[PathBuf], output: &Path) -> Result<Merged, MergeError> {
-    image_io::format_for(output)?;
+    if image_io::format_for(output)?.is_float() {
+        return Err(MergeError::FloatOutput(output.to_path_buf()));
+    }
     let max_pixels = Limits::default().max_pixels;
     let mut first: Option<(PathBuf, PartInfo)> = None;
     let mut image: Vec<u8> = Vec::new();

@@ -316,6 +316,10 @@ pub enum RenderError {
     /// A `--tile` or `--crop` that does not fit the image.
     #[error("{}: {message}", .scene.display())]
     Part { scene: PathBuf, message: String },
+    /// The image's folder is missing or not a folder, or the image's name is a folder: found before
+    /// the render, not after it.
+    #[error("{}: {message}", .path.display())]
+    OutputPlace { path: PathBuf, message: String },
     /// A `--camera N` the scene does not have.
     #[error("{}: {message}", .scene.display())]
     Camera { scene: PathBuf, message: String },
@@ -505,6 +509,21 @@ impl std::fmt::Display for Summary {
     }
 }
 
+/// Checks, before any rendering, that `output` can be created: its folder exists and is a
+/// folder, and `output` itself is not a folder.
+pub fn check_output_folder(output: &Path) -> Result<(), RenderError> {
+    let place = |message: String| RenderError::OutputPlace { path: output.to_path_buf(), message };
+    if output.is_dir() {
+        return Err(place("is a folder; name an image file (.png, .ppm, .exr or .pfm)".to_string()));
+    }
+    let dir = output.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    match std::fs::metadata(dir) {
+        Ok(m) if m.is_dir() => Ok(()),
+        Ok(_) => Err(place(format!("{} is not a folder", dir.display()))),
+        Err(e) => Err(place(format!("cannot write into folder {}: {e}", dir.display()))),
+    }
+}
+
 /// The cameras a choice renders from: each with its 1-based number among the file's camera
 /// positions when there are several images to name (`--all-cameras`), or why the choice fails.
 pub fn chosen_cameras(
@@ -591,6 +610,7 @@ pub fn render_file(
         })
         .collect();
     for output in &outputs {
+        check_output_folder(output)?;
         if part.is_some() {
             image_io::check_partial_name(output)?;
         } else {
@@ -630,9 +650,9 @@ pub fn render_file(
             return Err(RenderError::Cancelled(output));
         };
         let written = Instant::now();
-        let rgb = image_io::to_rgb8(&rendered.pixels);
         match part {
             Some(region) => {
+                let rgb = image_io::to_rgb8(&rendered.pixels);
                 let info = image_io::PartInfo {
                     width: scene.width,
                     height: scene.height,
@@ -641,7 +661,7 @@ pub fn render_file(
                 };
                 image_io::write_partial(&output, &info, &rgb)?
             }
-            None => image_io::write_rgb8(&output, rendered.width, rendered.height, &rgb)?,
+            None => image_io::write_image(&output, rendered.width, rendered.height, &rendered.pixels)?,
         }
         summaries.push(Summary {
             output,
