@@ -166,8 +166,9 @@ pub struct TraceArgs {
 
 #[derive(Args, Debug)]
 pub struct RenderArgs {
-    /// The scene file.
-    pub scene: Option<PathBuf>,
+    /// The scene files: each is rendered in turn, one summary line per image.
+    #[arg(value_name = "SCENE")]
+    pub scenes: Vec<PathBuf>,
     /// Write the image here instead of the scene's `output`: .png or .ppm (8-bit, the course's
     /// truncation), .exr or .pfm (linear 32-bit float, unclamped).
     #[arg(long, short = 'o')]

@@ -104,6 +104,16 @@ fn print_out(text: &str) -> Result<(), OutputFailed> {
     out.write_all(text.as_bytes()).and_then(|()| out.flush()).map_err(OutputFailed)
 }
 
+/// Some of several scenes failed (each was reported as it failed).
+#[derive(Debug, thiserror::Error)]
+#[error("{failed} of {total} scenes failed")]
+struct ScenesFailed {
+    failed: usize,
+    total: usize,
+    /// Every failure was bad input (exit status 2, else 1).
+    bad_input: bool,
+}
+
 /// `rt diff` found the images further apart than a gate allows (exit status 1).
 #[derive(Debug, thiserror::Error)]
 #[error("{0} of the diff's limits exceeded")]
@@ -153,6 +163,7 @@ fn is_bad_input(e: &anyhow::Error) -> bool {
     // `RenderError` wraps these as its source, so they show up in the chain.
     e.chain().any(|c| {
         c.downcast_ref::<SceneErrors>().is_some()
+            || c.downcast_ref::<ScenesFailed>().is_some_and(|f| f.bad_input)
             // `rt diff`: unreadable images, different sizes, a heatmap it cannot write (status 1
             // is for images that fail a limit).
             || c.downcast_ref::<rt::compare::DiffError>().is_some()
@@ -246,12 +257,20 @@ fn run(cli: Cli) -> Result<()> {
         None => {
             stop_render_on_signals();
             let args = cli.render;
-            let Some(scene) = args.scene else {
+            if args.scenes.is_empty() {
                 // A usage error: clap prints it with the usage line and exits with status 2.
                 Cli::command()
                     .error(clap::error::ErrorKind::MissingRequiredArgument, "no scene file given")
                     .exit();
-            };
+            }
+            if args.scenes.len() > 1 && args.output.is_some() {
+                Cli::command()
+                    .error(
+                        clap::error::ErrorKind::ArgumentConflict,
+                        "-o names one image; with several scenes each goes to its own `output`",
+                    )
+                    .exit();
+            }
             let options = RenderOptions {
                 threads: args.trace.threads.unwrap_or_else(default_threads),
                 engine: args.engine.into(),
@@ -303,22 +322,46 @@ fn run(cli: Cli) -> Result<()> {
             };
             let progress: Option<&(dyn Fn(usize, usize) + Sync)> =
                 if bar.is_some() { Some(&progress) } else { None };
-            let result = render_file(&scene, args.output.as_deref(), &options, progress, Some(&CANCEL));
+            // Several scenes: each in turn; a scene that fails is reported and the next one rendered
+            // (an interrupt stops them all).
+            let mut all = Vec::new();
+            let mut failed: Vec<anyhow::Error> = Vec::new();
+            for scene in &args.scenes {
+                let result = render_file(scene, args.output.as_deref(), &options, progress, Some(&CANCEL));
+                if let Some(bar) = &bar {
+                    bar.reset();
+                }
+                let summaries = match result {
+                    Ok(s) => s,
+                    Err(e @ RenderError::Cancelled(_)) => return Err(e.into()),
+                    Err(e) if args.scenes.len() == 1 => return Err(e.into()),
+                    Err(e) => {
+                        let e = anyhow::Error::from(e);
+                        report(&e);
+                        failed.push(e);
+                        continue;
+                    }
+                };
+                for warning in summaries.iter().filter_map(|s| s.warning()) {
+                    let _ = writeln!(std::io::stderr(), "rt: warning: {warning}");
+                }
+                if !args.quiet {
+                    for summary in &summaries {
+                        print_out(&format!("{summary}\n"))?;
+                    }
+                }
+                all.extend(summaries);
+            }
             if let Some(bar) = &bar {
                 bar.finish_and_clear();
             }
-            let summaries = result?;
             if let Some(path) = &args.stats_json {
-                let json: String = summaries.iter().map(|s| s.json()).collect();
+                let json: String = all.iter().map(|s| s.json()).collect();
                 write_text(path, &json)?;
             }
-            for warning in summaries.iter().filter_map(|s| s.warning()) {
-                let _ = writeln!(std::io::stderr(), "rt: warning: {warning}");
-            }
-            if !args.quiet {
-                for summary in &summaries {
-                    print_out(&format!("{summary}\n"))?;
-                }
+            if !failed.is_empty() {
+                let bad_input = failed.iter().all(is_bad_input);
+                return Err(ScenesFailed { failed: failed.len(), total: args.scenes.len(), bad_input }.into());
             }
             Ok(())
         }

@@ -490,13 +490,13 @@ impl std::fmt::Display for Summary {
         };
         write!(
             f,
-            "{}: {}x{}{part}, {} triangles, {} spheres; parse {:.3} s, BVH {:.3} s, render {:.3} s; \
+            "{}: {}x{}{part}, {}, {}; parse {:.3} s, BVH {:.3} s, render {:.3} s; \
              {} rays ({} primary, {} shadow, {} reflection), {:.2} Mrays/s",
             self.output.display(),
             self.width,
             self.height,
-            self.triangles,
-            self.spheres,
+            plural(self.triangles, "triangle"),
+            plural(self.spheres, "sphere"),
             self.parse.as_secs_f64(),
             self.build.as_secs_f64(),
             self.render.as_secs_f64(),
@@ -507,6 +507,11 @@ impl std::fmt::Display for Summary {
             self.mrays_per_s(),
         )
     }
+}
+
+/// `1 sphere`, `2 spheres`, `0 spheres`.
+fn plural(n: usize, noun: &str) -> String {
+    if n == 1 { format!("1 {noun}") } else { format!("{n} {noun}s") }
 }
 
 /// Checks, before any rendering, that `output` can be created: its folder exists and is a

@@ -132,7 +132,7 @@ fn summary_line_names_the_image_and_its_size() {
     let lines: Vec<&str> = out.lines().collect();
     assert_eq!(lines.len(), 1, "one summary line: {out:?}");
     assert!(lines[0].starts_with("out.png: 8x6, "), "{out:?}");
-    assert!(lines[0].contains("1 spheres"), "{out:?}");
+    assert!(lines[0].contains("0 triangles, 1 sphere;"), "{out:?}");
     assert!(lines[0].contains("48 primary"), "one primary ray per pixel: {out:?}");
 }
 

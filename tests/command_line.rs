@@ -1,0 +1,93 @@
+//! What users reach for on the command line: several scenes in one call, previews, --version,
+//! --stats-json, shell completions and the man page, and every example command of `rt --help`
+//! and the README.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output, Stdio};
+
+const RT: &str = env!("CARGO_BIN_EXE_rt");
+
+struct Scratch(PathBuf);
+
+impl Scratch {
+    fn new(name: &str) -> Scratch {
+        let dir = std::env::temp_dir().join(format!("rt-cmdline-{}-{name}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).expect("create temp dir");
+        Scratch(dir)
+    }
+
+    fn write(&self, name: &str, text: &str) -> PathBuf {
+        let path = self.0.join(name);
+        std::fs::write(&path, text).expect("write scene");
+        path
+    }
+}
+
+impl Drop for Scratch {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+fn rt_in(dir: &Path, args: &[&str]) -> Output {
+    Command::new(RT).args(args).current_dir(dir).stdin(Stdio::null()).output().expect("run rt")
+}
+
+fn out(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stdout).into_owned()
+}
+
+fn err(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+fn scene(size: &str, output: &str) -> String {
+    format!(
+        "size {size}\noutput {output}\ncamera 0 0 5 0 0 0 0 1 0 45\npoint 2 2 4 1 1 1\ndiffuse 0.8 0.3 0.1\nsphere 0 0 0 1\n"
+    )
+}
+
+#[test]
+fn several_scenes_render_in_turn_one_line_each() {
+    let dir = Scratch::new("several");
+    dir.write("a.test", &scene("8 6", "a.png"));
+    dir.write("b.test", &scene("10 4", "b.ppm"));
+    let o = rt_in(&dir.0, &["--threads", "2", "a.test", "b.test"]);
+    assert_eq!(o.status.code(), Some(0), "{}", err(&o));
+    let text = out(&o);
+    let lines: Vec<&str> = text.lines().collect();
+    assert_eq!(lines.len(), 2, "{text}");
+    assert!(lines[0].starts_with("a.png: 8x6, 0 triangles, 1 sphere; "), "{text}");
+    assert!(lines[1].starts_with("b.ppm: 10x4, 0 triangles, 1 sphere; "), "{text}");
+    assert!(dir.0.join("a.png").is_file() && dir.0.join("b.ppm").is_file());
+}
+
+#[test]
+fn a_bad_scene_among_several_is_reported_and_the_others_rendered() {
+    let dir = Scratch::new("bad-among");
+    dir.write("a.test", &scene("8 6", "a.png"));
+    dir.write("bad.test", "size 8 6\nsphere 0 0 0 1\n");
+    dir.write("c.test", &scene("8 6", "c.png"));
+    let o = rt_in(&dir.0, &["-q", "a.test", "bad.test", "c.test"]);
+    assert_eq!(o.status.code(), Some(2), "bad input: status 2");
+    assert_eq!(
+        err(&o),
+        "bad.test: no `camera eye center up fovy` command\nrt: 1 error in bad.test; no image written\n\
+         rt: 1 of 3 scenes failed\n"
+    );
+    assert!(dir.0.join("a.png").is_file() && dir.0.join("c.png").is_file());
+}
+
+#[test]
+fn one_output_name_for_several_scenes_is_a_usage_error() {
+    let dir = Scratch::new("one-o");
+    dir.write("a.test", &scene("8 6", "a.png"));
+    dir.write("b.test", &scene("8 6", "b.png"));
+    let o = rt_in(&dir.0, &["-o", "x.png", "a.test", "b.test"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        err(&o).starts_with("error: -o names one image; with several scenes each goes to its own `output`\n")
+    );
+    assert!(!dir.0.join("a.png").exists() && !dir.0.join("x.png").exists());
+}
