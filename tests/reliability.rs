@@ -459,15 +459,17 @@ fn interrupt(signal: &str, status: i32) {
 fn failed_write_leaves_the_old_image_and_no_temporary() {
     let dir = TempDir::new("failwrite");
     std::fs::write(dir.path().join("s.test"), format!("{HEADER}output sub/out.png\n")).unwrap();
-    // The folder the image should go into does not exist: the write fails, nothing is left.
+    // The folder the image should go into does not exist: refused before the render (status 2,
+    // as for other bad output names), nothing is left.
     let o = rt(dir.path(), &["s.test"]);
-    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).starts_with("rt: sub/out.png: cannot write into folder sub: "), "{}", stderr(&o));
     assert_eq!(dir.names(), ["s.test"]);
-    // A folder where the image should be: the rename fails; the folder and no temporary remain.
+    // A folder where the image should be: refused before the render too; the folder remains.
     std::fs::create_dir(dir.path().join("sub")).unwrap();
     std::fs::create_dir(dir.path().join("sub/out.png")).unwrap();
     let o = rt(dir.path(), &["s.test"]);
-    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     let names: Vec<_> =
         std::fs::read_dir(dir.path().join("sub")).unwrap().map(|e| e.unwrap().file_name()).collect();
     assert_eq!(names, ["out.png"]);
