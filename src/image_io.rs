@@ -178,54 +178,52 @@ fn write_atomically(
     result
 }
 
-/// The keyword of the PNG `tEXt` chunk that makes a PNG a partial image.
+/// The keyword of the PNG `iTXt` chunk that makes a PNG a partial image.
 pub const PARTIAL_KEYWORD: &str = "rt-partial";
 
-/// Where a partial image belongs: the full image's size, the rectangle it holds, and a hash of the
-/// scene and settings it was rendered from. Stored in a `tEXt` chunk `rt-partial` as
-/// `v1 width=W height=H x0=.. y0=.. x1=.. y1=.. scene=<16 hex digits>`.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+/// Version of the [`PartInfo`] record; parts of another version are refused.
+pub const PARTIAL_VERSION: u32 = 2;
+
+/// Where a partial image belongs and what it was rendered from: the full image's size, the
+/// rectangle it holds, every pixel-changing setting and a digest of every file the scene read.
+/// Stored as JSON in an `iTXt` chunk `rt-partial`.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct PartInfo {
+    pub version: u32,
     pub width: u32,
     pub height: u32,
     pub region: crate::util::rect::PixelRect,
-    pub scene: u64,
+    pub settings: crate::compile::Settings,
+    pub inputs: Vec<crate::scene::InputFile>,
 }
 
 impl PartInfo {
     pub fn to_text(&self) -> String {
-        let r = self.region;
-        format!(
-            "v1 width={} height={} x0={} y0={} x1={} y1={} scene={:016x}",
-            self.width, self.height, r.x0, r.y0, r.x1, r.y1, self.scene
-        )
+        serde_json::to_string(self).expect("a PartInfo serialises")
     }
 
     pub fn from_text(text: &str) -> Result<PartInfo, String> {
-        let mut words = text.split_whitespace();
-        if words.next() != Some("v1") {
-            return Err(format!("unknown partial-image version in `{text}`"));
+        #[derive(serde::Deserialize)]
+        struct Version {
+            version: u32,
         }
-        let mut get = |key: &str| -> Result<&str, String> {
-            let word = words.next().ok_or_else(|| format!("`{key}=` missing"))?;
-            word.strip_prefix(key)
-                .and_then(|w| w.strip_prefix('='))
-                .ok_or_else(|| format!("expected `{key}=`, found `{word}`"))
-        };
-        let num = |v: &str, key: &str| v.parse::<u32>().map_err(|_| format!("bad {key} `{v}`"));
-        let width = num(get("width")?, "width")?;
-        let height = num(get("height")?, "height")?;
-        let x0 = num(get("x0")?, "x0")?;
-        let y0 = num(get("y0")?, "y0")?;
-        let x1 = num(get("x1")?, "x1")?;
-        let y1 = num(get("y1")?, "y1")?;
-        let scene = get("scene")?;
-        let scene = u64::from_str_radix(scene, 16).map_err(|_| format!("bad scene hash `{scene}`"))?;
-        if !(x0 < x1 && y0 < y1 && x1 <= width && y1 <= height) {
-            return Err(format!("rectangle {x0} {y0} {x1} {y1} is not inside the {width}x{height} image"));
+        let version = serde_json::from_str::<Version>(text).map(|v| v.version).unwrap_or(1);
+        if version != PARTIAL_VERSION {
+            return Err(format!(
+                "partial-image record of version {version}, not {PARTIAL_VERSION} (render the part again \
+                 with this rt)"
+            ));
         }
-        let region = crate::util::rect::PixelRect { x0, y0, x1, y1 };
-        Ok(PartInfo { width, height, region, scene })
+        let info: PartInfo =
+            serde_json::from_str(text).map_err(|e| format!("bad partial-image record: {e}"))?;
+        let (r, width, height) = (info.region, info.width, info.height);
+        if !(r.x0 < r.x1 && r.y0 < r.y1 && r.x1 <= width && r.y1 <= height) {
+            return Err(format!(
+                "rectangle {} {} {} {} is not inside the {width}x{height} image",
+                r.x0, r.y0, r.x1, r.y1
+            ));
+        }
+        Ok(info)
     }
 }
 
@@ -249,7 +247,7 @@ pub fn write_partial(path: &Path, info: &PartInfo, rgb: &[u8]) -> Result<(), Ima
         let mut encoder = png::Encoder::new(w, info.region.width(), info.region.height());
         encoder.set_color(png::ColorType::Rgb);
         encoder.set_depth(png::BitDepth::Eight);
-        encoder.add_text_chunk(PARTIAL_KEYWORD.to_string(), info.to_text()).map_err(encode_err)?;
+        encoder.add_itxt_chunk(PARTIAL_KEYWORD.to_string(), info.to_text()).map_err(encode_err)?;
         let mut writer = encoder.write_header().map_err(encode_err)?;
         writer.write_image_data(rgb).map_err(encode_err)?;
         writer.finish().map_err(encode_err)
@@ -264,17 +262,19 @@ pub fn read_partial(path: &Path, max_pixels: u64) -> Result<(PartInfo, Vec<u8>),
     let limits = png::Limits { bytes: usize::try_from(max_pixels.saturating_mul(3)).unwrap_or(usize::MAX) };
     let decoder = png::Decoder::new_with_limits(std::io::BufReader::new(file), limits);
     let mut reader = decoder.read_info().map_err(|e| bad(format!("not a PNG rt can read: {e}")))?;
-    let text = reader
-        .info()
-        .uncompressed_latin1_text
-        .iter()
-        .find(|c| c.keyword == PARTIAL_KEYWORD)
-        .map(|c| c.text.clone())
-        .ok_or_else(|| {
-            bad(format!(
+    let info_chunks = reader.info();
+    let text = match info_chunks.utf8_text.iter().find(|c| c.keyword == PARTIAL_KEYWORD) {
+        Some(c) => c.get_text().map_err(|e| bad(format!("unreadable `{PARTIAL_KEYWORD}` chunk: {e}")))?,
+        // rt before partial-image version 2 wrote a tEXt chunk.
+        None if info_chunks.uncompressed_latin1_text.iter().any(|c| c.keyword == PARTIAL_KEYWORD) => {
+            "{\"version\":1}".to_string()
+        }
+        None => {
+            return Err(bad(format!(
                 "not a partial image (no `{PARTIAL_KEYWORD}` chunk; render it with --tile or --crop)"
-            ))
-        })?;
+            )));
+        }
+    };
     let info = PartInfo::from_text(&text).map_err(bad)?;
     let (w, h) = (reader.info().width, reader.info().height);
     if (w, h) != (info.region.width(), info.region.height()) {

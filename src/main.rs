@@ -282,10 +282,13 @@ fn run(cli: Cli) -> Result<()> {
                 compile: rt::compile::CompileOptions {
                     bvh_quality: args.trace.bvh.into(),
                     object_culling: args.trace.object_culling,
-                    intersection: args.trace.intersection.into(),
+                    settings: rt::compile::Settings {
+                        intersection: args.trace.intersection.into(),
+                        area_samples: args.area_samples,
+                        camera: None,
+                        spp: args.spp,
+                    },
                 },
-                area_samples: args.area_samples,
-                spp: args.spp,
                 part: match (args.tile, args.crop.as_deref()) {
                     (Some((index, count)), _) => Some(rt::render::Part::Band { index, count }),
                     (None, Some(&[x0, y0, x1, y1])) => {

@@ -1,8 +1,9 @@
 //! `rt merge`: partial images (`--tile K/N`, `--crop x0 y0 x1 y1`) back into the full image.
 //!
-//! Each partial image is a PNG whose `tEXt` chunk `rt-partial` records the full image's size, the
-//! rectangle the PNG holds and a hash of the scene and settings (see [`crate::image_io::PartInfo`]).
-//! Merging checks that every part agrees on size and scene, that every part's pixels match its
+//! Each partial image is a PNG whose `iTXt` chunk `rt-partial` records the full image's size, the
+//! rectangle the PNG holds, the pixel-changing settings and a digest of every file the scene read
+//! (see [`crate::image_io::PartInfo`]). Merging checks that every part agrees on size, settings
+//! and input files (and names the first that differs), that every part's pixels match its
 //! rectangle, and that the rectangles cover the image exactly once; the full image is then written
 //! with the same encoder as a single render, so it is byte-identical to one.
 
@@ -57,7 +58,7 @@ pub fn merge(parts: &[PathBuf], output: &Path) -> Result<Merged, MergeError> {
     for (index, path) in parts.iter().enumerate() {
         let (info, rgb) = image_io::read_partial(path, max_pixels)?;
         let (first_path, reference) = match &first {
-            Some((p, r)) => (p.clone(), *r),
+            Some((p, r)) => (p.clone(), r.clone()),
             None => {
                 let pixels = u64::from(info.width) * u64::from(info.height);
                 if pixels > max_pixels {
@@ -72,8 +73,8 @@ pub fn merge(parts: &[PathBuf], output: &Path) -> Result<Merged, MergeError> {
                 }
                 image = vec![0; pixels as usize * 3];
                 owner = vec![0; pixels as usize];
-                first = Some((path.clone(), info));
-                (path.clone(), info)
+                first = Some((path.clone(), info.clone()));
+                (path.clone(), info.clone())
             }
         };
         let mismatch =
@@ -84,11 +85,8 @@ pub fn merge(parts: &[PathBuf], output: &Path) -> Result<Merged, MergeError> {
                 info.width, info.height, reference.width, reference.height
             )));
         }
-        if info.scene != reference.scene {
-            return Err(mismatch(format!(
-                "scene hash {:016x}, not {:016x} (another scene file, camera, --spp or --area-samples)",
-                info.scene, reference.scene
-            )));
+        if let Some(what) = difference(&info, &reference) {
+            return Err(mismatch(what));
         }
         let r = info.region;
         let w = r.width() as usize;
@@ -123,4 +121,28 @@ pub fn merge(parts: &[PathBuf], output: &Path) -> Result<Merged, MergeError> {
     }
     image_io::write_rgb8(output, info.width, info.height, &image)?;
     Ok(Merged { width: info.width, height: info.height, parts: parts.len() })
+}
+
+/// The first way in which part `a` was rendered differently from part `b`: a pixel-changing
+/// setting, or an input file (by name: another digest, or read by only one of them).
+fn difference(a: &PartInfo, b: &PartInfo) -> Option<String> {
+    if let Some((name, here, there)) = a.settings.differences(&b.settings).into_iter().next() {
+        return Some(format!("setting {name} is {here}, not {there}"));
+    }
+    for file in &a.inputs {
+        match b.inputs.iter().find(|f| f.name == file.name) {
+            None => return Some(format!("it read {}, which the other did not", file.name)),
+            Some(other) if other != file => {
+                return Some(format!(
+                    "input file {} differs ({} bytes, digest {}; not {} bytes, digest {})",
+                    file.name, file.bytes, file.digest, other.bytes, other.digest
+                ));
+            }
+            Some(_) => {}
+        }
+    }
+    b.inputs
+        .iter()
+        .find(|f| !a.inputs.iter().any(|g| g.name == f.name))
+        .map(|f| format!("it did not read {}, which the other did", f.name))
 }

@@ -5,7 +5,8 @@ use crate::image_io::{self, ImageIoError};
 use crate::scene::{CameraDesc, Limits, SceneDesc, SceneErrors, parse_file};
 use crate::shade::{PixelSample, RayCounts, TileScratch, shade_tile, shadow_rays_per_point};
 use crate::trace::stream::{Engine, Packings, Tracer};
-use crate::util::fs::{human_bytes, read_regular};
+use crate::util::fs::human_bytes;
+use crate::util::pool::run_pinned;
 use crate::util::rect::{PixelRect, tiles};
 use glam::Vec3;
 use std::path::{Path, PathBuf};
@@ -22,15 +23,12 @@ pub struct RenderOptions {
     pub packings: Packings,
     /// Tile edge in pixels.
     pub tile_size: u32,
+    /// How to compile, with every pixel-changing setting ([`CompileOptions::settings`]).
     pub compile: CompileOptions,
-    /// Shadow samples per area light, overriding the scene's `areasamples` (`--area-samples`).
-    pub area_samples: Option<u32>,
     /// Render only this part of the image (`--tile K/N`, `--crop`) into a partial image.
     pub part: Option<Part>,
     /// Which camera of the scene to render from (`--camera`, `--all-cameras`, `--view`).
     pub camera: CameraChoice,
-    /// Samples per pixel (`--spp`), at least 1; 1 traces through pixel centres (the course's image).
-    pub spp: u32,
 }
 
 /// Which camera a render looks through.
@@ -105,10 +103,8 @@ impl Default for RenderOptions {
             packings: Packings::default(),
             tile_size: 16,
             compile: CompileOptions::default(),
-            area_samples: None,
             part: None,
             camera: CameraChoice::Scene,
-            spp: 1,
         }
     }
 }
@@ -125,21 +121,28 @@ pub struct Rendered {
     pub time: Duration,
 }
 
+/// Why [`render`] returned no image.
+#[derive(Debug, PartialEq, Eq, thiserror::Error)]
+pub enum Stopped {
+    #[error("cancelled")]
+    Cancelled,
+    /// [`RenderOptions::part`] does not fit the image.
+    #[error("{0}")]
+    BadPart(String),
+}
+
 /// Renders a compiled scene. `progress` is called with (tiles done, tiles in all) as tiles finish;
-/// `cancel`, when set, stops the workers at the next tile and the result is `None`.
+/// `cancel`, when set, stops the workers at the next tile and the result is [`Stopped::Cancelled`].
 pub fn render(
     scene: &CompiledScene,
     options: &RenderOptions,
     progress: Option<&(dyn Fn(usize, usize) + Sync)>,
     cancel: Option<&AtomicBool>,
-) -> Option<Rendered> {
+) -> Result<Rendered, Stopped> {
     let start = Instant::now();
-    let full = PixelRect { x0: 0, y0: 0, x1: scene.width, y1: scene.height };
-    // A part is clipped to the image (render_file reports a bad one before it gets here).
     let region = match options.part.map(|p| p.rect(scene.width, scene.height)) {
-        None => full,
-        Some(Ok(r)) => r,
-        Some(Err(_)) => PixelRect { x0: 0, y0: 0, x1: 0, y1: 0 },
+        None => PixelRect { x0: 0, y0: 0, x1: scene.width, y1: scene.height },
+        Some(r) => r.map_err(Stopped::BadPart)?,
     };
     // The full image's tile grid, clipped to the region; a pixel's value depends only on the
     // pixel, so any grid gives the same image.
@@ -156,33 +159,25 @@ pub fn render(
             (c.x0 < c.x1 && c.y0 < c.y1).then_some(c)
         })
         .collect();
-    let next = AtomicUsize::new(0);
     let done = AtomicUsize::new(0);
-    let threads = options.threads.clamp(1, tiles.len().max(1));
-    let cores = core_affinity::get_core_ids().unwrap_or_default();
-    let worker = |index: usize| {
-        if let Some(core) = (!cores.is_empty()).then(|| cores[index % cores.len()]) {
-            core_affinity::set_for_current(core);
-        }
-        let mut tracer = Tracer::new(scene, options.engine);
-        let mut scratch = TileScratch::default();
-        let mut finished: Vec<(usize, Vec<Vec3>)> = Vec::new();
-        let mut sample_out = Vec::new();
-        let mut counts = RayCounts::default();
-        loop {
-            if cancel.is_some_and(|c| c.load(Ordering::Relaxed)) {
-                break;
+    let cancelled = || cancel.is_some_and(|c| c.load(Ordering::Relaxed));
+    let spp = scene.settings.spp.max(1);
+    let outs = run_pinned(
+        options.threads,
+        tiles.len(),
+        |_| (Tracer::new(scene, options.engine), TileScratch::default(), Vec::new()),
+        |(tracer, scratch, sample_out), t| {
+            if cancelled() {
+                return None;
             }
-            let t = next.fetch_add(1, Ordering::Relaxed);
-            let Some(tile) = tiles.get(t) else { break };
             let mut out = Vec::new();
-            let spp = options.spp.max(1);
+            let mut counts = RayCounts::default();
             for index in 0..spp {
                 let sample = PixelSample { index, count: spp };
-                let into = if index == 0 { &mut out } else { &mut sample_out };
-                counts.add(&shade_tile(&mut tracer, &options.packings, tile, sample, &mut scratch, into));
+                let into = if index == 0 { &mut out } else { &mut *sample_out };
+                counts.add(&shade_tile(tracer, &options.packings, &tiles[t], sample, scratch, into));
                 if index > 0 {
-                    for (sum, c) in out.iter_mut().zip(&sample_out) {
+                    for (sum, c) in out.iter_mut().zip(sample_out.iter()) {
                         *sum += *c;
                     }
                 }
@@ -193,30 +188,24 @@ pub fn render(
                     *c *= scale;
                 }
             }
-            finished.push((t, out));
             let n = done.fetch_add(1, Ordering::Relaxed) + 1;
             if let Some(p) = progress {
                 p(n, tiles.len());
             }
-        }
-        (finished, counts)
-    };
-    let results: Vec<_> = std::thread::scope(|s| {
-        let handles: Vec<_> = (0..threads).map(|i| s.spawn(move || worker(i))).collect();
-        handles.into_iter().map(|h| h.join().expect("render worker panicked")).collect()
-    });
-    if cancel.is_some_and(|c| c.load(Ordering::Relaxed)) {
-        return None;
+            Some((out, counts))
+        },
+    );
+    if cancelled() {
+        return Err(Stopped::Cancelled);
     }
     let mut pixels = vec![Vec3::ZERO; region.pixel_count()];
     let mut counts = RayCounts::default();
-    for (finished, c) in results {
+    for (tile, done) in tiles.iter().zip(outs) {
+        let (out, c) = done.expect("every tile is rendered unless cancelled");
         counts.add(&c);
-        for (t, out) in finished {
-            blit(&mut pixels, &region, &tiles[t], &out);
-        }
+        blit(&mut pixels, &region, tile, &out);
     }
-    Some(Rendered {
+    Ok(Rendered {
         width: region.width(),
         height: region.height(),
         region,
@@ -413,7 +402,10 @@ pub struct Summary {
     pub triangles: usize,
     pub spheres: usize,
     pub parse: Duration,
-    pub build: Duration,
+    /// The whole compile: transforms, arrays, the BVH and the rest.
+    pub compile: Duration,
+    /// The BVH build alone (part of `compile`).
+    pub bvh: Duration,
     pub render: Duration,
     pub counts: RayCounts,
     /// When some pixels reached [`crate::shade::MAX_RAYS_PER_PIXEL`]: what in the scene made
@@ -441,45 +433,51 @@ impl Summary {
 
     /// The summary as one JSON object (`--stats-json`): times in seconds per stage, rays per kind.
     pub fn json(&self) -> String {
-        let part = match self.part {
-            Some(t) => format!("{{\"x0\":{},\"y0\":{},\"x1\":{},\"y1\":{}}}", t.x0, t.y0, t.x1, t.y1),
-            None => "null".to_string(),
-        };
-        format!(
-            "{{\"output\":{},\"width\":{},\"height\":{},\"part\":{part},\"triangles\":{},\
-             \"spheres\":{},\"seconds\":{{\"parse\":{:.6},\"bvh\":{:.6},\"render\":{:.6},\
-             \"write\":{:.6}}},\"rays\":{{\"primary\":{},\"shadow\":{},\"reflection\":{},\
-             \"total\":{}}},\"mrays_per_s\":{:.3}}}\n",
-            json_string(&self.output.display().to_string()),
-            self.width,
-            self.height,
-            self.triangles,
-            self.spheres,
-            self.parse.as_secs_f64(),
-            self.build.as_secs_f64(),
-            self.render.as_secs_f64(),
-            self.write.as_secs_f64(),
-            self.counts.primary,
-            self.counts.shadow,
-            self.counts.reflection,
-            self.counts.total(),
-            self.mrays_per_s(),
-        )
-    }
-}
-
-fn json_string(s: &str) -> String {
-    let mut out = String::from("\"");
-    for c in s.chars() {
-        match c {
-            '"' => out.push_str("\\\""),
-            '\\' => out.push_str("\\\\"),
-            c if (c as u32) < 0x20 => out.push_str(&format!("\\u{:04x}", c as u32)),
-            c => out.push(c),
+        #[derive(serde::Serialize)]
+        struct Stats<'a> {
+            output: String,
+            width: u32,
+            height: u32,
+            part: Option<PixelRect>,
+            triangles: usize,
+            spheres: usize,
+            seconds: Seconds,
+            rays: Rays<'a>,
+            mrays_per_s: f64,
         }
+        #[derive(serde::Serialize)]
+        struct Seconds {
+            parse: f64,
+            compile: f64,
+            bvh: f64,
+            render: f64,
+            write: f64,
+        }
+        #[derive(serde::Serialize)]
+        struct Rays<'a> {
+            #[serde(flatten)]
+            counts: &'a RayCounts,
+            total: u64,
+        }
+        let stats = Stats {
+            output: self.output.display().to_string(),
+            width: self.width,
+            height: self.height,
+            part: self.part,
+            triangles: self.triangles,
+            spheres: self.spheres,
+            seconds: Seconds {
+                parse: self.parse.as_secs_f64(),
+                compile: self.compile.as_secs_f64(),
+                bvh: self.bvh.as_secs_f64(),
+                render: self.render.as_secs_f64(),
+                write: self.write.as_secs_f64(),
+            },
+            rays: Rays { counts: &self.counts, total: self.counts.total() },
+            mrays_per_s: self.mrays_per_s(),
+        };
+        serde_json::to_string(&stats).expect("the summary serialises") + "\n"
     }
-    out.push('"');
-    out
 }
 
 impl std::fmt::Display for Summary {
@@ -490,7 +488,7 @@ impl std::fmt::Display for Summary {
         };
         write!(
             f,
-            "{}: {}x{}{part}, {}, {}; parse {:.3} s, BVH {:.3} s, render {:.3} s; \
+            "{}: {}x{}{part}, {}, {}; parse {:.3} s, compile {:.3} s (BVH {:.3} s), render {:.3} s; \
              {} rays ({} primary, {} shadow, {} reflection), {:.2} Mrays/s",
             self.output.display(),
             self.width,
@@ -498,7 +496,8 @@ impl std::fmt::Display for Summary {
             plural(self.triangles, "triangle"),
             plural(self.spheres, "sphere"),
             self.parse.as_secs_f64(),
-            self.build.as_secs_f64(),
+            self.compile.as_secs_f64(),
+            self.bvh.as_secs_f64(),
             self.render.as_secs_f64(),
             self.counts.total(),
             self.counts.primary,
@@ -590,7 +589,7 @@ pub fn render_file(
     cancel: Option<&AtomicBool>,
 ) -> Result<Vec<Summary>, RenderError> {
     let start = Instant::now();
-    let mut desc = parse_file(scene_path, &Limits::default())?;
+    let desc = parse_file(scene_path, &Limits::default())?;
     let full_output = checked_output_path(&desc, override_output)?;
     let cameras = chosen_cameras(&desc, options.camera)?;
     let part = match options.part {
@@ -623,11 +622,11 @@ pub fn render_file(
         }
     }
     let parse = start.elapsed();
-    desc.camera = cameras[0].1;
-    let mut scene = compile(&desc, &options.compile);
-    if let Some(n) = options.area_samples {
-        scene.area_samples = n;
+    let mut compile_options = options.compile;
+    if options.camera != CameraChoice::Scene {
+        compile_options.settings.camera = Some(cameras[0].1);
     }
+    let mut scene = compile(&desc, &compile_options);
     let rays = shadow_rays_per_point(&scene);
     if tile_size_for(&scene).is_none() {
         return Err(RenderError::TooManySamples {
@@ -636,7 +635,7 @@ pub fn render_file(
             lights: scene.lights.len(),
             samples: scene.area_samples,
             bytes: rays.saturating_mul(SHADOW_RAY_BYTES),
-            lines: sample_lines(&desc, options.area_samples),
+            lines: sample_lines(&desc, options.compile.settings.area_samples),
         });
     }
     if rays >= crate::shade::MAX_RAYS_PER_PIXEL {
@@ -645,24 +644,32 @@ pub fn render_file(
             rays,
             lights: scene.lights.len(),
             samples: scene.area_samples,
-            lines: sample_lines(&desc, options.area_samples),
+            lines: sample_lines(&desc, options.compile.settings.area_samples),
         });
     }
     let mut summaries = Vec::with_capacity(cameras.len());
-    for ((_, camera), output) in cameras.iter().zip(outputs) {
-        scene.camera = crate::compile::Camera::new(camera, scene.width, scene.height);
-        let Some(rendered) = render(&scene, options, progress, cancel) else {
-            return Err(RenderError::Cancelled(output));
+    for (index, ((_, camera), output)) in cameras.iter().zip(outputs).enumerate() {
+        if index > 0 {
+            scene.look_through(*camera);
+        }
+        let rendered = match render(&scene, options, progress, cancel) {
+            Ok(r) => r,
+            Err(Stopped::Cancelled) => return Err(RenderError::Cancelled(output)),
+            Err(Stopped::BadPart(message)) => {
+                return Err(RenderError::Part { scene: scene_path.to_path_buf(), message });
+            }
         };
         let written = Instant::now();
         match part {
             Some(region) => {
                 let rgb = image_io::to_rgb8(&rendered.pixels);
                 let info = image_io::PartInfo {
+                    version: image_io::PARTIAL_VERSION,
                     width: scene.width,
                     height: scene.height,
                     region,
-                    scene: scene_fingerprint(scene_path, &scene, options.spp.max(1)),
+                    settings: scene.settings,
+                    inputs: desc.inputs.clone(),
                 };
                 image_io::write_partial(&output, &info, &rgb)?
             }
@@ -677,10 +684,12 @@ pub fn render_file(
             triangles: scene.triangle_count(),
             spheres: scene.sphere_count(),
             parse,
-            build: scene.build_time,
+            compile: scene.compile_time,
+            bvh: scene.bvh_build_time,
             render: rendered.time,
             counts: rendered.counts,
-            capped_by: (rendered.counts.capped > 0).then(|| tree_lines(&desc, options.area_samples)),
+            capped_by: (rendered.counts.capped > 0)
+                .then(|| tree_lines(&desc, options.compile.settings.area_samples)),
         });
     }
     Ok(summaries)
@@ -712,26 +721,4 @@ fn tree_lines(desc: &SceneDesc, override_samples: Option<u32>) -> String {
         parts.push(samples.trim_start_matches("; ").to_string());
     }
     parts.join(", ")
-}
-
-/// A 64-bit FNV-1a hash of the scene file and of the settings that change pixels, recorded in
-/// partial images so that `rt merge` refuses parts of different renders.
-fn scene_fingerprint(scene_path: &Path, scene: &CompiledScene, spp: u32) -> u64 {
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    let mut eat = |bytes: &[u8]| {
-        for &b in bytes {
-            h = (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3);
-        }
-    };
-    eat(&read_regular(scene_path).unwrap_or_default());
-    eat(&scene.area_samples.to_le_bytes());
-    eat(&spp.to_le_bytes());
-    // The camera (`--camera`, `--view`): its basis and field of view.
-    let c = &scene.camera;
-    for v in [c.eye, c.u, c.v, c.w] {
-        eat(bytemuck::bytes_of(&v.to_array()));
-    }
-    eat(&c.tan_half_fov.0.to_le_bytes());
-    eat(&c.tan_half_fov.1.to_le_bytes());
-    h
 }

@@ -30,8 +30,16 @@ pub struct Texture {
 impl Texture {
     /// Loads an image file of any format `image` reads (by content, not by extension).
     pub fn load(path: &Path) -> Result<Texture, TextureError> {
+        let bytes = crate::util::fs::read_regular(path)
+            .map_err(|e| TextureError::Read { path: path.to_path_buf(), reason: e.to_string() })?;
+        Texture::decode(&bytes, path)
+    }
+
+    /// Decodes the bytes of an image file of any format `image` reads (by content); `path` names
+    /// it in errors.
+    pub fn decode(bytes: &[u8], path: &Path) -> Result<Texture, TextureError> {
         let read = |reason: String| TextureError::Read { path: path.to_path_buf(), reason };
-        let reader = image::ImageReader::open(path).map_err(|e| read(e.to_string()))?;
+        let reader = image::ImageReader::new(std::io::Cursor::new(bytes));
         let reader = reader.with_guessed_format().map_err(|e| read(e.to_string()))?;
         let rgb = reader.decode().map_err(|e| read(e.to_string()))?.into_rgb8();
         let (width, height) = rgb.dimensions();

@@ -60,8 +60,8 @@ fn coverage(x: u32, y: u32) -> f64 {
 }
 
 fn render_with(text: &str, spp: u32, threads: usize, engine: Engine, tile_size: u32) -> Vec<glam::Vec3> {
-    let scene = compile_text(text);
-    let options = RenderOptions { threads, engine, spp, tile_size, ..RenderOptions::default() };
+    let scene = compile_with(text, rt::compile::Settings { spp, ..Default::default() });
+    let options = RenderOptions { threads, engine, tile_size, ..RenderOptions::default() };
     let rendered = render(&scene, &options, None, None).expect("not cancelled");
     assert_all_finite(&rendered.pixels, "antialiasing");
     rendered.pixels
@@ -117,10 +117,11 @@ fn one_sample_is_the_default_image() {
     let scene = compile_text(EVERYTHING);
     let default =
         render(&scene, &RenderOptions { threads: 2, ..RenderOptions::default() }, None, None).unwrap();
-    assert_eq!(RenderOptions::default().spp, 1);
+    assert_eq!(rt::compile::Settings::default().spp, 1);
     let centre = render_with(EVERYTHING, 1, 2, Engine::Packet, 16);
     assert_eq!(default.pixels, centre);
-    let four = render(&scene, &RenderOptions { threads: 2, spp: 4, ..RenderOptions::default() }, None, None)
-        .unwrap();
+    let scene4 = compile_with(EVERYTHING, rt::compile::Settings { spp: 4, ..Default::default() });
+    let four =
+        render(&scene4, &RenderOptions { threads: 2, ..RenderOptions::default() }, None, None).unwrap();
     assert_eq!(four.counts.primary, 4 * default.counts.primary);
 }

@@ -1,36 +1,13 @@
 //! Many machines: `--tile K/N` and `--crop` render partial images, `rt merge` puts them together,
 //! byte-identical to a single render; local GNU parallel jobs do the same as docs/distributed.md.
 
-use std::path::{Path, PathBuf};
+mod common;
+use common::TempDir;
+
+use std::path::Path;
 use std::process::{Command, Output, Stdio};
-use std::sync::atomic::{AtomicUsize, Ordering};
 
 const RT: &str = env!("CARGO_BIN_EXE_rt");
-
-struct TempDir(PathBuf);
-
-impl TempDir {
-    fn new(name: &str) -> TempDir {
-        static NEXT: AtomicUsize = AtomicUsize::new(0);
-        let n = NEXT.fetch_add(1, Ordering::Relaxed);
-        let dir = std::env::temp_dir().join(format!("rt-dist-{}-{n}-{name}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir).unwrap();
-        TempDir(dir)
-    }
-    fn path(&self) -> &Path {
-        &self.0
-    }
-    fn read(&self, name: &str) -> Vec<u8> {
-        std::fs::read(self.0.join(name)).unwrap_or_else(|e| panic!("{name}: {e}"))
-    }
-}
-
-impl Drop for TempDir {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
-}
 
 fn rt(dir: &Path, args: &[&str]) -> Output {
     Command::new(RT).args(args).current_dir(dir).stdin(Stdio::null()).output().unwrap()
@@ -143,6 +120,72 @@ fn merge_refuses_gaps_overlaps_strangers_and_plain_images() {
     let o = merge(&["full.part-1-of-3.png", "big.png", "full.part-3-of-3.png"]);
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("full size 53x38, not 53x37"), "{}", stderr(&o));
+}
+
+/// A textured OBJ quad under a point light and an area light: every kind of input file.
+const MODEL_SCENE: &str = "size 24 16\ncamera 0 0 6 0 0 0 0 1 0 40\npoint 1 1 4 0.8 0.8 0.8\n\
+                           area -1 1 4 0.3\nambient 0.3 0.3 0.3\ndiffuse 0.5 0.5 0.5\n\
+                           scale 2 2 1\nmodel t.ppm q.obj\noutput full.png\n";
+const QUAD: &str =
+    "v -1 -1 0\nv 1 -1 0\nv 1 1 0\nv -1 1 0\nvt 0 0\nvt 1 0\nvt 1 1\nvt 0 1\nf 1/1 2/2 3/3 4/4\n";
+const TEXTURE: &str = "P3\n2 2\n255\n255 0 0  0 255 0\n0 0 255  255 255 255\n";
+
+#[test]
+fn merge_refuses_parts_of_other_pixel_settings_or_input_files_and_says_which() {
+    let dir = TempDir::new("recipe");
+    let write = |name: &str, text: &str| std::fs::write(dir.path().join(name), text).unwrap();
+    write("q.obj", QUAD);
+    write("t.ppm", TEXTURE);
+    write("m.test", MODEL_SCENE);
+    ok(&rt(dir.path(), &["-q", "--tile", "1/2", "m.test"]));
+    // Band 2 of another render, then merged with band 1 of the first.
+    let merge_with_band_2 = |args: &[&str]| -> Output {
+        let mut render = vec!["-q", "--tile", "2/2", "-o", "other.png"];
+        render.extend(args);
+        render.push("m.test");
+        ok(&rt(dir.path(), &render));
+        let o = rt(dir.path(), &["merge", "-o", "m.png", "full.part-1-of-2.png", "other.png"]);
+        std::fs::remove_file(dir.path().join("other.png")).unwrap();
+        o
+    };
+    let refused = |o: &Output, what: &str| {
+        assert_eq!(o.status.code(), Some(2), "{}", stderr(o));
+        let want = format!("other.png is from another render than full.part-1-of-2.png: {what}");
+        assert!(stderr(o).contains(&want), "want `{want}` in: {}", stderr(o));
+        assert!(!dir.path().join("m.png").exists(), "no image from a refused merge");
+    };
+    // The same settings and files merge (and settings that leave pixels alone do not matter).
+    let o = merge_with_band_2(&["--threads", "1", "--engine", "scalar", "--bvh", "fastest"]);
+    ok(&o);
+    std::fs::remove_file(dir.path().join("m.png")).unwrap();
+    // Each pixel-changing setting.
+    refused(
+        &merge_with_band_2(&["--intersection", "moller-trumbore"]),
+        "setting intersection is \"moller-trumbore\", not \"watertight\"",
+    );
+    refused(&merge_with_band_2(&["--area-samples", "5"]), "setting area_samples is 5, not the scene's own");
+    refused(&merge_with_band_2(&["--spp", "4"]), "setting spp is 4, not 1");
+    refused(
+        &merge_with_band_2(&["--view", "0 0 7 0 0 0 0 1 0 40"]),
+        "setting camera is {\"center\":[0.0,0.0,0.0],\"eye\":[0.0,0.0,7.0],\"fovy_deg\":40.0,\"up\":[0.0,1.0,0.0]}, not the scene's own",
+    );
+    // Each input file: the scene, the mesh, the texture, changed between the two renders.
+    let changed = |name: &str, text: &str, what: &str| {
+        write(name, text);
+        let o = merge_with_band_2(&[]);
+        refused(&o, &format!("input file {name} differs ({} bytes", text.len()));
+        assert!(stderr(&o).contains(what), "{}", stderr(&o));
+    };
+    changed("m.test", &format!("{MODEL_SCENE}# a comment\n"), "digest");
+    write("m.test", MODEL_SCENE);
+    changed("q.obj", &QUAD.replace("v 1 1 0", "v 1 1.5 0"), "digest");
+    write("q.obj", QUAD);
+    changed("t.ppm", &TEXTURE.replace("255 0 0", "254 0 0"), "digest");
+    write("t.ppm", TEXTURE);
+    // Back as it was: the parts merge again, to the single render.
+    ok(&merge_with_band_2(&[]));
+    ok(&rt(dir.path(), &["-q", "m.test"]));
+    assert!(dir.read("m.png") == dir.read("full.png"));
 }
 
 #[test]

@@ -9,7 +9,7 @@
 mod common;
 
 use common::*;
-use rt::bench::embree_bench::{EmbreeInput, EmbreeTracer};
+use rt::bench::embree::{EmbreeInput, EmbreeTracer};
 use rt::bench::{BenchEngine, Kind, RtTracer, TileTracer, ray_sets};
 use rt::trace::stream::{Engine, Packings};
 

@@ -12,31 +12,7 @@ use rt::shade::optics::{critical_angle, interface};
 use rt::shade::{PathState, Scatter, Surface, scatter};
 use rt::trace::stream::{Engine, Packing, Tracer};
 use rt::trace::{Hit, Ray};
-use std::path::{Path, PathBuf};
-
-/// A folder of its own under the system's temporary folder, removed afterwards.
-struct TempDir(PathBuf);
-
-impl TempDir {
-    fn new(name: &str) -> TempDir {
-        let dir = std::env::temp_dir().join(format!("rt-ext-{}-{name}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir).unwrap();
-        TempDir(dir)
-    }
-
-    fn write(&self, name: &str, contents: impl AsRef<[u8]>) -> PathBuf {
-        let path = self.0.join(name);
-        std::fs::write(&path, contents).unwrap();
-        path
-    }
-}
-
-impl Drop for TempDir {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
-}
+use std::path::Path;
 
 fn linear(scene: &CompiledScene, engine: Engine, threads: usize) -> Vec<Vec3> {
     let options = RenderOptions { threads, engine, ..RenderOptions::default() };
@@ -460,7 +436,10 @@ fn model_error(files: &[(&str, &[u8])], line: &str) -> String {
         dir.write(name, contents);
     }
     let s = dir.write("scene.test", format!("{HEADER}diffuse 1 1 1\n{line}\n"));
-    parse_file(&s, &Limits::default()).unwrap_err().to_string().replace(&dir.0.display().to_string(), "DIR")
+    parse_file(&s, &Limits::default())
+        .unwrap_err()
+        .to_string()
+        .replace(&dir.path().display().to_string(), "DIR")
 }
 
 #[test]
@@ -533,10 +512,11 @@ fn scenes_without_the_extension_render_exactly_as_before() {
     for (name, hash) in BEFORE {
         // The hashes were taken with the Möller–Trumbore kernel, the only one then; the watertight
         // default moves some hits by an ulp (docs/accuracy.md).
-        let options = CompileOptions {
+        let settings = rt::compile::Settings {
             intersection: rt::compile::Intersection::MollerTrumbore,
-            ..CompileOptions::default()
+            ..Default::default()
         };
+        let options = CompileOptions { settings, ..CompileOptions::default() };
         let scene = compile(&parse(&scene_text(name), "test.test"), &options);
         let f = scene.features;
         assert!(!(f.area_lights || f.translucency || f.refraction || f.textures), "{name}: {f:?}");

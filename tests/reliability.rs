@@ -1,49 +1,21 @@
 //! Never crash, never lose an image: random and mutated scenes, limits checked before allocating,
 //! Ctrl-C, and the same bytes for every thread count.
 
+mod common;
+use common::TempDir;
+
 use proptest::prelude::*;
 use rt::compile::{CompileOptions, compile};
 use rt::render::{Part, RenderOptions, render};
 use rt::scene::{Limits, SceneErrors, parse_str};
 use rt::util::rect::PixelRect;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Command, Output, Stdio};
-use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::{Duration, Instant};
 
 mod limited;
 
 const RT: &str = env!("CARGO_BIN_EXE_rt");
-
-struct TempDir(PathBuf);
-
-impl TempDir {
-    fn new(name: &str) -> TempDir {
-        static NEXT: AtomicUsize = AtomicUsize::new(0);
-        let n = NEXT.fetch_add(1, Ordering::Relaxed);
-        let dir = std::env::temp_dir().join(format!("rt-rel-{}-{n}-{name}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir).unwrap();
-        TempDir(dir)
-    }
-    fn path(&self) -> &Path {
-        &self.0
-    }
-    fn names(&self) -> Vec<String> {
-        let mut names: Vec<String> = std::fs::read_dir(&self.0)
-            .unwrap()
-            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
-            .collect();
-        names.sort();
-        names
-    }
-}
-
-impl Drop for TempDir {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
-}
 
 fn rt(dir: &Path, args: &[&str]) -> Output {
     Command::new(RT).args(args).current_dir(dir).stdin(Stdio::null()).output().unwrap()

@@ -15,7 +15,13 @@ use rt::trace::stream::Engine;
 use rt::trace::{Hit, Ray, scalar, single, traverse};
 
 fn compile_with(text: &str, intersection: Intersection) -> CompiledScene {
-    compile(&parse(text, "robustness.test"), &CompileOptions { intersection, ..CompileOptions::default() })
+    compile(
+        &parse(text, "robustness.test"),
+        &CompileOptions {
+            settings: rt::compile::Settings { intersection, ..Default::default() },
+            ..CompileOptions::default()
+        },
+    )
 }
 
 /// A closed UV sphere of `rings × segments` quads (fans at the poles), centred at `c`, radius `r`,

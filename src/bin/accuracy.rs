@@ -6,7 +6,7 @@
 //! `cargo run --release --bin accuracy [-- --threads N --out docs/images/accuracy.svg]`
 
 use rt::compile::Intersection;
-use rt::compile::{BvhQuality, CompileOptions, CompiledScene, compile};
+use rt::compile::{BvhQuality, CompileOptions, CompiledScene, Settings, compile};
 use rt::render::{RenderOptions, render};
 use rt::scene::{Limits, parse_file};
 use std::fmt::Write as _;
@@ -37,13 +37,9 @@ struct Measured {
 
 fn compile_with(path: &Path, s: Setting) -> CompiledScene {
     let desc = parse_file(path, &Limits::default()).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    let options =
-        CompileOptions { bvh_quality: s.bvh, intersection: s.intersection, ..CompileOptions::default() };
-    let mut scene = compile(&desc, &options);
-    if let Some(n) = s.area_samples {
-        scene.area_samples = n;
-    }
-    scene
+    let settings =
+        Settings { intersection: s.intersection, area_samples: s.area_samples, ..Settings::default() };
+    compile(&desc, &CompileOptions { bvh_quality: s.bvh, settings, ..CompileOptions::default() })
 }
 
 /// Best wall time of `repeats` renders (compile excluded), and the 8-bit image.

@@ -11,13 +11,15 @@
 
 pub mod bvh;
 pub mod camera;
+pub mod settings;
 pub mod soa;
 
 pub use bvh::{BvhQuality, Node, NodeKind, WIDE_LEAF, WideNode};
 pub use camera::Camera;
+pub use settings::Settings;
 pub use soa::{Intersection, SphereSoa, TriangleSoa};
 
-use crate::scene::{DEFAULT_AREA_SAMPLES, LightDesc, Material, Optics, SceneDesc};
+use crate::scene::{CameraDesc, DEFAULT_AREA_SAMPLES, LightDesc, Material, Optics, SceneDesc};
 use crate::texture::Texture;
 use glam::{Affine3A, Mat3, Vec2, Vec3};
 use obvhs::aabb::Aabb;
@@ -110,8 +112,12 @@ pub struct CompiledScene {
     pub optics: Option<Vec<Optics>>,
     /// Extension: textures of model triangles, only if the scene has models.
     pub texturing: Option<Texturing>,
-    /// Shadow samples per area light and shading point.
+    /// Shadow samples per area light and shading point: [`Settings::area_samples`], else the
+    /// scene's `areasamples`, else [`DEFAULT_AREA_SAMPLES`].
     pub area_samples: u32,
+    /// The pixel-changing settings the scene was compiled with (and, after
+    /// [`CompiledScene::look_through`], the camera it now looks through).
+    pub settings: Settings,
     pub nodes: Vec<Node>,
     /// The same tree collapsed to 8-wide nodes, for single-ray traversal of incoherent rays.
     pub wide: Vec<WideNode>,
@@ -129,7 +135,7 @@ pub struct CompiledScene {
     /// Source line of each primitive (by [`PrimId`]), for messages.
     pub line: Vec<u32>,
     /// Time of the whole compile, and of the BVH build (obvhs and flattening) within it.
-    pub build_time: Duration,
+    pub compile_time: Duration,
     pub bvh_build_time: Duration,
 }
 
@@ -155,6 +161,13 @@ impl CompiledScene {
         }
     }
 
+    /// Looks through another camera of the same scene (`--all-cameras` renders each camera
+    /// position from one compiled scene); [`CompiledScene::settings`] records it.
+    pub fn look_through(&mut self, camera: CameraDesc) {
+        self.camera = Camera::new(&camera, self.width, self.height);
+        self.settings.camera = Some(camera);
+    }
+
     /// Bytes of the arrays the traversal reads (nodes and intersection data).
     pub fn trace_bytes(&self) -> usize {
         self.nodes.len() * size_of::<Node>()
@@ -171,8 +184,8 @@ pub struct CompileOptions {
     /// Test each packet against every object's bounding sphere first and skip the leaves of the
     /// objects it misses (see [`CompiledScene::object_culling`]).
     pub object_culling: bool,
-    /// The ray–triangle test: watertight (default) or Möller–Trumbore.
-    pub intersection: Intersection,
+    /// Everything that changes pixels: the triangle test, area-light samples, the camera.
+    pub settings: Settings,
 }
 
 /// A sphere that holds every primitive of one object.
@@ -226,7 +239,8 @@ fn bounding_spheres(
 /// Compiles a parsed scene.
 pub fn compile(desc: &SceneDesc, options: &CompileOptions) -> CompiledScene {
     let start = Instant::now();
-    let camera = Camera::new(&desc.camera, desc.width, desc.height);
+    let settings = options.settings;
+    let camera = Camera::new(&settings.camera.unwrap_or(desc.camera), desc.width, desc.height);
 
     // World-space triangles, their normals and bounds, in declaration order.
     let mut world_tris = Vec::with_capacity(desc.triangles.len());
@@ -315,7 +329,7 @@ pub fn compile(desc: &SceneDesc, options: &CompileOptions) -> CompiledScene {
     let (wide, wide_depth) = bvh::widen(&flat.nodes);
     let bvh_build_time = bvh_start.elapsed();
 
-    let mut triangles = TriangleSoa { mode: options.intersection, ..TriangleSoa::default() };
+    let mut triangles = TriangleSoa { mode: settings.intersection, ..TriangleSoa::default() };
     let mut spheres = SphereSoa::default();
     let mut sphere_world_from_unit = Vec::with_capacity(desc.spheres.len());
     let mut material = Vec::with_capacity(desc.triangles.len() + desc.spheres.len());
@@ -399,7 +413,11 @@ pub fn compile(desc: &SceneDesc, options: &CompileOptions) -> CompiledScene {
         lights,
         optics: translucency.then(|| desc.optics.clone()),
         texturing,
-        area_samples: desc.area_samples.map_or(DEFAULT_AREA_SAMPLES, |(n, _)| n),
+        area_samples: settings
+            .area_samples
+            .or(desc.area_samples.map(|(n, _)| n))
+            .unwrap_or(DEFAULT_AREA_SAMPLES),
+        settings,
         nodes: flat.nodes,
         wide,
         wide_depth,
@@ -408,7 +426,7 @@ pub fn compile(desc: &SceneDesc, options: &CompileOptions) -> CompiledScene {
         bvh_depth,
         features,
         line,
-        build_time: start.elapsed(),
+        compile_time: start.elapsed(),
         bvh_build_time,
     }
 }

@@ -6,7 +6,8 @@
 use glam::{Affine3A, Mat3, Vec3};
 
 /// Which ray–triangle test the traversal runs.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
 pub enum Intersection {
     /// Woop, Benthin and Wald (JCGT 2013): no ray passes between triangles that share an edge.
     #[default]

@@ -23,7 +23,7 @@ use std::path::PathBuf;
 pub const DEFAULT_MAX_DEPTH: u32 = 5;
 
 /// The camera as written: `camera eye center up fovy`.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct CameraDesc {
     pub eye: Vec3,
     pub center: Vec3,
@@ -206,6 +206,27 @@ pub struct SceneDesc {
     pub meshes: Vec<Mesh>,
     pub textures: Vec<Texture>,
     pub models: Vec<ModelDesc>,
+    /// Every file the scene was read from, each once: the scene file first (when it was read from
+    /// a file), then the meshes and textures in the order they were loaded.
+    pub inputs: Vec<InputFile>,
+}
+
+/// A file a scene read, with a digest of the bytes read ([`crate::util::hash::digest`]), so that
+/// partial images of one render can be told from those rendered after a file changed.
+#[derive(Clone, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct InputFile {
+    /// The name as the scene gives it (relative to the scene's folder), or the scene file's name.
+    pub name: String,
+    pub bytes: u64,
+    /// The digest as 16 hexadecimal digits.
+    pub digest: String,
+}
+
+impl InputFile {
+    pub fn new(name: &str, bytes: &[u8]) -> InputFile {
+        let digest = format!("{:016x}", crate::util::hash::digest(bytes));
+        InputFile { name: name.to_string(), bytes: bytes.len() as u64, digest }
+    }
 }
 
 impl SceneDesc {

@@ -13,12 +13,12 @@
 use super::error::{SceneError, SceneErrorKind, SceneErrors, Span};
 use super::scan::{self, Op};
 use super::{
-    AreaLightDesc, CameraDesc, CameraLine, DEFAULT_MAX_DEPTH, LightDesc, Material, ModelDesc, ObjectDesc,
-    Optics, SceneDesc, SphereDesc, TriangleDesc,
+    AreaLightDesc, CameraDesc, CameraLine, DEFAULT_MAX_DEPTH, InputFile, LightDesc, Material, ModelDesc,
+    ObjectDesc, Optics, SceneDesc, SphereDesc, TriangleDesc,
 };
 use crate::model::Mesh;
 use crate::texture::Texture;
-use crate::util::fs::{human_bytes, open_regular, read_regular};
+use crate::util::fs::{human_bytes, read_regular};
 use glam::{DVec3, Mat4, Vec3};
 use std::collections::HashMap;
 use std::num::IntErrorKind;
@@ -55,7 +55,7 @@ impl Default for Limits {
     }
 }
 
-/// Reads and parses a scene file (a regular file only: see [`open_regular`]) on
+/// Reads and parses a scene file (a regular file only: see [`crate::util::fs::open_regular`]) on
 /// one thread per core.
 pub fn parse_file(path: &Path, limits: &Limits) -> std::result::Result<SceneDesc, SceneErrors> {
     parse_file_with(path, limits, default_threads())
@@ -69,7 +69,11 @@ pub fn parse_file_with(
 ) -> std::result::Result<SceneDesc, SceneErrors> {
     let bytes = read_regular(path).map_err(|source| SceneErrors::Io { path: path.to_path_buf(), source })?;
     let text = String::from_utf8_lossy(&bytes);
-    parse_str_with(&text, path, limits, threads)
+    let mut desc = parse_str_with(&text, path, limits, threads)?;
+    let name =
+        path.file_name().map_or_else(|| path.display().to_string(), |n| n.to_string_lossy().into_owned());
+    desc.inputs.insert(0, InputFile::new(&name, &bytes));
+    Ok(desc)
 }
 
 /// Parses scene text on one thread per core; `path` names it in errors and anchors relative
@@ -179,6 +183,7 @@ struct Parser {
     textures: Vec<Texture>,
     texture_index: HashMap<PathBuf, u32>,
     models: Vec<ModelDesc>,
+    inputs: Vec<InputFile>,
     /// Triangles of all models so far.
     model_triangles: u64,
 }
@@ -235,6 +240,7 @@ impl Parser {
             mesh_index: HashMap::new(),
             textures: Vec::new(),
             texture_index: HashMap::new(),
+            inputs: Vec::new(),
             models: Vec::new(),
             model_triangles: 0,
         }
@@ -650,13 +656,16 @@ impl Parser {
         // Both files are checked, so that one run reports both when both are bad.
         let texture = match self.texture_index.get(&texture_path) {
             Some(&i) => Ok(i),
-            // Only a regular file, opened read-only, is handed to the image decoder.
-            None => open_regular(&texture_path)
+            // Only a regular file is read, once; the decoder gets its bytes.
+            None => read_regular(&texture_path)
                 .map_err(|e| crate::texture::TextureError::Read {
                     path: texture_path.clone(),
                     reason: e.to_string(),
                 })
-                .and_then(|_| Texture::load(&texture_path))
+                .and_then(|bytes| {
+                    self.inputs.push(InputFile::new(texture, &bytes));
+                    Texture::decode(&bytes, &texture_path)
+                })
                 .map(|t| {
                     self.textures.push(t);
                     let i = (self.textures.len() - 1) as u32;
@@ -668,12 +677,21 @@ impl Parser {
             Some(&i) => Ok(i),
             None => {
                 let room = self.limits.max_vertices.saturating_sub(self.model_triangles);
-                Mesh::load(&mesh_path, usize::try_from(room).unwrap_or(usize::MAX)).map(|m| {
-                    self.meshes.push(m);
-                    let i = (self.meshes.len() - 1) as u32;
-                    self.mesh_index.insert(mesh_path, i);
-                    i
-                })
+                read_regular(&mesh_path)
+                    .map_err(|e| crate::model::ModelError::Read {
+                        path: mesh_path.clone(),
+                        reason: e.to_string(),
+                    })
+                    .and_then(|bytes| {
+                        self.inputs.push(InputFile::new(mesh, &bytes));
+                        Mesh::parse(&bytes, &mesh_path, usize::try_from(room).unwrap_or(usize::MAX))
+                    })
+                    .map(|m| {
+                        self.meshes.push(m);
+                        let i = (self.meshes.len() - 1) as u32;
+                        self.mesh_index.insert(mesh_path, i);
+                        i
+                    })
             }
         };
         let (texture, mesh) = match (texture, mesh) {
@@ -787,6 +805,7 @@ impl Parser {
             meshes: self.meshes,
             textures: self.textures,
             models: self.models,
+            inputs: self.inputs,
         })
     }
 }

@@ -147,7 +147,7 @@ impl Surface {
 /// of the ray tree (mirror, Fresnel-reflected, refracted and passed-through rays); `shadow` counts
 /// area-light samples and, in scenes with translucency, the continuations of shadow rays past
 /// translucent surfaces.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
 pub struct RayCounts {
     pub primary: u64,
     pub shadow: u64,

@@ -1,8 +1,10 @@
 //! The vocabulary below the stages, used by any of them and using none: floating-point error
-//! bounds ([`float`]), the ray segment ([`ray`]), pixel rectangles ([`rect`]) and safe file reading
-//! ([`fs`]), as pbrt-v4's `util/` holds what its stages share.
+//! bounds ([`float`]), the ray segment ([`ray`]), pixel rectangles ([`rect`]), safe file reading
+//! ([`fs`]) and file digests ([`hash`]), as pbrt-v4's `util/` holds what its stages share.
 
 pub mod float;
 pub mod fs;
+pub mod hash;
+pub mod pool;
 pub mod ray;
 pub mod rect;

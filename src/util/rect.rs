@@ -1,7 +1,7 @@
 //! Rectangles of pixels: render tiles, crops, and the parts that `rt merge` assembles.
 
 /// A rectangle of pixels: columns `x0..x1`, rows `y0..y1`.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct PixelRect {
     pub x0: u32,
     pub y0: u32,

@@ -43,6 +43,11 @@ pub fn compile_text(text: &str) -> CompiledScene {
     compile(&parse(text, "test.test"), &CompileOptions::default())
 }
 
+/// [`compile_text`] with pixel-changing settings.
+pub fn compile_with(text: &str, settings: rt::compile::Settings) -> CompiledScene {
+    compile(&parse(text, "test.test"), &CompileOptions { settings, ..CompileOptions::default() })
+}
+
 /// Renders with the given engine and thread count; 8-bit RGB.
 pub fn render_rgb8(scene: &CompiledScene, engine: Engine, threads: usize) -> Vec<u8> {
     let options = RenderOptions { threads, engine, ..RenderOptions::default() };
@@ -139,4 +144,60 @@ pub fn random_rays(scene: &CompiledScene, n: usize, seed: u64) -> Vec<rt::trace:
         rays.push(ray);
     }
     rays
+}
+
+/// A fresh folder under the system's temporary folder, removed when dropped. `name` makes it
+/// recognisable; the process id and a counter make it unique among parallel tests and runs.
+pub struct TempDir(PathBuf);
+
+impl TempDir {
+    pub fn new(name: &str) -> TempDir {
+        static NEXT: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+        let n = NEXT.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        let dir = std::env::temp_dir().join(format!("rt-test-{}-{n}-{name}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).expect("create temp dir");
+        TempDir(dir)
+    }
+
+    pub fn path(&self) -> &Path {
+        &self.0
+    }
+
+    /// Writes `contents` to `name` (folders created as needed); returns its path.
+    pub fn write(&self, name: &str, contents: impl AsRef<[u8]>) -> PathBuf {
+        let path = self.0.join(name);
+        std::fs::create_dir_all(path.parent().expect("a file in the folder")).expect("create folders");
+        std::fs::write(&path, contents).unwrap_or_else(|e| panic!("{name}: {e}"));
+        path
+    }
+
+    pub fn read(&self, name: &str) -> Vec<u8> {
+        std::fs::read(self.0.join(name)).unwrap_or_else(|e| panic!("{name}: {e}"))
+    }
+
+    /// File names in the folder, sorted.
+    pub fn names(&self) -> Vec<String> {
+        let mut names: Vec<String> = std::fs::read_dir(&self.0)
+            .expect("read temp dir")
+            .map(|e| e.expect("dir entry").file_name().to_string_lossy().into_owned())
+            .collect();
+        names.sort();
+        names
+    }
+
+    /// Asserts that no temporary image (`.name.rt-<pid>.tmp`) was left behind.
+    pub fn assert_no_temporaries(&self) {
+        let names = self.names();
+        assert!(
+            !names.iter().any(|n| n.starts_with('.') && n.ends_with(".tmp")),
+            "temporary file left behind: {names:?}"
+        );
+    }
+}
+
+impl Drop for TempDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
 }

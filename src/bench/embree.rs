@@ -1,0 +1,167 @@
+//! Embree as a bench engine: the same compiled triangles (and spheres as user geometry calling
+//! rt's own sphere test), the same rays, the same packets.
+
+use super::agreement::Answer;
+use super::engine::{BenchEngine, TileTracer, Worker};
+use super::rays::Kind;
+use crate::compile::CompiledScene;
+use crate::embree::{Device, Quality, Scene, SphereFn};
+use crate::trace::Ray;
+use crate::trace::sphere::{self, Sph};
+use glam::Vec3;
+
+/// What Embree's scene is built from; the scene borrows the sphere callback.
+pub struct EmbreeInput {
+    pub device: Device,
+    positions: Vec<Vec3>,
+    indices: Vec<[u32; 3]>,
+    bounds: Vec<(Vec3, Vec3)>,
+    sphere_fn: Box<SphereFn<'static>>,
+}
+
+impl EmbreeInput {
+    /// One Embree device with as many build threads as rt's tracing threads.
+    pub fn new(scene: &CompiledScene, threads: usize) -> Result<Self, crate::embree::EmbreeError> {
+        let device = Device::new(&format!("threads={threads}"))?;
+        let mut positions = Vec::with_capacity(scene.triangle_count() * 3);
+        let mut indices = Vec::with_capacity(scene.triangle_count());
+        for i in 0..scene.triangle_count() {
+            let base = positions.len() as u32;
+            positions.extend_from_slice(&scene.triangles.vertices(i));
+            indices.push([base, base + 1, base + 2]);
+        }
+        let bounds = (0..scene.sphere_count())
+            .map(|j| {
+                let m = scene.sphere_world_from_unit[j];
+                let lin = glam::Mat3::from(m.matrix3);
+                let half = Vec3::new(lin.row(0).length(), lin.row(1).length(), lin.row(2).length());
+                let c = Vec3::from(m.translation);
+                // Widened a little so rounding never clips the ellipsoid.
+                (c - half * 1.0001, c + half * 1.0001)
+            })
+            .collect();
+        let spheres = scene.spheres.clone();
+        let sphere_fn: Box<SphereFn<'static>> = Box::new(move |i, o, d, t_min, t_max| {
+            sphere::intersect1(&Sph::load(&spheres, i as usize), o.to_array(), d.to_array(), t_min, t_max)
+        });
+        Ok(EmbreeInput { device, positions, indices, bounds, sphere_fn })
+    }
+
+    /// Builds Embree's high-quality BVH; returns the scene and its build time. `robust` sets
+    /// `RTC_SCENE_FLAG_ROBUST` (Embree's watertight mode), the counterpart of rt's watertight
+    /// test; without it Embree runs its faster, non-watertight default.
+    pub fn build(
+        &self,
+        robust: bool,
+    ) -> Result<(Scene<'_>, std::time::Duration), crate::embree::EmbreeError> {
+        let start = std::time::Instant::now();
+        let sphere_fn = (!self.bounds.is_empty()).then_some(&*self.sphere_fn);
+        let scene = Scene::new(
+            &self.device,
+            &self.positions,
+            &self.indices,
+            &self.bounds,
+            sphere_fn,
+            Quality::High,
+            robust,
+        )?;
+        Ok((scene, start.elapsed()))
+    }
+}
+
+/// rt's open interval `(t_min, t_max)` as the closed one Embree tests, `[tnear, tfar]`:
+/// without this, a ray that starts exactly on a surface (every reflection and shadow ray of
+/// an axis-aligned quad at z = 0, whose hit points have no rounding error to offset) hits it
+/// at `t = 0` in Embree's robust mode and misses it in rt.
+fn closed(r: &Ray) -> (f32, f32) {
+    let t_max = if r.t_max.is_finite() { r.t_max.next_down() } else { r.t_max };
+    (r.t_min.next_up(), t_max)
+}
+
+pub struct EmbreeTracer<'a> {
+    pub scene: &'a Scene<'a>,
+    pub engine: BenchEngine,
+}
+
+impl EmbreeTracer<'_> {
+    /// The answers of this Embree engine for one stream of rays of `kind`.
+    pub fn answers(&self, kind: Kind, rays: &[Ray]) -> Vec<Answer> {
+        let mut out = Vec::new();
+        self.trace(kind, rays, &mut out);
+        out
+    }
+}
+
+impl TileTracer for EmbreeTracer<'_> {
+    fn worker(&self) -> Box<Worker<'_>> {
+        // Embree's own results, kept per worker; converted to answers only when asked.
+        let mut hits: Vec<Option<(u32, f32)>> = Vec::new();
+        let mut blocked: Vec<bool> = Vec::new();
+        Box::new(move |kind, rays, out| {
+            hits.clear();
+            blocked.clear();
+            self.trace_native(kind, rays, &mut hits, &mut blocked);
+            if let Some(out) = out {
+                out.clear();
+                if kind.any_hit() {
+                    out.extend(blocked.iter().map(|&b| Answer::blocked(b)));
+                } else {
+                    out.extend(hits.iter().map(|h| match *h {
+                        Some((prim, t)) => Answer { hit: true, prim, t },
+                        None => Answer { hit: false, prim: 0, t: 0.0 },
+                    }));
+                }
+            }
+        })
+    }
+}
+
+impl EmbreeTracer<'_> {
+    /// Traces `rays`, appending to `blocked` (shadow rays) or `hits` (the others).
+    fn trace_native(
+        &self,
+        kind: Kind,
+        rays: &[Ray],
+        hits: &mut Vec<Option<(u32, f32)>>,
+        blocked: &mut Vec<bool>,
+    ) {
+        let scene = self.scene;
+        match self.engine {
+            BenchEngine::Embree1 => {
+                for r in rays {
+                    let (t_min, t_max) = closed(r);
+                    if kind.any_hit() {
+                        blocked.push(scene.occluded1(r.origin, r.dir, t_min, t_max));
+                    } else {
+                        hits.push(scene.intersect1(r.origin, r.dir, t_min, t_max));
+                    }
+                }
+            }
+            BenchEngine::Embree8 { coherent } => {
+                for chunk in rays.chunks(8) {
+                    let mut valid = [false; 8];
+                    let mut org = [[0.0; 8]; 3];
+                    let mut dir = [[0.0; 8]; 3];
+                    let mut t_min = [0.0; 8];
+                    let mut t_max = [0.0; 8];
+                    for (l, r) in chunk.iter().enumerate() {
+                        valid[l] = true;
+                        for a in 0..3 {
+                            org[a][l] = r.origin[a];
+                            dir[a][l] = r.dir[a];
+                        }
+                        (t_min[l], t_max[l]) = closed(r);
+                    }
+                    if kind.any_hit() {
+                        let b = scene.occluded8(&valid, &org, &dir, &t_min, &t_max, coherent);
+                        blocked.extend_from_slice(&b[..chunk.len()]);
+                    } else {
+                        let h = scene.intersect8(&valid, &org, &dir, &t_min, &t_max, coherent);
+                        hits.extend_from_slice(&h[..chunk.len()]);
+                    }
+                }
+            }
+            _ => unreachable!("not an Embree engine"),
+        }
+    }
+}

@@ -1,0 +1,127 @@
+//! The engines a benchmark runs, behind one interface ([`TileTracer`]), and the timed run of one
+//! engine over a ray set on the pinned worker pool.
+
+use super::agreement::Answer;
+use super::rays::{Kind, RaySet};
+use crate::compile::CompiledScene;
+use crate::trace::Ray;
+use crate::trace::stream::{Engine, Packing, Packings, Tracer};
+use crate::util::pool::run_pinned;
+use std::time::{Duration, Instant};
+
+/// The engines a benchmark can run.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum BenchEngine {
+    /// rt's packet engine with one packing for every kind.
+    RtPacket(Packing),
+    RtScalar,
+    /// Embree `rtcIntersect1` / `rtcOccluded1`.
+    Embree1,
+    /// Embree `rtcIntersect8` / `rtcOccluded8` on rt's packets, with the coherent flag or not.
+    Embree8 {
+        coherent: bool,
+    },
+}
+
+impl BenchEngine {
+    /// The engine's name in reports; the packet engine with the packing a render uses for `kind`
+    /// is plain `rt-packet`.
+    pub fn name(self, kind: Kind) -> &'static str {
+        let default = Packings::default();
+        let rendered = match kind {
+            Kind::Primary => default.primary,
+            Kind::Shadow => default.shadow,
+            Kind::Reflection => default.reflection,
+        };
+        match self {
+            BenchEngine::RtPacket(p) if p == rendered => "rt-packet",
+            BenchEngine::RtPacket(Packing::Group) => "rt-packet-group",
+            BenchEngine::RtPacket(Packing::Sorted) => "rt-packet-sorted",
+            BenchEngine::RtPacket(Packing::Plain) => "rt-packet-plain",
+            BenchEngine::RtPacket(Packing::Single) => "rt-packet-single",
+            BenchEngine::RtScalar => "rt-scalar",
+            BenchEngine::Embree1 => "embree-1",
+            BenchEngine::Embree8 { coherent: true } => "embree-8-coherent",
+            BenchEngine::Embree8 { coherent: false } => "embree-8-incoherent",
+        }
+    }
+}
+
+/// Traces one tile's rays with one engine.
+pub trait TileTracer: Sync {
+    /// The answers for `rays` into `out` (cleared first).
+    fn trace(&self, kind: Kind, rays: &[Ray], out: &mut Vec<Answer>) {
+        self.worker()(kind, rays, Some(out))
+    }
+
+    /// The tracer of one worker thread, which keeps its buffers from tile to tile. It converts
+    /// its results to answers only when given somewhere to put them: timed runs measure the
+    /// tracing, not the bench's bookkeeping.
+    fn worker(&self) -> Box<Worker<'_>>;
+}
+
+/// A worker's tracer: traces one tile, and writes the answers when given a buffer.
+pub type Worker<'a> = dyn FnMut(Kind, &[Ray], Option<&mut Vec<Answer>>) + 'a;
+
+/// rt as a bench engine.
+pub struct RtTracer<'a> {
+    pub scene: &'a CompiledScene,
+    pub engine: Engine,
+    pub packing: Packing,
+}
+
+impl TileTracer for RtTracer<'_> {
+    fn worker(&self) -> Box<Worker<'_>> {
+        // One tracer and one result buffer per worker, reused from tile to tile as in a render.
+        let mut tracer = Tracer::new(self.scene, self.engine);
+        let (mut hits, mut blocked) = (Vec::new(), Vec::new());
+        Box::new(move |kind, rays, out| {
+            if kind.any_hit() {
+                tracer.occluded(rays, self.packing, &mut blocked);
+                if let Some(out) = out {
+                    out.clear();
+                    out.extend(blocked.iter().map(|&b| Answer::blocked(b)));
+                }
+            } else {
+                tracer.intersect(rays, self.packing, &mut hits);
+                if let Some(out) = out {
+                    out.clear();
+                    out.extend(hits.iter().map(Answer::from_hit));
+                }
+            }
+        })
+    }
+}
+
+/// Times `tracer` over every tile of `set` on `threads` pinned threads; returns the wall time and,
+/// when `keep`, the answers in tile order.
+pub fn run_once(
+    tracer: &dyn TileTracer,
+    set: &RaySet,
+    threads: usize,
+    keep: bool,
+) -> (Duration, Vec<Vec<Answer>>) {
+    let start = Instant::now();
+    let answers = run_pinned(
+        threads,
+        set.tiles.len(),
+        |_| tracer.worker(),
+        |trace, t| {
+            if keep {
+                let mut out = Vec::new();
+                trace(set.kind, &set.tiles[t], Some(&mut out));
+                Some(out)
+            } else {
+                trace(set.kind, &set.tiles[t], None);
+                Some(Vec::new())
+            }
+        },
+    );
+    let time = start.elapsed();
+    let answers = if keep {
+        answers.into_iter().map(|a| a.expect("every tile is traced")).collect()
+    } else {
+        Vec::new()
+    };
+    (time, answers)
+}

@@ -1,0 +1,249 @@
+//! `rt bench`: each ray kind of a scene generated once, traced by each engine, timed, reported.
+//!
+//! The ray kinds are those a render traces: primary rays (every pixel, in tiles of 4×2 packets),
+//! shadow rays (from every primary hit toward every light, as the shader makes them) and
+//! reflection rays (the mirror direction at every primary hit, whatever the material, so that
+//! every scene has incoherent rays to measure). They are kept per tile, as the renderer's streams
+//! are. Worker threads are pinned and take tiles from a shared counter; each measurement is
+//! repeated and the engines alternate between repeats, so drift on a shared machine affects all
+//! alike. Throughput is rays over wall-clock time of the whole set.
+
+pub mod agreement;
+#[cfg(feature = "embree")]
+pub mod embree;
+pub mod engine;
+pub mod rays;
+pub mod report;
+
+pub use agreement::{Answer, share_edge};
+pub use engine::{BenchEngine, RtTracer, TileTracer, Worker};
+pub use rays::{Kind, RaySet, generated_mesh, ray_sets};
+pub use report::{Measurement, Report};
+
+use crate::compile::{BvhQuality, CompileOptions, compile};
+use crate::scene::{Limits, SceneErrors, parse_file};
+use crate::trace::stream::{Engine, Packing};
+use engine::run_once;
+use report::best_median;
+use std::io::Write as _;
+use std::path::Path;
+use std::time::Duration;
+
+/// What to measure.
+#[derive(Clone, Debug)]
+pub struct BenchOptions {
+    pub threads: usize,
+    pub repeats: usize,
+    pub bvh: BvhQuality,
+    /// Compile with object culling (see [`crate::compile::CompileOptions::object_culling`]).
+    pub object_culling: bool,
+    /// The ray–triangle test.
+    pub intersection: crate::compile::Intersection,
+    /// Also trace through Embree (only with the `embree` feature).
+    pub embree: bool,
+    /// Write every ray on which an engine disagrees with the reference to this file.
+    pub dump: Option<std::path::PathBuf>,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum BenchError {
+    #[error("{0}")]
+    Scene(#[from] SceneErrors),
+    #[error("--embree needs a build with `--features embree`")]
+    NoEmbree,
+    #[error("cannot write {path}: {source}")]
+    Dump {
+        path: std::path::PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[cfg(feature = "embree")]
+    #[error("embree: {0}")]
+    Embree(#[from] crate::embree::EmbreeError),
+}
+
+/// Runs the benchmark of one scene file.
+pub fn run(path: &Path, options: &BenchOptions) -> Result<Report, BenchError> {
+    let desc = parse_file(path, &Limits::default())?;
+    run_desc(&desc, &path.display().to_string(), options)
+}
+
+/// Runs the benchmark of a generated mesh of about `triangles` triangles ([`generated_mesh`]).
+pub fn run_generated(triangles: usize, options: &BenchOptions) -> Result<Report, BenchError> {
+    let label = format!("generated mesh of {triangles} triangles");
+    let desc =
+        crate::scene::parse_str(&generated_mesh(triangles), Path::new("generated.test"), &Limits::default())?;
+    run_desc(&desc, &label, options)
+}
+
+fn run_desc(
+    desc: &crate::scene::SceneDesc,
+    label: &str,
+    options: &BenchOptions,
+) -> Result<Report, BenchError> {
+    if options.embree && !cfg!(feature = "embree") {
+        return Err(BenchError::NoEmbree);
+    }
+    let scene = compile(
+        desc,
+        &CompileOptions {
+            bvh_quality: options.bvh,
+            object_culling: options.object_culling,
+            settings: crate::compile::Settings { intersection: options.intersection, ..Default::default() },
+        },
+    );
+    let sets = ray_sets(&scene, 16);
+    let mut dump = match &options.dump {
+        Some(p) => Some(std::io::BufWriter::new(
+            std::fs::File::create(p).map_err(|source| BenchError::Dump { path: p.clone(), source })?,
+        )),
+        None => None,
+    };
+    let threads = options.threads.max(1);
+    #[allow(unused_mut)]
+    let mut notes = Vec::new();
+    #[allow(unused_mut)] // Set only with the `embree` feature.
+    let mut embree_build = None;
+    #[cfg(feature = "embree")]
+    let embree_input = if options.embree { Some(embree::EmbreeInput::new(&scene, threads)?) } else { None };
+    #[cfg(feature = "embree")]
+    let embree_scene = match &embree_input {
+        Some(input) => {
+            let robust = options.intersection == crate::compile::Intersection::Watertight;
+            let (s, build) = input.build(robust)?;
+            embree_build = Some(build);
+            notes.push(format!(
+                "{}; high-quality BVH built in {:.1} ms; {}; rays traced on rt's pinned threads",
+                input.device.description(),
+                build.as_secs_f64() * 1e3,
+                if robust {
+                    "RTC_SCENE_FLAG_ROBUST (watertight, as rt's default test)"
+                } else {
+                    "Embree's default, non-robust intersection (as rt's Möller–Trumbore mode)"
+                }
+            ));
+            Some(s)
+        }
+        None => None,
+    };
+    let rt_engine = |engine, packing| -> Box<dyn TileTracer + '_> {
+        Box::new(RtTracer { scene: &scene, engine, packing })
+    };
+    #[allow(unused_mut)] // Embree engines are added with the `embree` feature.
+    let mut engines: Vec<(BenchEngine, Box<dyn TileTracer + '_>)> = vec![
+        (BenchEngine::RtPacket(Packing::Group), rt_engine(Engine::Packet, Packing::Group)),
+        (BenchEngine::RtPacket(Packing::Sorted), rt_engine(Engine::Packet, Packing::Sorted)),
+        (BenchEngine::RtPacket(Packing::Plain), rt_engine(Engine::Packet, Packing::Plain)),
+        (BenchEngine::RtPacket(Packing::Single), rt_engine(Engine::Packet, Packing::Single)),
+        (BenchEngine::RtScalar, rt_engine(Engine::Scalar, Packing::Plain)),
+    ];
+    #[cfg(feature = "embree")]
+    if let Some(s) = &embree_scene {
+        for e in [
+            BenchEngine::Embree1,
+            BenchEngine::Embree8 { coherent: false },
+            BenchEngine::Embree8 { coherent: true },
+        ] {
+            engines.push((e, Box::new(embree::EmbreeTracer { scene: s, engine: e })));
+        }
+    }
+    let mut lines = Vec::new();
+    for set in &sets {
+        if set.is_empty() {
+            notes.push(format!(
+                "no {} rays (the scene has {})",
+                set.kind.name(),
+                if set.kind == Kind::Shadow { "no lights" } else { "no hits" }
+            ));
+            continue;
+        }
+        let rays = set.len();
+        // Reference answers: Embree's single-ray path when measured, else rt's scalar oracle.
+        let reference_engine =
+            engines.iter().position(|(e, _)| *e == BenchEngine::Embree1).unwrap_or_else(|| {
+                engines.iter().position(|(e, _)| *e == BenchEngine::RtScalar).expect("scalar engine")
+            });
+        let (_, reference) = run_once(engines[reference_engine].1.as_ref(), set, threads, true);
+        let mut times: Vec<Vec<Duration>> = vec![Vec::new(); engines.len()];
+        let mut agreement = vec![None; engines.len()];
+        let mut strict = vec![None; engines.len()];
+        for (i, (e, tracer)) in engines.iter().enumerate() {
+            let (_, answers) = run_once(tracer.as_ref(), set, threads, true);
+            let (mut agree, mut exact) = (0, 0);
+            for (t, (ours, theirs)) in answers.iter().zip(&reference).enumerate() {
+                for (k, (a, b)) in ours.iter().zip(theirs).enumerate() {
+                    exact += a.agrees(b, 1e-4) as usize;
+                    if a.agrees_up_to_ties(b, 1e-4, &scene) {
+                        agree += 1;
+                    } else if let Some(out) = dump.as_mut() {
+                        let ray = &set.tiles[t][k];
+                        let _ = writeln!(
+                            out,
+                            "{} {} ray {:?} {:?} t_min {} t_max {}: {a:?} vs reference {b:?}",
+                            e.name(set.kind),
+                            set.kind.name(),
+                            ray.origin.to_array(),
+                            ray.dir.to_array(),
+                            ray.t_min,
+                            ray.t_max
+                        );
+                    }
+                }
+            }
+            agreement[i] = Some(agree as f64 / rays as f64);
+            strict[i] = Some(exact as f64 / rays as f64);
+        }
+        for _ in 0..options.repeats {
+            for (i, (_, tracer)) in engines.iter().enumerate() {
+                times[i].push(run_once(tracer.as_ref(), set, threads, false).0);
+            }
+        }
+        let mut measured: Vec<Measurement> = engines
+            .iter()
+            .zip(times)
+            .zip(agreement)
+            .zip(strict)
+            .map(|((((e, _), t), agreement), strict_agreement)| {
+                let (best, median) = best_median(rays, t);
+                Measurement {
+                    engine: e.name(set.kind),
+                    kind: set.kind,
+                    rays,
+                    threads,
+                    best,
+                    median,
+                    agreement,
+                    strict_agreement,
+                    embree8_ratio: None,
+                }
+            })
+            .collect();
+        // `embree-8` is Embree's 8-wide path with the faster of its two context flags.
+        let embree8 = measured
+            .iter()
+            .filter(|m| m.engine.starts_with("embree-8-"))
+            .max_by(|a, b| a.best.total_cmp(&b.best))
+            .cloned();
+        if let Some(e8) = embree8 {
+            for m in measured.iter_mut().filter(|m| m.engine.starts_with("rt-")) {
+                m.embree8_ratio = Some(m.best / e8.best);
+            }
+            measured.push(Measurement { engine: "embree-8", ..e8 });
+        }
+        lines.extend(measured);
+    }
+    Ok(Report {
+        scene: label.to_string(),
+        triangles: scene.triangle_count(),
+        spheres: scene.sphere_count(),
+        objects: scene.objects.len(),
+        object_culling: scene.object_culling,
+        threads,
+        bvh: options.bvh,
+        bvh_build: scene.bvh_build_time,
+        embree_build,
+        bytes_per_primitive: scene.trace_bytes() as f64 / scene.primitive_count().max(1) as f64,
+        notes,
+        lines,
+    })
+}

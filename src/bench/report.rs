@@ -1,0 +1,153 @@
+//! What a benchmark reports: a table for people and JSON lines for scripts (docs/perf_table.py).
+
+use super::rays::Kind;
+use crate::compile::BvhQuality;
+use std::fmt::Write as _;
+use std::time::Duration;
+
+/// One line of the report.
+#[derive(Clone, Debug)]
+pub struct Measurement {
+    pub engine: &'static str,
+    pub kind: Kind,
+    pub rays: usize,
+    pub threads: usize,
+    pub best: f64,
+    pub median: f64,
+    /// Fraction of rays agreeing with the reference engine (Embree's single-ray path when
+    /// measured, else rt's scalar path), counting shared-edge ties as agreement.
+    pub agreement: Option<f64>,
+    /// The same without the allowance for ties.
+    pub strict_agreement: Option<f64>,
+    /// Against Embree's faster 8-wide flag, when measured.
+    pub embree8_ratio: Option<f64>,
+}
+
+/// A whole benchmark report.
+pub struct Report {
+    pub scene: String,
+    pub triangles: usize,
+    pub spheres: usize,
+    pub objects: usize,
+    pub object_culling: bool,
+    pub threads: usize,
+    pub bvh: BvhQuality,
+    /// rt's BVH build (obvhs and flattening), without the rest of compile.
+    pub bvh_build: Duration,
+    /// Embree's high-quality BVH build over the same primitives, when measured.
+    pub embree_build: Option<Duration>,
+    /// Bytes of the arrays the traversal reads, per primitive (triangles and spheres).
+    pub bytes_per_primitive: f64,
+    pub notes: Vec<String>,
+    pub lines: Vec<Measurement>,
+}
+
+pub(crate) fn mrays(rays: usize, t: Duration) -> f64 {
+    rays as f64 / t.as_secs_f64().max(1e-12) / 1e6
+}
+
+/// Best and median Mrays/s of a list of times.
+pub(crate) fn best_median(rays: usize, mut times: Vec<Duration>) -> (f64, f64) {
+    times.sort();
+    (mrays(rays, times[0]), mrays(rays, times[times.len() / 2]))
+}
+
+impl Report {
+    /// A table for people.
+    pub fn table(&self) -> String {
+        let mut s = String::new();
+        let _ = writeln!(
+            s,
+            "{}: {} triangles, {} spheres, {} objects (culling {}); BVH ({:?}) {:.1} ms, {:.1} bytes per primitive; {} thread{}",
+            self.scene,
+            self.triangles,
+            self.spheres,
+            self.objects,
+            if self.object_culling { "on" } else { "off" },
+            self.bvh,
+            self.bvh_build.as_secs_f64() * 1e3,
+            self.bytes_per_primitive,
+            self.threads,
+            if self.threads == 1 { "" } else { "s" }
+        );
+        for n in &self.notes {
+            let _ = writeln!(s, "  {n}");
+        }
+        let _ = writeln!(
+            s,
+            "{:<11} {:>8}  {:<19} {:>10} {:>10} {:>9} {:>10} {:>10}",
+            "kind", "rays", "engine", "best Mr/s", "median", "vs scalar", "vs embree8", "agreement"
+        );
+        for m in &self.lines {
+            let scalar = self
+                .lines
+                .iter()
+                .find(|o| o.kind == m.kind && o.engine == "rt-scalar")
+                .map_or(f64::NAN, |o| m.best / o.best);
+            let e8 = m.embree8_ratio.map_or("".to_string(), |r| format!("{r:.2}x"));
+            let agree = m.agreement.map_or("".to_string(), |a| format!("{:.4}%", 100.0 * a));
+            let _ = writeln!(
+                s,
+                "{:<11} {:>8}  {:<19} {:>10.2} {:>10.2} {:>8.2}x {:>10} {:>10}",
+                m.kind.name(),
+                m.rays,
+                m.engine,
+                m.best,
+                m.median,
+                scalar,
+                e8,
+                agree
+            );
+        }
+        s
+    }
+
+    /// One JSON object per line, one line per measurement.
+    pub fn json(&self) -> String {
+        let mut s = String::new();
+        for m in &self.lines {
+            let line = JsonLine {
+                scene: &self.scene,
+                engine: m.engine,
+                kind: m.kind.name(),
+                rays: m.rays,
+                threads: m.threads,
+                mrays_per_s: m.best,
+                median_mrays_per_s: m.median,
+                bvh: format!("{:?}", self.bvh),
+                bvh_build_ms: self.bvh_build.as_secs_f64() * 1e3,
+                bytes_per_primitive: self.bytes_per_primitive,
+                embree_bvh_build_ms: self.embree_build.map(|b| b.as_secs_f64() * 1e3),
+                embree8_ratio: m.embree8_ratio,
+                agreement: m.agreement,
+                strict_agreement: m.strict_agreement,
+            };
+            s += &serde_json::to_string(&line).expect("a report line serialises");
+            s.push('\n');
+        }
+        s
+    }
+}
+
+/// One line of [`Report::json`].
+#[derive(serde::Serialize)]
+struct JsonLine<'a> {
+    scene: &'a str,
+    engine: &'a str,
+    kind: &'a str,
+    rays: usize,
+    threads: usize,
+    mrays_per_s: f64,
+    median_mrays_per_s: f64,
+    bvh: String,
+    bvh_build_ms: f64,
+    bytes_per_primitive: f64,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    embree_bvh_build_ms: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    embree8_ratio: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    agreement: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    strict_agreement: Option<f64>,
+}

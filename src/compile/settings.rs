@@ -1,0 +1,53 @@
+//! The one owner of every setting that changes pixels.
+//!
+//! [`Settings`] holds what a run chooses beyond the scene file (`--intersection`,
+//! `--area-samples`, `--camera`/`--view`, `--spp`), and nothing that leaves pixels as they are (threads,
+//! engine, packing, BVH quality, object culling, tile size: tests/render.rs checks that images
+//! are bit-identical across those). [`compile`](super::compile) takes it; a partial image records
+//! it beside the digest of every file the scene read ([`crate::scene::InputFile`]), so that
+//! `rt merge` refuses parts that differ in any of them and says which. A new pixel-changing option
+//! belongs here, and is then hashed and compared with no other change.
+
+use super::Intersection;
+use crate::scene::CameraDesc;
+
+/// The settings that change pixels; `None` means the scene file's own choice.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Settings {
+    /// The ray–triangle test (`--intersection`): the two kernels round differently.
+    pub intersection: Intersection,
+    /// Shadow samples per area light and shading point (`--area-samples`), instead of the
+    /// scene's `areasamples`.
+    pub area_samples: Option<u32>,
+    /// The camera to look through (`--camera N`, `--view`), instead of the scene's last `camera`.
+    pub camera: Option<CameraDesc>,
+    /// Samples per pixel (`--spp`), at least 1; 1 traces through pixel centres (the course's
+    /// image). Read by the renderer, not by compile.
+    pub spp: u32,
+}
+
+impl Default for Settings {
+    fn default() -> Self {
+        Settings { intersection: Intersection::default(), area_samples: None, camera: None, spp: 1 }
+    }
+}
+
+impl Settings {
+    /// Each setting that differs between `self` and `other`, by name, with its two values as
+    /// JSON (`None` as "the scene's own"). Generic over the fields, so a new one needs no code here.
+    pub fn differences(&self, other: &Settings) -> Vec<(String, String, String)> {
+        let object = |s: &Settings| match serde_json::to_value(s) {
+            Ok(serde_json::Value::Object(map)) => map,
+            _ => unreachable!("Settings serialises to a JSON object"),
+        };
+        let text = |v: Option<&serde_json::Value>| match v {
+            None | Some(serde_json::Value::Null) => "the scene's own".to_string(),
+            Some(v) => v.to_string(),
+        };
+        let (a, b) = (object(self), object(other));
+        a.iter()
+            .filter(|(k, v)| b.get(*k) != Some(*v))
+            .map(|(k, v)| (k.clone(), text(Some(v)), text(b.get(k))))
+            .collect()
+    }
+}
