@@ -7,6 +7,8 @@
 use wide::{f32x8, i32x8};
 
 pub use wide::f32x8 as F8;
+/// Four `f64` lanes, for the few terms that `f32` cannot hold (the sphere test near the surface).
+pub use wide::f64x4 as D4;
 pub use wide::i32x8 as I8;
 
 /// Rays per packet.

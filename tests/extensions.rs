@@ -489,17 +489,20 @@ fn the_showcase_scenes_parse() {
 // ---------------------------------------------------------------------------------------------
 // Nothing changes for scenes without the extension
 
-/// FNV-1a of the 8-bit image of each course scene, as rendered before the extension existed.
+/// FNV-1a of the 8-bit image of each course scene, as rendered before the extension existed;
+/// the four scenes with spheres (scene4-diffuse, scene4-specular, scene5, scene6) re-pinned when
+/// the sphere test moved from unit-sphere space to the sphere's own scale (issue #16: rounding
+/// only, scene5 RMSE 0.011; every conformance figure unchanged to the shown digit).
 const BEFORE: [(&str, u64); 10] = [
     ("scene1", 0x1c3b445dfd145060),
     ("scene2", 0x7e4b935ab8ec0985),
     ("scene3", 0x71fdcbcb8eb373db),
     ("scene4-ambient", 0x71fdcbcb8eb373db),
-    ("scene4-diffuse", 0x9872f754bb99db1b),
+    ("scene4-diffuse", 0x0fe18800e08ab0bf),
     ("scene4-emission", 0x71fdcbcb8eb373db),
-    ("scene4-specular", 0x1165fd235e5dd3eb),
-    ("scene5", 0xd6f4dac61fbb2787),
-    ("scene6", 0x74e9ade6ebb7eceb),
+    ("scene4-specular", 0x8813d641c2cf06ea),
+    ("scene5", 0x870d41be1bd2e523),
+    ("scene6", 0x0e4fea13069b0f02),
     ("scene7", 0xfa214a69d48951c0),
 ];
 
@@ -509,6 +512,7 @@ fn fnv1a(bytes: &[u8]) -> u64 {
 
 #[test]
 fn scenes_without_the_extension_render_exactly_as_before() {
+    let mut changed = Vec::new();
     for (name, hash) in BEFORE {
         // The hashes were taken with the Möller–Trumbore kernel, the only one then; the watertight
         // default moves some hits by an ulp (docs/accuracy.md).
@@ -522,6 +526,9 @@ fn scenes_without_the_extension_render_exactly_as_before() {
         assert!(!(f.area_lights || f.translucency || f.refraction || f.textures), "{name}: {f:?}");
         assert!(scene.optics.is_none() && scene.texturing.is_none(), "{name}: extension data compiled");
         let got = fnv1a(&render_rgb8(&scene, Engine::Packet, 2));
-        assert_eq!(got, hash, "{name}: the image changed (0x{got:016x})");
+        if got != hash {
+            changed.push(format!("{name}: 0x{got:016x}"));
+        }
     }
+    assert!(changed.is_empty(), "images changed: {}", changed.join(", "));
 }

@@ -273,3 +273,46 @@ fn object_culling_changes_no_answer() {
     // Scenes of 2 to 64 objects are culled: scene1 (1 object) and scene5 (1000) are not.
     assert!(culled >= 5, "object culling was enabled for only {culled} scenes");
 }
+
+/// Rays that leave sphere surfaces (where the sphere test takes its `f64` constant term, lane by
+/// lane in packets) interleaved with random rays (which do not), in the course's sphere scenes
+/// and in a scene of huge spheres seen from close by: every path equals the scalar one.
+#[test]
+fn rays_from_sphere_surfaces_take_the_same_near_term_on_every_path() {
+    use rt::trace::single;
+    let huge = "size 64 48\ncamera 0 0.01 0 3 -0.5 -2 0 1 0 60\noutput huge.png\n\
+                sphere 0 -1e6 0 1e6\nsphere 5 -1 -3 1\npushTransform\ntranslate 0 -2e7 0\n\
+                scale 3e7 2e7 3e7\nsphere 0 0 0 1\npopTransform\n";
+    let scenes = [
+        ("scene5", compile_text(&scene_text("scene5"))),
+        ("scene6", compile_text(&scene_text("scene6"))),
+        ("huge", compile_text(huge)),
+    ];
+    for (name, scene) in &scenes {
+        let base = scene.triangle_count() as u32;
+        let mut rng = Pcg::new(23);
+        let random = random_rays(scene, 4000, 29);
+        let mut rays = Vec::new();
+        let mut on_surface = 0;
+        for r in &random {
+            let h = scalar::intersect(scene, r);
+            if h.is_hit() && h.prim >= base && rng.f32() < 0.7 {
+                let p = r.origin + h.t * r.dir;
+                // On the surface as rounded, or nudged off it by up to a few ulps of p.
+                let nudge = rng.direction() * (p.abs().max_element() * 1e-7 * rng.range(0.0, 4.0));
+                let t_min = if rng.f32() < 0.5 { 0.0 } else { 1e-4 };
+                rays.push(Ray { origin: p + nudge, dir: rng.direction(), t_min, t_max: f32::INFINITY });
+                on_surface += 1;
+            } else {
+                rays.push(*r);
+            }
+        }
+        assert!(on_surface > 50, "{name}: only {on_surface} rays leave a sphere");
+        check_packets(scene, &rays, name);
+        check_groups(scene, &rays, name);
+        for (i, ray) in rays.iter().enumerate() {
+            assert_eq!(single::intersect1(scene, ray), scalar::intersect(scene, ray), "{name}: ray {i}");
+            assert_eq!(single::occluded1(scene, ray), scalar::occluded(scene, ray), "{name}: ray {i}");
+        }
+    }
+}

@@ -453,9 +453,7 @@ fn distant_and_huge_spheres_are_accurate() {
     // (centre, radius, origin, target on the sphere): t is checked against f64.
     let cases = [
         (DVec3::new(0.0, 0.0, -1e6), 1.0, DVec3::ZERO),
-        // A ground sphere of radius 1e6, 1e3 below the origin. (1 below, the unit-sphere map
-        // leaves 1e-6 of the unit radius to f32, and t is off by several per cent: see
-        // docs/accuracy.md.)
+        // A ground sphere of radius 1e6, 1e3 below the origin (closer: see the next test).
         (DVec3::new(0.0, -1e6, 0.0), 1e6 - 1e3, DVec3::ZERO),
         (DVec3::new(3e5, 2e5, -7e5), 1e3, DVec3::new(1.0, 2.0, 3.0)),
         (DVec3::new(0.0, 0.0, 0.0), 1e-4, DVec3::new(0.0, 0.0, 5.0)),
@@ -496,6 +494,66 @@ fn distant_and_huge_spheres_are_accurate() {
         eprintln!("sphere at {c} radius {radius}: worst relative t error {worst:e}");
         assert!(worst < 1e-3, "sphere at {c} radius {radius}: relative t error {worst:e}");
     }
+}
+
+/// `t` of the nearest hit of the f32 ray `(o, d)` on the sphere of radius `r` centred at
+/// `(0, −r, 0)`, in f64 from a form that has no cancellation for origins near its top:
+/// `|o − C|² − r² = o_y·(o_y + 2r) + o_x² + o_z²`.
+fn ground_sphere_t(r: f64, o: Vec3, d: Vec3) -> Option<f64> {
+    let (o, d) = (o.as_dvec3(), d.as_dvec3());
+    let p = DVec3::new(o.x, o.y + r, o.z);
+    let c = o.y * (o.y + 2.0 * r) + o.x * o.x + o.z * o.z;
+    let (a, beta) = (d.dot(d), p.dot(d));
+    let disc = beta * beta - a * c;
+    // Grazing rays (closest approach beyond 0.995 r) are left out: there the f32 direction
+    // itself decides hit or miss.
+    if disc <= 0.01 * a * r * r || beta >= 0.0 {
+        return None;
+    }
+    let q = -(beta + disc.sqrt().copysign(beta));
+    Some((c / q).min(q / a))
+}
+
+#[test]
+fn huge_spheres_seen_from_close_are_exact() {
+    // A ground sphere of radius r with its top at the origin, rays from heights h above it:
+    // straight down, and in a cone about it. (Before the f64
+    // constant term, t was 7 % off at r = 1e6, h = 1.)
+    let mut rng = Pcg::new(16);
+    let mut report = Vec::new();
+    for r in [1e2f32, 1e4, 1e6, 1e8] {
+        let scene = bare(&format!("sphere 0 {:e} 0 {:e}\n", -r, r));
+        let r64 = f64::from(r);
+        for h in [1e-3f32, 1e-2, 1e-1, 1.0, 1e1, 1e2, 1e3] {
+            let mut rays = Vec::new();
+            let mut exact = Vec::new();
+            let o0 = Vec3::new(0.0, h, 0.0);
+            rays.push(ray(o0, Vec3::new(0.0, -1.0, 0.0)));
+            exact.push(f64::from(h));
+            // Directions in a cone about straight down that stays inside the sphere's outline.
+            let cone = (0.9 * (r / (r + h)).asin()).min(1.0);
+            for _ in 0..200 {
+                let w = 0.1 * h.min(r);
+                let o = Vec3::new(rng.range(-w, w), h, rng.range(-w, w));
+                let (alpha, phi) = (cone * rng.range(0.0, 1.0).sqrt(), rng.range(0.0, std::f32::consts::TAU));
+                let d = Vec3::new(alpha.sin() * phi.cos(), -alpha.cos(), alpha.sin() * phi.sin());
+                if let Some(t) = ground_sphere_t(r64, o, d) {
+                    rays.push(ray(o, d));
+                    exact.push(t);
+                }
+            }
+            assert!(rays.len() > 100, "r {r:e} h {h:e}: {} rays", rays.len());
+            let hits = all_paths(&scene, &rays);
+            let mut worst: f64 = 0.0;
+            for (i, (hit, &t)) in hits.iter().zip(&exact).enumerate() {
+                assert!(hit.is_hit(), "r {r:e} h {h:e}: ray {i} {:?} missed, exact t {t}", rays[i]);
+                worst = worst.max(((f64::from(hit.t) - t) / t).abs());
+            }
+            report.push(format!("r {r:e} h {h:e}: {worst:.1e}"));
+            assert!(worst < 2e-6, "r {r:e} h {h:e}: relative t error {worst:e}");
+        }
+    }
+    eprintln!("worst relative t error: {}", report.join(", "));
 }
 
 #[test]

@@ -105,7 +105,8 @@ pub struct CompiledScene {
     /// World-space vertex normals of each triangle, only for scenes that use `trinormal`
     /// (a triangle declared with `tri` gets its face normal three times).
     pub vertex_normals: Option<Vec<[Vec3; 3]>>,
-    /// `world_from_unit` of each sphere (the inverse of its intersection map), for shading.
+    /// `world_from_unit` of each sphere, `p = C + R·L⁻¹·u` (the inverse of the intersection map
+    /// `u = L·(p − C)/R` of [`SphereSoa`]), for shading.
     pub sphere_world_from_unit: Vec<Affine3A>,
     pub lights: Vec<Light>,
     /// Extension: optics of each material (by material index), only if some is translucent.
@@ -292,17 +293,21 @@ pub fn compile(desc: &SceneDesc, options: &CompileOptions) -> CompiledScene {
         }
     }
 
-    // Spheres as maps to the unit sphere; world bounds from the rows of world_from_unit.
+    // Spheres as centre, map and radius (in f64, rounded once); world bounds from the rows of
+    // world_from_unit, rounded outward.
     let mut unit_maps = Vec::with_capacity(desc.spheres.len());
     let mut sphere_bounds = Vec::with_capacity(desc.spheres.len());
     for s in &desc.spheres {
-        let m = Affine3A::from_mat4(desc.transforms[s.transform as usize]);
-        let world_from_unit =
-            m * Affine3A::from_translation(s.center) * Affine3A::from_scale(Vec3::splat(s.radius));
-        let lin = Mat3::from(world_from_unit.matrix3);
-        let half = Vec3::new(lin.row(0).length(), lin.row(1).length(), lin.row(2).length());
-        let centre = Vec3::from(world_from_unit.translation);
-        sphere_bounds.push(Aabb::new((centre - half).into(), (centre + half).into()));
+        let m = glam::DAffine3::from_mat4(desc.transforms[s.transform as usize].as_dmat4());
+        let world_from_unit = m
+            * glam::DAffine3::from_translation(s.center.as_dvec3())
+            * glam::DAffine3::from_scale(glam::DVec3::splat(f64::from(s.radius)));
+        let lin = world_from_unit.matrix3;
+        let half = glam::DVec3::new(lin.row(0).length(), lin.row(1).length(), lin.row(2).length());
+        let centre = world_from_unit.translation;
+        let (lo, hi) = ((centre - half).as_vec3(), (centre + half).as_vec3());
+        let (lo, hi) = (lo.to_array().map(f32::next_down), hi.to_array().map(f32::next_up));
+        sphere_bounds.push(Aabb::new(Vec3::from(lo).into(), Vec3::from(hi).into()));
         unit_maps.push(world_from_unit);
     }
 
@@ -360,8 +365,9 @@ pub fn compile(desc: &SceneDesc, options: &CompileOptions) -> CompiledScene {
     }
     for &i in &flat.sphere_order {
         let i = i as usize;
-        spheres.push(unit_maps[i].inverse());
-        sphere_world_from_unit.push(unit_maps[i]);
+        let e = soa::SphereExact::from_world_from_unit(unit_maps[i]);
+        spheres.push(e);
+        sphere_world_from_unit.push(e.world_from_unit());
         material.push(desc.spheres[i].material);
         line.push(desc.spheres[i].line);
     }

@@ -3,7 +3,7 @@
 //! Intersection data (what every traversal reads) is kept apart from shading data (read once per
 //! hit), and each component has its own array so that a leaf's triangles load as contiguous lanes.
 
-use glam::{Affine3A, Mat3, Vec3};
+use glam::Vec3;
 
 /// Which ray–triangle test the traversal runs.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
@@ -65,46 +65,97 @@ impl TriangleSoa {
     }
 }
 
-/// Spheres and ellipsoids as affine maps from world space to the space where the primitive is the
-/// unit sphere at the origin. Row-major 3×4 matrices, one array per entry: `unit_from_world[r][c]`.
+/// Spheres and ellipsoids as the kernels read them: `|L·(p − C)| = R` with `C` the centre, `L` a
+/// linear map of unit determinant (the identity for spheres) and `R` the radius. One array per
+/// component: `centre[axis]`, `lin[row][col]`, `radius`; `exact` holds the same in `f64`, read only
+/// by rays that start close to the surface (see [`crate::trace::sphere`]).
 #[derive(Clone, Debug, Default)]
 pub struct SphereSoa {
-    pub unit_from_world: [[Vec<f32>; 4]; 3],
+    pub centre: [Vec<f32>; 3],
+    pub lin: [[Vec<f32>; 3]; 3],
+    pub radius: Vec<f32>,
+    /// `L = I`: a sphere, not an ellipsoid.
+    pub identity: Vec<bool>,
+    pub exact: Vec<SphereExact>,
+}
+
+/// One sphere in `f64`: centre `c`, map `m` (row major), radius `r`, and for the constant term
+/// of rays that start near the surface, `lc = L·C` and `k = |L·C|² − R²` (summed in double-double,
+/// so `k` is `c` of an origin at 0 to the last bit of `f64`).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct SphereExact {
+    pub c: [f64; 3],
+    pub m: [[f64; 3]; 3],
+    pub r: f64,
+    pub lc: [f64; 3],
+    pub k: f64,
+}
+
+impl SphereExact {
+    /// The sphere or ellipsoid `world_from_unit · (unit sphere)`, with `L` scaled to unit
+    /// determinant and `R` the matching radius; a similarity (`AᵀA = s²I` to 1 part in 10⁶)
+    /// gets `L = I` and `R = s`, so that a sphere stays exactly a sphere.
+    pub fn from_world_from_unit(world_from_unit: glam::DAffine3) -> SphereExact {
+        let a = world_from_unit.matrix3;
+        let ata = a.transpose() * a;
+        let s2 = (ata.x_axis.x + ata.y_axis.y + ata.z_axis.z) / 3.0;
+        let off = (ata - glam::DMat3::from_diagonal(glam::DVec3::splat(s2))).to_cols_array();
+        let similar = off.iter().all(|e| e.abs() <= 1e-6 * s2);
+        let (l, r) = if similar {
+            (glam::DMat3::IDENTITY, s2.sqrt())
+        } else {
+            let s = a.determinant().abs().cbrt();
+            (a.inverse() * s, s)
+        };
+        let c = world_from_unit.translation;
+        let lc = l * c;
+        // k = Σ lcᵢ² − r², each product split exactly (fused multiply-add), summed as a pair.
+        let (mut hi, mut lo) = (0.0f64, 0.0f64);
+        for (x, sign) in [(lc.x, 1.0), (lc.y, 1.0), (lc.z, 1.0), (r, -1.0)] {
+            let p = sign * x * x;
+            let e = (sign * x).mul_add(x, -p);
+            let s = hi + p;
+            let z = s - hi;
+            lo += (hi - (s - z)) + (p - z) + e;
+            hi = s;
+        }
+        let row = |i: usize| l.row(i).to_array();
+        SphereExact { c: c.to_array(), m: [row(0), row(1), row(2)], r, lc: lc.to_array(), k: hi + lo }
+    }
+}
+
+impl SphereExact {
+    /// The map from the unit sphere to this one, `u ↦ C + R·L⁻¹·u`, rounded to `f32`.
+    pub fn world_from_unit(&self) -> glam::Affine3A {
+        let l = glam::DMat3::from_cols_array_2d(&self.m).transpose();
+        let lin = l.inverse() * self.r;
+        glam::Affine3A::from_mat3_translation(lin.as_mat3(), glam::DVec3::from(self.c).as_vec3())
+    }
 }
 
 impl SphereSoa {
     pub fn len(&self) -> usize {
-        self.unit_from_world[0][0].len()
+        self.radius.len()
     }
 
     pub fn is_empty(&self) -> bool {
         self.len() == 0
     }
 
-    pub fn push(&mut self, unit_from_world: Affine3A) {
-        let m = unit_from_world.matrix3;
-        let t = unit_from_world.translation;
+    pub fn push(&mut self, e: SphereExact) {
         for r in 0..3 {
-            let row = m.row(r);
+            self.centre[r].push(e.c[r] as f32);
             for c in 0..3 {
-                self.unit_from_world[r][c].push(row[c]);
+                self.lin[r][c].push(e.m[r][c] as f32);
             }
-            self.unit_from_world[r][3].push(t[r]);
         }
+        self.radius.push(e.r as f32);
+        self.identity.push(e.m == [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]);
+        self.exact.push(e);
     }
 
-    /// The affine map of sphere `i`.
-    pub fn get(&self, i: usize) -> Affine3A {
-        let e = |r: usize, c: usize| self.unit_from_world[r][c][i];
-        let m = Mat3::from_cols(
-            Vec3::new(e(0, 0), e(1, 0), e(2, 0)),
-            Vec3::new(e(0, 1), e(1, 1), e(2, 1)),
-            Vec3::new(e(0, 2), e(1, 2), e(2, 2)),
-        );
-        Affine3A::from_mat3_translation(m, Vec3::new(e(0, 3), e(1, 3), e(2, 3)))
-    }
-
+    /// Bytes the kernels read per sphere on every test (the `f64` copy only near the surface).
     pub fn bytes(&self) -> usize {
-        12 * self.len() * size_of::<f32>()
+        13 * self.len() * size_of::<f32>()
     }
 }

@@ -103,11 +103,9 @@ impl Surface {
         } else {
             let j = prim - scene.triangle_count();
             let s = Sph::load(&scene.spheres, j);
-            let row = |r: usize| Vec3::new(s.m[r][0], s.m[r][1], s.m[r][2]);
-            let (r0, r1, r2) = (row(0), row(1), row(2));
-            let t3 = Vec3::new(s.m[0][3], s.m[1][3], s.m[2][3]);
+            let (r0, r1, r2) = (Vec3::from(s.m[0]), Vec3::from(s.m[1]), Vec3::from(s.m[2]));
             let unit = |q: Vec3| Vec3::new(r0.dot(q), r1.dot(q), r2.dot(q));
-            let pu = (unit(ray.origin) + t3 + hit.t * unit(ray.dir)).normalize();
+            let pu = (unit(ray.origin - Vec3::from(s.c)) + hit.t * unit(ray.dir)).normalize();
             let m = scene.sphere_world_from_unit[j];
             let p = m.transform_point3(pu);
             let lin = glam::Mat3::from(m.matrix3);
