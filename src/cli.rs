@@ -196,6 +196,13 @@ pub struct RenderArgs {
     /// Area lights take their samples per pixel sample.
     #[arg(long, value_name = "N", default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=65536))]
     pub spp: u32,
+    /// Render a preview at F times the scene's size (each side rounded), same field of view; tiles,
+    /// crops and merge work on the scaled image.
+    #[arg(long, value_name = "F", value_parser = parse_scale, conflicts_with = "size")]
+    pub scale: Option<f64>,
+    /// Render at W×H pixels instead of the scene's size, same vertical field of view.
+    #[arg(long, num_args = 2, value_names = ["W", "H"], value_parser = clap::value_parser!(u32).range(1..))]
+    pub size: Option<Vec<u32>>,
     /// Render only horizontal band K of N (1-based) into a partial PNG for `rt merge`
     /// (default name: the output's stem + `.part-K-of-N.png`).
     #[arg(long, value_name = "K/N", value_parser = parse_tile, conflicts_with = "crop")]
@@ -262,6 +269,14 @@ fn parse_view(s: &str) -> Result<rt::scene::CameraDesc, String> {
     };
     rt::scene::check_camera(&camera)?;
     Ok(camera)
+}
+
+/// `--scale F`: a finite factor above 0.
+fn parse_scale(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(f) if f > 0.0 && f.is_finite() => Ok(f),
+        _ => Err(format!("expected a factor above 0, such as 0.25, found `{s}`")),
+    }
 }
 
 /// `K/N`: band K (1-based) of N.

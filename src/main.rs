@@ -181,6 +181,7 @@ fn is_bad_input(e: &anyhow::Error) -> bool {
                     RenderError::Part { .. }
                         | RenderError::TooManySamples { .. }
                         | RenderError::Camera { .. }
+                        | RenderError::Resolution { .. }
                         | RenderError::OutputPlace { .. }
                         | RenderError::TooManyRays { .. }
                 )
@@ -288,6 +289,11 @@ fn run(cli: Cli) -> Result<()> {
                         camera: None,
                         spp: args.spp,
                     },
+                },
+                resolution: match (args.scale, args.size.as_deref()) {
+                    (Some(f), _) => Some(rt::render::Resolution::Scale(f)),
+                    (None, Some(&[w, h])) => Some(rt::render::Resolution::Size(w, h)),
+                    _ => None,
                 },
                 part: match (args.tile, args.crop.as_deref()) {
                     (Some((index, count)), _) => Some(rt::render::Part::Band { index, count }),

@@ -29,6 +29,45 @@ pub struct RenderOptions {
     pub part: Option<Part>,
     /// Which camera of the scene to render from (`--camera`, `--all-cameras`, `--view`).
     pub camera: CameraChoice,
+    /// Render at another resolution than the scene's `size` (`--scale`, `--size`), with the same
+    /// vertical field of view; tiles and crops are parts of the new image.
+    pub resolution: Option<Resolution>,
+}
+
+/// A preview's resolution.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Resolution {
+    /// The scene's size times this factor, each side rounded and at least 1 (`--scale F`).
+    Scale(f64),
+    /// Exactly this width and height (`--size W H`).
+    Size(u32, u32),
+}
+
+impl Resolution {
+    /// The image size for a scene of `width × height`, or why it is refused (empty, or more than
+    /// `max_pixels`).
+    pub fn size(&self, width: u32, height: u32, max_pixels: u64) -> Result<(u32, u32), String> {
+        let (w, h) = match *self {
+            Resolution::Scale(f) => {
+                let side = |n: u32| (f64::from(n) * f).round().max(1.0);
+                (side(width), side(height))
+            }
+            Resolution::Size(w, h) => (f64::from(w), f64::from(h)),
+        };
+        if w < 1.0 || h < 1.0 {
+            return Err(format!("--size {w} {h}: the image needs at least one pixel each way"));
+        }
+        if w * h > max_pixels as f64 {
+            return Err(format!(
+                "a {w}x{h} image ({}) is over the limit of {max_pixels} pixels",
+                match self {
+                    Resolution::Scale(f) => format!("--scale {f} of {width}x{height}"),
+                    Resolution::Size(..) => "--size".to_string(),
+                }
+            ));
+        }
+        Ok((w as u32, h as u32))
+    }
 }
 
 /// Which camera a render looks through.
@@ -105,6 +144,7 @@ impl Default for RenderOptions {
             compile: CompileOptions::default(),
             part: None,
             camera: CameraChoice::Scene,
+            resolution: None,
         }
     }
 }
@@ -309,6 +349,9 @@ pub enum RenderError {
     /// the render, not after it.
     #[error("{}: {message}", .path.display())]
     OutputPlace { path: PathBuf, message: String },
+    /// A `--scale` or `--size` that gives no image or too large a one.
+    #[error("{}: {message}", .scene.display())]
+    Resolution { scene: PathBuf, message: String },
     /// A `--camera N` the scene does not have.
     #[error("{}: {message}", .scene.display())]
     Camera { scene: PathBuf, message: String },
@@ -589,9 +632,14 @@ pub fn render_file(
     cancel: Option<&AtomicBool>,
 ) -> Result<Vec<Summary>, RenderError> {
     let start = Instant::now();
-    let desc = parse_file(scene_path, &Limits::default())?;
+    let mut desc = parse_file(scene_path, &Limits::default())?;
     let full_output = checked_output_path(&desc, override_output)?;
     let cameras = chosen_cameras(&desc, options.camera)?;
+    if let Some(resolution) = options.resolution {
+        (desc.width, desc.height) = resolution
+            .size(desc.width, desc.height, Limits::default().max_pixels)
+            .map_err(|message| RenderError::Resolution { scene: scene_path.to_path_buf(), message })?;
+    }
     let part = match options.part {
         Some(p) => Some(
             p.rect(desc.width, desc.height)

@@ -91,3 +91,65 @@ fn one_output_name_for_several_scenes_is_a_usage_error() {
     );
     assert!(!dir.0.join("a.png").exists() && !dir.0.join("x.png").exists());
 }
+
+#[test]
+fn size_renders_what_the_scene_would_at_that_size() {
+    let dir = Scratch::new("size");
+    dir.write("full.test", &scene("40 30", "full.png"));
+    dir.write("small.test", &scene("16 12", "small.png"));
+    let o = rt_in(&dir.0, &["--size", "16", "12", "-o", "preview.png", "full.test"]);
+    assert_eq!(o.status.code(), Some(0), "{}", err(&o));
+    assert!(out(&o).starts_with("preview.png: 16x12, "), "{}", out(&o));
+    let o = rt_in(&dir.0, &["-q", "small.test"]);
+    assert_eq!(o.status.code(), Some(0), "{}", err(&o));
+    let read = |name: &str| std::fs::read(dir.0.join(name)).unwrap();
+    assert_eq!(read("preview.png"), read("small.png"));
+    // --scale 0.4 of 40x30 is 16x12 too.
+    let o = rt_in(&dir.0, &["-q", "--scale", "0.4", "-o", "scaled.png", "full.test"]);
+    assert_eq!(o.status.code(), Some(0), "{}", err(&o));
+    assert_eq!(read("scaled.png"), read("small.png"));
+}
+
+#[test]
+fn scaled_tiles_merge_into_the_scaled_image() {
+    let dir = Scratch::new("scale-merge");
+    dir.write("s.test", &scene("40 30", "s.png"));
+    for args in [
+        &["-q", "--scale", "0.5", "-o", "whole.png", "s.test"][..],
+        &["-q", "--scale", "0.5", "--tile", "1/2", "s.test"][..],
+        &["-q", "--scale", "0.5", "--tile", "2/2", "s.test"][..],
+        &["merge", "-o", "merged.png", "s.part-1-of-2.png", "s.part-2-of-2.png"][..],
+    ] {
+        let o = rt_in(&dir.0, args);
+        assert_eq!(o.status.code(), Some(0), "{args:?}: {}", err(&o));
+    }
+    let (w, h, whole) = rt::image_io::read_rgb8(&dir.0.join("whole.png")).unwrap();
+    assert_eq!((w, h), (20, 15));
+    assert_eq!(rt::image_io::read_rgb8(&dir.0.join("merged.png")).unwrap().2, whole);
+    // A part of another resolution is refused.
+    let o = rt_in(&dir.0, &["-q", "--tile", "2/2", "-o", "full-2.png", "s.test"]);
+    assert_eq!(o.status.code(), Some(0), "{}", err(&o));
+    let o = rt_in(&dir.0, &["merge", "-o", "bad.png", "s.part-1-of-2.png", "full-2.png"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(err(&o).contains("full size 40x30, not 20x15"), "{}", err(&o));
+}
+
+#[test]
+fn bad_previews_are_refused() {
+    let dir = Scratch::new("bad-scale");
+    dir.write("s.test", &scene("40 30", "s.png"));
+    let o = rt_in(&dir.0, &["--scale", "0", "s.test"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(err(&o).contains("expected a factor above 0, such as 0.25, found `0`"), "{}", err(&o));
+    let o = rt_in(&dir.0, &["--scale", "1e4", "s.test"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert_eq!(
+        err(&o),
+        "rt: s.test: a 400000x300000 image (--scale 10000 of 40x30) is over the limit of 268435456 pixels\n"
+    );
+    let o = rt_in(&dir.0, &["--size", "0", "5", "s.test"]);
+    assert_eq!(o.status.code(), Some(2));
+    let o = rt_in(&dir.0, &["--size", "8", "6", "--scale", "2", "s.test"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert_eq!(std::fs::read_dir(&dir.0).unwrap().count(), 1, "nothing written");
+}
