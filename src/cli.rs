@@ -75,7 +75,7 @@ value_enum!(
 #[derive(Parser, Debug)]
 #[command(
     name = "rt",
-    version,
+    version = rt::util::build::LONG_VERSION,
     about = "A packet ray tracer for the .test scene format",
     args_conflicts_with_subcommands = true,
     after_help = "Examples:\n  rt --threads 2 scenes/spheres.test\n  rt -o out.png scene.test\n  rt --quiet --stats-json stats.json scene.test\n  rt --area-samples 64 scenes/chess.test\n  rt --tile 2/4 scene.test      # band 2 of 4 -> scene.part-2-of-4.png\n  rt --crop 0 0 320 240 scene.test\n  rt merge -o scene.png scene.part-*-of-4.png\n  rt diff a.png reference.png --heatmap err.png\n  rt bench --json scenes/scene7.test\n  rt --engine scalar --bvh fast scene.test\n  rt --primary-packing plain --shadow-packing sorted --reflection-packing single scene.test\n  rt --object-culling --intersection moller-trumbore scene.test\n\nA progress bar is drawn on standard error when it is a terminal (not with --quiet).\nCtrl-C stops a render and leaves the old image untouched (exit status 130)."
@@ -225,7 +225,9 @@ pub struct RenderArgs {
     /// `<output stem>.camera-N.<ext>`.
     #[arg(long)]
     pub all_cameras: bool,
-    /// Write the run's figures (times per stage, rays per kind, Mrays/s) to FILE as JSON.
+    /// Write the run's figures to FILE as JSON, one object per image: rt's version, commit,
+    /// features and ISA, the CPU, the scene, every setting, times per stage, rays per kind,
+    /// Mrays/s. `-` writes them to standard output instead of the summary lines.
     #[arg(long, value_name = "FILE")]
     pub stats_json: Option<PathBuf>,
     #[command(flatten)]

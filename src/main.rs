@@ -331,6 +331,8 @@ fn run(cli: Cli) -> Result<()> {
             };
             let progress: Option<&(dyn Fn(usize, usize) + Sync)> =
                 if bar.is_some() { Some(&progress) } else { None };
+            // `--stats-json -` takes standard output for the JSON alone.
+            let json_to_stdout = args.stats_json.as_deref() == Some(std::path::Path::new("-"));
             // Several scenes: each in turn; a scene that fails is reported and the next one rendered
             // (an interrupt stops them all).
             let mut all = Vec::new();
@@ -354,7 +356,7 @@ fn run(cli: Cli) -> Result<()> {
                 for warning in summaries.iter().filter_map(|s| s.warning()) {
                     let _ = writeln!(std::io::stderr(), "rt: warning: {warning}");
                 }
-                if !args.quiet {
+                if !args.quiet && !json_to_stdout {
                     for summary in &summaries {
                         print_out(&format!("{summary}\n"))?;
                     }
@@ -366,7 +368,7 @@ fn run(cli: Cli) -> Result<()> {
             }
             if let Some(path) = &args.stats_json {
                 let json: String = all.iter().map(|s| s.json()).collect();
-                write_text(path, &json)?;
+                if json_to_stdout { print_out(&json)? } else { write_text(path, &json)? }
             }
             if !failed.is_empty() {
                 let bad_input = failed.iter().all(is_bad_input);

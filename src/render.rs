@@ -454,6 +454,86 @@ pub struct Summary {
     /// When some pixels reached [`crate::shade::MAX_RAYS_PER_PIXEL`]: what in the scene made
     /// their ray trees so large, with lines.
     pub capped_by: Option<String>,
+    /// The scene file rendered.
+    pub scene: PathBuf,
+    /// Everything the render was asked for.
+    pub settings: Settings,
+}
+
+/// The settings of a render as they took effect: the options, with the scene's own values where
+/// the options left them to it.
+#[derive(Clone, Debug)]
+pub struct Settings {
+    pub options: RenderOptions,
+    /// Shadow samples per area light: `--area-samples`, else the scene's `areasamples`.
+    pub area_samples: u32,
+    pub max_depth: u32,
+    /// The camera position's number in the file (`--camera`, `--all-cameras`), if chosen by number.
+    pub camera_number: Option<u32>,
+    pub camera: CameraDesc,
+}
+
+/// A unit enum variant as its command-line value: `VeryFast` → `very-fast`.
+fn kebab(debug: impl std::fmt::Debug) -> String {
+    let mut out = String::new();
+    for (i, c) in format!("{debug:?}").chars().enumerate() {
+        if c.is_ascii_uppercase() && i > 0 {
+            out.push('-');
+        }
+        out.push(c.to_ascii_lowercase());
+    }
+    out
+}
+
+impl Settings {
+    /// The settings as a JSON object (`settings` of `--stats-json`).
+    pub fn json(&self) -> serde_json::Value {
+        let o = &self.options;
+        let c = &self.camera;
+        let resolution = match o.resolution {
+            None => serde_json::Value::Null,
+            Some(Resolution::Scale(f)) => serde_json::json!({ "scale": f }),
+            Some(Resolution::Size(w, h)) => serde_json::json!({ "size": [w, h] }),
+        };
+        serde_json::json!({
+            "threads": o.threads,
+            "engine": kebab(o.engine),
+            "packing": {
+                "primary": kebab(o.packings.primary),
+                "shadow": kebab(o.packings.shadow),
+                "reflection": kebab(o.packings.reflection),
+            },
+            "bvh": kebab(o.compile.bvh_quality),
+            "intersection": kebab(o.compile.settings.intersection),
+            "object_culling": o.compile.object_culling,
+            "spp": o.compile.settings.spp.max(1),
+            "area_samples": self.area_samples,
+            "max_depth": self.max_depth,
+            "resolution": resolution,
+            "camera": {
+                "number": self.camera_number,
+                "view": matches!(o.camera, CameraChoice::View(_)),
+                "eye": c.eye.to_array(),
+                "center": c.center.to_array(),
+                "up": c.up.to_array(),
+                "fovy": c.fovy_deg,
+            },
+            "tile_size": o.tile_size,
+        })
+    }
+}
+
+/// What built rt and what it runs on (`rt` of `--stats-json`).
+pub fn build_json() -> serde_json::Value {
+    use crate::util::build;
+    serde_json::json!({
+        "version": build::VERSION,
+        "commit": build::COMMIT,
+        "features": build::features(),
+        "isa": { "compiled": build::compiled_isa(), "cpu": build::cpu_isa() },
+        "cpu_model": build::cpu_model(),
+        "cores": std::thread::available_parallelism().map_or(1, |n| n.get()),
+    })
 }
 
 impl Summary {
@@ -478,6 +558,9 @@ impl Summary {
     pub fn json(&self) -> String {
         #[derive(serde::Serialize)]
         struct Stats<'a> {
+            rt: serde_json::Value,
+            scene: String,
+            settings: serde_json::Value,
             output: String,
             width: u32,
             height: u32,
@@ -503,6 +586,9 @@ impl Summary {
             total: u64,
         }
         let stats = Stats {
+            rt: build_json(),
+            scene: self.scene.display().to_string(),
+            settings: self.settings.json(),
             output: self.output.display().to_string(),
             width: self.width,
             height: self.height,
@@ -572,7 +658,7 @@ pub fn check_output_folder(output: &Path) -> Result<(), RenderError> {
 }
 
 /// The cameras a choice renders from: each with its 1-based number among the file's camera
-/// positions when there are several images to name (`--all-cameras`), or why the choice fails.
+/// positions when chosen by number (`--camera`, `--all-cameras`), or why the choice fails.
 pub fn chosen_cameras(
     desc: &SceneDesc,
     choice: CameraChoice,
@@ -606,7 +692,7 @@ pub fn chosen_cameras(
     Ok(match choice {
         CameraChoice::Scene => vec![(None, desc.camera)],
         CameraChoice::View(c) => vec![(None, c)],
-        CameraChoice::Index(n) => vec![(None, pick(n)?)],
+        CameraChoice::Index(n) => vec![(Some(n), pick(n)?)],
         CameraChoice::All => (1..=desc.cameras.len() as u32)
             .map(|n| pick(n).map(|c| (Some(n), c)))
             .collect::<Result<_, _>>()?,
@@ -651,12 +737,14 @@ pub fn render_file(
     let outputs: Vec<PathBuf> = cameras
         .iter()
         .map(|(n, _)| {
+            let all = options.camera == CameraChoice::All;
             let full = match n {
-                Some(n) => camera_file_name(&full_output, *n),
-                None => full_output.clone(),
+                Some(n) if all => camera_file_name(&full_output, *n),
+                _ => full_output.clone(),
             };
-            match (options.part, override_output, n) {
-                (Some(p), None, _) | (Some(p), Some(_), Some(_)) => p.file_name(&full),
+            match (options.part, override_output) {
+                (Some(p), None) => p.file_name(&full),
+                (Some(p), Some(_)) if all => p.file_name(&full),
                 _ => full,
             }
         })
@@ -696,9 +784,9 @@ pub fn render_file(
         });
     }
     let mut summaries = Vec::with_capacity(cameras.len());
-    for (index, ((_, camera), output)) in cameras.iter().zip(outputs).enumerate() {
+    for (index, (&(camera_number, camera), output)) in cameras.iter().zip(outputs).enumerate() {
         if index > 0 {
-            scene.look_through(*camera);
+            scene.look_through(camera);
         }
         let rendered = match render(&scene, options, progress, cancel) {
             Ok(r) => r,
@@ -738,6 +826,14 @@ pub fn render_file(
             counts: rendered.counts,
             capped_by: (rendered.counts.capped > 0)
                 .then(|| tree_lines(&desc, options.compile.settings.area_samples)),
+            scene: scene_path.to_path_buf(),
+            settings: Settings {
+                options: options.clone(),
+                area_samples: scene.area_samples,
+                max_depth: scene.max_depth,
+                camera_number,
+                camera,
+            },
         });
     }
     Ok(summaries)

@@ -153,3 +153,84 @@ fn bad_previews_are_refused() {
     assert_eq!(o.status.code(), Some(2));
     assert_eq!(std::fs::read_dir(&dir.0).unwrap().count(), 1, "nothing written");
 }
+
+#[test]
+fn version_names_the_commit_and_the_features() {
+    let o = rt_in(Path::new("."), &["--version"]);
+    assert_eq!(o.status.code(), Some(0));
+    let text = out(&o);
+    let features = if cfg!(feature = "embree") { "embree" } else { "none" };
+    let expected_start = format!("rt {} (commit ", env!("CARGO_PKG_VERSION"));
+    assert!(text.starts_with(&expected_start), "{text}");
+    assert!(text.contains(&format!("; features: {features}; compiled for: ")), "{text}");
+    assert!(text.contains("avx2") && text.contains("fma"), "the x86-64-v3 build: {text}");
+    // In a git checkout, the commit is HEAD's.
+    let head = Command::new("git")
+        .args(["rev-parse", "--short=12", "HEAD"])
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .ok()
+        .filter(|o| o.status.success())
+        .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string());
+    let commit = text.split("(commit ").nth(1).and_then(|r| r.split(';').next()).unwrap();
+    match head {
+        Some(head) => assert_eq!(commit, head),
+        None => assert_eq!(commit, "unknown"),
+    }
+}
+
+#[test]
+fn stats_json_carries_build_machine_scene_and_settings() {
+    let dir = Scratch::new("stats");
+    dir.write("a.test", &scene("8 6", "a.png"));
+    let o = rt_in(
+        &dir.0,
+        &[
+            "--stats-json",
+            "-",
+            "--threads",
+            "1",
+            "--spp",
+            "2",
+            "--view",
+            "0 0 6 0 0 0 0 1 0 40",
+            "--scale",
+            "2",
+            "a.test",
+        ],
+    );
+    assert_eq!(o.status.code(), Some(0), "{}", err(&o));
+    let json = out(&o);
+    assert_eq!(json.lines().count(), 1, "only the JSON on stdout: {json}");
+    let v: serde_json::Value = serde_json::from_str(&json).expect("JSON");
+    let rt = &v["rt"];
+    assert_eq!(rt["version"], env!("CARGO_PKG_VERSION"));
+    assert!(rt["commit"].as_str().is_some_and(|c| c.len() == 12 || c == "unknown"), "{rt}");
+    let features: Vec<&str> = if cfg!(feature = "embree") { vec!["embree"] } else { vec![] };
+    assert_eq!(rt["features"], serde_json::json!(features));
+    assert_eq!(rt["isa"]["compiled"], serde_json::json!(["sse4.2", "avx", "avx2", "fma"]));
+    assert!(rt["isa"]["cpu"].as_array().is_some_and(|a| a.contains(&"avx2".into())), "{rt}");
+    assert!(rt["cores"].as_u64().is_some_and(|n| n >= 1) && rt.get("cpu_model").is_some(), "{rt}");
+    assert_eq!(v["scene"], "a.test");
+    assert_eq!(
+        v["settings"],
+        serde_json::json!({
+            "threads": 1, "engine": "packet", "bvh": "medium", "intersection": "watertight",
+            "packing": { "primary": "group", "shadow": "group", "reflection": "group" },
+            "object_culling": false, "spp": 2, "area_samples": 16, "max_depth": 5,
+            "resolution": { "scale": 2.0 }, "tile_size": 16,
+            "camera": { "number": null, "view": true, "eye": [0.0, 0.0, 6.0], "center": [0.0, 0.0, 0.0],
+                        "up": [0.0, 1.0, 0.0], "fovy": 40.0 },
+        })
+    );
+    assert_eq!(
+        (v["output"].as_str(), v["width"].as_u64(), v["height"].as_u64()),
+        (Some("a.png"), Some(16), Some(12))
+    );
+    assert_eq!(v["rays"]["primary"], 16 * 12 * 2);
+    // To a file, the summary line stays on stdout.
+    let o = rt_in(&dir.0, &["--stats-json", "s.json", "a.test"]);
+    assert_eq!(out(&o).lines().count(), 1);
+    let file = std::fs::read_to_string(dir.0.join("s.json")).unwrap();
+    assert!(file.starts_with("{\"rt\":{") && file.ends_with("}\n") && file.lines().count() == 1, "{file}");
+}
