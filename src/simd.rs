@@ -6,10 +6,79 @@
 
 use wide::{f32x8, i32x8};
 
+pub use wide::f32x4 as F4;
 pub use wide::f32x8 as F8;
 /// Four `f64` lanes, for the few terms that `f32` cannot hold (the sphere test near the surface).
 pub use wide::f64x4 as D4;
 pub use wide::i32x8 as I8;
+
+/// The instruction sets the packet kernels are compiled for. Every build runs [`Isa::V3`]; the
+/// same kernels are also compiled with AVX-512 enabled and picked at run time where the CPU has
+/// it (32 vector registers and mask registers for the same 8-wide arithmetic, so every lane's
+/// result is the same bit for bit).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Isa {
+    /// AVX2 and FMA (x86-64-v3): the portable path.
+    V3,
+    /// AVX-512 F, VL, BW and DQ (Skylake-SP, Ice Lake, Zen 4 and later).
+    Avx512,
+}
+
+impl Isa {
+    /// The best instruction set this CPU runs, unless the environment variable `RT_ISA` is `v3`
+    /// (the portable path). Detected once.
+    pub fn best() -> Isa {
+        static BEST: std::sync::OnceLock<Isa> = std::sync::OnceLock::new();
+        *BEST.get_or_init(|| {
+            let forced = std::env::var("RT_ISA").is_ok_and(|v| v.eq_ignore_ascii_case("v3"));
+            if !forced && Isa::Avx512.available() { Isa::Avx512 } else { Isa::V3 }
+        })
+    }
+
+    /// Whether this CPU runs it.
+    pub fn available(self) -> bool {
+        match self {
+            Isa::V3 => true,
+            #[cfg(target_arch = "x86_64")]
+            Isa::Avx512 => {
+                use std::arch::is_x86_feature_detected as has;
+                has!("avx512f") && has!("avx512vl") && has!("avx512bw") && has!("avx512dq")
+            }
+            #[cfg(not(target_arch = "x86_64"))]
+            Isa::Avx512 => false,
+        }
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Isa::V3 => "x86-64-v3",
+            Isa::Avx512 => "avx512",
+        }
+    }
+}
+
+/// Defines `$name` as `$body` compiled twice, for [`Isa::V3`] and with AVX-512 enabled, with an
+/// extra first argument `isa: Isa` that picks one. `$body` must be `#[inline(always)]` so that
+/// the whole kernel is compiled for each.
+#[macro_export]
+macro_rules! per_isa {
+    ($(#[$meta:meta])* $vis:vis fn $name:ident($($arg:ident: $ty:ty),*) $(-> $ret:ty)? => $body:path) => {
+        $(#[$meta])*
+        $vis fn $name(isa: $crate::simd::Isa, $($arg: $ty),*) $(-> $ret)? {
+            #[cfg(target_arch = "x86_64")]
+            #[target_feature(enable = "avx512f,avx512vl,avx512bw,avx512dq")]
+            fn avx512($($arg: $ty),*) $(-> $ret)? {
+                $body($($arg),*)
+            }
+            match isa {
+                #[cfg(target_arch = "x86_64")]
+                // SAFETY: `Isa::Avx512` is only chosen where `Isa::available` detected its features.
+                $crate::simd::Isa::Avx512 if isa.available() => unsafe { avx512($($arg),*) },
+                _ => $body($($arg),*),
+            }
+        }
+    };
+}
 
 /// Rays per packet.
 pub const LANES: usize = 8;
@@ -118,6 +187,24 @@ pub fn eq(a: F8, b: F8) -> M8 {
 #[inline(always)]
 pub fn lt_i(a: I8, b: I8) -> M8 {
     bytemuck::cast(a.simd_lt(b))
+}
+
+/// [`min`] over four lanes (one ray against the four children of a node).
+#[inline(always)]
+pub fn min4(a: F4, b: F4) -> F4 {
+    a.fast_min(b)
+}
+
+/// [`max`] over four lanes.
+#[inline(always)]
+pub fn max4(a: F4, b: F4) -> F4 {
+    a.fast_max(b)
+}
+
+/// Lanes of `a <= b`, as bits.
+#[inline(always)]
+pub fn le4_bits(a: F4, b: F4) -> u32 {
+    a.simd_le(b).to_bitmask()
 }
 
 /// The scalar counterparts, with the same NaN rule as the vector ones.

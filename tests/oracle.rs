@@ -5,6 +5,7 @@ mod common;
 
 use common::*;
 use glam::Vec3;
+use rt::simd::Isa;
 use rt::trace::packet::Ray8;
 use rt::trace::{Ray, scalar, traverse};
 
@@ -42,8 +43,8 @@ fn check_packets(scene: &rt::compile::CompiledScene, rays: &[Ray], name: &str) {
             let got = hits.lane(lane);
             assert_eq!(got.prim, expect.prim, "{name}: packet {p} lane {lane} {ray:?}");
             if expect.is_hit() {
-                let rel = ((got.t - expect.t) / expect.t).abs();
-                assert!(rel <= 1e-6, "{name}: packet {p} lane {lane}: t {} vs {}", got.t, expect.t);
+                // The same hit to the bit: t, u and v.
+                assert_eq!(got, expect, "{name}: packet {p} lane {lane} {ray:?}");
             }
             assert_eq!(
                 blocked & (1 << lane) != 0,
@@ -175,14 +176,27 @@ fn single_ray_wide_bvh_equals_scalar() {
     }
 }
 
-/// Groups of packets (as coherent streams are traced) against the scalar path, lane by lane.
+/// The instruction sets of the packet kernels that this CPU runs: the portable path and, where
+/// the CPU has it, AVX-512.
+fn isas() -> Vec<Isa> {
+    [Isa::V3, Isa::Avx512].into_iter().filter(|i| i.available()).collect()
+}
+
+/// Groups of packets (as coherent streams are traced) against the scalar path, lane by lane, with
+/// the kernels of every instruction set the CPU runs.
 fn check_groups(scene: &rt::compile::CompiledScene, rays: &[Ray], name: &str) {
+    for isa in isas() {
+        check_groups_on(isa, scene, rays, &format!("{name} ({})", isa.name()));
+    }
+}
+
+fn check_groups_on(isa: Isa, scene: &rt::compile::CompiledScene, rays: &[Ray], name: &str) {
     for (g, chunk) in rays.chunks(8 * 32).enumerate() {
         let packets: Vec<Ray8> = chunk.chunks(8).map(Ray8::from_rays).collect();
         let mut hits = vec![rt::trace::packet::Hit8::miss(rt::simd::F8::ZERO); packets.len()];
         let mut blocked = vec![0u32; packets.len()];
-        traverse::intersect_group(scene, &packets, &mut hits);
-        traverse::occluded_group(scene, &packets, &mut blocked);
+        traverse::intersect_group_on(isa, scene, &packets, &mut hits);
+        traverse::occluded_group_on(isa, scene, &packets, &mut blocked);
         for (p, rays8) in chunk.chunks(8).enumerate() {
             for (lane, ray) in rays8.iter().enumerate() {
                 let expect = scalar::intersect(scene, ray);

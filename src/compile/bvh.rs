@@ -254,31 +254,70 @@ pub fn depth(nodes: &[Node]) -> usize {
 }
 
 /// Children per wide node.
-pub const WIDTH: usize = 8;
+pub const WIDTH: usize = 4;
 
-/// A node of the 8-wide BVH used for single-ray traversal: the bounds of up to eight children in
-/// SoA form (one `f32x8` per plane), so that one ray is tested against all of them at once.
+/// A node of the 4-wide BVH that every fast traversal reads (packet groups and single rays): the
+/// bounds of up to four children in SoA form (one row of four `f32` per plane), so that one ray
+/// tests all of them at once, or a packet one child box read from its lane. 128 bytes, two cache
+/// lines.
 ///
-/// Invariants: lane `i` is a child when bit `i` of `valid` is set; `child[i]` is then either the
-/// index of another wide node or, with [`WIDE_LEAF`] set, the index of a leaf in the binary
-/// [`Node`] array, whose primitive range it shares.
+/// Invariants: lane `i` is a child unless `meta[i]` is [`EMPTY_LANE`]. `meta[i]` has the bit
+/// layout of [`Node::packed`] (kind, object, count); an inner child's `child[i]` is the index of
+/// its wide node, a leaf's is the first primitive of its range in the triangle or sphere arrays.
+/// A leaf holds primitives of one kind and one object.
 #[derive(Clone, Copy, Debug)]
 #[repr(C, align(64))]
 pub struct WideNode {
     pub min: [[f32; WIDTH]; 3],
     pub max: [[f32; WIDTH]; 3],
     pub child: [u32; WIDTH],
-    pub valid: u32,
+    pub meta: [u32; WIDTH],
 }
 
-const _: () = assert!(size_of::<WideNode>() == 256);
+const _: () = assert!(size_of::<WideNode>() == 128);
 
-/// Marks a wide-node child that is a leaf of the binary tree.
-pub const WIDE_LEAF: u32 = 1 << 31;
+/// [`WideNode::meta`] of a lane that holds no child.
+pub const EMPTY_LANE: u32 = 3 << KIND_SHIFT;
 
-/// Collapses the binary tree into an 8-wide one: each wide node takes its binary node's children
-/// and keeps opening the inner child of largest surface area until it has eight (the usual
-/// collapse of Wald, Benthin and Boulos, "Getting Rid of Packets", RT 2008, for 4-wide nodes).
+impl WideNode {
+    /// What lane `lane` holds; for an inner child, `left` is the index of its wide node (and
+    /// `axis` is 0). Must not be called on an empty lane.
+    #[inline(always)]
+    pub fn kind(&self, lane: usize) -> NodeKind {
+        let node = Node { min: [0.0; 3], first: self.child[lane], max: [0.0; 3], packed: self.meta[lane] };
+        match node.kind() {
+            NodeKind::Inner { left, .. } => NodeKind::Inner { left, axis: 0 },
+            leaf => leaf,
+        }
+    }
+
+    /// The object of a leaf child ([`Node::object`]).
+    #[inline(always)]
+    pub fn object(&self, lane: usize) -> u32 {
+        (self.meta[lane] & LOW_BITS) >> COUNT_BITS
+    }
+
+    /// Bit `i` set when lane `i` holds a child.
+    #[inline(always)]
+    pub fn valid(&self) -> u32 {
+        let mut bits = 0;
+        for (i, &m) in self.meta.iter().enumerate() {
+            bits |= ((m != EMPTY_LANE) as u32) << i;
+        }
+        bits
+    }
+
+    /// Whether lane `lane` is an inner node.
+    #[inline(always)]
+    pub fn is_inner(&self, lane: usize) -> bool {
+        self.meta[lane] >> KIND_SHIFT == INNER
+    }
+}
+
+/// Collapses the binary tree into a 4-wide one: each wide node takes its binary node's children
+/// and keeps opening the inner child of largest surface area until it has four (the collapse of
+/// Wald, Benthin and Boulos, "Getting Rid of Packets", RT 2008).
+/// Lanes keep the depth-first order of the binary tree.
 ///
 /// Returns the wide nodes and the depth of the wide tree.
 pub fn widen(nodes: &[Node]) -> (Vec<WideNode>, usize) {
@@ -308,10 +347,10 @@ pub fn widen(nodes: &[Node]) -> (Vec<WideNode>, usize) {
                 .max_by(|a, b| area(&nodes[*a.1]).total_cmp(&area(&nodes[*b.1])))
                 .map(|(i, _)| i);
             let Some(i) = open else { break };
-            let k = kids.swap_remove(i);
+            let k = kids.remove(i);
             let NodeKind::Inner { left, .. } = nodes[k].kind() else { unreachable!() };
-            kids.push(left as usize);
-            kids.push(left as usize + 1);
+            kids.insert(i, left as usize + 1);
+            kids.insert(i, left as usize);
         }
         let mut node = empty_wide();
         for (lane, &k) in kids.iter().enumerate() {
@@ -320,13 +359,14 @@ pub fn widen(nodes: &[Node]) -> (Vec<WideNode>, usize) {
                 node.min[a][lane] = n.min[a];
                 node.max[a][lane] = n.max[a];
             }
-            node.valid |= 1 << lane;
+            node.meta[lane] = n.packed;
             node.child[lane] = if n.is_leaf() {
-                WIDE_LEAF | k as u32
+                n.first
             } else {
                 let slot = wide.len();
                 wide.push(empty_wide());
                 work.push((k, slot, d + 1));
+                node.meta[lane] = INNER << KIND_SHIFT;
                 slot as u32
             };
         }
@@ -340,6 +380,6 @@ fn empty_wide() -> WideNode {
         min: [[f32::INFINITY; WIDTH]; 3],
         max: [[f32::NEG_INFINITY; WIDTH]; 3],
         child: [u32::MAX; WIDTH],
-        valid: 0,
+        meta: [EMPTY_LANE; WIDTH],
     }
 }

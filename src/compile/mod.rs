@@ -14,7 +14,7 @@ pub mod camera;
 pub mod settings;
 pub mod soa;
 
-pub use bvh::{BvhQuality, Node, NodeKind, WIDE_LEAF, WideNode};
+pub use bvh::{BvhQuality, EMPTY_LANE, Node, NodeKind, WideNode};
 pub use camera::Camera;
 pub use settings::Settings;
 pub use soa::{Intersection, SphereSoa, TriangleSoa};

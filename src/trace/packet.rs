@@ -74,6 +74,20 @@ impl Ray8 {
     }
 }
 
+impl Ray8 {
+    /// The ray of lane `lane` (as it was packed, for an active lane).
+    #[inline(always)]
+    pub fn lane(&self, lane: usize) -> Ray {
+        let v = |c: &V3x8| glam::Vec3::new(c.x.as_array()[lane], c.y.as_array()[lane], c.z.as_array()[lane]);
+        Ray {
+            origin: v(&self.origin),
+            dir: v(&self.dir),
+            t_min: self.t_min.as_array()[lane],
+            t_max: self.t_max.as_array()[lane],
+        }
+    }
+}
+
 /// Closest hits of a packet; `prim` is [`NO_HIT`] (as i32, −1) on lanes that hit nothing.
 #[derive(Clone, Copy, Debug)]
 pub struct Hit8 {
@@ -104,6 +118,15 @@ impl Hit8 {
             Ok(full) => *full = rows.each_ref().map(hit),
             Err(_) => out.iter_mut().zip(&rows).for_each(|(o, r)| *o = hit(r)),
         }
+    }
+
+    /// Sets the hit of one lane.
+    #[inline(always)]
+    pub fn set_lane(&mut self, lane: usize, hit: Hit) {
+        bytemuck::cast_mut::<F8, [f32; LANES]>(&mut self.t)[lane] = hit.t;
+        bytemuck::cast_mut::<I8, [i32; LANES]>(&mut self.prim)[lane] = hit.prim as i32;
+        bytemuck::cast_mut::<F8, [f32; LANES]>(&mut self.u)[lane] = hit.u;
+        bytemuck::cast_mut::<F8, [f32; LANES]>(&mut self.v)[lane] = hit.v;
     }
 
     /// The hit of one lane.

@@ -1,8 +1,9 @@
-//! Single-ray traversal of the 8-wide BVH: one ray against all eight children of a node in one
-//! `f32x8` slab test, nearest child first, and one ray against up to eight triangles of a leaf in
-//! one triangle test (Wald, Benthin and Boulos, "Getting Rid of Packets: Efficient SIMD
-//! Single-Ray Traversal using Multi-branching BVHs", RT 2008; Embree's BVH8 single-ray kernels do
-//! the same). For incoherent rays, where packets would run with few lanes active.
+//! Single-ray traversal of the 4-wide BVH that packet groups also read: one ray against the four
+//! children of a node in one `f32x4` slab test, nearest child first, and one ray against up to
+//! eight triangles of a leaf in one triangle test (Wald, Benthin and Boulos, "Getting Rid of
+//! Packets: Efficient SIMD Single-Ray Traversal using Multi-branching BVHs", RT 2008; Embree's
+//! BVH4 single-ray kernels do the same). For incoherent rays, where packets would run with few
+//! lanes active.
 //!
 //! Each lane of the triangle test evaluates exactly the expressions of
 //! [`super::triangle::intersect1`], and the slab test those of [`super::scalar::slab1`], so hits
@@ -11,39 +12,40 @@
 use super::sphere::{self, Sph};
 use super::traverse::with_stack;
 use super::{Hit, Ray};
-use crate::compile::{CompiledScene, NodeKind, TriangleSoa, WIDE_LEAF, WideNode};
-use crate::simd::{self, F8, LANES, bits, safe_recip1};
+use crate::compile::bvh::WIDTH;
+use crate::compile::{CompiledScene, NodeKind, TriangleSoa, WideNode};
+use crate::simd::{self, F4, F8, LANES, safe_recip1};
 use crate::util::float::BOX_FAR_SCALE;
 
 /// The ray, splatted once.
 struct WideRay {
-    o: [F8; 3],
-    inv: [F8; 3],
-    t_min: F8,
+    o: [F4; 3],
+    inv: [F4; 3],
+    t_min: F4,
 }
 
 impl WideRay {
     fn new(ray: &Ray) -> WideRay {
         let inv = ray.dir.to_array().map(safe_recip1);
         WideRay {
-            o: [F8::splat(ray.origin.x), F8::splat(ray.origin.y), F8::splat(ray.origin.z)],
-            inv: [F8::splat(inv[0]), F8::splat(inv[1]), F8::splat(inv[2])],
-            t_min: F8::splat(ray.t_min),
+            o: [F4::splat(ray.origin.x), F4::splat(ray.origin.y), F4::splat(ray.origin.z)],
+            inv: [F4::splat(inv[0]), F4::splat(inv[1]), F4::splat(inv[2])],
+            t_min: F4::splat(ray.t_min),
         }
     }
 
     /// Entry distances into the children's boxes, and the children entered within `t_max`.
     #[inline(always)]
-    fn slab(&self, node: &WideNode, t_max: f32) -> (F8, u32) {
+    fn slab(&self, node: &WideNode, t_max: f32) -> (F4, u32) {
         let mut near = self.t_min;
-        let mut far = F8::splat(t_max);
+        let mut far = F4::splat(t_max);
         for a in 0..3 {
-            let t0 = (F8::new(node.min[a]) - self.o[a]) * self.inv[a];
-            let t1 = (F8::new(node.max[a]) - self.o[a]) * self.inv[a];
-            near = simd::max(simd::min(t0, t1), near);
-            far = simd::min(simd::max(t0, t1), far);
+            let t0 = (F4::new(node.min[a]) - self.o[a]) * self.inv[a];
+            let t1 = (F4::new(node.max[a]) - self.o[a]) * self.inv[a];
+            near = simd::max4(simd::min4(t0, t1), near);
+            far = simd::min4(simd::max4(t0, t1), far);
         }
-        (near, bits(simd::le(near, far * F8::splat(BOX_FAR_SCALE))) & node.valid)
+        (near, simd::le4_bits(near, far * F4::splat(BOX_FAR_SCALE)) & node.valid())
     }
 }
 
@@ -59,23 +61,24 @@ fn triangles8(tris: &TriangleSoa, first: usize, count: usize, ray: &Ray) -> (u32
 #[inline(always)]
 fn traverse(
     scene: &CompiledScene,
+    start: u32,
     ray: &Ray,
     t_max: &mut f32,
-    mut leaf: impl FnMut(NodeKind, &mut f32) -> bool,
+    mut leaf_fn: impl FnMut(NodeKind, &mut f32) -> bool,
 ) {
     let wray = WideRay::new(ray);
     let wide = &scene.wide;
-    // Each level pushes at most seven entries more than it pops, and the root one.
-    with_stack(7 * scene.wide_depth + 1, |stack: &mut [(u32, f32)]| {
+    // Each level pushes at most three entries more than it pops, and the root one.
+    with_stack((WIDTH - 1) * scene.wide_depth + 1, |stack: &mut [(u32, u8, f32)]| {
         let mut sp = 0;
-        let mut current = 0u32;
+        let mut current = start;
         loop {
             let node = &wide[current as usize];
             let (near, mut hits) = wray.slab(node, *t_max);
             let near = near.to_array();
-            // Children entered, nearest first: push the rest, farthest first, and go on with the
-            // nearest inner child (leaves are handled in order at once).
-            let mut order = [(0.0f32, 0u32); LANES];
+            // Children entered, nearest first: push them farthest first, then pop until an inner
+            // node entered before the current hit (leaves on the way are intersected).
+            let mut order = [(0.0f32, 0u8); WIDTH];
             let mut n = 0;
             while hits != 0 {
                 let lane = hits.trailing_zeros() as usize;
@@ -85,46 +88,53 @@ fn traverse(
                     order[i] = order[i - 1];
                     i -= 1;
                 }
-                order[i] = (near[lane], node.child[lane]);
+                order[i] = (near[lane], lane as u8);
                 n += 1;
             }
             for k in (0..n).rev() {
-                stack[sp] = (order[k].1, order[k].0);
+                stack[sp] = (current, order[k].1, order[k].0);
                 sp += 1;
             }
-            // Next node: pop until an inner node entered before the current hit; leaves on the way
-            // are intersected.
             loop {
                 if sp == 0 {
                     return;
                 }
                 sp -= 1;
-                let (child, near) = stack[sp];
+                let (parent, lane, near) = stack[sp];
                 if near > *t_max * BOX_FAR_SCALE {
                     continue;
                 }
-                if child & WIDE_LEAF != 0 {
-                    if !leaf(scene.nodes[(child & !WIDE_LEAF) as usize].kind(), t_max) {
-                        return;
+                match wide[parent as usize].kind(lane as usize) {
+                    NodeKind::Inner { left, .. } => {
+                        current = left;
+                        break;
                     }
-                } else {
-                    current = child;
-                    break;
+                    leaf => {
+                        if !leaf_fn(leaf, t_max) {
+                            return;
+                        }
+                    }
                 }
             }
         }
     })
 }
 
-/// Closest hit of one ray through the 8-wide BVH.
+/// Closest hit of one ray through the 4-wide BVH.
 pub fn intersect1(scene: &CompiledScene, ray: &Ray) -> Hit {
-    let mut hit = Hit::miss(ray.t_max);
     if !ray.is_valid() {
-        return hit;
+        return Hit::miss(ray.t_max);
     }
+    intersect_from(scene, 0, ray, Hit::miss(ray.t_max))
+}
+
+/// The closest of `hit` and the hits of `ray` in the subtree of wide node `start` (boxes culled
+/// beyond `hit.t`). `ray` must be valid. Packet traversal finishes its last lanes here.
+#[inline(always)]
+pub(crate) fn intersect_from(scene: &CompiledScene, start: u32, ray: &Ray, mut hit: Hit) -> Hit {
     let base = scene.triangle_count() as u32;
-    let mut t_max = ray.t_max;
-    traverse(scene, ray, &mut t_max, |kind, t_max| {
+    let mut t_max = hit.t;
+    traverse(scene, start, ray, &mut t_max, |kind, t_max| {
         match kind {
             NodeKind::Triangles { first, count } => {
                 let mut start = first as usize;
@@ -162,14 +172,14 @@ pub fn intersect1(scene: &CompiledScene, ray: &Ray) -> Hit {
     hit
 }
 
-/// Whether anything lies on the ray within `(t_min, t_max)`, through the 8-wide BVH.
+/// Whether anything lies on the ray within `(t_min, t_max)`, through the 4-wide BVH.
 pub fn occluded1(scene: &CompiledScene, ray: &Ray) -> bool {
     if !ray.is_valid() {
         return false;
     }
     let mut blocked = false;
     let mut t_max = ray.t_max;
-    traverse(scene, ray, &mut t_max, |kind, _| {
+    traverse(scene, 0, ray, &mut t_max, |kind, _| {
         blocked = match kind {
             NodeKind::Triangles { first, count } => {
                 let (mut start, end) = (first as usize, (first + count) as usize);

@@ -15,7 +15,7 @@
 use super::packet::{Hit8, Ray8};
 use super::{Hit, Ray, scalar, single, traverse};
 use crate::compile::CompiledScene;
-use crate::simd::{F8, LANES};
+use crate::simd::{F8, Isa, LANES};
 
 /// Which tracer runs a stream.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -56,6 +56,8 @@ struct Scratch {
 pub struct Tracer<'a> {
     pub scene: &'a CompiledScene,
     pub engine: Engine,
+    /// The instruction set of the packet kernels ([`Isa::best`] unless set).
+    pub isa: Isa,
     scratch: Scratch,
     bounds_min: [f32; 3],
     bounds_scale: [f32; 3],
@@ -69,7 +71,14 @@ impl<'a> Tracer<'a> {
             let extent = root.max[a] - root.min[a];
             scale[a] = if extent > 0.0 && extent.is_finite() { 1023.0 / extent } else { 0.0 };
         }
-        Tracer { scene, engine, scratch: Scratch::default(), bounds_min: root.min, bounds_scale: scale }
+        Tracer {
+            scene,
+            engine,
+            isa: Isa::best(),
+            scratch: Scratch::default(),
+            bounds_min: root.min,
+            bounds_scale: scale,
+        }
     }
 
     /// Closest hits of `rays` into `hits` (cleared first), one per ray, in stream order.
@@ -95,7 +104,7 @@ impl<'a> Tracer<'a> {
                     s.packets.extend(chunk.chunks(LANES).map(Ray8::from_rays));
                     // intersect_group initialises every hit.
                     s.group_hits.resize(s.packets.len(), Hit8::miss(F8::ZERO));
-                    traverse::intersect_group(scene, &s.packets, &mut s.group_hits);
+                    traverse::intersect_group_on(self.isa, scene, &s.packets, &mut s.group_hits);
                     for (o, h) in out.chunks_mut(LANES).zip(&s.group_hits) {
                         h.write(o);
                     }
@@ -142,7 +151,7 @@ impl<'a> Tracer<'a> {
                     s.packets.extend(chunk.chunks(LANES).map(Ray8::from_rays));
                     // occluded_group initialises every mask.
                     s.group_blocked.resize(s.packets.len(), 0);
-                    traverse::occluded_group(scene, &s.packets, &mut s.group_blocked);
+                    traverse::occluded_group_on(self.isa, scene, &s.packets, &mut s.group_blocked);
                     for (o, b) in out.chunks_mut(LANES).zip(&s.group_blocked) {
                         for (lane, o) in o.iter_mut().enumerate() {
                             *o = b & (1 << lane) != 0;

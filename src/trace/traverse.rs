@@ -1,24 +1,46 @@
-//! Packet traversal of the BVH: eight rays visit a node together when any of them enters it
-//! (Wald, Slusallek, Benthin and Wagner, "Interactive Rendering with Coherent Ray Tracing",
-//! EG 2001), children ordered by the direction of the first active ray. Groups of up to
-//! [`MAX_GROUP`] packets traverse together ([`intersect_group`], [`occluded_group`]), each stack
-//! entry carrying the mask of the packets still in play, with cheaper box tests when the group's
-//! rays share direction signs or an origin (`Frame`).
+//! Packet traversal of the 4-wide BVH ([`WideNode`]): groups of up to [`MAX_GROUP`] packets of
+//! eight rays ([`intersect_group`], [`occluded_group`]) visit a child together when any of their
+//! rays enters it (Wald, Slusallek, Benthin and Wagner, "Interactive Rendering with Coherent Ray
+//! Tracing", EG 2001), each stack entry carrying the mask of the packets still in play, with
+//! cheaper box tests when the group's rays share direction signs or an origin (`Frame`). The
+//! children of a wide node are pushed nearest last by the direction of one ray of the group, and
+//! each child's box (a lane of its parent's SoA rows) is tested when it is popped, against the
+//! hits found so far. The tree is the one single-ray traversal reads ([`super::single`]), as in
+//! Embree's hybrid kernels over BVH8.
 //!
 //! Every lane computes exactly what the scalar path computes for its ray, so the results agree
 //! with [`super::scalar`] bit for bit; only the order of visits differs, and [`super::Hit::beaten_by`]
 //! makes the closest hit independent of that order.
 
 use super::packet::{Hit8, Ray8};
+use super::single;
 use super::sphere::{self, Sph};
 use super::triangle::{self, Leaf};
-use crate::compile::{CompiledScene, Node, NodeKind};
-use crate::simd::{self, F8, I8, M8, V3x8, bits, mask_from_bits};
+use crate::compile::bvh::WIDTH;
+use crate::compile::{CompiledScene, NodeKind, WideNode};
+use crate::simd::{self, F4, F8, I8, Isa, M8, V3x8, bits, mask_from_bits};
 use crate::util::float::BOX_FAR_SCALE;
 
-/// Lanes entering the node's box within `[t_min, t_max]`.
+/// One child's box, read from its lane of the parent's rows.
+#[derive(Clone, Copy, Debug)]
+struct Bounds {
+    min: [f32; 3],
+    max: [f32; 3],
+}
+
+impl Bounds {
+    #[inline(always)]
+    fn of(node: &WideNode, lane: usize) -> Bounds {
+        Bounds {
+            min: [node.min[0][lane], node.min[1][lane], node.min[2][lane]],
+            max: [node.max[0][lane], node.max[1][lane], node.max[2][lane]],
+        }
+    }
+}
+
+/// Lanes entering the box within `[t_min, t_max]`.
 #[inline(always)]
-fn slab8(node: &Node, ray: &Ray8, t_max: F8) -> M8 {
+fn slab8(node: &Bounds, ray: &Ray8, t_max: F8) -> M8 {
     let o = &ray.origin;
     let inv = &ray.inv_dir;
     let axis = |min: f32, max: f32, o: F8, inv: F8| {
@@ -74,7 +96,7 @@ impl Frame {
     /// maximum the max plane's; mirrored where `inv < 0`. So the planes can be chosen once per node.
     /// With a shared origin, `b − o` is the same in every lane and is computed once too.
     #[inline(always)]
-    fn planes(&self, node: &Node) -> Planes {
+    fn planes(&self, node: &Bounds) -> Planes {
         let Some(negative) = self.negative else { return Planes::General };
         let pick = |a: usize, entry: bool| if negative[a] == entry { node.max[a] } else { node.min[a] };
         let near = [pick(0, true), pick(1, true), pick(2, true)];
@@ -133,7 +155,7 @@ fn enter(
 /// [`enter`] with the box test that `planes` allows.
 #[inline(always)]
 fn enter_node(
-    node: &Node,
+    node: &Bounds,
     planes: &Planes,
     mask: u64,
     rays: &[Ray8],
@@ -177,63 +199,82 @@ pub(crate) fn with_stack<T: Copy + Default, R>(depth: usize, f: impl FnOnce(&mut
     }
 }
 
-/// Direction sign of the first active lane along `axis`.
+/// Pushes the children of wide node `index` for the packets of `mask`, farthest first by the
+/// direction of the first active lane of the first packet: along that direction, the child whose
+/// box centre projects further is popped later.
 #[inline(always)]
-fn first_negative(ray: &Ray8, active: u32, axis: u32) -> bool {
-    let lane = active.trailing_zeros() as usize;
-    let d = match axis {
-        0 => &ray.dir.x,
-        1 => &ray.dir.y,
-        _ => &ray.dir.z,
-    };
-    d.as_array()[lane] < 0.0
+fn push_children(
+    wide: &[WideNode],
+    index: u32,
+    mask: u64,
+    rays: &[Ray8],
+    stack: &mut [(u64, u32, u8)],
+    sp: &mut usize,
+) {
+    let node = &wide[index as usize];
+    let mut valid = node.valid();
+    let r = &rays[mask.trailing_zeros() as usize];
+    let lane = r.active.trailing_zeros() as usize;
+    let d = [r.dir.x, r.dir.y, r.dir.z].map(|c| F4::splat(c.as_array()[lane]));
+    let centre = |a: usize| F4::new(node.min[a]) + F4::new(node.max[a]);
+    let key = (centre(0) * d[0] + centre(1) * d[1] + centre(2) * d[2]).to_array();
+    // Insertion sort of the valid lanes by decreasing key.
+    let mut order = [0u8; WIDTH];
+    let mut n = 0;
+    while valid != 0 {
+        let c = valid.trailing_zeros() as usize;
+        valid &= valid - 1;
+        let mut i = n;
+        while i > 0 && key[order[i - 1] as usize] < key[c] {
+            order[i] = order[i - 1];
+            i -= 1;
+        }
+        order[i] = c as u8;
+        n += 1;
+    }
+    for &c in &order[..n] {
+        stack[*sp] = (mask, index, c);
+        *sp += 1;
+    }
 }
 
-/// Closest hits of eight rays.
+/// Lanes at or below which a lone packet leaves the closest-hit group traversal and finishes its
+/// lanes one by one through the same tree ([`super::single`]): the hybrid of Benthin, Wald, Woop, Ernst and
+/// Mark, "Combining Single and Packet-Ray Tracing for Arbitrary Ray Distributions on the Intel
+/// MIC Architecture", TVCG 2012 (Embree's `BVHNIntersectorKHybrid`). Callgrind, scene7's
+/// reflection rays: 5.2% fewer instructions at 2 lanes, the same at 4; primary rays unchanged;
+/// occlusion rays ran 0.6% more instructions with it and do not switch.
+pub const HYBRID_LANES: u32 = 2;
+
+/// Whether the one packet of `entered` has at most [`HYBRID_LANES`] lanes in `lanes_of`.
+#[inline(always)]
+fn few(lanes_of: &[u32; MAX_GROUP], entered: u64) -> bool {
+    lanes_of[entered.trailing_zeros() as usize].count_ones() <= HYBRID_LANES
+}
+
+/// Stack entries a group traversal of the scene's wide tree needs: each level pops one entry and
+/// pushes at most [`WIDTH`].
+#[inline(always)]
+fn stack_depth(scene: &CompiledScene) -> usize {
+    (WIDTH - 1) * scene.wide_depth + 1
+}
+
+/// Most packets traced together as one group.
+pub const MAX_GROUP: usize = 64;
+
+/// Closest hits of eight rays: [`intersect_group`] with a group of one.
 pub fn intersect8(scene: &CompiledScene, ray: &Ray8) -> Hit8 {
-    let mut hit = Hit8::miss(ray.t_max);
-    if ray.active == 0 {
-        return hit;
-    }
-    let active = mask_from_bits(ray.active);
-    let base = scene.triangle_count() as i32;
-    with_stack(scene.bvh_depth, |stack: &mut [u32]| {
-        let mut sp = 1;
-        stack[0] = 0;
-        while sp > 0 {
-            sp -= 1;
-            let node = &scene.nodes[stack[sp] as usize];
-            let m = slab8(node, ray, hit.t) & active;
-            let lanes = bits(m);
-            if lanes == 0 {
-                continue;
-            }
-            match node.kind() {
-                NodeKind::Inner { left, axis } => {
-                    let right_first = first_negative(ray, lanes, axis);
-                    stack[sp] = if right_first { left } else { left + 1 };
-                    stack[sp + 1] = if right_first { left + 1 } else { left };
-                    sp += 2;
-                }
-                NodeKind::Triangles { first, count } => {
-                    let leaf = Leaf::new(&scene.triangles, first as usize..(first + count) as usize);
-                    triangle::intersect8(&leaf, ray, lanes, |i, h, t, u, v| {
-                        accept(&mut hit, h, t, I8::splat(i as i32), u, v);
-                        lanes
-                    });
-                }
-                NodeKind::Spheres { first, count } => {
-                    for i in first..first + count {
-                        let s = Sph::load(&scene.spheres, i as usize);
-                        let (h, t) = sphere::intersect8(&s, &ray.origin, &ray.dir, ray.t_min, ray.t_max);
-                        let prim = I8::splat(base + i as i32);
-                        accept(&mut hit, h & m, t, prim, F8::ZERO, F8::ZERO);
-                    }
-                }
-            }
-        }
-    });
-    hit
+    let mut hit = [Hit8::miss(ray.t_max)];
+    intersect_group(scene, std::slice::from_ref(ray), &mut hit);
+    hit[0]
+}
+
+/// Which of eight rays are blocked within their `(t_min, t_max)`: bit `i` for lane `i`
+/// ([`occluded_group`] with a group of one).
+pub fn occluded8(scene: &CompiledScene, ray: &Ray8) -> u32 {
+    let mut blocked = [0];
+    occluded_group(scene, std::slice::from_ref(ray), &mut blocked);
+    blocked[0]
 }
 
 /// Keeps the candidates that beat the current hits: smaller `t`, or equal `t` and smaller id.
@@ -250,66 +291,21 @@ fn accept(hit: &mut Hit8, candidate: M8, t: F8, prim: I8, u: F8, v: F8) {
     hit.v = simd::select(take, v, hit.v);
 }
 
-/// Which of eight rays are blocked within their `(t_min, t_max)`: bit `i` for lane `i`.
-/// Stops as soon as every active lane is blocked.
-pub fn occluded8(scene: &CompiledScene, ray: &Ray8) -> u32 {
-    let mut blocked = 0u32;
-    if ray.active == 0 {
-        return 0;
-    }
-    with_stack(scene.bvh_depth, |stack: &mut [u32]| {
-        let mut sp = 1;
-        stack[0] = 0;
-        while sp > 0 {
-            sp -= 1;
-            let node = &scene.nodes[stack[sp] as usize];
-            let open = ray.active & !blocked;
-            let lanes = bits(slab8(node, ray, ray.t_max)) & open;
-            if lanes == 0 {
-                continue;
-            }
-            let m = mask_from_bits(lanes);
-            match node.kind() {
-                NodeKind::Inner { left, axis } => {
-                    let right_first = first_negative(ray, lanes, axis);
-                    stack[sp] = if right_first { left } else { left + 1 };
-                    stack[sp + 1] = if right_first { left + 1 } else { left };
-                    sp += 2;
-                }
-                NodeKind::Triangles { first, count } => {
-                    let leaf = Leaf::new(&scene.triangles, first as usize..(first + count) as usize);
-                    triangle::intersect8(&leaf, ray, lanes, |_, h, _, _, _| {
-                        blocked |= bits(h);
-                        lanes & !blocked
-                    });
-                    if blocked == ray.active {
-                        return;
-                    }
-                }
-                NodeKind::Spheres { first, count } => {
-                    for i in first..first + count {
-                        let s = Sph::load(&scene.spheres, i as usize);
-                        let (h, _) = sphere::intersect8(&s, &ray.origin, &ray.dir, ray.t_min, ray.t_max);
-                        blocked |= bits(h & m);
-                        if blocked == ray.active {
-                            return;
-                        }
-                    }
-                }
-            }
-        }
-    });
-    blocked
-}
-
-/// Most packets traced together as one group.
-pub const MAX_GROUP: usize = 64;
-
 /// Closest hits of a group of packets (up to [`MAX_GROUP`]) traversed together: each stack entry
 /// carries the mask of the packets that entered its parent, every one of them is tested against
-/// the node, and only those that enter it go on to its children. Each lane's result is exactly
-/// what [`intersect8`] gives it.
+/// the child's box, and only those that enter it go on. Each lane's result is exactly what the
+/// scalar oracle gives its ray.
 pub fn intersect_group(scene: &CompiledScene, rays: &[Ray8], hits: &mut [Hit8]) {
+    intersect_group_on(Isa::best(), scene, rays, hits)
+}
+
+crate::per_isa! {
+    /// [`intersect_group`] compiled for `isa`.
+    pub fn intersect_group_on(scene: &CompiledScene, rays: &[Ray8], hits: &mut [Hit8]) => intersect_group_body
+}
+
+#[inline(always)]
+fn intersect_group_body(scene: &CompiledScene, rays: &[Ray8], hits: &mut [Hit8]) {
     assert!(rays.len() <= MAX_GROUP && hits.len() == rays.len());
     let mut all = 0u64;
     for (p, (h, r)) in hits.iter_mut().zip(rays).enumerate() {
@@ -328,31 +324,38 @@ pub fn intersect_group(scene: &CompiledScene, rays: &[Ray8], hits: &mut [Hit8]) 
     }
     let mut lanes_of = [0u32; MAX_GROUP];
     let frame = Frame::of(rays);
-    with_stack(scene.bvh_depth, |stack: &mut [(u64, u32)]| {
-        let mut sp = 1;
-        stack[0] = (all, 0);
+    let wide = &scene.wide;
+    with_stack(stack_depth(scene), |stack: &mut [(u64, u32, u8)]| {
+        let mut sp = 0;
+        push_children(wide, 0, all, rays, stack, &mut sp);
         while sp > 0 {
             sp -= 1;
-            let (mask, node_index) = stack[sp];
-            let node = &scene.nodes[node_index as usize];
-            let planes = frame.planes(node);
+            let (mask, parent, lane) = stack[sp];
+            let node = &wide[parent as usize];
+            let lane = lane as usize;
+            let bounds = Bounds::of(node, lane);
+            let planes = frame.planes(&bounds);
             let entered =
-                enter_node(node, &planes, mask, rays, &mut lanes_of, |p| (rays[p].active, hits[p].t));
+                enter_node(&bounds, &planes, mask, rays, &mut lanes_of, |p| (rays[p].active, hits[p].t));
             if entered == 0 {
                 continue;
             }
-            match node.kind() {
-                NodeKind::Inner { left, axis } => {
+            match node.kind(lane) {
+                NodeKind::Inner { left, .. } if entered & (entered - 1) == 0 && few(&lanes_of, entered) => {
+                    // One packet with few lanes left: each finishes the subtree alone.
                     let p = entered.trailing_zeros() as usize;
-                    let right_first = first_negative(&rays[p], lanes_of[p], axis);
-                    let (near, far) = if right_first { (left + 1, left) } else { (left, left + 1) };
-                    stack[sp] = (entered, far);
-                    stack[sp + 1] = (entered, near);
-                    sp += 2;
+                    let mut m = lanes_of[p];
+                    while m != 0 {
+                        let l = m.trailing_zeros() as usize;
+                        m &= m - 1;
+                        let hit = single::intersect_from(scene, left, &rays[p].lane(l), hits[p].lane(l));
+                        hits[p].set_lane(l, hit);
+                    }
                 }
+                NodeKind::Inner { left, .. } => push_children(wide, left, entered, rays, stack, &mut sp),
                 NodeKind::Triangles { first: tri0, count } => {
                     let leaf = Leaf::new(&scene.triangles, tri0 as usize..(tri0 + count) as usize);
-                    let mut m = entered & in_object(scene, &objects, node);
+                    let mut m = entered & in_object(scene, &objects, node.object(lane));
                     while m != 0 {
                         let p = m.trailing_zeros() as usize;
                         m &= m - 1;
@@ -364,7 +367,7 @@ pub fn intersect_group(scene: &CompiledScene, rays: &[Ray8], hits: &mut [Hit8]) 
                     }
                 }
                 NodeKind::Spheres { first: s0, count } => {
-                    let mut m = entered & in_object(scene, &objects, node);
+                    let mut m = entered & in_object(scene, &objects, node.object(lane));
                     while m != 0 {
                         let p = m.trailing_zeros() as usize;
                         m &= m - 1;
@@ -381,20 +384,30 @@ pub fn intersect_group(scene: &CompiledScene, rays: &[Ray8], hits: &mut [Hit8]) 
     });
 }
 
-/// The packets (as a mask) whose segments come near the object of leaf `node`
+/// The packets (as a mask) whose segments come near `object`, the object of a leaf
 /// ([`object_masks`]): every packet when object culling is off.
 #[inline(always)]
-fn in_object(scene: &CompiledScene, objects: &[u64; MAX_GROUP], node: &Node) -> u64 {
+fn in_object(scene: &CompiledScene, objects: &[u64; MAX_GROUP], object: u32) -> u64 {
     if !scene.object_culling {
         return u64::MAX;
     }
-    let object = 1u64 << (node.object() & 63);
+    let object = 1u64 << (object & 63);
     objects.iter().enumerate().fold(0, |m, (p, &o)| m | (((o & object != 0) as u64) << p))
 }
 
 /// Occlusion of a group of packets traversed together as in [`intersect_group`]; packets whose
 /// lanes are all blocked drop out of every mask, and the traversal ends when none is left.
 pub fn occluded_group(scene: &CompiledScene, rays: &[Ray8], blocked: &mut [u32]) {
+    occluded_group_on(Isa::best(), scene, rays, blocked)
+}
+
+crate::per_isa! {
+    /// [`occluded_group`] compiled for `isa`.
+    pub fn occluded_group_on(scene: &CompiledScene, rays: &[Ray8], blocked: &mut [u32]) => occluded_group_body
+}
+
+#[inline(always)]
+fn occluded_group_body(scene: &CompiledScene, rays: &[Ray8], blocked: &mut [u32]) {
     assert!(rays.len() <= MAX_GROUP && blocked.len() == rays.len());
     blocked.fill(0);
     let mut live = 0u64;
@@ -412,31 +425,31 @@ pub fn occluded_group(scene: &CompiledScene, rays: &[Ray8], blocked: &mut [u32])
     }
     let mut lanes_of = [0u32; MAX_GROUP];
     let frame = Frame::of(rays);
-    with_stack(scene.bvh_depth, |stack: &mut [(u64, u32)]| {
-        let mut sp = 1;
-        stack[0] = (live, 0);
+    let wide = &scene.wide;
+    with_stack(stack_depth(scene), |stack: &mut [(u64, u32, u8)]| {
+        let mut sp = 0;
+        push_children(wide, 0, live, rays, stack, &mut sp);
         while sp > 0 {
             sp -= 1;
-            let (mask, node_index) = stack[sp];
-            let node = &scene.nodes[node_index as usize];
-            let planes = frame.planes(node);
+            let (mask, parent, lane) = stack[sp];
+            let mask = mask & live;
+            if mask == 0 {
+                continue;
+            }
+            let node = &wide[parent as usize];
+            let lane = lane as usize;
+            let bounds = Bounds::of(node, lane);
+            let planes = frame.planes(&bounds);
             let open = |p: usize| (rays[p].active & !blocked[p], rays[p].t_max);
-            let entered = enter_node(node, &planes, mask & live, rays, &mut lanes_of, open);
+            let entered = enter_node(&bounds, &planes, mask, rays, &mut lanes_of, open);
             if entered == 0 {
                 continue;
             }
-            match node.kind() {
-                NodeKind::Inner { left, axis } => {
-                    let p = entered.trailing_zeros() as usize;
-                    let right_first = first_negative(&rays[p], lanes_of[p], axis);
-                    let (near, far) = if right_first { (left + 1, left) } else { (left, left + 1) };
-                    stack[sp] = (entered, far);
-                    stack[sp + 1] = (entered, near);
-                    sp += 2;
-                }
+            match node.kind(lane) {
+                NodeKind::Inner { left, .. } => push_children(wide, left, entered, rays, stack, &mut sp),
                 kind => {
                     let prims = LeafPrims::of(scene, kind);
-                    let mut m = entered & in_object(scene, &objects, node);
+                    let mut m = entered & in_object(scene, &objects, node.object(lane));
                     while m != 0 {
                         let p = m.trailing_zeros() as usize;
                         m &= m - 1;
