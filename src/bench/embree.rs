@@ -78,6 +78,25 @@ fn closed(r: &Ray) -> (f32, f32) {
     (r.t_min.next_up(), t_max)
 }
 
+/// Up to `N` rays as the SoA arrays of an N-wide call, the missing lanes invalid.
+#[allow(clippy::type_complexity)]
+fn soa<const N: usize>(rays: &[Ray]) -> ([bool; N], [[f32; N]; 3], [[f32; N]; 3], [f32; N], [f32; N]) {
+    let mut valid = [false; N];
+    let mut org = [[0.0; N]; 3];
+    let mut dir = [[0.0; N]; 3];
+    let mut t_min = [0.0; N];
+    let mut t_max = [0.0; N];
+    for (l, r) in rays.iter().enumerate() {
+        valid[l] = true;
+        for a in 0..3 {
+            org[a][l] = r.origin[a];
+            dir[a][l] = r.dir[a];
+        }
+        (t_min[l], t_max[l]) = closed(r);
+    }
+    (valid, org, dir, t_min, t_max)
+}
+
 pub struct EmbreeTracer<'a> {
     pub scene: &'a Scene<'a>,
     pub engine: BenchEngine,
@@ -137,26 +156,26 @@ impl EmbreeTracer<'_> {
                     }
                 }
             }
-            BenchEngine::Embree8 { coherent } => {
+            BenchEngine::Embree8 { coherent } | BenchEngine::EmbreeOther { wide: 8, coherent, .. } => {
                 for chunk in rays.chunks(8) {
-                    let mut valid = [false; 8];
-                    let mut org = [[0.0; 8]; 3];
-                    let mut dir = [[0.0; 8]; 3];
-                    let mut t_min = [0.0; 8];
-                    let mut t_max = [0.0; 8];
-                    for (l, r) in chunk.iter().enumerate() {
-                        valid[l] = true;
-                        for a in 0..3 {
-                            org[a][l] = r.origin[a];
-                            dir[a][l] = r.dir[a];
-                        }
-                        (t_min[l], t_max[l]) = closed(r);
-                    }
+                    let (valid, org, dir, t_min, t_max) = soa::<8>(chunk);
                     if kind.any_hit() {
                         let b = scene.occluded8(&valid, &org, &dir, &t_min, &t_max, coherent);
                         blocked.extend_from_slice(&b[..chunk.len()]);
                     } else {
                         let h = scene.intersect8(&valid, &org, &dir, &t_min, &t_max, coherent);
+                        hits.extend_from_slice(&h[..chunk.len()]);
+                    }
+                }
+            }
+            BenchEngine::Embree16 { coherent } | BenchEngine::EmbreeOther { coherent, .. } => {
+                for chunk in rays.chunks(16) {
+                    let (valid, org, dir, t_min, t_max) = soa::<16>(chunk);
+                    if kind.any_hit() {
+                        let b = scene.occluded16(&valid, &org, &dir, &t_min, &t_max, coherent);
+                        blocked.extend_from_slice(&b[..chunk.len()]);
+                    } else {
+                        let h = scene.intersect16(&valid, &org, &dir, &t_min, &t_max, coherent);
                         hits.extend_from_slice(&h[..chunk.len()]);
                     }
                 }

@@ -21,6 +21,18 @@ pub enum BenchEngine {
     Embree8 {
         coherent: bool,
     },
+    /// Embree `rtcIntersect16` / `rtcOccluded16` on two of rt's packets at a time.
+    Embree16 {
+        coherent: bool,
+    },
+    /// [`BenchEngine::Embree8`] or [`BenchEngine::Embree16`] (`wide`) on the scene built in the
+    /// other mode than the one rt's test pairs with: Embree's default mode when rt is watertight,
+    /// its robust mode when rt runs Möller–Trumbore.
+    EmbreeOther {
+        wide: u8,
+        coherent: bool,
+        robust: bool,
+    },
 }
 
 impl BenchEngine {
@@ -43,6 +55,18 @@ impl BenchEngine {
             BenchEngine::Embree1 => "embree-1",
             BenchEngine::Embree8 { coherent: true } => "embree-8-coherent",
             BenchEngine::Embree8 { coherent: false } => "embree-8-incoherent",
+            BenchEngine::Embree16 { coherent: true } => "embree-16-coherent",
+            BenchEngine::Embree16 { coherent: false } => "embree-16-incoherent",
+            BenchEngine::EmbreeOther { wide, coherent, robust } => match (wide, coherent, robust) {
+                (8, true, false) => "embree-default-8-coherent",
+                (8, false, false) => "embree-default-8-incoherent",
+                (8, true, true) => "embree-robust-8-coherent",
+                (8, false, true) => "embree-robust-8-incoherent",
+                (_, true, false) => "embree-default-16-coherent",
+                (_, false, false) => "embree-default-16-incoherent",
+                (_, true, true) => "embree-robust-16-coherent",
+                (_, false, true) => "embree-robust-16-incoherent",
+            },
         }
     }
 }

@@ -106,23 +106,30 @@ fn run_desc(
     let mut embree_build = None;
     #[cfg(feature = "embree")]
     let embree_input = if options.embree { Some(embree::EmbreeInput::new(&scene, threads)?) } else { None };
+    // The scene in the mode paired with rt's test (robust for watertight), and in the other one.
     #[cfg(feature = "embree")]
-    let embree_scene = match &embree_input {
+    let robust = options.intersection == crate::compile::Intersection::Watertight;
+    #[cfg(feature = "embree")]
+    let embree_scenes = match &embree_input {
         Some(input) => {
-            let robust = options.intersection == crate::compile::Intersection::Watertight;
             let (s, build) = input.build(robust)?;
+            let (other, other_build) = input.build(!robust)?;
             embree_build = Some(build);
             notes.push(format!(
-                "{}; high-quality BVH built in {:.1} ms; {}; rays traced on rt's pinned threads",
+                "{}; high-quality BVH built in {:.1} ms ({:.1} ms in the other mode); {} (embree-*), \
+                 {} (embree-{}-*); rays traced on rt's pinned threads",
                 input.device.description(),
                 build.as_secs_f64() * 1e3,
+                other_build.as_secs_f64() * 1e3,
                 if robust {
                     "RTC_SCENE_FLAG_ROBUST (watertight, as rt's default test)"
                 } else {
                     "Embree's default, non-robust intersection (as rt's Möller–Trumbore mode)"
-                }
+                },
+                if robust { "Embree's default mode" } else { "RTC_SCENE_FLAG_ROBUST" },
+                if robust { "default" } else { "robust" },
             ));
-            Some(s)
+            Some((s, other))
         }
         None => None,
     };
@@ -138,13 +145,21 @@ fn run_desc(
         (BenchEngine::RtScalar, rt_engine(Engine::Scalar, Packing::Plain)),
     ];
     #[cfg(feature = "embree")]
-    if let Some(s) = &embree_scene {
+    if let Some((s, other)) = &embree_scenes {
         for e in [
             BenchEngine::Embree1,
             BenchEngine::Embree8 { coherent: false },
             BenchEngine::Embree8 { coherent: true },
+            BenchEngine::Embree16 { coherent: false },
+            BenchEngine::Embree16 { coherent: true },
         ] {
             engines.push((e, Box::new(embree::EmbreeTracer { scene: s, engine: e })));
+        }
+        for wide in [8, 16] {
+            for coherent in [false, true] {
+                let e = BenchEngine::EmbreeOther { wide, coherent, robust: !robust };
+                engines.push((e, Box::new(embree::EmbreeTracer { scene: other, engine: e })));
+            }
         }
     }
     let mut lines = Vec::new();
@@ -215,20 +230,34 @@ fn run_desc(
                     agreement,
                     strict_agreement,
                     embree8_ratio: None,
+                    embree16_ratio: None,
+                    other8_ratio: None,
+                    other16_ratio: None,
                 }
             })
             .collect();
-        // `embree-8` is Embree's 8-wide path with the faster of its two context flags.
-        let embree8 = measured
-            .iter()
-            .filter(|m| m.engine.starts_with("embree-8-"))
-            .max_by(|a, b| a.best.total_cmp(&b.best))
-            .cloned();
-        if let Some(e8) = embree8 {
-            for m in measured.iter_mut().filter(|m| m.engine.starts_with("rt-")) {
-                m.embree8_ratio = Some(m.best / e8.best);
+        // `embree-8` is Embree's 8-wide path with the faster of its two context flags; likewise
+        // `embree-16` and the other mode's `embree-default-8` (or `embree-robust-8`) and `-16`.
+        let summaries: [(&str, &'static str, fn(&mut Measurement) -> &mut Option<f64>); 6] = [
+            ("embree-8-", "embree-8", |m| &mut m.embree8_ratio),
+            ("embree-16-", "embree-16", |m| &mut m.embree16_ratio),
+            ("embree-default-8-", "embree-default-8", |m| &mut m.other8_ratio),
+            ("embree-default-16-", "embree-default-16", |m| &mut m.other16_ratio),
+            ("embree-robust-8-", "embree-robust-8", |m| &mut m.other8_ratio),
+            ("embree-robust-16-", "embree-robust-16", |m| &mut m.other16_ratio),
+        ];
+        for (prefix, name, ratio) in summaries {
+            let best = measured
+                .iter()
+                .filter(|m| m.engine.starts_with(prefix))
+                .max_by(|a, b| a.best.total_cmp(&b.best))
+                .cloned();
+            if let Some(e) = best {
+                for m in measured.iter_mut().filter(|m| m.engine.starts_with("rt-")) {
+                    *ratio(m) = Some(m.best / e.best);
+                }
+                measured.push(Measurement { engine: name, ..e });
             }
-            measured.push(Measurement { engine: "embree-8", ..e8 });
         }
         lines.extend(measured);
     }

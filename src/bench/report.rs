@@ -19,8 +19,14 @@ pub struct Measurement {
     pub agreement: Option<f64>,
     /// The same without the allowance for ties.
     pub strict_agreement: Option<f64>,
-    /// Against Embree's faster 8-wide flag, when measured.
+    /// Against Embree's faster 8-wide flag, when measured (the mode paired with rt's test).
     pub embree8_ratio: Option<f64>,
+    /// Against Embree's faster 16-wide flag in the paired mode, when measured.
+    pub embree16_ratio: Option<f64>,
+    /// Against the faster 8-wide and 16-wide flags of Embree's other mode (`embree-default-*`
+    /// when rt is watertight, `embree-robust-*` when not), when measured.
+    pub other8_ratio: Option<f64>,
+    pub other16_ratio: Option<f64>,
 }
 
 /// A whole benchmark report.
@@ -75,8 +81,18 @@ impl Report {
         }
         let _ = writeln!(
             s,
-            "{:<11} {:>8}  {:<19} {:>10} {:>10} {:>9} {:>10} {:>10}",
-            "kind", "rays", "engine", "best Mr/s", "median", "vs scalar", "vs embree8", "agreement"
+            "{:<11} {:>8}  {:<28} {:>10} {:>10} {:>9} {:>8} {:>8} {:>8} {:>8} {:>10}",
+            "kind",
+            "rays",
+            "engine",
+            "best Mr/s",
+            "median",
+            "vs scalar",
+            "vs e8",
+            "vs e16",
+            "vs o8",
+            "vs o16",
+            "agreement"
         );
         for m in &self.lines {
             let scalar = self
@@ -84,18 +100,21 @@ impl Report {
                 .iter()
                 .find(|o| o.kind == m.kind && o.engine == "rt-scalar")
                 .map_or(f64::NAN, |o| m.best / o.best);
-            let e8 = m.embree8_ratio.map_or("".to_string(), |r| format!("{r:.2}x"));
+            let ratio = |r: Option<f64>| r.map_or("".to_string(), |r| format!("{r:.2}x"));
             let agree = m.agreement.map_or("".to_string(), |a| format!("{:.4}%", 100.0 * a));
             let _ = writeln!(
                 s,
-                "{:<11} {:>8}  {:<19} {:>10.2} {:>10.2} {:>8.2}x {:>10} {:>10}",
+                "{:<11} {:>8}  {:<28} {:>10.2} {:>10.2} {:>8.2}x {:>8} {:>8} {:>8} {:>8} {:>10}",
                 m.kind.name(),
                 m.rays,
                 m.engine,
                 m.best,
                 m.median,
                 scalar,
-                e8,
+                ratio(m.embree8_ratio),
+                ratio(m.embree16_ratio),
+                ratio(m.other8_ratio),
+                ratio(m.other16_ratio),
                 agree
             );
         }
@@ -119,6 +138,9 @@ impl Report {
                 bytes_per_primitive: self.bytes_per_primitive,
                 embree_bvh_build_ms: self.embree_build.map(|b| b.as_secs_f64() * 1e3),
                 embree8_ratio: m.embree8_ratio,
+                embree16_ratio: m.embree16_ratio,
+                other8_ratio: m.other8_ratio,
+                other16_ratio: m.other16_ratio,
                 agreement: m.agreement,
                 strict_agreement: m.strict_agreement,
             };
@@ -146,6 +168,12 @@ struct JsonLine<'a> {
     embree_bvh_build_ms: Option<f64>,
     #[serde(skip_serializing_if = "Option::is_none")]
     embree8_ratio: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    embree16_ratio: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    other8_ratio: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    other16_ratio: Option<f64>,
     #[serde(skip_serializing_if = "Option::is_none")]
     agreement: Option<f64>,
     #[serde(skip_serializing_if = "Option::is_none")]

@@ -100,51 +100,59 @@ pub struct RTCRayHit {
     pub hit: RTCHit,
 }
 
-/// `struct RTCRay8` (rtcore_ray.h), 32-byte aligned SoA.
-#[repr(C, align(32))]
+/// `struct RTCRay8` / `RTCRay16` (rtcore_ray.h) for `N` = 8 / 16, SoA. Aligned to 64 bytes, which
+/// meets both the 32 bytes of the 8-wide and the 64 of the 16-wide calls (every size is a multiple
+/// of 64, so the layout is the C one).
+#[repr(C, align(64))]
 #[derive(Clone, Copy, Debug)]
-pub struct RTCRay8 {
-    pub org_x: [f32; 8],
-    pub org_y: [f32; 8],
-    pub org_z: [f32; 8],
-    pub tnear: [f32; 8],
-    pub dir_x: [f32; 8],
-    pub dir_y: [f32; 8],
-    pub dir_z: [f32; 8],
-    pub time: [f32; 8],
-    pub tfar: [f32; 8],
-    pub mask: [c_uint; 8],
-    pub id: [c_uint; 8],
-    pub flags: [c_uint; 8],
+pub struct RayPacket<const N: usize> {
+    pub org_x: [f32; N],
+    pub org_y: [f32; N],
+    pub org_z: [f32; N],
+    pub tnear: [f32; N],
+    pub dir_x: [f32; N],
+    pub dir_y: [f32; N],
+    pub dir_z: [f32; N],
+    pub time: [f32; N],
+    pub tfar: [f32; N],
+    pub mask: [c_uint; N],
+    pub id: [c_uint; N],
+    pub flags: [c_uint; N],
 }
 
-/// `struct RTCHit8` (rtcore_ray.h), 32-byte aligned SoA.
-#[repr(C, align(32))]
+/// `struct RTCHit8` / `RTCHit16` (rtcore_ray.h), SoA.
+#[repr(C, align(64))]
 #[derive(Clone, Copy, Debug)]
-pub struct RTCHit8 {
-    pub Ng_x: [f32; 8],
-    pub Ng_y: [f32; 8],
-    pub Ng_z: [f32; 8],
-    pub u: [f32; 8],
-    pub v: [f32; 8],
-    pub primID: [c_uint; 8],
-    pub geomID: [c_uint; 8],
-    pub instID: [[c_uint; 8]; 1],
+pub struct HitPacket<const N: usize> {
+    pub Ng_x: [f32; N],
+    pub Ng_y: [f32; N],
+    pub Ng_z: [f32; N],
+    pub u: [f32; N],
+    pub v: [f32; N],
+    pub primID: [c_uint; N],
+    pub geomID: [c_uint; N],
+    pub instID: [[c_uint; N]; 1],
 }
 
-/// `struct RTCRayHit8` (rtcore_ray.h).
+/// `struct RTCRayHit8` / `RTCRayHit16` (rtcore_ray.h).
 #[repr(C)]
 #[derive(Clone, Copy, Debug)]
-pub struct RTCRayHit8 {
-    pub ray: RTCRay8,
-    pub hit: RTCHit8,
+pub struct RayHitPacket<const N: usize> {
+    pub ray: RayPacket<N>,
+    pub hit: HitPacket<N>,
 }
 
-/// The `valid` argument of the 8-wide calls: `int[8]` of -1 (active) / 0, which Embree
-/// requires to be aligned like the packet (32 bytes).
-#[repr(C, align(32))]
+pub type RTCRay8 = RayPacket<8>;
+pub type RTCHit8 = HitPacket<8>;
+pub type RTCRayHit8 = RayHitPacket<8>;
+pub type RTCRay16 = RayPacket<16>;
+pub type RTCRayHit16 = RayHitPacket<16>;
+
+/// The `valid` argument of the N-wide calls: `int[N]` of -1 (active) / 0, which Embree requires
+/// to be aligned like the packet.
+#[repr(C, align(64))]
 #[derive(Clone, Copy, Debug)]
-pub struct Valid8(pub [c_int; 8]);
+pub struct ValidN<const N: usize>(pub [c_int; N]);
 
 /// `struct RTCBounds` (rtcore_common.h), 16-byte aligned.
 #[repr(C, align(16))]
@@ -252,13 +260,17 @@ const _: () = assert!(size_of::<RTCRayHit>() == 80 && align_of::<RTCRayHit>() ==
 const _: () = assert!(offset_of!(RTCRay, tfar) == 32 && offset_of!(RTCRay, flags) == 44);
 const _: () = assert!(offset_of!(RTCHit, primID) == 20 && offset_of!(RTCHit, instID) == 28);
 const _: () = assert!(offset_of!(RTCRayHit, hit) == 48);
-const _: () = assert!(size_of::<RTCRay8>() == 384 && align_of::<RTCRay8>() == 32);
-const _: () = assert!(size_of::<RTCHit8>() == 256 && align_of::<RTCHit8>() == 32);
-const _: () = assert!(size_of::<RTCRayHit8>() == 640 && align_of::<RTCRayHit8>() == 32);
+const _: () = assert!(size_of::<RTCRay8>() == 384 && align_of::<RTCRay8>() >= 32);
+const _: () = assert!(size_of::<RTCHit8>() == 256 && align_of::<RTCHit8>() >= 32);
+const _: () = assert!(size_of::<RTCRayHit8>() == 640 && align_of::<RTCRayHit8>() >= 32);
 const _: () = assert!(offset_of!(RTCRay8, tfar) == 256 && offset_of!(RTCRay8, flags) == 352);
 const _: () = assert!(offset_of!(RTCHit8, primID) == 160 && offset_of!(RTCHit8, instID) == 224);
 const _: () = assert!(offset_of!(RTCRayHit8, hit) == 384);
-const _: () = assert!(size_of::<Valid8>() == 32 && align_of::<Valid8>() == 32);
+const _: () = assert!(size_of::<ValidN<8>>() >= 32 && align_of::<ValidN<8>>() >= 32);
+const _: () = assert!(size_of::<RTCRay16>() == 768 && align_of::<RTCRay16>() == 64);
+const _: () = assert!(size_of::<RTCRayHit16>() == 1280 && align_of::<RTCRayHit16>() == 64);
+const _: () = assert!(offset_of!(RTCRay16, tfar) == 512 && offset_of!(RTCRayHit16, hit) == 768);
+const _: () = assert!(size_of::<ValidN<16>>() == 64 && align_of::<ValidN<16>>() == 64);
 const _: () = assert!(size_of::<RTCBounds>() == 32 && align_of::<RTCBounds>() == 16);
 const _: () = assert!(offset_of!(RTCBounds, upper_x) == 16);
 const _: () = assert!(size_of::<RTCIntersectContext>() == 24 && align_of::<RTCIntersectContext>() == 8);
@@ -308,7 +320,19 @@ unsafe extern "C" {
         context: *mut RTCIntersectContext,
         rayhit: *mut RTCRayHit8,
     );
+    pub fn rtcIntersect16(
+        valid: *const c_int,
+        scene: RTCScene,
+        context: *mut RTCIntersectContext,
+        rayhit: *mut RTCRayHit16,
+    );
     pub fn rtcOccluded1(scene: RTCScene, context: *mut RTCIntersectContext, ray: *mut RTCRay);
+    pub fn rtcOccluded16(
+        valid: *const c_int,
+        scene: RTCScene,
+        context: *mut RTCIntersectContext,
+        ray: *mut RTCRay16,
+    );
     pub fn rtcOccluded8(
         valid: *const c_int,
         scene: RTCScene,

@@ -680,30 +680,30 @@ impl<'a> Scene<'a> {
     }
 
     /// Builds the packet; returns the -1/0 mask and whether any lane is active.
-    fn make_packet(
-        valid: &[bool; LANES],
-        org: &[[f32; LANES]; 3],
-        dir: &[[f32; LANES]; 3],
-        t_min: &[f32; LANES],
-        t_max: &[f32; LANES],
-    ) -> (ffi::Valid8, ffi::RTCRay8, bool) {
-        let mut mask = ffi::Valid8([0; LANES]);
-        let mut ray = ffi::RTCRay8 {
+    fn make_packet<const N: usize>(
+        valid: &[bool; N],
+        org: &[[f32; N]; 3],
+        dir: &[[f32; N]; 3],
+        t_min: &[f32; N],
+        t_max: &[f32; N],
+    ) -> (ffi::ValidN<N>, ffi::RayPacket<N>, bool) {
+        let mut mask = ffi::ValidN([0; N]);
+        let mut ray = ffi::RayPacket {
             org_x: org[0],
             org_y: org[1],
             org_z: org[2],
-            tnear: [0.0; LANES],
+            tnear: [0.0; N],
             dir_x: dir[0],
             dir_y: dir[1],
             dir_z: dir[2],
-            time: [0.0; LANES],
-            tfar: [0.0; LANES],
-            mask: [u32::MAX; LANES],
-            id: [0; LANES],
-            flags: [0; LANES],
+            time: [0.0; N],
+            tfar: [0.0; N],
+            mask: [u32::MAX; N],
+            id: [0; N],
+            flags: [0; N],
         };
         let mut any = false;
-        for lane in 0..LANES {
+        for lane in 0..N {
             let o = [org[0][lane], org[1][lane], org[2][lane]];
             let d = [dir[0][lane], dir[1][lane], dir[2][lane]];
             if valid[lane] && ray_is_valid(o, d, t_min[lane], t_max[lane]) {
@@ -732,6 +732,38 @@ impl<'a> Scene<'a> {
         })
     }
 
+    /// The empty hit record of an N-wide call.
+    fn rayhit<const N: usize>(ray: ffi::RayPacket<N>) -> ffi::RayHitPacket<N> {
+        ffi::RayHitPacket {
+            ray,
+            hit: ffi::HitPacket {
+                Ng_x: [0.0; N],
+                Ng_y: [0.0; N],
+                Ng_z: [0.0; N],
+                u: [0.0; N],
+                v: [0.0; N],
+                primID: [ffi::RTC_INVALID_GEOMETRY_ID; N],
+                geomID: [ffi::RTC_INVALID_GEOMETRY_ID; N],
+                instID: [[ffi::RTC_INVALID_GEOMETRY_ID; N]],
+            },
+        }
+    }
+
+    /// The closest hits of an N-wide call, lane by lane.
+    fn hits_of<const N: usize>(
+        &self,
+        mask: &ffi::ValidN<N>,
+        rayhit: &ffi::RayHitPacket<N>,
+    ) -> [Option<(u32, f32)>; N] {
+        std::array::from_fn(|lane| {
+            let geom_id = rayhit.hit.geomID[lane];
+            if mask.0[lane] == 0 || geom_id == ffi::RTC_INVALID_GEOMETRY_ID {
+                return None;
+            }
+            self.prim_of(geom_id, rayhit.hit.primID[lane]).map(|prim| (prim, rayhit.ray.tfar[lane]))
+        })
+    }
+
     /// 8-wide packet, SoA: `org[axis][lane]`, `dir[axis][lane]`. Inactive lanes
     /// (`valid[lane] == false`) get None. `coherent` selects
     /// RTC_INTERSECT_CONTEXT_FLAG_COHERENT instead of the default incoherent flag.
@@ -748,30 +780,12 @@ impl<'a> Scene<'a> {
         if !any {
             return [None; LANES];
         }
-        let mut rayhit = ffi::RTCRayHit8 {
-            ray,
-            hit: ffi::RTCHit8 {
-                Ng_x: [0.0; LANES],
-                Ng_y: [0.0; LANES],
-                Ng_z: [0.0; LANES],
-                u: [0.0; LANES],
-                v: [0.0; LANES],
-                primID: [ffi::RTC_INVALID_GEOMETRY_ID; LANES],
-                geomID: [ffi::RTC_INVALID_GEOMETRY_ID; LANES],
-                instID: [[ffi::RTC_INVALID_GEOMETRY_ID; LANES]],
-            },
-        };
+        let mut rayhit = Self::rayhit(ray);
         let mut context = Self::context8(coherent);
-        // SAFETY: committed scene; `mask` is a 32-byte aligned int[8] of -1/0; `rayhit` is a
-        // 32-byte aligned, fully initialised RTCRayHit8 whose active lanes hold valid rays.
+        // SAFETY: committed scene; `mask` is a 64-byte aligned int[8] of -1/0; `rayhit` is a
+        // 64-byte aligned, fully initialised RTCRayHit8 whose active lanes hold valid rays.
         unsafe { ffi::rtcIntersect8(mask.0.as_ptr(), self.raw, &mut context, &mut rayhit) };
-        std::array::from_fn(|lane| {
-            let geom_id = rayhit.hit.geomID[lane];
-            if mask.0[lane] == 0 || geom_id == ffi::RTC_INVALID_GEOMETRY_ID {
-                return None;
-            }
-            self.prim_of(geom_id, rayhit.hit.primID[lane]).map(|prim| (prim, rayhit.ray.tfar[lane]))
-        })
+        self.hits_of(&mask, &rayhit)
     }
 
     /// 8-wide any-hit query, same layout and flags as [`Scene::intersect8`]. Inactive lanes
@@ -790,9 +804,53 @@ impl<'a> Scene<'a> {
             return [false; LANES];
         }
         let mut context = Self::context8(coherent);
-        // SAFETY: committed scene; 32-byte aligned -1/0 mask; 32-byte aligned, fully
+        // SAFETY: committed scene; 64-byte aligned -1/0 mask; 64-byte aligned, fully
         // initialised RTCRay8 whose active lanes hold valid rays.
         unsafe { ffi::rtcOccluded8(mask.0.as_ptr(), self.raw, &mut context, &mut ray) };
+        std::array::from_fn(|lane| mask.0[lane] != 0 && ray.tfar[lane] == f32::NEG_INFINITY)
+    }
+
+    /// [`Scene::intersect8`] with 16-wide packets (`rtcIntersect16`; Embree runs it natively
+    /// only on AVX-512, see [`Device::description`]).
+    pub fn intersect16(
+        &self,
+        valid: &[bool; 16],
+        org: &[[f32; 16]; 3],
+        dir: &[[f32; 16]; 3],
+        t_min: &[f32; 16],
+        t_max: &[f32; 16],
+        coherent: bool,
+    ) -> [Option<(u32, f32)>; 16] {
+        let (mask, ray, any) = Self::make_packet(valid, org, dir, t_min, t_max);
+        if !any {
+            return [None; 16];
+        }
+        let mut rayhit = Self::rayhit(ray);
+        let mut context = Self::context8(coherent);
+        // SAFETY: committed scene; `mask` is a 64-byte aligned int[16] of -1/0; `rayhit` is a
+        // 64-byte aligned, fully initialised RTCRayHit16 whose active lanes hold valid rays.
+        unsafe { ffi::rtcIntersect16(mask.0.as_ptr(), self.raw, &mut context, &mut rayhit) };
+        self.hits_of(&mask, &rayhit)
+    }
+
+    /// [`Scene::occluded8`] with 16-wide packets (`rtcOccluded16`).
+    pub fn occluded16(
+        &self,
+        valid: &[bool; 16],
+        org: &[[f32; 16]; 3],
+        dir: &[[f32; 16]; 3],
+        t_min: &[f32; 16],
+        t_max: &[f32; 16],
+        coherent: bool,
+    ) -> [bool; 16] {
+        let (mask, mut ray, any) = Self::make_packet(valid, org, dir, t_min, t_max);
+        if !any {
+            return [false; 16];
+        }
+        let mut context = Self::context8(coherent);
+        // SAFETY: committed scene; 64-byte aligned -1/0 mask; 64-byte aligned, fully
+        // initialised RTCRay16 whose active lanes hold valid rays.
+        unsafe { ffi::rtcOccluded16(mask.0.as_ptr(), self.raw, &mut context, &mut ray) };
         std::array::from_fn(|lane| mask.0[lane] != 0 && ray.tfar[lane] == f32::NEG_INFINITY)
     }
 }
