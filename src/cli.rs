@@ -162,6 +162,10 @@ pub struct TraceArgs {
     /// Ray–triangle test: watertight (Woop, Benthin and Wald 2013) or Möller–Trumbore.
     #[arg(long, value_enum, default_value_t = IntersectionArg::from(rt::compile::Intersection::default()))]
     pub intersection: IntersectionArg,
+    /// Memory budget for what grows with the input (image, primitives, meshes, textures), e.g.
+    /// 512M or 4G (default: half of physical memory, at most half of `ulimit -v`).
+    #[arg(long, value_name = "SIZE", value_parser = rt::util::memory::parse_size)]
+    pub max_memory: Option<u64>,
 }
 
 #[derive(Args, Debug)]

@@ -266,6 +266,8 @@ pub enum DiffError {
     /// The heatmap's name has an unknown extension, or it cannot be written.
     #[error("heatmap: {0}")]
     Heatmap(#[from] crate::image_io::ImageIoError),
+    #[error("{0}")]
+    OverInput(#[from] crate::util::fs::OverInput),
 }
 
 /// Compares image file `a` with reference `b` (any format the `image` crate reads), optionally
@@ -276,10 +278,22 @@ pub fn diff_files(
     threshold: u8,
     heatmap_out: Option<&std::path::Path>,
 ) -> Result<FileDiff, DiffError> {
+    if let Some(out) = heatmap_out {
+        if let Some(input) = [a, b].into_iter().find(|p| crate::util::fs::same_file(p, out)) {
+            let what = if input == a { "the image compared" } else { "the reference" };
+            return Err(crate::util::fs::OverInput { path: out.to_path_buf(), input: what }.into());
+        }
+    }
+    // Each image is decoded from the handle that was checked to be a regular file.
     let load = |p: &std::path::Path| {
-        image::open(p)
+        let read = |source| DiffError::Read { path: p.to_path_buf(), source };
+        let file = crate::util::fs::open_regular(p).map_err(|e| read(image::ImageError::IoError(e)))?;
+        image::ImageReader::new(std::io::BufReader::new(file))
+            .with_guessed_format()
+            .map_err(|e| read(image::ImageError::IoError(e)))?
+            .decode()
             .map(|i| i.to_rgb8())
-            .map_err(|source| DiffError::Read { path: p.to_path_buf(), source })
+            .map_err(read)
     };
     if let Some(out) = heatmap_out {
         crate::image_io::format_for(out)?;

@@ -7,6 +7,7 @@
 //! stored as 178). Float formats hold the renderer's values as they are. A file is written under a temporary name in the destination folder and renamed
 //! into place only once complete, so an existing image is never left half-written.
 
+use crate::util::fs::OutputDir;
 use glam::Vec3;
 use image::codecs::pnm::{PnmEncoder, PnmSubtype, SampleEncoding};
 use image::{ImageEncoder, ImageFormat};
@@ -90,11 +91,23 @@ pub fn format_for(path: &Path) -> Result<OutputFormat, ImageIoError> {
 /// extension: 8 bits with the course's truncation, or the floats as they are; atomically like
 /// [`write_rgb8`].
 pub fn write_image(path: &Path, width: u32, height: u32, pixels: &[Vec3]) -> Result<(), ImageIoError> {
+    format_for(path)?;
+    write_image_in(&folder_of(path)?, path, width, height, pixels)
+}
+
+/// [`write_image`] into `dir`, the folder of `path` opened before the render.
+pub fn write_image_in(
+    dir: &OutputDir,
+    path: &Path,
+    width: u32,
+    height: u32,
+    pixels: &[Vec3],
+) -> Result<(), ImageIoError> {
     match format_for(path)? {
-        OutputFormat::Png | OutputFormat::Ppm => write_rgb8(path, width, height, &to_rgb8(pixels)),
+        OutputFormat::Png | OutputFormat::Ppm => write_rgb8_in(dir, path, width, height, &to_rgb8(pixels)),
         format => {
             let floats: Vec<f32> = pixels.iter().flat_map(|p| p.to_array()).collect();
-            write_float(path, format, width, height, &floats)
+            write_float(dir, path, format, width, height, &floats)
         }
     }
 }
@@ -103,12 +116,24 @@ pub fn write_image(path: &Path, width: u32, height: u32, pixels: &[Vec3]) -> Res
 /// renamed into place when complete; on any error the temporary is removed and `path` untouched.
 /// A float format gets the values divided by 255.
 pub fn write_rgb8(path: &Path, width: u32, height: u32, rgb: &[u8]) -> Result<(), ImageIoError> {
+    format_for(path)?;
+    write_rgb8_in(&folder_of(path)?, path, width, height, rgb)
+}
+
+/// [`write_rgb8`] into `dir`, the folder of `path` opened before the render.
+pub fn write_rgb8_in(
+    dir: &OutputDir,
+    path: &Path,
+    width: u32,
+    height: u32,
+    rgb: &[u8],
+) -> Result<(), ImageIoError> {
     let format = format_for(path)?;
     if format.is_float() {
         let floats: Vec<f32> = rgb.iter().map(|&c| f32::from(c) / 255.0).collect();
-        return write_float(path, format, width, height, &floats);
+        return write_float(dir, path, format, width, height, &floats);
     }
-    write_atomically(path, |w| {
+    write_atomically(dir, path, |w| {
         let color = image::ExtendedColorType::Rgb8;
         let encoded = if format == OutputFormat::Ppm {
             // Binary PPM (P6); the crate's default PNM subtype would be PAM (P7).
@@ -122,15 +147,16 @@ pub fn write_rgb8(path: &Path, width: u32, height: u32, rgb: &[u8]) -> Result<()
     })
 }
 
-/// Writes interleaved float RGB as OpenEXR or PFM, atomically.
+/// Writes interleaved float RGB as OpenEXR or PFM into `dir`, atomically.
 fn write_float(
+    dir: &OutputDir,
     path: &Path,
     format: OutputFormat,
     width: u32,
     height: u32,
     rgb: &[f32],
 ) -> Result<(), ImageIoError> {
-    write_atomically(path, |w| match format {
+    write_atomically(dir, path, |w| match format {
         OutputFormat::Exr => image::codecs::openexr::OpenExrEncoder::new(w)
             .write_image(bytemuck::cast_slice(rgb), width, height, image::ExtendedColorType::Rgb32F)
             .map_err(|source| ImageIoError::Encode { path: path.to_path_buf(), source }),
@@ -148,34 +174,23 @@ fn write_float(
     })
 }
 
-/// Creates a temporary beside `path`, lets `encode` fill it, syncs it and renames it onto `path`;
-/// on any error the temporary is removed and `path` is untouched.
+/// Creates a temporary for `path` in `dir` (the folder of `path`, opened before the work began),
+/// lets `encode` fill it, syncs it and renames it onto `path` (see [`OutputDir`]); on any error
+/// the temporary is removed and `path` is untouched.
 fn write_atomically(
+    dir: &OutputDir,
     path: &Path,
     encode: impl FnOnce(&mut BufWriter<std::fs::File>) -> Result<(), ImageIoError>,
 ) -> Result<(), ImageIoError> {
-    let tmp = temporary_path(path);
     let write_err = |source| ImageIoError::Write { path: path.to_path_buf(), source };
-    let result = (|| {
-        let file = std::fs::OpenOptions::new().write(true).create_new(true).open(&tmp);
-        let file = match file {
-            // A temporary left by a process of the same id that died: ours to replace.
-            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
-                std::fs::remove_file(&tmp).map_err(write_err)?;
-                std::fs::OpenOptions::new().write(true).create_new(true).open(&tmp)
-            }
-            other => other,
-        };
-        let mut w = BufWriter::new(file.map_err(write_err)?);
-        encode(&mut w)?;
-        let file = w.into_inner().map_err(|e| write_err(e.into_error()))?;
-        file.sync_all().map_err(write_err)?;
-        std::fs::rename(&tmp, path).map_err(write_err)
-    })();
-    if result.is_err() {
-        let _ = std::fs::remove_file(&tmp);
-    }
-    result
+    let name =
+        path.file_name().ok_or_else(|| write_err(std::io::Error::other("names a folder, not a file")))?;
+    dir.write(name, encode, write_err)
+}
+
+/// The folder of `path`, opened for [`write_atomically`].
+fn folder_of(path: &Path) -> Result<OutputDir, ImageIoError> {
+    OutputDir::of(path).map_err(|source| ImageIoError::Write { path: path.to_path_buf(), source })
 }
 
 /// The keyword of the PNG `iTXt` chunk that makes a PNG a partial image.
@@ -239,11 +254,22 @@ pub fn check_partial_name(path: &Path) -> Result<(), ImageIoError> {
 /// atomically like [`write_rgb8`].
 pub fn write_partial(path: &Path, info: &PartInfo, rgb: &[u8]) -> Result<(), ImageIoError> {
     check_partial_name(path)?;
+    write_partial_in(&folder_of(path)?, path, info, rgb)
+}
+
+/// [`write_partial`] into `dir`, the folder of `path` opened before the render.
+pub fn write_partial_in(
+    dir: &OutputDir,
+    path: &Path,
+    info: &PartInfo,
+    rgb: &[u8],
+) -> Result<(), ImageIoError> {
+    check_partial_name(path)?;
     let encode_err = |e: png::EncodingError| ImageIoError::Encode {
         path: path.to_path_buf(),
         source: image::ImageError::IoError(std::io::Error::other(e.to_string())),
     };
-    write_atomically(path, |w| {
+    write_atomically(dir, path, |w| {
         let mut encoder = png::Encoder::new(w, info.region.width(), info.region.height());
         encoder.set_color(png::ColorType::Rgb);
         encoder.set_depth(png::BitDepth::Eight);
@@ -292,12 +318,6 @@ pub fn read_partial(path: &Path, max_pixels: u64) -> Result<(PartInfo, Vec<u8>),
     reader.next_frame(&mut rgb).map_err(|e| bad(format!("cannot decode: {e}")))?;
     rgb.truncate(w as usize * h as usize * 3);
     Ok((info, rgb))
-}
-
-/// `dir/.name.rt-<pid>.tmp` beside the destination, so the final rename stays on one file system.
-pub fn temporary_path(path: &Path) -> PathBuf {
-    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-    path.with_file_name(format!(".{name}.rt-{}.tmp", std::process::id()))
 }
 
 /// Reads any image `image` can decode as 8-bit RGB: `(width, height, pixels)`.

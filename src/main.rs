@@ -126,21 +126,33 @@ fn report(e: &anyhow::Error) {
     let mut err = std::io::stderr().lock();
     if let Some(SceneErrors::Parse(errors)) = e.chain().find_map(|c| c.downcast_ref()) {
         for error in errors {
-            if writeln!(err, "{error}").is_err() {
+            if writeln!(err, "{}", escape_controls(&error.to_string())).is_err() {
                 return;
             }
         }
         let file = errors.first().map(|e| e.span.file.display().to_string());
+        let count: u64 = errors
+            .iter()
+            .map(|e| match e.kind {
+                rt::scene::SceneErrorKind::More(n) => n,
+                _ => 1,
+            })
+            .sum();
         let _ = writeln!(
             err,
-            "rt: {} error{} in {}; no image written",
-            errors.len(),
-            if errors.len() == 1 { "" } else { "s" },
+            "rt: {count} error{} in {}; no image written",
+            if count == 1 { "" } else { "s" },
             file.unwrap_or_default()
         );
         return;
     }
-    let _ = writeln!(err, "rt: {}", message(e));
+    let _ = writeln!(err, "rt: {}", escape_controls(&message(e)));
+}
+
+/// Control characters of a message (a path or name from a scene, say) escaped, so that nothing
+/// rt prints can act on a terminal.
+fn escape_controls(text: &str) -> String {
+    text.split('\n').map(rt::scene::echo_controls).collect::<Vec<_>>().join("\n")
 }
 
 /// The error and its causes joined by `: `, leaving out a cause whose text the message already
@@ -185,6 +197,11 @@ fn is_bad_input(e: &anyhow::Error) -> bool {
                         | RenderError::OutputPlace { .. }
                         | RenderError::TooManyRays { .. }
                 )
+            )
+            || c.downcast_ref::<rt::util::fs::OverInput>().is_some()
+            || matches!(
+                c.downcast_ref::<rt::bench::BenchError>(),
+                Some(rt::bench::BenchError::MeshTooLarge { .. })
             )
             || matches!(
                 c.downcast_ref::<rt::merge::MergeError>(),
@@ -239,13 +256,14 @@ fn run(cli: Cli) -> Result<()> {
         }
         Some(Command::Bench(args)) => {
             let options = rt::bench::BenchOptions {
-                threads: args.trace.threads.unwrap_or_else(default_threads),
+                threads: args.trace.threads.unwrap_or_else(default_threads).clamp(1, rt::render::MAX_THREADS),
                 repeats: args.repeats.max(1),
                 bvh: args.trace.bvh.into(),
                 object_culling: args.trace.object_culling,
                 intersection: args.trace.intersection.into(),
                 embree: args.embree,
                 dump: args.dump,
+                max_memory: args.trace.max_memory,
             };
             let report = match (&args.scene, args.mesh) {
                 (_, Some(triangles)) => rt::bench::run_generated(triangles, &options)?,
@@ -273,7 +291,7 @@ fn run(cli: Cli) -> Result<()> {
                     .exit();
             }
             let options = RenderOptions {
-                threads: args.trace.threads.unwrap_or_else(default_threads),
+                threads: args.trace.threads.unwrap_or_else(default_threads).clamp(1, rt::render::MAX_THREADS),
                 engine: args.engine.into(),
                 packings: rt::trace::stream::Packings {
                     primary: args.primary_packing.into(),
@@ -308,6 +326,7 @@ fn run(cli: Cli) -> Result<()> {
                     (None, None, true) => rt::render::CameraChoice::All,
                     (None, None, false) => rt::render::CameraChoice::Scene,
                 },
+                max_memory: args.trace.max_memory,
                 ..RenderOptions::default()
             };
             // A bar on standard error only when a person is watching it.
@@ -337,6 +356,14 @@ fn run(cli: Cli) -> Result<()> {
             // (an interrupt stops them all).
             let mut all = Vec::new();
             let mut failed: Vec<anyhow::Error> = Vec::new();
+            // Never the JSON over a scene (nor an image over it: render_file checks that).
+            let over_a_scene =
+                |p: &&std::path::Path| args.scenes.iter().any(|s| rt::util::fs::same_file(p, s));
+            if let Some(path) = args.stats_json.as_deref().filter(over_a_scene) {
+                return Err(
+                    rt::util::fs::OverInput { path: path.to_path_buf(), input: "a scene file" }.into()
+                );
+            }
             for scene in &args.scenes {
                 let result = render_file(scene, args.output.as_deref(), &options, progress, Some(&CANCEL));
                 if let Some(bar) = &bar {
@@ -367,6 +394,11 @@ fn run(cli: Cli) -> Result<()> {
                 bar.finish_and_clear();
             }
             if let Some(path) = &args.stats_json {
+                // Never the JSON over an image of this run.
+                if let Some(s) = all.iter().find(|s| rt::util::fs::same_file(path, &s.output)) {
+                    let input = "an image this command wrote";
+                    return Err(rt::util::fs::OverInput { path: s.output.clone(), input }.into());
+                }
                 let json: String = all.iter().map(|s| s.json()).collect();
                 if json_to_stdout { print_out(&json)? } else { write_text(path, &json)? }
             }
@@ -381,12 +413,8 @@ fn run(cli: Cli) -> Result<()> {
 
 /// Writes a small text file through a temporary and a rename, like the images.
 fn write_text(path: &std::path::Path, text: &str) -> Result<()> {
-    let tmp = rt::image_io::temporary_path(path);
-    let result = std::fs::write(&tmp, text).and_then(|()| std::fs::rename(&tmp, path));
-    if result.is_err() {
-        let _ = std::fs::remove_file(&tmp);
-    }
-    result.map_err(|e| anyhow::anyhow!("cannot write {}: {e}", path.display()))
+    rt::util::fs::write_atomically(path, |w| w.write_all(text.as_bytes()), |e| e)
+        .map_err(|e| anyhow::anyhow!("cannot write {}: {e}", path.display()))
 }
 
 /// Ctrl-C (SIGINT), SIGTERM (`timeout`, Slurm, `kill`) and SIGHUP (a closed terminal) alike:
@@ -398,7 +426,8 @@ fn stop_render_on_signals() {
     let Ok(mut signals) = signal_hook::iterator::Signals::new([SIGINT, SIGTERM, SIGHUP]) else {
         return;
     };
-    std::thread::spawn(move || {
+    // Without the thread (the system would not start one), signals keep their default action.
+    let _ = std::thread::Builder::new().name("rt-signals".to_string()).spawn(move || {
         for signal in signals.forever() {
             if CANCEL.load(Ordering::SeqCst) {
                 std::process::exit(128 + signal);

@@ -34,6 +34,8 @@ pub enum MergeError {
         .0.display()
     )]
     FloatOutput(PathBuf),
+    #[error("{0}")]
+    OverInput(#[from] crate::util::fs::OverInput),
 }
 
 /// What was merged.
@@ -50,7 +52,12 @@ pub fn merge(parts: &[PathBuf], output: &Path) -> Result<Merged, MergeError> {
     if image_io::format_for(output)?.is_float() {
         return Err(MergeError::FloatOutput(output.to_path_buf()));
     }
-    let max_pixels = Limits::default().max_pixels;
+    if parts.iter().any(|p| crate::util::fs::same_file(p, output)) {
+        return Err(
+            crate::util::fs::OverInput { path: output.to_path_buf(), input: "one of the parts" }.into()
+        );
+    }
+    let max_pixels = Limits::for_memory(crate::util::memory::default_budget()).max_pixels;
     let mut first: Option<(PathBuf, PartInfo)> = None;
     let mut image: Vec<u8> = Vec::new();
     // Which part wrote each pixel (index + 1; 0 = none yet), to report overlaps by name.

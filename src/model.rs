@@ -4,7 +4,7 @@
 //! Every model of a file is merged into one mesh (the `model` command makes one object of it);
 //! materials (`mtllib`, `usemtl`) are ignored, as the scene's material applies.
 
-use crate::util::fs::read_regular;
+use crate::util::fs::{human_bytes, read_regular};
 use glam::{Vec2, Vec3};
 use std::path::{Path, PathBuf};
 
@@ -28,6 +28,39 @@ pub enum ModelError {
     NotFinite { path: PathBuf },
     #[error("model {} has {count} triangles; the limit is {limit}", .path.display())]
     TooLarge { path: PathBuf, count: usize, limit: usize },
+    /// Loading would need more memory than the budget leaves; counted from the file's `f` and
+    /// `v` lines before anything is built.
+    #[error(
+        "model {} has {triangles} triangles and {vertices} vertices: loading it would need {}; the \
+         memory budget leaves {} (see --max-memory)",
+        .path.display(),
+        human_bytes(*.bytes),
+        human_bytes(*.limit)
+    )]
+    OverBudget { path: PathBuf, triangles: u64, vertices: u64, bytes: u64, limit: u64 },
+}
+
+/// Bytes loading takes per triangle, at most: tobj's face lists (24 bytes a corner) and indices,
+/// and the mesh's own corners.
+pub const LOAD_BYTES_PER_TRIANGLE: u64 = 128;
+
+/// Bytes loading takes per `v`, `vt` or `vn` line, at most: tobj's arrays (a vertex of each
+/// kind per corner, at most) and the mesh's copies.
+pub const LOAD_BYTES_PER_VERTEX: u64 = 64;
+
+/// Triangles (`f` lines with n corners make n − 2) and vertex lines (`v`, `vt`, `vn`) of OBJ
+/// text, counted without building anything.
+pub fn count(bytes: &[u8]) -> (u64, u64) {
+    let (mut triangles, mut vertices) = (0u64, 0u64);
+    for line in bytes.split(|&b| b == b'\n') {
+        let mut words = line.split(|b| b.is_ascii_whitespace()).filter(|w| !w.is_empty());
+        match words.next() {
+            Some(b"f") => triangles += (words.count() as u64).saturating_sub(2),
+            Some(b"v" | b"vt" | b"vn") => vertices += 1,
+            _ => {}
+        }
+    }
+    (triangles, vertices)
 }
 
 /// An indexed triangle mesh in object space.
@@ -45,13 +78,41 @@ pub struct Mesh {
 impl Mesh {
     /// Loads an OBJ file; `max_triangles` bounds its size.
     pub fn load(path: &Path, max_triangles: usize) -> Result<Mesh, ModelError> {
+        Mesh::load_within(path, max_triangles, u64::MAX)
+    }
+
+    /// Loads an OBJ file within `max_triangles` and `max_bytes` of memory (the file's own bytes
+    /// included), both checked from a count of its lines before anything is built.
+    pub fn load_within(path: &Path, max_triangles: usize, max_bytes: u64) -> Result<Mesh, ModelError> {
         let bytes = read_regular(path)
             .map_err(|e| ModelError::Read { path: path.to_path_buf(), reason: e.to_string() })?;
-        Mesh::parse(&bytes, path, max_triangles)
+        Mesh::parse_within(&bytes, path, max_triangles, max_bytes.saturating_sub(bytes.len() as u64))
     }
 
     /// Parses OBJ text; `path` names it in errors.
     pub fn parse(bytes: &[u8], path: &Path, max_triangles: usize) -> Result<Mesh, ModelError> {
+        Mesh::parse_within(bytes, path, max_triangles, u64::MAX)
+    }
+
+    /// [`Mesh::parse`] within `max_bytes` of memory.
+    pub fn parse_within(
+        bytes: &[u8],
+        path: &Path,
+        max_triangles: usize,
+        max_bytes: u64,
+    ) -> Result<Mesh, ModelError> {
+        let (triangles, vertices) = count(bytes);
+        if triangles > max_triangles as u64 {
+            let count = usize::try_from(triangles).unwrap_or(usize::MAX);
+            return Err(ModelError::TooLarge { path: path.to_path_buf(), count, limit: max_triangles });
+        }
+        let need = triangles
+            .saturating_mul(LOAD_BYTES_PER_TRIANGLE)
+            .saturating_add(vertices.saturating_mul(LOAD_BYTES_PER_VERTEX));
+        if need > max_bytes {
+            let path = path.to_path_buf();
+            return Err(ModelError::OverBudget { path, triangles, vertices, bytes: need, limit: max_bytes });
+        }
         let options = tobj::LoadOptions { single_index: true, triangulate: true, ..Default::default() };
         let mut reader = std::io::BufReader::new(bytes);
         // Materials are the scene's: never open an .mtl file.
@@ -101,6 +162,12 @@ impl Mesh {
         mesh.normals = (all_normals && normals.iter().all(|n| n.is_finite())).then_some(normals);
         mesh.uvs = (all_uvs && uvs.iter().all(|t| t.is_finite())).then_some(uvs);
         Ok(mesh)
+    }
+
+    /// Bytes the mesh takes.
+    pub fn bytes(&self) -> u64 {
+        let per_vertex = 12 + self.normals.as_ref().map_or(0, |_| 12) + self.uvs.as_ref().map_or(0, |_| 8);
+        (self.positions.len() * per_vertex + self.triangles.len() * 12) as u64
     }
 
     /// The smallest and largest coordinates of the vertices the triangles use.

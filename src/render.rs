@@ -2,10 +2,10 @@
 
 use crate::compile::{CompileOptions, CompiledScene, compile};
 use crate::image_io::{self, ImageIoError};
-use crate::scene::{CameraDesc, Limits, SceneDesc, SceneErrors, parse_file};
+use crate::scene::{CameraDesc, Limits, SceneDesc, SceneErrors};
 use crate::shade::{PixelSample, RayCounts, TileScratch, shade_tile, shadow_rays_per_point};
 use crate::trace::stream::{Engine, Packings, Tracer};
-use crate::util::fs::human_bytes;
+use crate::util::fs::{ConfineError, OutputDir, OverInput, human_bytes, read_regular};
 use crate::util::pool::run_pinned;
 use crate::util::rect::{PixelRect, tiles};
 use glam::Vec3;
@@ -32,6 +32,10 @@ pub struct RenderOptions {
     /// Render at another resolution than the scene's `size` (`--scale`, `--size`), with the same
     /// vertical field of view; tiles and crops are parts of the new image.
     pub resolution: Option<Resolution>,
+    /// The memory budget in bytes (`--max-memory`; default [`crate::util::memory::default_budget`]):
+    /// the scene's counts, meshes, textures and the image are checked against it before they are
+    /// allocated ([`Limits::for_memory`]).
+    pub max_memory: Option<u64>,
 }
 
 /// A preview's resolution.
@@ -145,6 +149,7 @@ impl Default for RenderOptions {
             part: None,
             camera: CameraChoice::Scene,
             resolution: None,
+            max_memory: None,
         }
     }
 }
@@ -161,18 +166,24 @@ pub struct Rendered {
     pub time: Duration,
 }
 
+pub use crate::util::pool::MAX_THREADS;
+
 /// Why [`render`] returned no image.
-#[derive(Debug, PartialEq, Eq, thiserror::Error)]
+#[derive(Debug, thiserror::Error)]
 pub enum Stopped {
     #[error("cancelled")]
     Cancelled,
     /// [`RenderOptions::part`] does not fit the image.
     #[error("{0}")]
     BadPart(String),
+    /// A worker thread could not be started (the system's thread or memory limits).
+    #[error("cannot start a render thread: {0}")]
+    Spawn(std::io::Error),
 }
 
 /// Renders a compiled scene. `progress` is called with (tiles done, tiles in all) as tiles finish;
 /// `cancel`, when set, stops the workers at the next tile and the result is [`Stopped::Cancelled`].
+/// `options.threads` is clamped to 1 ..= [`MAX_THREADS`] and to the number of tiles.
 pub fn render(
     scene: &CompiledScene,
     options: &RenderOptions,
@@ -234,7 +245,8 @@ pub fn render(
             }
             Some((out, counts))
         },
-    );
+    )
+    .map_err(Stopped::Spawn)?;
     if cancelled() {
         return Err(Stopped::Cancelled);
     }
@@ -342,6 +354,16 @@ pub enum RenderError {
         crate::shade::MAX_RAYS_PER_PIXEL
     )]
     TooManyRays { scene: PathBuf, rays: u64, lights: usize, samples: u32, lines: String },
+    /// A worker thread could not be started.
+    #[error("cannot start {threads} render threads: {source} (try fewer with --threads)")]
+    Spawn {
+        threads: usize,
+        #[source]
+        source: std::io::Error,
+    },
+    /// An image that would replace the scene it is rendered from.
+    #[error("{0}")]
+    OverInput(#[from] OverInput),
     /// A `--tile` or `--crop` that does not fit the image.
     #[error("{}: {message}", .scene.display())]
     Part { scene: PathBuf, message: String },
@@ -377,10 +399,9 @@ pub fn output_path(desc: &SceneDesc, override_path: Option<&Path>) -> PathBuf {
 /// `-o` on the command line lifts the check (the person running rt chose the place).
 pub fn checked_output_path(desc: &SceneDesc, override_path: Option<&Path>) -> Result<PathBuf, SceneErrors> {
     let refused = match (&desc.output, override_path) {
-        (Some((name, line)), None) => check_inside(Path::new(name))
-            .and_then(|()| check_no_link_out(&desc.path, &output_path(desc, None)))
-            .err()
-            .map(|why| (name, line, why)),
+        (Some((name, line)), None) => {
+            check_inside(Path::new(name)).err().map(|why| (name, line, why.to_string()))
+        }
         _ => None,
     };
     if let Some((name, line, why)) = refused {
@@ -398,17 +419,46 @@ pub fn checked_output_path(desc: &SceneDesc, override_path: Option<&Path>) -> Re
     Ok(output_path(desc, override_path))
 }
 
-/// `Ok` unless the folder `output` goes into exists and is, through a symbolic link, outside the
-/// scene's folder.
-fn check_no_link_out(scene: &Path, output: &Path) -> Result<(), &'static str> {
-    let scene_dir = scene.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
-    let out_dir = output.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
-    match (std::fs::canonicalize(scene_dir), std::fs::canonicalize(out_dir)) {
-        (Ok(s), Ok(o)) if !o.starts_with(&s) => {
-            Err("leads out of the scene's folder through a symbolic link")
+/// The folder the images of a scene go into, opened now and used for every write of the run (see
+/// [`OutputDir`]). A scene's own `output` is opened below the scene's folder component by
+/// component, refusing a symbolic link anywhere on the way or as the file itself (a scene error
+/// at the `output` line); `-o`, or no `output`, opens the folder as named. Fails with a write
+/// error (status 1) when the folder cannot be opened.
+fn output_dir(
+    desc: &SceneDesc,
+    override_path: Option<&Path>,
+    output: &Path,
+) -> Result<OutputDir, RenderError> {
+    let io_err = |source| RenderError::Image(ImageIoError::Write { path: output.to_path_buf(), source });
+    let (Some((name, line)), None) = (&desc.output, override_path) else {
+        return OutputDir::of(output).map_err(io_err);
+    };
+    let refuse = |why: String| {
+        let span = crate::scene::Span { file: desc.path.clone(), line: *line };
+        let kind = crate::scene::SceneErrorKind::Invalid(format!(
+            "`{}` {why}; a scene may only write inside its own folder, through no symbolic link \
+             (name the file with -o to write elsewhere)",
+            crate::scene::echo(name)
+        ));
+        RenderError::Scene(SceneErrors::Parse(vec![crate::scene::SceneError {
+            span,
+            command: "output".to_string(),
+            kind,
+        }]))
+    };
+    let scene_dir = desc.path.parent().unwrap_or(Path::new(""));
+    let relative = Path::new(name).parent().unwrap_or(Path::new(""));
+    let dir = match OutputDir::open_confined(scene_dir, relative) {
+        Ok(dir) => dir,
+        Err(ConfineError::Link(at)) => {
+            return Err(refuse(format!("goes through the symbolic link `{}`", at.display())));
         }
-        _ => Ok(()),
+        Err(ConfineError::Io(source)) => return Err(io_err(source)),
+    };
+    if let Some(file) = Path::new(name).file_name().filter(|f| dir.is_link(f)) {
+        return Err(refuse(format!("is the symbolic link `{}`", Path::new(file).display())));
     }
+    Ok(dir)
 }
 
 /// `Ok` if `path` is relative and never climbs above its starting folder (`a/../b` is fine,
@@ -718,12 +768,17 @@ pub fn render_file(
     cancel: Option<&AtomicBool>,
 ) -> Result<Vec<Summary>, RenderError> {
     let start = Instant::now();
-    let mut desc = parse_file(scene_path, &Limits::default())?;
+    let limits = Limits::for_memory(options.max_memory.unwrap_or_else(crate::util::memory::default_budget));
+    // The scene is read once (and hashed, for partial images, from the same bytes).
+    let bytes = read_regular(scene_path)
+        .map_err(|source| SceneErrors::Io { path: scene_path.to_path_buf(), source })?;
+    let mut desc = crate::scene::parse_bytes(&bytes, scene_path, &limits)?;
+    drop(bytes);
     let full_output = checked_output_path(&desc, override_output)?;
     let cameras = chosen_cameras(&desc, options.camera)?;
     if let Some(resolution) = options.resolution {
         (desc.width, desc.height) = resolution
-            .size(desc.width, desc.height, Limits::default().max_pixels)
+            .size(desc.width, desc.height, limits.max_pixels)
             .map_err(|message| RenderError::Resolution { scene: scene_path.to_path_buf(), message })?;
     }
     let part = match options.part {
@@ -755,6 +810,13 @@ pub fn render_file(
             image_io::check_partial_name(output)?;
         } else {
             image_io::format_for(output)?;
+        }
+    }
+    // The folder is opened once, now; every image of the run is written relative to it.
+    let dir = output_dir(&desc, override_output, &full_output)?;
+    for output in &outputs {
+        if output.file_name().is_some_and(|name| dir.holds(name, scene_path)) {
+            return Err(OverInput { path: output.clone(), input: "the scene file" }.into());
         }
     }
     let parse = start.elapsed();
@@ -791,6 +853,9 @@ pub fn render_file(
         let rendered = match render(&scene, options, progress, cancel) {
             Ok(r) => r,
             Err(Stopped::Cancelled) => return Err(RenderError::Cancelled(output)),
+            Err(Stopped::Spawn(source)) => {
+                return Err(RenderError::Spawn { threads: options.threads, source });
+            }
             Err(Stopped::BadPart(message)) => {
                 return Err(RenderError::Part { scene: scene_path.to_path_buf(), message });
             }
@@ -807,9 +872,11 @@ pub fn render_file(
                     settings: scene.settings,
                     inputs: desc.inputs.clone(),
                 };
-                image_io::write_partial(&output, &info, &rgb)?
+                image_io::write_partial_in(&dir, &output, &info, &rgb)?
             }
-            None => image_io::write_image(&output, rendered.width, rendered.height, &rendered.pixels)?,
+            None => {
+                image_io::write_image_in(&dir, &output, rendered.width, rendered.height, &rendered.pixels)?
+            }
         }
         summaries.push(Summary {
             output,

@@ -225,17 +225,24 @@ fn zero_and_negative_size() {
 
 #[test]
 fn size_too_large_to_allocate_states_the_memory() {
-    // 10^10 pixels at 15 bytes each (an f32 RGB accumulator and the 8-bit image).
+    // 10^10 pixels at 27 bytes each (the tiles' f32 results, the f32 image, the 8-bit image).
     assert_eq!(
         bad("size 100000 100000"),
-        "bad.test:3: size: image of 100000x100000 pixels would need 150000000000 bytes \
-         (139.7 GiB) of memory; the limit is 268435456 pixels (3.8 GiB)"
+        "bad.test:3: size: image of 100000x100000 pixels would need 270000000000 bytes \
+         (251.5 GiB) of memory (27 bytes per pixel); the limit is 268435456 pixels (6.8 GiB)"
     );
     // 2^64 pixels: the byte count is exact, not saturated at u64::MAX.
     assert_eq!(
         bad("size 4294967296 4294967296"),
         "bad.test:3: size: image of 4294967296x4294967296 pixels would need \
-         276701161105643274240 bytes (240.0 EiB) of memory; the limit is 268435456 pixels (3.8 GiB)"
+         498062089990157893632 bytes (432.0 EiB) of memory (27 bytes per pixel); the limit is \
+         268435456 pixels (6.8 GiB)"
+    );
+    // 2^126 pixels: past u128 at 27 bytes each, said as an estimate, not u128::MAX.
+    assert_eq!(
+        bad("size 9223372036854775807 9223372036854775807"),
+        "bad.test:3: size: image of 9223372036854775807x9223372036854775807 pixels would need \
+         about 2.3e39 bytes of memory (27 bytes per pixel); the limit is 268435456 pixels (6.8 GiB)"
     );
 }
 
@@ -250,8 +257,8 @@ fn size_limit_is_inclusive_and_configurable() {
     };
     assert_eq!(
         e[0].to_string(),
-        "bad.test:1: size: image of 7x7 pixels would need 735 bytes (735 B) of memory; \
-         the limit is 48 pixels (720 B)"
+        "bad.test:1: size: image of 7x7 pixels would need 1323 bytes (1.3 KiB) of memory \
+         (27 bytes per pixel); the limit is 48 pixels (1.3 KiB)"
     );
 }
 
@@ -291,8 +298,11 @@ fn camera_fovy_out_of_range() {
 #[test]
 fn camera_far_away_is_fine() {
     // Large but finite coordinates must not overflow the checks into a false "parallel".
-    let scene = good("camera 0 0 1e30 0 0 0 0 1 0 45");
-    assert_eq!(scene.camera.eye, Vec3::new(0.0, 0.0, 1e30));
+    let scene = good("camera 0 0 1e18 0 0 0 0 1 0 45");
+    assert_eq!(scene.camera.eye, Vec3::new(0.0, 0.0, 1e18));
+    // Farther, the single-precision frame of the renderer would be zero (a black image): refused.
+    let e = errors(&format!("size 8 6\ncamera 0 0 1e30 0 0 0 0 1 0 45\n"));
+    assert!(e[0].1.contains("are too close to give a view direction in single precision"), "{e:?}");
 }
 
 // ---- missing commands (errors about the whole file) ----

@@ -41,6 +41,7 @@ fn small_limits() -> Limits {
         max_vertices: 1 << 12,
         max_area_samples: 16,
         max_primitives: 1 << 12,
+        max_memory: 256 << 20,
     }
 }
 
@@ -284,7 +285,7 @@ const HEADER: &str = "size 8 6\ncamera 0 0 5 0 0 0 0 1 0 45\n";
 #[test]
 fn absurd_sizes_and_counts_say_how_much_memory() {
     let e = parse_error("size 1000000 1000000\ncamera 0 0 5 0 0 0 0 1 0 45\n");
-    assert!(e.contains("would need 15000000000000 bytes (13.6 TiB) of memory"), "{e}");
+    assert!(e.contains("would need 27000000000000 bytes (24.6 TiB) of memory (27 bytes per pixel)"), "{e}");
     let e = parse_error(&format!("{HEADER}maxverts 1000000000000\n"));
     assert!(e.contains("maxverts 1000000000000 would need") && e.contains("TiB"), "{e}");
     let e = parse_error(&format!("{HEADER}maxvertnorms 9223372036854775807\n"));
@@ -650,4 +651,224 @@ fn a_shading_point_over_the_ray_cap_is_refused_before_the_render() {
          over the cap of 1048576 rays per pixel",
     );
     assert_eq!(dir.names(), ["s.test"]);
+}
+
+// ---- round two (issue 13): the memory budget, applied before allocation ----
+
+/// 2M junk lines (20 MB): the error list keeps the first 100 and counts the rest, so the run
+/// stays small and quick (it took 456 MB before the cap).
+#[test]
+fn the_error_list_is_capped_with_a_count_of_the_rest() {
+    let dir = TempDir::new("junk");
+    let mut text = String::from(HEADER);
+    text += &"junk line\n".repeat(2_000_000);
+    std::fs::write(dir.path().join("junk.test"), text).unwrap();
+    let e = limited::refused(
+        dir.path(),
+        &["--max-memory", "1G", "junk.test"],
+        60,
+        "junk.test: and 1999900 more errors (rt lists the first 100)",
+    );
+    assert_eq!(e.lines().count(), 102, "100 errors, the count, the summary");
+    assert!(e.ends_with("rt: 2000000 errors in junk.test; no image written\n"), "{e}");
+}
+
+/// An OBJ face line of 10^7 corners costs 2 bytes a triangle in the file; its triangles are
+/// counted before tobj builds anything, and refused under a small budget with what they need.
+#[test]
+fn obj_faces_are_counted_before_anything_is_built() {
+    let dir = TempDir::new("faces");
+    let mut obj = String::from("v 0 0 0\nv 1 0 0\nv 0 1 0\nf");
+    obj += &" 1 2 3".repeat(3_333_334);
+    obj.push('\n');
+    std::fs::write(dir.path().join("big.obj"), obj).unwrap();
+    std::fs::write(dir.path().join("t.ppm"), b"P6\n1 1\n255\n\xff\xff\xff").unwrap();
+    std::fs::write(dir.path().join("m.test"), format!("{HEADER}model t.ppm big.obj\n")).unwrap();
+    let e = limited::refused(dir.path(), &["--max-memory", "256M", "m.test"], 60, "m.test:3: model: model");
+    assert!(
+        e.contains("big.obj has 10000000 triangles and 3 vertices: loading it would need 1.2 GiB; the memory budget leaves"),
+        "{e}"
+    );
+}
+
+/// A grey PNG of 8000² pixels is 62 KB on disk and 64 MB decoded; its decoded size is checked
+/// from the header against the budget before decoding, and a texture keeps 3 bytes a texel
+/// (it took 1.5 GB as `Vec3` texels).
+#[test]
+fn texture_sizes_are_checked_before_decoding_and_texels_are_8_bit() {
+    let dir = TempDir::new("texture");
+    let file = std::fs::File::create(dir.path().join("grey.png")).unwrap();
+    let mut encoder = png::Encoder::new(std::io::BufWriter::new(file), 8000, 8000);
+    encoder.set_color(png::ColorType::Grayscale);
+    encoder.set_compression(png::Compression::Fast);
+    let mut writer = encoder.write_header().unwrap();
+    writer.write_image_data(&vec![128u8; 8000 * 8000]).unwrap();
+    writer.finish().unwrap();
+    std::fs::write(
+        dir.path().join("quad.obj"),
+        "v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nvt 1 0\nvt 0 1\nf 1/1 2/2 3/3\n",
+    )
+    .unwrap();
+    std::fs::write(dir.path().join("m.test"), format!("{HEADER}model grey.png quad.obj\noutput m.png\n"))
+        .unwrap();
+    let e = limited::refused(dir.path(), &["--max-memory", "128M", "m.test"], 60, "texture");
+    assert!(
+        e.contains("grey.png is 8000x8000 pixels: decoding it would need 61.0 MiB and keeping it 183.1 MiB; the memory budget leaves"),
+        "{e}"
+    );
+    let o = limited::rt_limited(dir.path(), &["-q", "m.test"], 60);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let t = rt::texture::Texture::load(&dir.path().join("grey.png"), 1 << 30).unwrap();
+    assert_eq!(t.bytes(), 3 * 8000 * 8000);
+    assert_eq!(t.sample(glam::Vec2::new(0.3, 0.6)), glam::Vec3::splat(128.0 / 255.0));
+}
+
+/// Primitive counts, `rt bench --mesh` and the image size follow `--max-memory`; every refusal
+/// says what would be needed.
+#[test]
+fn counts_and_bench_meshes_follow_the_memory_budget() {
+    let dir = TempDir::new("budget");
+    let mut text = format!("{HEADER}output s.png\n");
+    text += &"sphere 0 0 0 1\n".repeat(5000);
+    std::fs::write(dir.path().join("s.test"), &text).unwrap();
+    limited::refused(
+        dir.path(),
+        &["--max-memory", "1M", "s.test"],
+        30,
+        "s.test:4100: sphere: more than 4096 triangles and spheres (up to 256 bytes each from the file to the render: 1.0 MiB of memory; the limit follows --max-memory)",
+    );
+    let o = limited::rt_limited(dir.path(), &["-q", "--max-memory", "64M", "s.test"], 30);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    limited::refused(
+        dir.path(),
+        &["--max-memory", "1K", "s.test"],
+        30,
+        "s.test:1: size: image of 8x6 pixels would need 1296 bytes (1.3 KiB) of memory (27 bytes per pixel); the limit is 37 pixels",
+    );
+    limited::refused(
+        dir.path(),
+        &["bench", "--mesh", "1000000000000"],
+        30,
+        "--mesh 1000000000000: the scene text and its render would need 465.7 TiB; the memory budget is",
+    );
+    limited::refused(dir.path(), &["--max-memory", "lots", "s.test"], 30, "`lots` is not a size");
+}
+
+/// `--threads 100000` is clamped to 256 threads (it panicked in `thread::scope`); a thread that
+/// cannot be started is an error (status 1) that says so, not a panic.
+#[test]
+fn threads_are_clamped_and_a_failed_spawn_is_an_error() {
+    let dir = TempDir::new("threads");
+    std::fs::write(
+        dir.path().join("s.test"),
+        format!("{HEADER}sphere 0 0 0 1\noutput s.png\n").replace("size 8 6", "size 512 512"),
+    )
+    .unwrap();
+    let o = limited::rt_limited(dir.path(), &["-q", "--threads", "100000", "s.test"], 60);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    // As a user that may run one process (thread) only, no worker can be started.
+    if rustix::process::geteuid().as_raw() != 0 {
+        eprintln!("not root: cannot take another user's process limit; skipping the spawn failure");
+        return;
+    }
+    let mut command = Command::new(RT);
+    command
+        .args(["-q", "-o", "/dev/null.png", "--threads", "2", "s.test"])
+        .current_dir(dir.path())
+        .stdin(Stdio::null());
+    use std::os::unix::process::CommandExt;
+    // SAFETY: only setrlimit, setgid and setuid run between fork and exec.
+    unsafe {
+        command.pre_exec(|| {
+            let limit = libc::rlimit { rlim_cur: 1, rlim_max: 1 };
+            if libc::setrlimit(libc::RLIMIT_NPROC, &limit) != 0
+                || libc::setgid(65534) != 0
+                || libc::setuid(65534) != 0
+            {
+                return Err(std::io::Error::last_os_error());
+            }
+            Ok(())
+        });
+    }
+    let o = command.output().unwrap();
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    assert!(stderr(&o).contains("rt: cannot start 2 render threads"), "{}", stderr(&o));
+}
+
+// ---- round two (issue 13): messages ----
+
+/// A 10 MB token is echoed as 64 characters and a count; escape sequences in a scene reach the
+/// terminal escaped (an OSC title and a clear-screen were passed through raw).
+#[test]
+fn echoed_text_is_cut_and_escaped() {
+    let dir = TempDir::new("echo");
+    let token = "x".repeat(10 << 20);
+    std::fs::write(
+        dir.path().join("t.test"),
+        format!("{HEADER}sphere 0 0 0 {token}\n\x1b]0;owned\x07 1 2\n"),
+    )
+    .unwrap();
+    let e = limited::refused(
+        dir.path(),
+        &["t.test"],
+        30,
+        &format!("parameter 4 (radius) `{}… (10485696 more bytes)` is not a number", "x".repeat(64)),
+    );
+    assert!(e.len() < 1000, "{} bytes of stderr", e.len());
+    assert!(!e.contains('\x1b') && !e.contains('\x07'), "{e:?}");
+    assert!(e.contains("t.test:4: \\x1b]0;owned\\x07: unknown command"), "{e}");
+}
+
+/// UTF-16 and Latin-1 scenes get one error with a hint, not "unknown command" with NUL bytes.
+#[test]
+fn other_encodings_are_named_with_a_hint() {
+    let dir = TempDir::new("encoding");
+    let utf16: Vec<u8> =
+        [0xff, 0xfe].into_iter().chain(HEADER.encode_utf16().flat_map(|u| u.to_le_bytes())).collect();
+    std::fs::write(dir.path().join("u.test"), utf16).unwrap();
+    limited::refused(
+        dir.path(),
+        &["u.test"],
+        20,
+        "u.test: is UTF-16 (little-endian byte order mark FF FE), not UTF-8 text; rt reads scene files as UTF-8: convert it, e.g. with `iconv -f UTF-16 -t UTF-8",
+    );
+    let mut latin1 = format!("{HEADER}# caf").into_bytes();
+    latin1.extend_from_slice(b"\xe9 ok in a comment\nsph\xe8re 0 0 0 1\n");
+    std::fs::write(dir.path().join("l.test"), latin1).unwrap();
+    let e = limited::refused(
+        dir.path(),
+        &["l.test"],
+        20,
+        "l.test:4: sph\u{fffd}re: byte 0xE8 at column 4 is not UTF-8",
+    );
+    assert_eq!(e.lines().count(), 2, "{e}");
+}
+
+/// Derived camera and light values are checked as the renderer computes them, in single
+/// precision: they rendered an all-black image with status 0.
+#[test]
+fn derived_camera_and_light_values_are_finite() {
+    let dir = TempDir::new("derived");
+    let cases = [
+        (
+            "size 8 6\ncamera 3e38 0 0 -3e38 0 0 0 1 0 45\n",
+            "t.test:2: camera: eye minus center (300000000000000000000000000000000000000 0 0 minus -300000000000000000000000000000000000000 0 0) overflows single precision",
+        ),
+        (
+            "size 8 6\ncamera 0 0 5 0 0 0 0 1e-45 0 45\n",
+            "t.test:2: camera: up (0 0.000000000000000000000000000000000000000000001 0) is too short to give a direction in single precision",
+        ),
+        (
+            "size 8 6\ncamera 0 0 5 0 0 0 0 1 0 45\nscale 1e30 1 1\ndirectional 1e30 0 0 1 1 1\n",
+            "t.test:4: directional: light direction 1000000000000000000000000000000 0 0 is not finite under the current transform (inf 0 0)",
+        ),
+        (
+            "size 8 6\ncamera 0 0 5 0 0 0 0 1 0 45\nscale 1e30 1 1\npoint 1e30 0 0 1 1 1\n",
+            "t.test:4: point: light position 1000000000000000000000000000000 0 0 is not finite",
+        ),
+    ];
+    for (text, expected) in cases {
+        std::fs::write(dir.path().join("t.test"), text).unwrap();
+        limited::refused(dir.path(), &["t.test"], 20, expected);
+    }
 }

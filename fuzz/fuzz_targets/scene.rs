@@ -18,6 +18,7 @@ fuzz_target!(|data: &[u8]| {
         max_vertices: 1 << 12,
         max_area_samples: 16,
         max_primitives: 1 << 12,
+        max_memory: 256 << 20,
     };
     // `model` names resolve beside this (non-existent) file: they fail to load, as they should.
     let Ok(desc) = parse_str(&text, Path::new("fuzz/scene.test"), &limits) else { return };

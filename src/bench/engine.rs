@@ -118,13 +118,13 @@ impl TileTracer for RtTracer<'_> {
 }
 
 /// Times `tracer` over every tile of `set` on `threads` pinned threads; returns the wall time and,
-/// when `keep`, the answers in tile order.
+/// when `keep`, the answers in tile order; fails only when a thread cannot be started.
 pub fn run_once(
     tracer: &dyn TileTracer,
     set: &RaySet,
     threads: usize,
     keep: bool,
-) -> (Duration, Vec<Vec<Answer>>) {
+) -> std::io::Result<(Duration, Vec<Vec<Answer>>)> {
     let start = Instant::now();
     let answers = run_pinned(
         threads,
@@ -140,12 +140,12 @@ pub fn run_once(
                 Some(Vec::new())
             }
         },
-    );
+    )?;
     let time = start.elapsed();
     let answers = if keep {
         answers.into_iter().map(|a| a.expect("every tile is traced")).collect()
     } else {
         Vec::new()
     };
-    (time, answers)
+    Ok((time, answers))
 }

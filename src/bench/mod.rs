@@ -43,6 +43,9 @@ pub struct BenchOptions {
     pub embree: bool,
     /// Write every ray on which an engine disagrees with the reference to this file.
     pub dump: Option<std::path::PathBuf>,
+    /// The memory budget in bytes (`--max-memory`; default
+    /// [`crate::util::memory::default_budget`]).
+    pub max_memory: Option<u64>,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -60,20 +63,43 @@ pub enum BenchError {
     #[cfg(feature = "embree")]
     #[error("embree: {0}")]
     Embree(#[from] crate::embree::EmbreeError),
+    /// `--mesh` of more triangles than the memory budget holds, refused before generating.
+    #[error(
+        "--mesh {triangles}: the scene text and its render would need {}; the memory budget is {} \
+         (see --max-memory)",
+        crate::util::fs::human_bytes(*.bytes),
+        crate::util::fs::human_bytes(*.limit)
+    )]
+    MeshTooLarge { triangles: usize, bytes: u128, limit: u64 },
+    /// A worker thread could not be started.
+    #[error("cannot start a benchmark thread: {0} (try fewer with --threads)")]
+    Spawn(#[source] std::io::Error),
 }
 
 /// Runs the benchmark of one scene file.
 pub fn run(path: &Path, options: &BenchOptions) -> Result<Report, BenchError> {
-    let desc = parse_file(path, &Limits::default())?;
+    let desc = parse_file(path, &limits(options))?;
     run_desc(&desc, &path.display().to_string(), options)
 }
 
 /// Runs the benchmark of a generated mesh of about `triangles` triangles ([`generated_mesh`]).
 pub fn run_generated(triangles: usize, options: &BenchOptions) -> Result<Report, BenchError> {
+    let limits = limits(options);
+    // The text (about 3 vertex lines of 60 bytes and a tri line per triangle, at most) and every
+    // triangle at its bytes from text to render, checked before anything is generated.
+    let per_triangle = 256 + u128::from(crate::scene::BYTES_PER_PRIMITIVE);
+    let bytes = triangles as u128 * per_triangle;
+    if bytes > u128::from(limits.max_memory) {
+        return Err(BenchError::MeshTooLarge { triangles, bytes, limit: limits.max_memory });
+    }
     let label = format!("generated mesh of {triangles} triangles");
-    let desc =
-        crate::scene::parse_str(&generated_mesh(triangles), Path::new("generated.test"), &Limits::default())?;
+    let desc = crate::scene::parse_str(&generated_mesh(triangles), Path::new("generated.test"), &limits)?;
     run_desc(&desc, &label, options)
+}
+
+/// The scene limits under the run's memory budget.
+fn limits(options: &BenchOptions) -> Limits {
+    Limits::for_memory(options.max_memory.unwrap_or_else(crate::util::memory::default_budget))
 }
 
 fn run_desc(
@@ -178,12 +204,13 @@ fn run_desc(
             engines.iter().position(|(e, _)| *e == BenchEngine::Embree1).unwrap_or_else(|| {
                 engines.iter().position(|(e, _)| *e == BenchEngine::RtScalar).expect("scalar engine")
             });
-        let (_, reference) = run_once(engines[reference_engine].1.as_ref(), set, threads, true);
+        let (_, reference) =
+            run_once(engines[reference_engine].1.as_ref(), set, threads, true).map_err(BenchError::Spawn)?;
         let mut times: Vec<Vec<Duration>> = vec![Vec::new(); engines.len()];
         let mut agreement = vec![None; engines.len()];
         let mut strict = vec![None; engines.len()];
         for (i, (e, tracer)) in engines.iter().enumerate() {
-            let (_, answers) = run_once(tracer.as_ref(), set, threads, true);
+            let (_, answers) = run_once(tracer.as_ref(), set, threads, true).map_err(BenchError::Spawn)?;
             let (mut agree, mut exact) = (0, 0);
             for (t, (ours, theirs)) in answers.iter().zip(&reference).enumerate() {
                 for (k, (a, b)) in ours.iter().zip(theirs).enumerate() {
@@ -210,7 +237,7 @@ fn run_desc(
         }
         for _ in 0..options.repeats {
             for (i, (_, tracer)) in engines.iter().enumerate() {
-                times[i].push(run_once(tracer.as_ref(), set, threads, false).0);
+                times[i].push(run_once(tracer.as_ref(), set, threads, false).map_err(BenchError::Spawn)?.0);
             }
         }
         let mut measured: Vec<Measurement> = engines

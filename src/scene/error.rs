@@ -28,15 +28,15 @@ pub enum SceneErrorKind {
     /// `signature` names the parameters, e.g. `x y z radius`.
     #[error("expected {}, found {found}", parameters(*.expected, .signature))]
     ParameterCount { expected: usize, signature: &'static str, found: usize },
-    #[error("parameter {index} ({name}) `{text}` is not a number")]
+    #[error("parameter {index} ({name}) `{}` is not a number", echo(.text))]
     NotANumber { index: usize, name: &'static str, text: String },
-    #[error("parameter {index} ({name}) `{text}` is not an integer")]
+    #[error("parameter {index} ({name}) `{}` is not an integer", echo(.text))]
     NotAnInteger { index: usize, name: &'static str, text: String },
     /// `nan`, `inf`, `infinity` as written.
-    #[error("parameter {index} ({name}) `{text}` is not a finite number")]
+    #[error("parameter {index} ({name}) `{}` is not a finite number", echo(.text))]
     NotFinite { index: usize, name: &'static str, text: String },
     /// A number beyond the range of its type (f32: about ±3.4e38; integers: i64).
-    #[error("parameter {index} ({name}) `{text}` is too large (at most {max})")]
+    #[error("parameter {index} ({name}) `{}` is too large (at most {max})", echo(.text))]
     TooLarge { index: usize, name: &'static str, text: String, max: &'static str },
     #[error("{what} index {index} is not defined yet ({}){}", so_far(*.count), .note)]
     IndexOutOfRange {
@@ -53,12 +53,12 @@ pub enum SceneErrorKind {
     #[error("{0}")]
     Invalid(String),
     #[error(
-        "image of {width}x{height} pixels would need {bytes} bytes ({}) of memory; the limit is \
-         {limit} pixels ({})",
-        crate::util::fs::human_bytes(*.bytes),
+        "image of {width}x{height} pixels would need {} of memory ({bytes_per_pixel} bytes per \
+         pixel); the limit is {limit} pixels ({})",
+        image_bytes(*.width, *.height, *.bytes_per_pixel),
         crate::util::fs::human_bytes(u128::from(*.limit) * u128::from(*.bytes_per_pixel))
     )]
-    ImageTooLarge { width: u64, height: u64, bytes: u128, limit: u64, bytes_per_pixel: u64 },
+    ImageTooLarge { width: u64, height: u64, limit: u64, bytes_per_pixel: u64 },
     #[error("{0}")]
     Missing(String),
     /// A `model` mesh that could not be loaded.
@@ -67,6 +67,62 @@ pub enum SceneErrorKind {
     /// A `model` texture that could not be loaded.
     #[error(transparent)]
     Texture(#[from] crate::texture::TextureError),
+    /// The errors past the first [`MAX_ERRORS`], counted but not kept.
+    #[error("and {} more error{} (rt lists the first {MAX_ERRORS})", .0, if *.0 == 1 { "" } else { "s" })]
+    More(u64),
+}
+
+/// The most errors one read keeps: the rest are counted (see [`SceneErrorKind::More`]), so that
+/// a file of junk costs no more memory than this many messages.
+pub const MAX_ERRORS: usize = 100;
+
+/// The most characters of a token or line of the file an error message repeats.
+pub const MAX_ECHO_CHARS: usize = 64;
+
+/// Text from the file as an error repeats it: control characters escaped (`\x1b`, `\u{85}`),
+/// so that nothing in a scene can reach a terminal as a command, and cut after
+/// [`MAX_ECHO_CHARS`] characters with the length of the rest.
+pub fn echo(text: &str) -> String {
+    let mut out = String::new();
+    for (count, c) in text.chars().enumerate() {
+        if count == MAX_ECHO_CHARS {
+            let rest = text.char_indices().nth(count).map_or(0, |(i, _)| text.len() - i);
+            out.push_str(&format!("… ({rest} more bytes)"));
+            break;
+        }
+        push_escaped(&mut out, c);
+    }
+    out
+}
+
+/// `text` with its control characters escaped as [`echo`] does, whatever its length.
+pub fn echo_controls(text: &str) -> String {
+    let mut out = String::with_capacity(text.len());
+    for c in text.chars() {
+        push_escaped(&mut out, c);
+    }
+    out
+}
+
+fn push_escaped(out: &mut String, c: char) {
+    if c.is_control() {
+        match u32::from(c) {
+            n @ 0..=0xff => out.push_str(&format!("\\x{n:02x}")),
+            n => out.push_str(&format!("\\u{{{n:x}}}")),
+        }
+    } else {
+        out.push(c);
+    }
+}
+
+/// Memory for a `width × height` image at `bytes_per_pixel`, as a person reads it, without
+/// overflow for any pair of `i64` sizes.
+fn image_bytes(width: u64, height: u64, bytes_per_pixel: u64) -> String {
+    let bytes = u128::from(width) * u128::from(height);
+    match bytes.checked_mul(u128::from(bytes_per_pixel)) {
+        Some(bytes) => format!("{bytes} bytes ({})", crate::util::fs::human_bytes(bytes)),
+        None => format!("about {:.1e} bytes", width as f64 * height as f64 * bytes_per_pixel as f64),
+    }
 }
 
 fn parameters(n: usize, signature: &str) -> String {
@@ -102,7 +158,7 @@ impl fmt::Display for SceneError {
         if self.span.line == 0 {
             write!(f, "{}: {}", self.span.file.display(), self.kind)
         } else {
-            write!(f, "{}: {}: {}", self.span, self.command, self.kind)
+            write!(f, "{}: {}: {}", self.span, echo(&self.command), self.kind)
         }
     }
 }

@@ -4,13 +4,17 @@
 //! declared (`world_from_object`); the compiler applies the transforms. Every item keeps the line it
 //! came from, so later stages can still point at the file.
 
+mod encoding;
 mod error;
 mod parser;
 mod scan;
 
-pub use error::{SceneError, SceneErrorKind, SceneErrors, Span};
+pub use error::{
+    MAX_ECHO_CHARS, MAX_ERRORS, SceneError, SceneErrorKind, SceneErrors, Span, echo, echo_controls,
+};
 pub use parser::{
-    Chunks, Limits, check_camera, parse_chunked, parse_file, parse_file_with, parse_str, parse_str_with,
+    BYTES_PER_PRIMITIVE, Chunks, Limits, check_camera, parse_bytes, parse_chunked, parse_file,
+    parse_file_with, parse_str, parse_str_with,
 };
 
 use crate::model::Mesh;

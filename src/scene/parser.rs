@@ -10,7 +10,7 @@
 //! alone with the same code as a one-thread read. The result and the error list do not depend on
 //! the number of threads.
 
-use super::error::{SceneError, SceneErrorKind, SceneErrors, Span};
+use super::error::{MAX_ERRORS, SceneError, SceneErrorKind, SceneErrors, Span};
 use super::scan::{self, Op};
 use super::{
     AreaLightDesc, CameraDesc, CameraLine, DEFAULT_MAX_DEPTH, InputFile, LightDesc, Material, ModelDesc,
@@ -38,10 +38,15 @@ pub struct Limits {
     pub max_area_samples: u32,
     /// Most `tri`, `trinormal` and `sphere` primitives together.
     pub max_primitives: u64,
+    /// The memory budget in bytes (`--max-memory`): what `model` meshes and textures may take
+    /// together, checked before each is built or decoded; [`Limits::for_memory`] also derives
+    /// the counts above from it.
+    pub max_memory: u64,
 }
 
-/// Bytes a render holds per pixel: an f32 RGB accumulator and the 8-bit image.
-pub const BYTES_PER_PIXEL: u64 = 12 + 3;
+/// Bytes a render holds per pixel at its peak: the tiles' f32 RGB results, the assembled f32
+/// image they are copied into, and the 8-bit image.
+pub const BYTES_PER_PIXEL: u64 = 12 + 12 + 3;
 
 impl Default for Limits {
     fn default() -> Self {
@@ -51,9 +56,34 @@ impl Default for Limits {
             max_vertices: 1 << 28,
             max_area_samples: 1 << 16,
             max_primitives: 1 << 28,
+            max_memory: crate::util::memory::default_budget(),
         }
     }
 }
+
+impl Limits {
+    /// The default limits, tightened so that no count can ask for more than `bytes` of memory:
+    /// pixels at [`BYTES_PER_PIXEL`], primitives and vertices at the bytes each takes from the
+    /// file to the compiled scene ([`BYTES_PER_PRIMITIVE`], [`BYTES_PER_VERTEX`]).
+    pub fn for_memory(bytes: u64) -> Limits {
+        let d = Limits::default();
+        Limits {
+            max_pixels: d.max_pixels.min(bytes / BYTES_PER_PIXEL),
+            max_vertices: d.max_vertices.min(bytes / BYTES_PER_VERTEX),
+            max_primitives: d.max_primitives.min(bytes / BYTES_PER_PRIMITIVE),
+            max_memory: bytes,
+            ..d
+        }
+    }
+}
+
+/// Bytes a primitive takes from the file to the render, at most: its description (32 bytes for
+/// a triangle, 48 for a sphere), the compiled arrays and BVH (about 70 bytes per triangle
+/// measured on scene7), shading data and the build's scratch; a round upper bound.
+pub const BYTES_PER_PRIMITIVE: u64 = 256;
+
+/// Bytes a `vertex` or `vertexnormal` takes in the description.
+pub const BYTES_PER_VERTEX: u64 = 24;
 
 /// Reads and parses a scene file (a regular file only: see [`crate::util::fs::open_regular`]) on
 /// one thread per core.
@@ -68,11 +98,25 @@ pub fn parse_file_with(
     threads: usize,
 ) -> std::result::Result<SceneDesc, SceneErrors> {
     let bytes = read_regular(path).map_err(|source| SceneErrors::Io { path: path.to_path_buf(), source })?;
-    let text = String::from_utf8_lossy(&bytes);
+    let text = super::encoding::decode(&bytes, path)?;
     let mut desc = parse_str_with(&text, path, limits, threads)?;
     let name =
         path.file_name().map_or_else(|| path.display().to_string(), |n| n.to_string_lossy().into_owned());
     desc.inputs.insert(0, InputFile::new(&name, &bytes));
+    Ok(desc)
+}
+
+/// Parses the bytes of a scene file read by the caller (see [`parse_file`]).
+pub fn parse_bytes(
+    bytes: &[u8],
+    path: &Path,
+    limits: &Limits,
+) -> std::result::Result<SceneDesc, SceneErrors> {
+    let text = super::encoding::decode(bytes, path)?;
+    let mut desc = parse_str_with(&text, path, limits, default_threads())?;
+    let name =
+        path.file_name().map_or_else(|| path.display().to_string(), |n| n.to_string_lossy().into_owned());
+    desc.inputs.insert(0, InputFile::new(&name, bytes));
     Ok(desc)
 }
 
@@ -186,6 +230,10 @@ struct Parser {
     inputs: Vec<InputFile>,
     /// Triangles of all models so far.
     model_triangles: u64,
+    /// Bytes the meshes and textures loaded so far take.
+    loaded_bytes: u64,
+    /// Errors past [`MAX_ERRORS`], counted only.
+    more_errors: u64,
 }
 
 type KindResult<T> = std::result::Result<T, SceneErrorKind>;
@@ -243,10 +291,17 @@ impl Parser {
             inputs: Vec::new(),
             models: Vec::new(),
             model_triangles: 0,
+            loaded_bytes: 0,
+            more_errors: 0,
         }
     }
 
+    /// Records an error; past [`MAX_ERRORS`] only counts it.
     fn error(&mut self, line: u32, command: &str, kind: SceneErrorKind) {
+        if self.errors.len() >= MAX_ERRORS {
+            self.more_errors += 1;
+            return;
+        }
         let span = Span { file: self.path.clone(), line };
         self.errors.push(SceneError { span, command: command.to_string(), kind });
     }
@@ -276,10 +331,9 @@ impl Parser {
 
     fn command(&mut self, command: &str, args: &[&str], line: u32) -> KindResult<()> {
         let Some((family, signature)) = lookup_command(command) else {
-            return Err(SceneErrorKind::UnknownCommand {
-                command: command.to_string(),
-                suggestion: suggest(command),
-            });
+            // Past the kept errors, the suggestion would only be counted: not worth computing.
+            let suggestion = if self.errors.len() < MAX_ERRORS { suggest(command) } else { None };
+            return Err(SceneErrorKind::UnknownCommand { command: command.to_string(), suggestion });
         };
         match family {
             Family::Image => self.image_command(command, args, signature, line),
@@ -476,6 +530,12 @@ impl Parser {
                 let direction = self.top().transform_vector3(Vec3::new(x, y, z));
                 // In f64: the squared length of a finite f32 vector can overflow f32.
                 let length = direction.as_dvec3().length();
+                if !direction.is_finite() {
+                    return Err(invalid(format!(
+                        "light direction {x} {y} {z} is not finite under the current transform ({})",
+                        triple(direction)
+                    )));
+                }
                 if !(length > 0.0 && (direction.as_dvec3() / length).as_vec3().is_finite()) {
                     return Err(invalid(format!("light direction must not be zero, found {x} {y} {z}")));
                 }
@@ -485,6 +545,12 @@ impl Parser {
             "point" => {
                 let [x, y, z, r, g, b] = numbers(args, signature)?;
                 let position = self.top().transform_point3(Vec3::new(x, y, z));
+                if !position.is_finite() {
+                    return Err(invalid(format!(
+                        "light position {x} {y} {z} is not finite under the current transform ({})",
+                        triple(position)
+                    )));
+                }
                 let color = colour(r, g, b)?;
                 let attenuation = self.attenuation;
                 self.lights.push(LightDesc::Point { position, color, attenuation });
@@ -516,6 +582,15 @@ impl Parser {
                     return Err(invalid(format!("radius must be positive, found {}", v[3])));
                 }
                 let center = self.top().transform_point3(Vec3::new(v[0], v[1], v[2]));
+                if !center.is_finite() {
+                    return Err(invalid(format!(
+                        "light centre {} {} {} is not finite under the current transform ({})",
+                        v[0],
+                        v[1],
+                        v[2],
+                        triple(center)
+                    )));
+                }
                 let color = colour(v[4], v[5], v[6])?;
                 let attenuation = self.attenuation;
                 self.area_lights.push(AreaLightDesc { center, radius: v[3], color, attenuation, line });
@@ -584,7 +659,6 @@ impl Parser {
             return Err(SceneErrorKind::ImageTooLarge {
                 width: w,
                 height: h,
-                bytes: pixels.saturating_mul(u128::from(BYTES_PER_PIXEL)),
                 limit: self.limits.max_pixels,
                 bytes_per_pixel: BYTES_PER_PIXEL,
             });
@@ -606,11 +680,11 @@ impl Parser {
     fn check_primitive_count(&self) -> KindResult<()> {
         let count = (self.triangles.len() + self.spheres.len()) as u64;
         if count >= self.limits.max_primitives {
-            let per = size_of::<TriangleDesc>().max(size_of::<SphereDesc>()) as u128;
+            let max = self.limits.max_primitives;
             return Err(invalid(format!(
-                "more than {} triangles and spheres (at {per} bytes each, already {} of memory)",
-                self.limits.max_primitives,
-                human_bytes(u128::from(count) * per)
+                "more than {max} triangles and spheres (up to {BYTES_PER_PRIMITIVE} bytes each from the \
+                 file to the render: {} of memory; the limit follows --max-memory)",
+                human_bytes(u128::from(max) * u128::from(BYTES_PER_PRIMITIVE))
             )));
         }
         Ok(())
@@ -656,7 +730,8 @@ impl Parser {
         // Both files are checked, so that one run reports both when both are bad.
         let texture = match self.texture_index.get(&texture_path) {
             Some(&i) => Ok(i),
-            // Only a regular file is read, once; the decoder gets its bytes.
+            // Only a regular file is read, once; the decoder gets its bytes, within what the
+            // meshes and textures loaded so far leave of the budget.
             None => read_regular(&texture_path)
                 .map_err(|e| crate::texture::TextureError::Read {
                     path: texture_path.clone(),
@@ -664,9 +739,11 @@ impl Parser {
                 })
                 .and_then(|bytes| {
                     self.inputs.push(InputFile::new(texture, &bytes));
-                    Texture::decode(&bytes, &texture_path)
+                    let room = self.limits.max_memory.saturating_sub(self.loaded_bytes + bytes.len() as u64);
+                    Texture::decode(&bytes, &texture_path, room)
                 })
                 .map(|t| {
+                    self.loaded_bytes += t.bytes();
                     self.textures.push(t);
                     let i = (self.textures.len() - 1) as u32;
                     self.texture_index.insert(texture_path, i);
@@ -684,9 +761,17 @@ impl Parser {
                     })
                     .and_then(|bytes| {
                         self.inputs.push(InputFile::new(mesh, &bytes));
-                        Mesh::parse(&bytes, &mesh_path, usize::try_from(room).unwrap_or(usize::MAX))
+                        let budget =
+                            self.limits.max_memory.saturating_sub(self.loaded_bytes + bytes.len() as u64);
+                        Mesh::parse_within(
+                            &bytes,
+                            &mesh_path,
+                            usize::try_from(room).unwrap_or(usize::MAX),
+                            budget,
+                        )
                     })
                     .map(|m| {
+                        self.loaded_bytes += m.bytes();
                         self.meshes.push(m);
                         let i = (self.meshes.len() - 1) as u32;
                         self.mesh_index.insert(mesh_path, i);
@@ -776,6 +861,11 @@ impl Parser {
         }
         if !self.camera_seen {
             self.error(0, "", SceneErrorKind::Missing("no `camera eye center up fovy` command".to_string()));
+        }
+        if self.more_errors > 0 {
+            let span = Span { file: self.path.clone(), line: 0 };
+            let kind = SceneErrorKind::More(self.more_errors);
+            self.errors.push(SceneError { span, command: String::new(), kind });
         }
         if !self.errors.is_empty() {
             return Err(SceneErrors::Parse(self.errors));
@@ -994,6 +1084,45 @@ pub fn check_camera(camera: &CameraDesc) -> Result<(), String> {
     }
     if !(camera.fovy_deg > 0.0 && camera.fovy_deg < 180.0) {
         return Err(format!("fovy must be more than 0 and less than 180 degrees, found {}", camera.fovy_deg));
+    }
+    // The camera frame as the renderer derives it, in single precision (compile::Camera::new):
+    // every vector finite and of unit length, or the image would be black or NaN.
+    let offset = camera.eye - camera.center;
+    if !offset.is_finite() {
+        return Err(format!(
+            "eye minus center ({} minus {}) overflows single precision (about ±3.4e38); bring the \
+             two points closer together",
+            triple(camera.eye),
+            triple(camera.center)
+        ));
+    }
+    let unit = |v: Vec3| v.is_finite() && (v.length() - 1.0).abs() < 1e-3;
+    let w = offset.normalize();
+    if !unit(w) {
+        return Err(format!(
+            "eye and center ({} and {}) are too close to give a view direction in single precision",
+            triple(camera.eye),
+            triple(camera.center)
+        ));
+    }
+    if !unit(camera.up.normalize()) {
+        return Err(format!(
+            "up ({}) is too short to give a direction in single precision",
+            triple(camera.up)
+        ));
+    }
+    let u = camera.up.cross(w).normalize();
+    if !unit(u) || !unit(w.cross(u)) {
+        return Err(format!(
+            "up ({}) and the view direction ({}) give no camera frame in single precision (nearly \
+             parallel, or too short)",
+            triple(camera.up),
+            triple(-offset)
+        ));
+    }
+    let tan = (camera.fovy_deg.to_radians() * 0.5).tan();
+    if !(tan.is_finite() && tan > 0.0) {
+        return Err(format!("fovy {} gives no finite field of view", camera.fovy_deg));
     }
     Ok(())
 }

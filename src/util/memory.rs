@@ -1,0 +1,54 @@
+//! The memory budget (`--max-memory`): what one run may allocate for what grows with its input.
+//! Every count a scene or a command line gives is checked against it before anything is
+//! allocated from it, and a refusal says what would have been needed.
+
+/// The share of physical memory the budget defaults to: one half.
+pub const DEFAULT_SHARE: u64 = 2;
+
+/// The default budget: half of physical memory, and at most half of the address-space limit
+/// (`ulimit -v`) when one is set, since that is what the process can get.
+pub fn default_budget() -> u64 {
+    let info = rustix::system::sysinfo();
+    let physical = (info.totalram as u64).saturating_mul(u64::from(info.mem_unit.max(1)));
+    let physical = if physical == 0 { 8 << 30 } else { physical };
+    let address_space = rustix::process::getrlimit(rustix::process::Resource::As).current.unwrap_or(u64::MAX);
+    (physical / DEFAULT_SHARE).min(address_space / 2)
+}
+
+/// Parses a size as a person writes it: a whole number of bytes, or with a binary suffix `K`,
+/// `M`, `G`, `T` (optionally followed by `iB` or `B`; case ignored): `512M`, `4GiB`, `1.5G`.
+pub fn parse_size(text: &str) -> Result<u64, String> {
+    let t = text.trim();
+    let split = t.find(|c: char| !(c.is_ascii_digit() || c == '.')).unwrap_or(t.len());
+    let (number, unit) = t.split_at(split);
+    let shift = match unit.trim().to_ascii_lowercase().as_str() {
+        "" | "b" => 0,
+        "k" | "kb" | "kib" => 10,
+        "m" | "mb" | "mib" => 20,
+        "g" | "gb" | "gib" => 30,
+        "t" | "tb" | "tib" => 40,
+        _ => return Err(format!("`{text}` is not a size (expected e.g. 512M, 4G, 1073741824)")),
+    };
+    let value: f64 =
+        number.parse().map_err(|_| format!("`{text}` is not a size (expected e.g. 512M, 4G)"))?;
+    let bytes = value * (1u64 << shift) as f64;
+    if !(bytes >= 1.0 && bytes < u64::MAX as f64) {
+        return Err(format!("`{text}` is not a size from 1 byte to 16 EiB"));
+    }
+    Ok(bytes as u64)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sizes_parse_with_binary_units() {
+        assert_eq!(parse_size("512M"), Ok(512 << 20));
+        assert_eq!(parse_size("4GiB"), Ok(4 << 30));
+        assert_eq!(parse_size("1.5g"), Ok(3 << 29));
+        assert_eq!(parse_size("1000"), Ok(1000));
+        assert!(parse_size("lots").is_err() && parse_size("0").is_err() && parse_size("-1G").is_err());
+        assert!(default_budget() > 0);
+    }
+}
