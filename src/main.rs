@@ -307,6 +307,7 @@ fn run(cli: Cli) -> Result<()> {
                         camera: None,
                         spp: args.spp,
                     },
+                    ..rt::compile::CompileOptions::default()
                 },
                 resolution: match (args.scale, args.size.as_deref()) {
                     (Some(f), _) => Some(rt::render::Resolution::Scale(f)),

@@ -758,6 +758,15 @@ pub fn camera_file_name(path: &Path, n: u32) -> PathBuf {
     }
 }
 
+/// `compile` on the render's threads, without the 8-wide tree unless some ray kind is traced
+/// one ray at a time through it.
+fn compile_for_engine(compile: CompileOptions, options: &RenderOptions) -> CompileOptions {
+    let p = &options.packings;
+    let single = options.engine == Engine::Packet
+        && [p.primary, p.shadow, p.reflection].contains(&crate::trace::stream::Packing::Single);
+    CompileOptions { threads: options.threads, skip_wide_tree: !single, ..compile }
+}
+
 /// Parses, compiles and renders a scene file and writes its image (one per camera with
 /// [`CameraChoice::All`]); one summary per image written.
 pub fn render_file(
@@ -772,7 +781,7 @@ pub fn render_file(
     // The scene is read once (and hashed, for partial images, from the same bytes).
     let bytes = read_regular(scene_path)
         .map_err(|source| SceneErrors::Io { path: scene_path.to_path_buf(), source })?;
-    let mut desc = crate::scene::parse_bytes(&bytes, scene_path, &limits)?;
+    let mut desc = crate::scene::parse_bytes_with(&bytes, scene_path, &limits, options.threads)?;
     drop(bytes);
     let full_output = checked_output_path(&desc, override_output)?;
     let cameras = chosen_cameras(&desc, options.camera)?;
@@ -824,7 +833,13 @@ pub fn render_file(
     if options.camera != CameraChoice::Scene {
         compile_options.settings.camera = Some(cameras[0].1);
     }
-    let mut scene = compile(&desc, &compile_options);
+    let mut scene = compile(&desc, &compile_for_engine(compile_options, options));
+    // What messages and partial images quote of the description; nothing else of it is kept
+    // after the compile.
+    let area_samples = options.compile.settings.area_samples;
+    let (samples_at, trees_at) = (sample_lines(&desc, area_samples), tree_lines(&desc, area_samples));
+    let inputs = desc.inputs.clone();
+    drop(desc);
     let rays = shadow_rays_per_point(&scene);
     if tile_size_for(&scene).is_none() {
         return Err(RenderError::TooManySamples {
@@ -833,7 +848,7 @@ pub fn render_file(
             lights: scene.lights.len(),
             samples: scene.area_samples,
             bytes: rays.saturating_mul(SHADOW_RAY_BYTES),
-            lines: sample_lines(&desc, options.compile.settings.area_samples),
+            lines: samples_at.clone(),
         });
     }
     if rays >= crate::shade::MAX_RAYS_PER_PIXEL {
@@ -842,7 +857,7 @@ pub fn render_file(
             rays,
             lights: scene.lights.len(),
             samples: scene.area_samples,
-            lines: sample_lines(&desc, options.compile.settings.area_samples),
+            lines: samples_at.clone(),
         });
     }
     let mut summaries = Vec::with_capacity(cameras.len());
@@ -870,7 +885,7 @@ pub fn render_file(
                     height: scene.height,
                     region,
                     settings: scene.settings,
-                    inputs: desc.inputs.clone(),
+                    inputs: inputs.clone(),
                 };
                 image_io::write_partial_in(&dir, &output, &info, &rgb)?
             }
@@ -891,8 +906,7 @@ pub fn render_file(
             bvh: scene.bvh_build_time,
             render: rendered.time,
             counts: rendered.counts,
-            capped_by: (rendered.counts.capped > 0)
-                .then(|| tree_lines(&desc, options.compile.settings.area_samples)),
+            capped_by: (rendered.counts.capped > 0).then(|| trees_at.clone()),
             scene: scene_path.to_path_buf(),
             settings: Settings {
                 options: options.clone(),

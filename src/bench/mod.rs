@@ -116,6 +116,9 @@ fn run_desc(
             bvh_quality: options.bvh,
             object_culling: options.object_culling,
             settings: crate::compile::Settings { intersection: options.intersection, ..Default::default() },
+            // Every packing is measured, single rays through the 8-wide tree too.
+            skip_wide_tree: false,
+            threads: options.threads.max(1),
         },
     );
     let sets = ray_sets(&scene, 16);
@@ -292,7 +295,7 @@ fn run_desc(
         scene: label.to_string(),
         triangles: scene.triangle_count(),
         spheres: scene.sphere_count(),
-        objects: scene.objects.len(),
+        objects: desc.objects.len(),
         object_culling: scene.object_culling,
         threads,
         bvh: options.bvh,

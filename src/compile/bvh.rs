@@ -10,7 +10,6 @@ use glam::Vec3;
 use obvhs::BvhBuildParams;
 use obvhs::aabb::Aabb;
 use obvhs::bvh2::Bvh2;
-use std::time::Duration;
 
 /// A BVH node: bounds and either two children or one primitive range.
 ///
@@ -111,19 +110,19 @@ pub struct Flattened {
     pub sphere_order: Vec<u32>,
 }
 
-/// Builds a BVH over `triangle_bounds.len()` triangles followed by `sphere_bounds.len()` spheres;
-/// `objects` gives the object of each, in the same order. Pre-splitting is not used: every
-/// primitive is in exactly one leaf.
+/// Builds a BVH over `bounds`: `n_tri` triangles followed by spheres. `objects` gives the object
+/// of each primitive in the same order, or is empty when leaves need not be split by object.
+/// Pre-splitting is not used: every primitive is in exactly one leaf. The obvhs build runs on
+/// `threads` threads (0: one per core).
 pub fn build(
-    triangle_bounds: &[Aabb],
-    sphere_bounds: &[Aabb],
+    bounds: &[Aabb],
+    n_tri: usize,
     objects: &[u32],
     quality: BvhQuality,
+    threads: usize,
 ) -> Flattened {
-    let n_tri = triangle_bounds.len();
-    assert_eq!(objects.len(), n_tri + sphere_bounds.len(), "one object per primitive");
-    let all: Vec<Aabb> = triangle_bounds.iter().chain(sphere_bounds).copied().collect();
-    if all.is_empty() {
+    assert!(objects.is_empty() || objects.len() == bounds.len(), "one object per primitive, or none");
+    if bounds.is_empty() {
         let empty = Aabb::INVALID;
         return Flattened {
             nodes: vec![Node::new(&empty, 0, TRIANGLES, 0)],
@@ -133,11 +132,135 @@ pub fn build(
     }
     let mut params = quality.params();
     params.pre_split = false;
-    let bvh2 = obvhs::bvh2::builder::build_bvh2(&all, params, &mut Duration::default());
-    flatten(&bvh2, &all, objects, n_tri)
+    // Large groups of primitives with one centroid are built over as one box each.
+    let units = Units::coincident(bounds);
+    let build = || build_bvh2(units.as_ref().map_or(bounds, |u| &u.bounds), params);
+    // obvhs builds on the rayon pool it runs in: one of `threads` workers for this build.
+    let bvh2 = match rayon::ThreadPoolBuilder::new().num_threads(threads).build() {
+        Ok(pool) => pool.install(build),
+        Err(_) => build(),
+    };
+    flatten(&bvh2, units.as_ref(), bounds, objects, n_tri)
 }
 
-fn flatten(bvh2: &Bvh2, bounds: &[Aabb], objects: &[u32], n_tri: usize) -> Flattened {
+/// Groups of more primitives than this with exactly one centroid are handed to obvhs as one box.
+/// PLOC pairs each cluster with its nearest neighbour, and among identical boxes every
+/// neighbour is nearest: the pairs rarely agree, and a build over 2·10^4 copies of one triangle
+/// took 31 s (quadratic). Such a group is split by count instead (below the box obvhs places).
+pub const COINCIDENT_GROUP: usize = 8;
+
+/// Most primitives in one leaf of a group split by count (the leaf size of obvhs's presets).
+pub const SPLIT_LEAF: usize = 8;
+
+/// What the obvhs build sees when some centroids are shared by more than [`COINCIDENT_GROUP`]
+/// primitives: one unit per such group and one per other primitive.
+struct Units {
+    /// Box of each unit (the union of its primitives' boxes).
+    bounds: Vec<Aabb>,
+    /// Primitives of unit `u`: `members[start[u]..start[u + 1]]`, in input order.
+    start: Vec<u32>,
+    members: Vec<u32>,
+}
+
+impl Units {
+    /// `None` when no centroid is shared by more than [`COINCIDENT_GROUP`] primitives (the usual
+    /// case, found with one pass over a hash table of the centroids).
+    fn coincident(bounds: &[Aabb]) -> Option<Units> {
+        // The centroid's bits, doubled (min + max): equal floats, equal keys (+0 for -0).
+        let key = |b: &Aabb| {
+            let c = (Vec3::from(b.min) + Vec3::from(b.max)) + Vec3::ZERO;
+            [c.x.to_bits(), c.y.to_bits(), c.z.to_bits()]
+        };
+        let n = bounds.len();
+        let size = (2 * n).next_power_of_two().max(16);
+        let mut table = vec![u32::MAX; size];
+        // The first primitive with each centroid, and the size of its group.
+        let mut first = vec![0u32; n];
+        let mut count = vec![0u32; n];
+        for (i, b) in bounds.iter().enumerate() {
+            let k = key(b);
+            let hash = (u64::from(k[0]).wrapping_mul(0x9e37_79b9_7f4a_7c15)
+                ^ u64::from(k[1]).wrapping_mul(0xc2b2_ae3d_27d4_eb4f)
+                ^ u64::from(k[2]).wrapping_mul(0x1656_67b1_9e37_79f9))
+            .rotate_left(29);
+            let mut slot = hash as usize & (size - 1);
+            loop {
+                let at = table[slot];
+                if at == u32::MAX {
+                    table[slot] = i as u32;
+                    first[i] = i as u32;
+                    break;
+                }
+                if key(&bounds[at as usize]) == k {
+                    first[i] = at;
+                    break;
+                }
+                slot = (slot + 1) & (size - 1);
+            }
+            count[first[i] as usize] += 1;
+        }
+        drop(table);
+        if count.iter().all(|&c| c as usize <= COINCIDENT_GROUP) {
+            return None;
+        }
+        // Units in order of their first primitive; `unit` maps a group's first primitive to it.
+        let big = |i: usize| count[first[i] as usize] as usize > COINCIDENT_GROUP;
+        let mut unit = vec![u32::MAX; n];
+        let mut sizes: Vec<u32> = Vec::new();
+        let mut unit_bounds: Vec<Aabb> = Vec::new();
+        for (i, b) in bounds.iter().enumerate() {
+            let u = if big(i) { first[i] as usize } else { i };
+            if unit[u] == u32::MAX {
+                unit[u] = sizes.len() as u32;
+                sizes.push(0);
+                unit_bounds.push(Aabb::INVALID);
+            }
+            let k = unit[u] as usize;
+            sizes[k] += 1;
+            unit_bounds[k] = unit_bounds[k].union(b);
+        }
+        let mut start = Vec::with_capacity(sizes.len() + 1);
+        start.push(0u32);
+        for s in &sizes {
+            start.push(start.last().expect("starts with 0") + s);
+        }
+        let mut fill = start.clone();
+        let mut members = vec![0u32; n];
+        for i in 0..n {
+            let k = unit[if big(i) { first[i] as usize } else { i }] as usize;
+            members[fill[k] as usize] = i as u32;
+            fill[k] += 1;
+        }
+        Some(Units { bounds: unit_bounds, start, members })
+    }
+
+    fn members(&self, unit: usize) -> &[u32] {
+        &self.members[self.start[unit] as usize..self.start[unit + 1] as usize]
+    }
+}
+
+/// obvhs's own sequence (`bvh2::builder::build_bvh2`): PLOC over Morton-sorted boxes,
+/// reinsertion, leaf collapse, reinsertion again.
+fn build_bvh2(bounds: &[Aabb], params: BvhBuildParams) -> Bvh2 {
+    use obvhs::bvh2::{leaf_collapser::collapse, reinsertion::ReinsertionOptimizer};
+    let n = bounds.len();
+    let mut bvh2 = obvhs::ploc::PlocBuilder::with_capacity(n).build(
+        params.ploc_search_distance,
+        bounds,
+        (0..n as u32).collect(),
+        params.sort_precision,
+        params.search_depth_threshold,
+    );
+    let mut reinsertion = ReinsertionOptimizer::default();
+    reinsertion.run(&mut bvh2, params.reinsertion_batch_ratio, None);
+    collapse(&mut bvh2, params.max_prims_per_leaf.clamp(1, 255), params.collapse_traversal_cost);
+    let ratio = params.reinsertion_batch_ratio * params.post_collapse_reinsertion_batch_ratio_multiplier;
+    reinsertion.run(&mut bvh2, ratio, None);
+    bvh2
+}
+
+/// Our layout from obvhs's tree; `units`, if given, are what its leaves index (else primitives).
+fn flatten(bvh2: &Bvh2, units: Option<&Units>, bounds: &[Aabb], objects: &[u32], n_tri: usize) -> Flattened {
     let mut out = Flattened {
         nodes: vec![Node::new(&Aabb::INVALID, 0, TRIANGLES, 0)],
         triangle_order: Vec::new(),
@@ -152,13 +275,22 @@ fn flatten(bvh2: &Bvh2, bounds: &[Aabb], objects: &[u32], n_tri: usize) -> Flatt
             // Group the leaf's primitives by (kind, object); each group becomes one of our leaves.
             groups.clear();
             for k in 0..node.prim_count {
-                let prim = bvh2.primitive_indices[(node.first_index + k) as usize] as usize;
-                let kind = if prim < n_tri { TRIANGLES } else { SPHERES };
-                groups.push((kind, objects[prim], prim));
+                let index = bvh2.primitive_indices[(node.first_index + k) as usize] as usize;
+                let alone = [index as u32];
+                let unit = units.map_or(&alone[..], |u| u.members(index));
+                for &prim in unit {
+                    let prim = prim as usize;
+                    let kind = if prim < n_tri { TRIANGLES } else { SPHERES };
+                    groups.push((kind, objects.get(prim).copied().unwrap_or(0), prim));
+                }
             }
             groups.sort_unstable();
-            let mut runs: Vec<&[(u32, u32, usize)]> =
-                groups.chunk_by(|a, b| (a.0, a.1) == (b.0, b.1)).collect();
+            // A run of one kind and object is one leaf, or several of at most SPLIT_LEAF
+            // primitives (a group of coincident ones, split by count).
+            let mut runs: Vec<&[(u32, u32, usize)]> = groups
+                .chunk_by(|a, b| (a.0, a.1) == (b.0, b.1))
+                .flat_map(|run| run.chunks(SPLIT_LEAF))
+                .collect();
             split_leaf(&mut out, dst, &mut runs, bounds, n_tri);
         } else {
             let pair = push_pair(&mut out.nodes);

@@ -120,11 +120,13 @@ pub struct CompiledScene {
     /// [`CompiledScene::look_through`], the camera it now looks through).
     pub settings: Settings,
     pub nodes: Vec<Node>,
-    /// The same tree collapsed to 8-wide nodes, for single-ray traversal of incoherent rays.
+    /// The same tree collapsed to 8-wide nodes, for single-ray traversal of incoherent rays;
+    /// empty when compiled with [`CompileOptions::skip_wide_tree`].
     pub wide: Vec<WideNode>,
     /// Depth of the wide tree.
     pub wide_depth: usize,
-    /// A bounding sphere per object (by the object index stored in BVH leaves).
+    /// A bounding sphere per object (by the object index stored in BVH leaves), only when
+    /// `object_culling` is on (empty otherwise).
     pub objects: Vec<BoundingSphere>,
     /// Packets are tested against every object's bounding sphere before traversal and skip the
     /// leaves of objects they miss. Set from [`CompileOptions::object_culling`], and only when
@@ -187,6 +189,11 @@ pub struct CompileOptions {
     pub object_culling: bool,
     /// Everything that changes pixels: the triangle test, area-light samples, the camera.
     pub settings: Settings,
+    /// Leave out the 8-wide tree ([`CompiledScene::wide`] stays empty): only single-ray
+    /// traversal (`Packing::Single`) reads it. The renderer sets this when no ray kind uses it.
+    pub skip_wide_tree: bool,
+    /// Threads of the BVH build; 0 means one per core.
+    pub threads: usize,
 }
 
 /// A sphere that holds every primitive of one object.
@@ -197,11 +204,12 @@ pub struct BoundingSphere {
 }
 
 /// One bounding sphere per object: centred on the object's bounding box, with the radius of its
-/// farthest vertex (triangles) or box corner (spheres), widened by a relative 1e-5.
+/// farthest vertex (triangles) or box corner (spheres), widened by a relative 1e-5. `objects`
+/// gives the object of each triangle of `tris`, then of each sphere of `sphere_bounds`.
 fn bounding_spheres(
     count: usize,
     objects: &[u32],
-    tris: &[[Vec3; 3]],
+    tris: &TriangleSoa,
     sphere_bounds: &[Aabb],
 ) -> Vec<BoundingSphere> {
     let mut boxes = vec![Aabb::INVALID; count];
@@ -210,7 +218,7 @@ fn bounding_spheres(
     for (i, &o) in objects.iter().enumerate() {
         let b = &mut boxes[o as usize];
         if i < n_tri {
-            for v in tris[i] {
+            for v in tris.vertices(i) {
                 b.extend(v.into());
             }
         } else {
@@ -224,7 +232,7 @@ fn bounding_spheres(
     for (i, &o) in objects.iter().enumerate() {
         let s = &mut spheres[o as usize];
         let far = if i < n_tri {
-            tris[i].iter().map(|v| v.distance(s.center)).fold(0.0, f32::max)
+            tris.vertices(i).iter().map(|v| v.distance(s.center)).fold(0.0, f32::max)
         } else {
             let [lo, hi] = corners(&sphere_bounds[i - n_tri]);
             (lo - s.center).abs().max((hi - s.center).abs()).length()
@@ -237,61 +245,79 @@ fn bounding_spheres(
     spheres
 }
 
+/// The triangles of a scene in input order (the scene's own, then each model's), world space,
+/// computed on demand: the compiler reads them twice (for the bounds the BVH is built over, then
+/// in leaf order) rather than keep a third copy of every vertex.
+struct WorldTriangles<'a> {
+    desc: &'a SceneDesc,
+    /// World-space positions of each model's mesh.
+    model_positions: Vec<Vec<Vec3>>,
+    /// Index of each model's first triangle, then the number of triangles.
+    model_start: Vec<usize>,
+}
+
+impl<'a> WorldTriangles<'a> {
+    fn new(desc: &'a SceneDesc) -> Self {
+        let model_positions = desc
+            .models
+            .iter()
+            .map(|model| {
+                let m = desc.transforms[model.transform as usize];
+                desc.meshes[model.mesh as usize].positions.iter().map(|&p| m.transform_point3(p)).collect()
+            })
+            .collect();
+        let mut model_start = vec![desc.triangles.len()];
+        for model in &desc.models {
+            let last = *model_start.last().expect("starts with the scene's own triangles");
+            model_start.push(last + desc.meshes[model.mesh as usize].triangles.len());
+        }
+        WorldTriangles { desc, model_positions, model_start }
+    }
+
+    fn len(&self) -> usize {
+        *self.model_start.last().expect("never empty")
+    }
+
+    /// The model and the mesh triangle of triangle `i`, if it is a model's.
+    #[inline]
+    fn model_of(&self, i: usize) -> Option<(usize, usize)> {
+        if i < self.model_start[0] {
+            return None;
+        }
+        let k = self.model_start.partition_point(|&s| s <= i) - 1;
+        Some((k, i - self.model_start[k]))
+    }
+
+    /// The world-space vertices of triangle `i`.
+    #[inline]
+    fn vertices(&self, i: usize) -> [Vec3; 3] {
+        let desc = self.desc;
+        match self.model_of(i) {
+            None => {
+                let t = &desc.triangles[i];
+                let m = desc.transforms[t.transform as usize];
+                desc.triangle_vertices(t).map(|p| m.transform_point3(p))
+            }
+            Some((k, j)) => {
+                let mesh = &desc.meshes[desc.models[k].mesh as usize];
+                mesh.triangles[j].map(|v| self.model_positions[k][v as usize])
+            }
+        }
+    }
+}
+
 /// Compiles a parsed scene.
 pub fn compile(desc: &SceneDesc, options: &CompileOptions) -> CompiledScene {
     let start = Instant::now();
     let settings = options.settings;
     let camera = Camera::new(&settings.camera.unwrap_or(desc.camera), desc.width, desc.height);
-
-    // World-space triangles, their normals and bounds, in declaration order.
-    let mut world_tris = Vec::with_capacity(desc.triangles.len());
-    let mut tri_bounds = Vec::with_capacity(desc.triangles.len());
     let normal_from_object: Vec<Mat3> =
         desc.transforms.iter().map(|m| Mat3::from_mat4(*m).inverse().transpose()).collect();
     let vertex_normals = desc.triangles.iter().any(|t| t.smooth)
         || desc.models.iter().any(|m| desc.meshes[m.mesh as usize].normals.is_some());
-    let mut world_normals = Vec::new();
-    for t in &desc.triangles {
-        let m = desc.transforms[t.transform as usize];
-        let p = desc.triangle_vertices(t).map(|p| m.transform_point3(p));
-        tri_bounds.push(Aabb::from_points(&p.map(Into::into)));
-        world_tris.push(p);
-        if vertex_normals {
-            let n = match desc.triangle_normals(t) {
-                Some(n) => n.map(|n| (normal_from_object[t.transform as usize] * n).normalize_or_zero()),
-                None => [(p[1] - p[0]).cross(p[2] - p[0]).normalize_or_zero(); 3],
-            };
-            world_normals.push(n);
-        }
-    }
-
-    // Model triangles after them, with their material, line and texture coordinates.
     let textured = !desc.models.is_empty();
-    let mut model_tris: Vec<(u32, u32, u32)> = Vec::new();
-    let mut world_uvs = Vec::new();
-    for model in &desc.models {
-        let mesh = &desc.meshes[model.mesh as usize];
-        let m = desc.transforms[model.transform as usize];
-        let nm = normal_from_object[model.transform as usize];
-        let positions: Vec<Vec3> = mesh.positions.iter().map(|&p| m.transform_point3(p)).collect();
-        for t in &mesh.triangles {
-            let p = t.map(|i| positions[i as usize]);
-            tri_bounds.push(Aabb::from_points(&p.map(Into::into)));
-            world_tris.push(p);
-            if vertex_normals {
-                let n = match &mesh.normals {
-                    Some(n) => t.map(|i| (nm * n[i as usize]).normalize_or_zero()),
-                    None => [(p[1] - p[0]).cross(p[2] - p[0]).normalize_or_zero(); 3],
-                };
-                world_normals.push(n);
-            }
-            world_uvs.push(match &mesh.uvs {
-                Some(uv) => t.map(|i| uv[i as usize]),
-                None => [Vec2::ZERO; 3],
-            });
-            model_tris.push((model.material, model.line, model.texture));
-        }
-    }
+    let world = WorldTriangles::new(desc);
+    let n_tri = world.len();
 
     // Spheres as centre, map and radius (in f64, rounded once); world bounds from the rows of
     // world_from_unit, rounded outward.
@@ -311,56 +337,88 @@ pub fn compile(desc: &SceneDesc, options: &CompileOptions) -> CompiledScene {
         unit_maps.push(world_from_unit);
     }
 
-    // The object of every primitive, in the order of the bounds, and a bounding sphere of each.
-    let prim_objects: Vec<u32> = desc
-        .triangles
-        .iter()
-        .map(|t| t.object)
-        .chain(
-            desc.models
-                .iter()
-                .flat_map(|m| std::iter::repeat_n(m.object, desc.meshes[m.mesh as usize].triangles.len())),
-        )
-        .chain(desc.spheres.iter().map(|s| s.object))
-        .collect();
-    let objects = bounding_spheres(desc.objects.len(), &prim_objects, &world_tris, &sphere_bounds);
+    // The bounds the tree is built over: every triangle, then every sphere.
+    let mut bounds = Vec::with_capacity(n_tri + sphere_bounds.len());
+    bounds.extend((0..n_tri).map(|i| Aabb::from_points(&world.vertices(i).map(Into::into))));
+    bounds.extend_from_slice(&sphere_bounds);
+
     // Leaves are split by object only when culling uses it: the split costs nodes (a leaf per
     // sphere in scene5) and buys nothing otherwise.
-    let object_culling = options.object_culling && (2..=64).contains(&objects.len());
-    let leaf_objects = if object_culling { prim_objects } else { vec![0; prim_objects.len()] };
+    let object_culling = options.object_culling && (2..=64).contains(&desc.objects.len());
+    let object_of = |i: usize| match world.model_of(i) {
+        _ if i >= n_tri => desc.spheres[i - n_tri].object,
+        None => desc.triangles[i].object,
+        Some((k, _)) => desc.models[k].object,
+    };
+    let leaf_objects: Vec<u32> =
+        if object_culling { (0..bounds.len()).map(object_of).collect() } else { Vec::new() };
 
     let bvh_start = Instant::now();
-    let flat = bvh::build(&tri_bounds, &sphere_bounds, &leaf_objects, options.bvh_quality);
-    let (wide, wide_depth) = bvh::widen(&flat.nodes);
+    let flat = bvh::build(&bounds, n_tri, &leaf_objects, options.bvh_quality, options.threads);
+    drop(bounds);
+    let (wide, wide_depth) = if options.skip_wide_tree { (Vec::new(), 0) } else { bvh::widen(&flat.nodes) };
     let bvh_build_time = bvh_start.elapsed();
 
+    // Every array in leaf order.
     let mut triangles = TriangleSoa { mode: settings.intersection, ..TriangleSoa::default() };
+    for a in 0..3 {
+        triangles.v0[a].reserve_exact(n_tri);
+        triangles.v1[a].reserve_exact(n_tri);
+        triangles.v2[a].reserve_exact(n_tri);
+    }
     let mut spheres = SphereSoa::default();
     let mut sphere_world_from_unit = Vec::with_capacity(desc.spheres.len());
-    let mut material = Vec::with_capacity(desc.triangles.len() + desc.spheres.len());
+    let mut material = Vec::with_capacity(n_tri + desc.spheres.len());
     let mut line = Vec::with_capacity(material.capacity());
-    let mut normals_out = vertex_normals.then(|| Vec::with_capacity(desc.triangles.len()));
-    let own = desc.triangles.len();
+    let mut normals_out = vertex_normals.then(|| Vec::with_capacity(n_tri));
     let mut texturing = textured.then(|| Texturing {
-        texture: Vec::with_capacity(world_tris.len()),
-        uv: Vec::with_capacity(world_tris.len()),
+        texture: Vec::with_capacity(n_tri),
+        uv: Vec::with_capacity(n_tri),
         textures: desc.textures.clone(),
     });
     for &i in &flat.triangle_order {
         let i = i as usize;
-        triangles.push(world_tris[i]);
-        let (m, l, texture) = match i.checked_sub(own) {
-            None => (desc.triangles[i].material, desc.triangles[i].line, NO_TEXTURE),
-            Some(k) => model_tris[k],
-        };
-        material.push(m);
-        line.push(l);
-        if let Some(n) = normals_out.as_mut() {
-            n.push(world_normals[i]);
-        }
-        if let Some(tx) = texturing.as_mut() {
-            tx.texture.push(texture);
-            tx.uv.push(i.checked_sub(own).map_or([Vec2::ZERO; 3], |k| world_uvs[k]));
+        let p = world.vertices(i);
+        triangles.push(p);
+        let face = || [(p[1] - p[0]).cross(p[2] - p[0]).normalize_or_zero(); 3];
+        match world.model_of(i) {
+            None => {
+                let t = &desc.triangles[i];
+                material.push(t.material);
+                line.push(t.line);
+                if let Some(n) = normals_out.as_mut() {
+                    let nm = &normal_from_object[t.transform as usize];
+                    n.push(match desc.triangle_normals(t) {
+                        Some(vn) => vn.map(|v| (*nm * v).normalize_or_zero()),
+                        None => face(),
+                    });
+                }
+                if let Some(tx) = texturing.as_mut() {
+                    tx.texture.push(NO_TEXTURE);
+                    tx.uv.push([Vec2::ZERO; 3]);
+                }
+            }
+            Some((k, j)) => {
+                let model = &desc.models[k];
+                let mesh = &desc.meshes[model.mesh as usize];
+                let corners = mesh.triangles[j];
+                material.push(model.material);
+                line.push(model.line);
+                if let Some(n) = normals_out.as_mut() {
+                    let nm = &normal_from_object[model.transform as usize];
+                    n.push(match &mesh.normals {
+                        Some(vn) => corners.map(|v| (*nm * vn[v as usize]).normalize_or_zero()),
+                        None => face(),
+                    });
+                }
+                if let Some(tx) = texturing.as_mut() {
+                    tx.texture.push(model.texture);
+                    tx.uv.push(match &mesh.uvs {
+                        Some(uv) => corners.map(|v| uv[v as usize]),
+                        None => [Vec2::ZERO; 3],
+                    });
+                }
+            }
         }
     }
     for &i in &flat.sphere_order {
@@ -371,6 +429,20 @@ pub fn compile(desc: &SceneDesc, options: &CompileOptions) -> CompiledScene {
         material.push(desc.spheres[i].material);
         line.push(desc.spheres[i].line);
     }
+    // A bounding sphere per object, only for culling, over the arrays in leaf order.
+    let objects = if object_culling {
+        let leaf_order_objects: Vec<u32> = flat
+            .triangle_order
+            .iter()
+            .map(|&i| object_of(i as usize))
+            .chain(flat.sphere_order.iter().map(|&i| desc.spheres[i as usize].object))
+            .collect();
+        let leaf_sphere_bounds: Vec<Aabb> =
+            flat.sphere_order.iter().map(|&i| sphere_bounds[i as usize]).collect();
+        bounding_spheres(desc.objects.len(), &leaf_order_objects, &triangles, &leaf_sphere_bounds)
+    } else {
+        Vec::new()
+    };
 
     let mut lights: Vec<Light> = desc
         .lights

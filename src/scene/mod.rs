@@ -13,8 +13,8 @@ pub use error::{
     MAX_ECHO_CHARS, MAX_ERRORS, SceneError, SceneErrorKind, SceneErrors, Span, echo, echo_controls,
 };
 pub use parser::{
-    BYTES_PER_PRIMITIVE, Chunks, Limits, check_camera, parse_bytes, parse_chunked, parse_file,
-    parse_file_with, parse_str, parse_str_with,
+    BYTES_PER_PRIMITIVE, Chunks, Limits, check_camera, parse_bytes, parse_bytes_with, parse_chunked,
+    parse_file, parse_file_with, parse_str, parse_str_with,
 };
 
 use crate::model::Mesh;

@@ -112,8 +112,18 @@ pub fn parse_bytes(
     path: &Path,
     limits: &Limits,
 ) -> std::result::Result<SceneDesc, SceneErrors> {
+    parse_bytes_with(bytes, path, limits, default_threads())
+}
+
+/// [`parse_bytes`] on `threads` threads (the result is the same for any number).
+pub fn parse_bytes_with(
+    bytes: &[u8],
+    path: &Path,
+    limits: &Limits,
+    threads: usize,
+) -> std::result::Result<SceneDesc, SceneErrors> {
     let text = super::encoding::decode(bytes, path)?;
-    let mut desc = parse_str_with(&text, path, limits, default_threads())?;
+    let mut desc = parse_str_with(&text, path, limits, threads)?;
     let name =
         path.file_name().map_or_else(|| path.display().to_string(), |n| n.to_string_lossy().into_owned());
     desc.inputs.insert(0, InputFile::new(&name, bytes));

@@ -12,3 +12,4 @@ pub mod memory;
 pub mod pool;
 pub mod ray;
 pub mod rect;
+pub mod rss;
