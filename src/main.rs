@@ -213,6 +213,18 @@ fn is_bad_input(e: &anyhow::Error) -> bool {
 
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
+        Some(Command::Completions { shell }) => {
+            let mut script = Vec::new();
+            clap_complete::generate(shell, &mut Cli::command(), "rt", &mut script);
+            print_out(&String::from_utf8_lossy(&script))?;
+            Ok(())
+        }
+        Some(Command::Man) => {
+            let mut page = Vec::new();
+            clap_mangen::Man::new(Cli::command()).render(&mut page)?;
+            print_out(&String::from_utf8_lossy(&page))?;
+            Ok(())
+        }
         Some(Command::Diff(args)) => {
             use rt::compare::Gate;
             let d = rt::compare::diff_files(&args.a, &args.b, args.threshold, args.heatmap.as_deref())?;

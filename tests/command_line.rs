@@ -234,3 +234,140 @@ fn stats_json_carries_build_machine_scene_and_settings() {
     let file = std::fs::read_to_string(dir.0.join("s.json")).unwrap();
     assert!(file.starts_with("{\"rt\":{") && file.ends_with("}\n") && file.lines().count() == 1, "{file}");
 }
+
+/// The example commands of `rt --help`, `rt merge --help` and README.md: each `rt …` line of the
+/// help's examples and of the README's shell blocks, without its trailing `# comment`.
+fn example_commands() -> Vec<String> {
+    let mut commands = Vec::new();
+    for args in [&["--help"][..], &["merge", "--help"][..]] {
+        let help = out(&rt_in(Path::new("."), args));
+        let examples = help.split_once("Example").map(|(_, e)| e).unwrap_or_default();
+        commands.extend(examples.lines().map(str::trim).filter(|l| l.starts_with("rt ")).map(String::from));
+    }
+    let readme = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("README.md")).unwrap();
+    let mut in_shell = false;
+    for line in readme.lines() {
+        if line.starts_with("```") {
+            in_shell = line == "```sh";
+        } else if in_shell && line.starts_with("rt ") && !line.contains("[OPTIONS]") {
+            commands.push(line.to_string());
+        }
+    }
+    commands
+        .into_iter()
+        .map(|c| match c.find(" #") {
+            Some(i) => c[..i].trim_end().to_string(),
+            None => c,
+        })
+        .collect()
+}
+
+/// Splits a command line on spaces, keeping "double-quoted" words whole.
+fn words(command: &str) -> Vec<String> {
+    let mut words = Vec::new();
+    let (mut word, mut quoted, mut any) = (String::new(), false, false);
+    for c in command.chars() {
+        match c {
+            '"' => (quoted, any) = (!quoted, true),
+            ' ' if !quoted => {
+                if any {
+                    words.push(std::mem::take(&mut word));
+                }
+                any = false;
+            }
+            c => (word, any) = (word + &c.to_string(), true),
+        }
+    }
+    if any {
+        words.push(word);
+    }
+    words
+}
+
+fn copy_dir(from: &Path, to: &Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for entry in std::fs::read_dir(from).unwrap() {
+        let entry = entry.unwrap();
+        let target = to.join(entry.file_name());
+        if entry.file_type().unwrap().is_dir() {
+            copy_dir(&entry.path(), &target);
+        } else if !entry.file_name().to_string_lossy().ends_with(".png") || from.ends_with("assets") {
+            std::fs::copy(entry.path(), target).unwrap();
+        }
+    }
+}
+
+/// Every example command runs and succeeds, in a folder holding copies of scenes/ and the course
+/// scenes and a `scene.test` with four camera positions. So that the suite stays quick, shipped
+/// scenes render at a tenth of their size (`--scale 0.1`, or a tenth of a `--size` or `--scale`), benches
+/// take one repeat and a 20,000-triangle mesh; `--embree` examples run only in an Embree build.
+#[test]
+fn every_example_in_help_and_readme_runs() {
+    let dir = Scratch::new("examples");
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    copy_dir(&root.join("scenes"), &dir.0.join("scenes"));
+    copy_dir(&root.join("tests/conformance/scenes"), &dir.0.join("tests/conformance/scenes"));
+    let mut text = scene("640 480", "scene.png");
+    text.push_str(
+        "#camera 0 0 6 0 0 0 0 1 0 45\n#camera 3 0 4 0 0 0 0 1 0 45\n#camera 0 3 4 0 0 0 0 0 1 45\n",
+    );
+    dir.write("scene.test", &text);
+    // What the examples compare and merge.
+    for (args, what) in [
+        (&["-q", "-o", "a.png", "scene.test"][..], "a.png"),
+        (&["-q", "-o", "reference.png", "scene.test"][..], "reference.png"),
+    ] {
+        assert_eq!(rt_in(&dir.0, args).status.code(), Some(0), "{what}");
+    }
+    let commands = example_commands();
+    assert!(commands.len() >= 30, "found only {} examples: {commands:?}", commands.len());
+    for command in &commands {
+        let mut args = words(command);
+        assert_eq!(args.remove(0), "rt");
+        if args.iter().any(|a| a == "--embree") && !cfg!(feature = "embree") {
+            continue;
+        }
+        let redirect = args.iter().position(|a| a == ">").map(|i| {
+            let target = args.split_off(i);
+            Path::new(&target[1]).file_name().unwrap().to_owned()
+        });
+        let shipped = args.iter().any(|a| a.starts_with("scenes/") || a.starts_with("tests/"));
+        if args.first().map(String::as_str) == Some("bench") {
+            if !args.iter().any(|a| a == "--repeats") {
+                args.extend(["--repeats".to_string(), "1".to_string()]);
+            }
+            if let Some(i) = args.iter().position(|a| a == "--mesh") {
+                args[i + 1] = "20000".to_string();
+            }
+        } else if shipped && !["merge", "diff", "completions", "man"].contains(&args[0].as_str()) {
+            let size = args.iter().position(|a| a == "--size");
+            let scale = args.iter().position(|a| a == "--scale");
+            match (size, scale) {
+                (Some(i), _) => {
+                    for k in [i + 1, i + 2] {
+                        args[k] = (args[k].parse::<u32>().unwrap() / 10).to_string();
+                    }
+                }
+                (None, Some(i)) => args[i + 1] = (args[i + 1].parse::<f64>().unwrap() / 10.0).to_string(),
+                (None, None) => args.extend(["--scale".to_string(), "0.1".to_string()]),
+            }
+        }
+        if args.first().map(String::as_str) == Some("merge") {
+            for k in 1..=4 {
+                let band = format!("{k}/4");
+                assert_eq!(rt_in(&dir.0, &["-q", "--tile", &band, "scene.test"]).status.code(), Some(0));
+            }
+            // The shell's glob.
+            if let Some(i) = args.iter().position(|a| a.contains('*')) {
+                args.splice(i..=i, (1..=4).map(|k| format!("scene.part-{k}-of-4.png")));
+            }
+        }
+        let refs: Vec<&str> = args.iter().map(String::as_str).collect();
+        let o = rt_in(&dir.0, &refs);
+        assert_eq!(o.status.code(), Some(0), "`{command}` (run as {args:?}) failed:\n{}{}", out(&o), err(&o));
+        if let Some(name) = redirect {
+            assert!(!o.stdout.is_empty(), "`{command}` printed nothing");
+            std::fs::write(dir.0.join(name), &o.stdout).unwrap();
+        }
+    }
+}
