@@ -758,13 +758,10 @@ pub fn camera_file_name(path: &Path, n: u32) -> PathBuf {
     }
 }
 
-/// `compile` on the render's threads, without the 8-wide tree unless some ray kind is traced
-/// one ray at a time through it.
+/// `compile` on the render's threads, without the wide tree when the scalar engine, which
+/// reads only the binary one, traces the rays.
 fn compile_for_engine(compile: CompileOptions, options: &RenderOptions) -> CompileOptions {
-    let p = &options.packings;
-    let single = options.engine == Engine::Packet
-        && [p.primary, p.shadow, p.reflection].contains(&crate::trace::stream::Packing::Single);
-    CompileOptions { threads: options.threads, skip_wide_tree: !single, ..compile }
+    CompileOptions { threads: options.threads, skip_wide_tree: options.engine == Engine::Scalar, ..compile }
 }
 
 /// Parses, compiles and renders a scene file and writes its image (one per camera with

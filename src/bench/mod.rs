@@ -116,7 +116,7 @@ fn run_desc(
             bvh_quality: options.bvh,
             object_culling: options.object_culling,
             settings: crate::compile::Settings { intersection: options.intersection, ..Default::default() },
-            // Every packing is measured, single rays through the 8-wide tree too.
+            // Every engine is measured: the packet engine reads the wide tree.
             skip_wide_tree: false,
             threads: options.threads.max(1),
         },

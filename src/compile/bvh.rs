@@ -135,8 +135,14 @@ pub fn build(
     // Large groups of primitives with one centroid are built over as one box each.
     let units = Units::coincident(bounds);
     let build = || build_bvh2(units.as_ref().map_or(bounds, |u| &u.bounds), params);
-    // obvhs builds on the rayon pool it runs in: one of `threads` workers for this build.
-    let bvh2 = match rayon::ThreadPoolBuilder::new().num_threads(threads).build() {
+    // obvhs builds on the rayon pool it runs in: one of `threads` workers for this build. When
+    // no thread can be started, the calling thread is the pool's one worker.
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .thread_name(|i| format!("rt-build-{i}"))
+        .build()
+        .or_else(|_| rayon::ThreadPoolBuilder::new().num_threads(1).use_current_thread().build());
+    let bvh2 = match pool {
         Ok(pool) => pool.install(build),
         Err(_) => build(),
     };

@@ -120,8 +120,8 @@ pub struct CompiledScene {
     /// [`CompiledScene::look_through`], the camera it now looks through).
     pub settings: Settings,
     pub nodes: Vec<Node>,
-    /// The same tree collapsed to 8-wide nodes, for single-ray traversal of incoherent rays;
-    /// empty when compiled with [`CompileOptions::skip_wide_tree`].
+    /// The same tree collapsed to wide nodes, which the packet engine traverses (groups and
+    /// single rays); empty when compiled with [`CompileOptions::skip_wide_tree`].
     pub wide: Vec<WideNode>,
     /// Depth of the wide tree.
     pub wide_depth: usize,
@@ -189,8 +189,8 @@ pub struct CompileOptions {
     pub object_culling: bool,
     /// Everything that changes pixels: the triangle test, area-light samples, the camera.
     pub settings: Settings,
-    /// Leave out the 8-wide tree ([`CompiledScene::wide`] stays empty): only single-ray
-    /// traversal (`Packing::Single`) reads it. The renderer sets this when no ray kind uses it.
+    /// Leave out the wide tree ([`CompiledScene::wide`] stays empty): only the packet engine
+    /// reads it. The renderer sets this for the scalar engine.
     pub skip_wide_tree: bool,
     /// Threads of the BVH build; 0 means one per core.
     pub threads: usize,

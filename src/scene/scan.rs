@@ -45,14 +45,24 @@ pub(super) fn scan(text: &str, chunks: usize) -> Vec<Chunk> {
         return vec![scan_chunk(text, 0, text.len(), true)];
     }
     std::thread::scope(|s| {
+        // A chunk whose thread cannot be started is scanned here, after the others started.
         let handles: Vec<_> = bounds
             .windows(2)
             .map(|w| {
                 let (start, end) = (w[0], w[1]);
-                s.spawn(move || scan_chunk(text, start, end, true))
+                let spawned = std::thread::Builder::new()
+                    .name("rt-scan".to_string())
+                    .spawn_scoped(s, move || scan_chunk(text, start, end, true));
+                (start, end, spawned.ok())
             })
             .collect();
-        handles.into_iter().map(|h| h.join().expect("scene scanner panicked")).collect()
+        handles
+            .into_iter()
+            .map(|(start, end, h)| match h {
+                Some(h) => h.join().expect("scene scanner panicked"),
+                None => scan_chunk(text, start, end, true),
+            })
+            .collect()
     })
 }
 
