@@ -6,7 +6,7 @@ use libfuzzer_sys::fuzz_target;
 use rt::compile::{CompileOptions, compile};
 use rt::render::{Part, RenderOptions, render};
 use rt::scene::{Limits, parse_str};
-use rt::shade::camera::Tile;
+use rt::util::rect::PixelRect as Tile;
 use std::path::Path;
 
 fuzz_target!(|data: &[u8]| {
