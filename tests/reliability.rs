@@ -17,8 +17,10 @@ mod limited;
 
 const RT: &str = env!("CARGO_BIN_EXE_rt");
 
+/// Runs rt on (possibly hostile) input under the 2 GiB address-space limit and a time limit,
+/// failing the test on a crash or a timeout (see `limited`).
 fn rt(dir: &Path, args: &[&str]) -> Output {
-    Command::new(RT).args(args).current_dir(dir).stdin(Stdio::null()).output().unwrap()
+    limited::rt_limited(dir, args, 120)
 }
 
 fn stderr(o: &Output) -> String {

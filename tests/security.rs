@@ -10,31 +10,15 @@ use std::time::Duration;
 
 mod limited;
 
-const RT: &str = env!("CARGO_BIN_EXE_rt");
-
+/// Runs rt on (possibly hostile) input under the 2 GiB address-space limit and a time limit,
+/// failing the test on a crash or a timeout (see `limited`).
 fn rt(dir: &Path, args: &[&str]) -> Output {
-    Command::new(RT).args(args).current_dir(dir).stdin(Stdio::null()).output().unwrap()
+    limited::rt_limited(dir, args, 120)
 }
 
 /// Runs rt, failing the test (instead of hanging) if it takes over 20 s.
 fn rt_bounded(dir: &Path, args: &[&str]) -> Output {
-    let mut child = Command::new(RT)
-        .args(args)
-        .current_dir(dir)
-        .stdin(Stdio::null())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let start = std::time::Instant::now();
-    while child.try_wait().unwrap().is_none() {
-        if start.elapsed() > Duration::from_secs(20) {
-            let _ = child.kill();
-            panic!("rt {args:?} hangs");
-        }
-        std::thread::sleep(Duration::from_millis(10));
-    }
-    child.wait_with_output().unwrap()
+    limited::rt_limited(dir, args, 20)
 }
 
 fn stderr(o: &Output) -> String {
