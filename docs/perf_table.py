@@ -1,6 +1,7 @@
 #!/usr/bin/env python3
 """Turns `rt bench --json --embree` output (one JSON object per line, any number of files) into the
-Markdown tables of docs/performance.md: Mrays/s per ray kind and engine, and rt's ratios."""
+Markdown tables of docs/performance.md: Mrays/s per ray kind and engine, and rt's ratios to each
+Embree path measured in the same run (8- and 16-wide, robust and default mode)."""
 import json
 import sys
 
@@ -13,17 +14,25 @@ for path in sys.argv[1:]:
 def g(e, name):
     return e[name]["mrays_per_s"] if name in e else float("nan")
 
-print("| scene | threads | kind | rt-packet | rt-scalar | embree-1 | embree-8 incoherent | embree-8 coherent "
-      "| rt / embree-8 | rt / embree-1 | rt / scalar | agreement (strict) |")
-print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
+def other(e, width):
+    """The other Embree mode's best figure: default beside robust, or robust beside default."""
+    for mode in ("default", "robust"):
+        if f"embree-{mode}-{width}" in e:
+            return g(e, f"embree-{mode}-{width}")
+    return float("nan")
+
+print("| scene | threads | kind | rt-packet | rt-scalar | embree-1 | embree-8 | embree-16 | other-8 | other-16 "
+      "| rt / e8 | rt / e16 | rt / o8 | rt / o16 | rt / scalar | agreement (strict) |")
+print("| --- | --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | --- |")
 order = {"primary": 0, "shadow": 1, "reflection": 2}
 for (scene, threads, kind) in sorted(rows, key=lambda k: (k[0], k[1], order[k[2]])):
     e = rows[(scene, threads, kind)]
     rt = g(e, "rt-packet")
-    e8 = g(e, "embree-8")  # the faster of the two context flags
+    e8, e16 = g(e, "embree-8"), g(e, "embree-16")  # each the faster of the two context flags
+    o8, o16 = other(e, 8), other(e, 16)
     a = e["rt-packet"].get("agreement", float("nan")) * 100
     s = e["rt-packet"].get("strict_agreement", float("nan")) * 100
-    name = scene.replace("tests/conformance/scenes/", "")
+    name = scene.replace("tests/conformance/scenes/", "").replace("/tmp/big/", "")
     print(f"| {name} | {threads} | {kind} | {rt:.2f} | {g(e, 'rt-scalar'):.2f} | {g(e, 'embree-1'):.2f} "
-          f"| {g(e, 'embree-8-incoherent'):.2f} | {g(e, 'embree-8-coherent'):.2f} | {rt / e8:.2f} | "
-          f"{rt / g(e, 'embree-1'):.2f} | {rt / g(e, 'rt-scalar'):.2f} | {a:.4f}% ({s:.4f}%) |")
+          f"| {e8:.2f} | {e16:.2f} | {o8:.2f} | {o16:.2f} | {rt / e8:.2f} | {rt / e16:.2f} | {rt / o8:.2f} "
+          f"| {rt / o16:.2f} | {rt / g(e, 'rt-scalar'):.2f} | {a:.4f}% ({s:.4f}%) |")

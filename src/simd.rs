@@ -13,9 +13,11 @@ pub use wide::f64x4 as D4;
 pub use wide::i32x8 as I8;
 
 /// The instruction sets the packet kernels are compiled for. Every build runs [`Isa::V3`]; the
-/// same kernels are also compiled with AVX-512 enabled and picked at run time where the CPU has
-/// it (32 vector registers and mask registers for the same 8-wide arithmetic, so every lane's
-/// result is the same bit for bit).
+/// same kernels are also compiled with AVX-512 enabled (32 vector registers and mask registers for
+/// the same 8-wide arithmetic, so every lane's result is the same bit for bit), run where the CPU
+/// has it and `RT_ISA=avx512` asks for it. Not the default: it has not been measured to pay
+/// (docs/performance.md), and its code uses some 512-bit registers, which lower the clock of
+/// some Xeons.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Isa {
     /// AVX2 and FMA (x86-64-v3): the portable path.
@@ -25,13 +27,13 @@ pub enum Isa {
 }
 
 impl Isa {
-    /// The best instruction set this CPU runs, unless the environment variable `RT_ISA` is `v3`
-    /// (the portable path). Detected once.
+    /// The instruction set the packet kernels run: [`Isa::Avx512`] when the environment variable
+    /// `RT_ISA` is `avx512` and the CPU has it, else [`Isa::V3`]. Decided once.
     pub fn best() -> Isa {
         static BEST: std::sync::OnceLock<Isa> = std::sync::OnceLock::new();
         *BEST.get_or_init(|| {
-            let forced = std::env::var("RT_ISA").is_ok_and(|v| v.eq_ignore_ascii_case("v3"));
-            if !forced && Isa::Avx512.available() { Isa::Avx512 } else { Isa::V3 }
+            let asked = std::env::var("RT_ISA").is_ok_and(|v| v.eq_ignore_ascii_case("avx512"));
+            if asked && Isa::Avx512.available() { Isa::Avx512 } else { Isa::V3 }
         })
     }
 
