@@ -776,16 +776,7 @@ impl<'a> Scene<'a> {
         t_max: &[f32; LANES],
         coherent: bool,
     ) -> [Option<(u32, f32)>; LANES] {
-        let (mask, ray, any) = Self::make_packet(valid, org, dir, t_min, t_max);
-        if !any {
-            return [None; LANES];
-        }
-        let mut rayhit = Self::rayhit(ray);
-        let mut context = Self::context8(coherent);
-        // SAFETY: committed scene; `mask` is a 64-byte aligned int[8] of -1/0; `rayhit` is a
-        // 64-byte aligned, fully initialised RTCRayHit8 whose active lanes hold valid rays.
-        unsafe { ffi::rtcIntersect8(mask.0.as_ptr(), self.raw, &mut context, &mut rayhit) };
-        self.hits_of(&mask, &rayhit)
+        self.intersect_n(ffi::rtcIntersect8, (valid, org, dir, t_min, t_max), coherent)
     }
 
     /// 8-wide any-hit query, same layout and flags as [`Scene::intersect8`]. Inactive lanes
@@ -799,15 +790,7 @@ impl<'a> Scene<'a> {
         t_max: &[f32; LANES],
         coherent: bool,
     ) -> [bool; LANES] {
-        let (mask, mut ray, any) = Self::make_packet(valid, org, dir, t_min, t_max);
-        if !any {
-            return [false; LANES];
-        }
-        let mut context = Self::context8(coherent);
-        // SAFETY: committed scene; 64-byte aligned -1/0 mask; 64-byte aligned, fully
-        // initialised RTCRay8 whose active lanes hold valid rays.
-        unsafe { ffi::rtcOccluded8(mask.0.as_ptr(), self.raw, &mut context, &mut ray) };
-        std::array::from_fn(|lane| mask.0[lane] != 0 && ray.tfar[lane] == f32::NEG_INFINITY)
+        self.occluded_n(ffi::rtcOccluded8, (valid, org, dir, t_min, t_max), coherent)
     }
 
     /// [`Scene::intersect8`] with 16-wide packets (`rtcIntersect16`; Embree runs it natively
@@ -821,16 +804,7 @@ impl<'a> Scene<'a> {
         t_max: &[f32; 16],
         coherent: bool,
     ) -> [Option<(u32, f32)>; 16] {
-        let (mask, ray, any) = Self::make_packet(valid, org, dir, t_min, t_max);
-        if !any {
-            return [None; 16];
-        }
-        let mut rayhit = Self::rayhit(ray);
-        let mut context = Self::context8(coherent);
-        // SAFETY: committed scene; `mask` is a 64-byte aligned int[16] of -1/0; `rayhit` is a
-        // 64-byte aligned, fully initialised RTCRayHit16 whose active lanes hold valid rays.
-        unsafe { ffi::rtcIntersect16(mask.0.as_ptr(), self.raw, &mut context, &mut rayhit) };
-        self.hits_of(&mask, &rayhit)
+        self.intersect_n(ffi::rtcIntersect16, (valid, org, dir, t_min, t_max), coherent)
     }
 
     /// [`Scene::occluded8`] with 16-wide packets (`rtcOccluded16`).
@@ -843,17 +817,62 @@ impl<'a> Scene<'a> {
         t_max: &[f32; 16],
         coherent: bool,
     ) -> [bool; 16] {
+        self.occluded_n(ffi::rtcOccluded16, (valid, org, dir, t_min, t_max), coherent)
+    }
+
+    /// An N-wide closest-hit call through `call` (`rtcIntersect8` or `rtcIntersect16`, whose
+    /// packet is `N` wide).
+    fn intersect_n<const N: usize>(
+        &self,
+        call: unsafe extern "C" fn(
+            *const c_int,
+            ffi::RTCScene,
+            *mut ffi::RTCIntersectContext,
+            *mut ffi::RayHitPacket<N>,
+        ),
+        (valid, org, dir, t_min, t_max): Packet<'_, N>,
+        coherent: bool,
+    ) -> [Option<(u32, f32)>; N] {
+        let (mask, ray, any) = Self::make_packet(valid, org, dir, t_min, t_max);
+        if !any {
+            return [None; N];
+        }
+        let mut rayhit = Self::rayhit(ray);
+        let mut context = Self::context8(coherent);
+        // SAFETY: committed scene; `call` takes packets of `N` lanes; `mask` is a 64-byte aligned
+        // int[N] of -1/0; `rayhit` is a 64-byte aligned, fully initialised RTCRayHitN whose
+        // active lanes hold valid rays.
+        unsafe { call(mask.0.as_ptr(), self.raw, &mut context, &mut rayhit) };
+        self.hits_of(&mask, &rayhit)
+    }
+
+    /// An N-wide any-hit call through `call` (`rtcOccluded8` or `rtcOccluded16`).
+    fn occluded_n<const N: usize>(
+        &self,
+        call: unsafe extern "C" fn(
+            *const c_int,
+            ffi::RTCScene,
+            *mut ffi::RTCIntersectContext,
+            *mut ffi::RayPacket<N>,
+        ),
+        (valid, org, dir, t_min, t_max): Packet<'_, N>,
+        coherent: bool,
+    ) -> [bool; N] {
         let (mask, mut ray, any) = Self::make_packet(valid, org, dir, t_min, t_max);
         if !any {
-            return [false; 16];
+            return [false; N];
         }
         let mut context = Self::context8(coherent);
-        // SAFETY: committed scene; 64-byte aligned -1/0 mask; 64-byte aligned, fully
-        // initialised RTCRay16 whose active lanes hold valid rays.
-        unsafe { ffi::rtcOccluded16(mask.0.as_ptr(), self.raw, &mut context, &mut ray) };
+        // SAFETY: committed scene; `call` takes packets of `N` lanes; 64-byte aligned -1/0 mask;
+        // 64-byte aligned, fully initialised RTCRayN whose active lanes hold valid rays.
+        unsafe { call(mask.0.as_ptr(), self.raw, &mut context, &mut ray) };
         std::array::from_fn(|lane| mask.0[lane] != 0 && ray.tfar[lane] == f32::NEG_INFINITY)
     }
 }
+
+/// The SoA arrays of an N-wide call: `valid`, `org[axis]`, `dir[axis]`, `t_min`, `t_max`.
+type Packet<'a, const N: usize> =
+    (&'a [bool; N], &'a [[f32; N]; 3], &'a [[f32; N]; 3], &'a [f32; N], &'a [f32; N]);
 
 impl Drop for Scene<'_> {
     fn drop(&mut self) {
