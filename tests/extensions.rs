@@ -492,7 +492,8 @@ fn the_showcase_scenes_parse() {
 /// FNV-1a of the 8-bit image of each course scene, as rendered before the extension existed;
 /// the four scenes with spheres (scene4-diffuse, scene4-specular, scene5, scene6) re-pinned when
 /// the sphere test moved from unit-sphere space to the sphere's own scale (issue #16: rounding
-/// only, scene5 RMSE 0.011; every conformance figure unchanged to the shown digit).
+/// only, scene5 RMSE 0.011; every conformance figure unchanged to the shown digit), and scene6
+/// again when transforms were composed in f64 (RMSE 0.007, no pixel off by more than 16).
 const BEFORE: [(&str, u64); 10] = [
     ("scene1", 0x1c3b445dfd145060),
     ("scene2", 0x7e4b935ab8ec0985),
@@ -502,7 +503,7 @@ const BEFORE: [(&str, u64); 10] = [
     ("scene4-emission", 0x71fdcbcb8eb373db),
     ("scene4-specular", 0x8813d641c2cf06ea),
     ("scene5", 0x870d41be1bd2e523),
-    ("scene6", 0x0e4fea13069b0f02),
+    ("scene6", 0x5c8d46ef94e8f0fa),
     ("scene7", 0xfa214a69d48951c0),
 ];
 

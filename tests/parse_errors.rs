@@ -1,7 +1,7 @@
 //! The scene reader on bad and good input: every error names the file, the line, the command and
 //! what was expected; one parse reports every error it finds; good input is read as the format says.
 
-use glam::{Mat4, Vec3};
+use glam::{DMat4 as Mat4, DVec3, Vec3};
 use rt::scene::{
     DEFAULT_MAX_DEPTH, LightDesc, Limits, Material, SceneDesc, SceneErrors, parse_file, parse_str,
 };
@@ -360,8 +360,8 @@ fn long_rotation_axis_is_normalised() {
     // |axis|² overflows f32; the axis is still a good axis.
     let scene = good("rotate 0 0 1e30 90\nsphere 0 0 0 1");
     let m = scene.transforms[scene.spheres[0].transform as usize];
-    let x = m.transform_vector3(Vec3::X);
-    assert!((x - Vec3::Y).length() < 1e-6, "rotated x axis {x}");
+    let x = m.transform_vector3(DVec3::X);
+    assert!((x - DVec3::Y).length() < 1e-6, "rotated x axis {x}");
 }
 
 #[test]
@@ -606,7 +606,7 @@ fn defaults() {
     assert_eq!(
         scene.lights,
         [LightDesc::Point {
-            position: Vec3::new(1.0, 2.0, 3.0),
+            position: DVec3::new(1.0, 2.0, 3.0),
             color: Vec3::ONE,
             attenuation: Vec3::new(1.0, 0.0, 0.0),
         }]
@@ -640,13 +640,13 @@ fn attenuation_applies_to_later_point_lights() {
 #[test]
 fn transforms_right_multiply_in_opengl_order() {
     let scene = good(&format!("translate 1 2 3\nscale 2 2 2\n{TRIANGLE}tri 0 1 2"));
-    let t = Mat4::from_translation(Vec3::new(1.0, 2.0, 3.0));
-    let s = Mat4::from_scale(Vec3::splat(2.0));
+    let t = Mat4::from_translation(DVec3::new(1.0, 2.0, 3.0));
+    let s = Mat4::from_scale(DVec3::splat(2.0));
     let tri = scene.triangles[0];
     let m = scene.transforms[tri.transform as usize];
     assert_eq!(m, t * s);
     // Scale first, then translate: (1, 0, 0) goes to (3, 2, 3), not (4, 4, 6).
-    assert_eq!(m.transform_point3(Vec3::X), Vec3::new(3.0, 2.0, 3.0));
+    assert_eq!(m.transform_point3(DVec3::X), DVec3::new(3.0, 2.0, 3.0));
     // Geometry stays in object space.
     assert_eq!(scene.triangle_vertices(&tri), [Vec3::ZERO, Vec3::X, Vec3::Y]);
     assert_eq!(tri.line, 8);
@@ -658,9 +658,9 @@ fn push_and_pop_restore_the_matrix() {
         "translate 1 0 0\npushTransform\nscale 2 2 2\nsphere 0 0 0 1\npopTransform\nsphere 0 0 0 1\n\
          pushTransform\npushTransform\nrotate 0 1 0 90\npopTransform\npopTransform\nsphere 0 0 0 1",
     );
-    let t = Mat4::from_translation(Vec3::X);
+    let t = Mat4::from_translation(DVec3::X);
     let m = |i: usize| scene.transforms[scene.spheres[i].transform as usize];
-    assert_eq!(m(0), t * Mat4::from_scale(Vec3::splat(2.0)));
+    assert_eq!(m(0), t * Mat4::from_scale(DVec3::splat(2.0)));
     assert_eq!(m(1), t);
     assert_eq!(m(2), t);
     assert_eq!(scene.transforms[0], Mat4::IDENTITY);

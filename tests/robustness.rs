@@ -66,6 +66,11 @@ fn header(eye: Vec3, center: Vec3, fovy: f32, size: (u32, u32)) -> String {
     )
 }
 
+/// World point `p` in the render space of `scene` (world − origin, as the compiler rounds it).
+fn in_render(scene: &CompiledScene, p: Vec3) -> Vec3 {
+    (p.as_dvec3() - scene.origin).as_vec3()
+}
+
 /// Every path's answers for `rays`, checked against the scalar oracle (same primitive, same `t`
 /// bits) and returned as the scalar closest hits.
 fn all_paths(scene: &CompiledScene, rays: &[Ray]) -> Vec<Hit> {
@@ -132,8 +137,10 @@ fn closed_mesh_has_no_leaks_at_vertices_and_edges() {
     for (c, r) in [(Vec3::ZERO, 1.0), (Vec3::new(1e3, -2e3, 5e2), 3.0), (Vec3::new(0.3, 0.1, -0.2), 1e-3)] {
         let (mesh, v, t) = uv_sphere(c, r, 24, 48);
         let text = header(c + Vec3::new(0.0, 0.0, 5.0 * r), c, 45.0, (8, 8)) + &mesh;
-        let rays = mesh_rays(c, r, &v, &t, 3);
         let wt = compile_with(&text, Intersection::Watertight);
+        // Aimed at the vertices as stored, in render space.
+        let v: Vec<Vec3> = v.iter().map(|&p| in_render(&wt, p)).collect();
+        let rays = mesh_rays(in_render(&wt, c), r, &v, &t, 3);
         let hits = all_paths(&wt, &rays);
         let leaks = hits.iter().filter(|h| !h.is_hit()).count();
         assert_eq!(leaks, 0, "watertight: {leaks} of {} rays leak at centre {c} radius {r}", rays.len());
@@ -160,7 +167,7 @@ fn camera_inside_a_closed_mesh_sees_only_the_mesh() {
         // And random rays from random points inside, in every direction.
         let mut rng = Pcg::new(9);
         for _ in 0..20_000 {
-            let o = c + rng.direction() * rng.range(0.0, 1.9);
+            let o = in_render(&scene, c) + rng.direction() * rng.range(0.0, 1.9);
             rays.push(Ray { origin: o, dir: rng.direction(), t_min: 0.0, t_max: f32::INFINITY });
         }
         let leaks = all_paths(&scene, &rays).iter().filter(|h| !h.is_hit()).count();
@@ -247,6 +254,61 @@ fn scaled_and_translated_scenes_render_the_same() {
             assert!(c.rmse < 4.0 && c.over_fraction() < 0.01, "scale {s:e} offset {d}: {c:?}");
         }
     }
+}
+
+/// scene6 moved by `d` (camera, lights and geometry together: a `translate` before everything,
+/// which carries the lights too, and the camera's eye and centre moved by `d`).
+fn scene6_moved(d: DVec3) -> String {
+    let text = scene_text("scene6");
+    let mut out = String::new();
+    for line in text.lines() {
+        let words: Vec<&str> = line.split_whitespace().collect();
+        if words.first() == Some(&"camera") {
+            let v: Vec<f64> = words[1..].iter().map(|w| w.parse().unwrap()).collect();
+            let (eye, center) = (DVec3::new(v[0], v[1], v[2]) + d, DVec3::new(v[3], v[4], v[5]) + d);
+            // The camera's numbers are read as f32: the moves below keep them exact.
+            assert_eq!(eye.as_vec3().as_dvec3(), eye, "eye {eye} is not an f32");
+            assert_eq!(center.as_vec3().as_dvec3(), center, "center {center} is not an f32");
+            out += &format!(
+                "camera {} {} {} {} {} {} {}\ntranslate {} {} {}\n",
+                eye.x,
+                eye.y,
+                eye.z,
+                center.x,
+                center.y,
+                center.z,
+                words[7..].join(" "),
+                d.x,
+                d.y,
+                d.z
+            );
+        } else {
+            out += line;
+            out += "\n";
+        }
+    }
+    out
+}
+
+#[test]
+fn scene6_moved_far_from_the_origin_renders_the_same() {
+    // Targets of issue #16: under 0.1 % of pixels off by more than 16 for moves up to 1e5, under
+    // 0.5 % at 1e6 (before render space
+    // was relative to the camera, for these moves: 0.019 %, 0.16 %, 1.6 %, 9.2 %).
+    let reference = render_rgb8(&compile_text(&scene_text("scene6")), Engine::Packet, 2);
+    let mut report = Vec::new();
+    for (s, limit) in [(1e3, 0.001), (1e4, 0.001), (1e5, 0.001), (1e6, 0.005)] {
+        // Integer components (exact in f32), not multiples of the origin's grid.
+        let d = DVec3::new(1.0, -0.7, 0.3) * s + DVec3::new(7.0, 3.0, -5.0);
+        let scene = compile_text(&scene6_moved(d));
+        for (engine, threads) in [(Engine::Packet, 2), (Engine::Scalar, 1)] {
+            let image = render_rgb8(&scene, engine, threads);
+            let c = rt::compare::compare(&reference, &image, scene.width, scene.height, 16, false);
+            report.push(format!("{s:e} {engine:?}: {:.3}% (rmse {:.3})", 100.0 * c.over_fraction(), c.rmse));
+            assert!(c.over_fraction() < limit, "moved by {d}: {engine:?}: {c:?}");
+        }
+    }
+    eprintln!("scene6 moved, pixels over 16: {}", report.join(", "));
 }
 
 /// A scene from `body`, with a camera that does not matter.

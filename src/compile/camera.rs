@@ -33,6 +33,13 @@ impl Camera {
         Camera { eye: c.eye, u, v, w, tan_half_fov: (tan_x, tan_y), width, height }
     }
 
+    /// The camera with its eye in render space (world − `origin`, from `f64`): see
+    /// [`crate::compile::render_origin`].
+    pub fn moved_by(mut self, origin: glam::DVec3) -> Camera {
+        self.eye = (self.eye.as_dvec3() - origin).as_vec3();
+        self
+    }
+
     /// The normalised direction of the ray through image point (x, y), in pixels from the top left
     /// corner (pixel centres at i + 0.5).
     #[inline]

@@ -21,7 +21,7 @@ pub use soa::{Intersection, SphereSoa, TriangleSoa};
 
 use crate::scene::{CameraDesc, DEFAULT_AREA_SAMPLES, LightDesc, Material, Optics, SceneDesc};
 use crate::texture::Texture;
-use glam::{Affine3A, Mat3, Vec2, Vec3};
+use glam::{Affine3A, DMat3, DMat4, DVec3, Mat3, Vec2, Vec3};
 use obvhs::aabb::Aabb;
 use std::time::{Duration, Instant};
 
@@ -93,6 +93,10 @@ impl Texturing {
 
 /// The compiled scene: everything rendering reads, nothing it does not.
 pub struct CompiledScene {
+    /// The world position of render space's origin: every position here (vertices, spheres,
+    /// lights, the camera's eye, and so every ray) is `world − origin`, rounded once from `f64`.
+    /// See [`render_origin`].
+    pub origin: DVec3,
     pub width: u32,
     pub height: u32,
     pub max_depth: u32,
@@ -167,7 +171,7 @@ impl CompiledScene {
     /// Looks through another camera of the same scene (`--all-cameras` renders each camera
     /// position from one compiled scene); [`CompiledScene::settings`] records it.
     pub fn look_through(&mut self, camera: CameraDesc) {
-        self.camera = Camera::new(&camera, self.width, self.height);
+        self.camera = Camera::new(&camera, self.width, self.height).moved_by(self.origin);
         self.settings.camera = Some(camera);
     }
 
@@ -250,6 +254,10 @@ fn bounding_spheres(
 /// in leaf order) rather than keep a third copy of every vertex.
 struct WorldTriangles<'a> {
     desc: &'a SceneDesc,
+    /// `render_from_object` of each transform (world − origin, in f64), and whether it is the
+    /// identity (then points are copied, not transformed).
+    render_from_object: Vec<DMat4>,
+    identity: Vec<bool>,
     /// World-space positions of each model's mesh.
     model_positions: Vec<Vec<Vec3>>,
     /// Index of each model's first triangle, then the number of triangles.
@@ -257,13 +265,23 @@ struct WorldTriangles<'a> {
 }
 
 impl<'a> WorldTriangles<'a> {
-    fn new(desc: &'a SceneDesc) -> Self {
-        let model_positions = desc
+    fn new(desc: &'a SceneDesc, origin: DVec3) -> Self {
+        let render_from_object: Vec<DMat4> =
+            desc.transforms.iter().map(|m| DMat4::from_translation(-origin) * *m).collect();
+        let identity = render_from_object.iter().map(|m| *m == DMat4::IDENTITY).collect();
+        let mut world = WorldTriangles {
+            desc,
+            render_from_object,
+            identity,
+            model_positions: Vec::new(),
+            model_start: Vec::new(),
+        };
+        world.model_positions = desc
             .models
             .iter()
             .map(|model| {
-                let m = desc.transforms[model.transform as usize];
-                desc.meshes[model.mesh as usize].positions.iter().map(|&p| m.transform_point3(p)).collect()
+                let positions = &desc.meshes[model.mesh as usize].positions;
+                positions.iter().map(|&p| world.place(model.transform, p)).collect()
             })
             .collect();
         let mut model_start = vec![desc.triangles.len()];
@@ -271,7 +289,18 @@ impl<'a> WorldTriangles<'a> {
             let last = *model_start.last().expect("starts with the scene's own triangles");
             model_start.push(last + desc.meshes[model.mesh as usize].triangles.len());
         }
-        WorldTriangles { desc, model_positions, model_start }
+        world.model_start = model_start;
+        world
+    }
+
+    /// Object-space point `p` under transform `k`, in render space, rounded once from `f64`.
+    #[inline]
+    fn place(&self, k: u32, p: Vec3) -> Vec3 {
+        if self.identity[k as usize] {
+            p
+        } else {
+            self.render_from_object[k as usize].transform_point3(p.as_dvec3()).as_vec3()
+        }
     }
 
     fn len(&self) -> usize {
@@ -288,15 +317,14 @@ impl<'a> WorldTriangles<'a> {
         Some((k, i - self.model_start[k]))
     }
 
-    /// The world-space vertices of triangle `i`.
+    /// The vertices of triangle `i` in render space (world − origin).
     #[inline]
     fn vertices(&self, i: usize) -> [Vec3; 3] {
         let desc = self.desc;
         match self.model_of(i) {
             None => {
                 let t = &desc.triangles[i];
-                let m = desc.transforms[t.transform as usize];
-                desc.triangle_vertices(t).map(|p| m.transform_point3(p))
+                desc.triangle_vertices(t).map(|p| self.place(t.transform, p))
             }
             Some((k, j)) => {
                 let mesh = &desc.meshes[desc.models[k].mesh as usize];
@@ -306,17 +334,81 @@ impl<'a> WorldTriangles<'a> {
     }
 }
 
+/// The world position of render space's origin. `E` is the largest extent of the box around the
+/// geometry, the lights' positions and the eye, `G = 2^⌈log₂ E⌉`. A scene whose box lies within
+/// `2G` of the world origin on every axis (every course scene) keeps the origin 0: its world
+/// coordinates are already that small, and none changes. Any other gets the camera's eye rounded
+/// to a multiple of `G`: every stored coordinate is then less than `E + G/2 < 2G` from 0, so the
+/// scene keeps the precision of its size wherever it sits (pbrt-v4 renders in camera-world space
+/// for the same reason), and a move by a multiple of `G` moves the origin by exactly as much.
+pub fn render_origin(desc: &SceneDesc, eye: DVec3) -> DVec3 {
+    // Object-space boxes per transform, then their corners in world space, in f64.
+    let mut boxes = vec![(Vec3::INFINITY, Vec3::NEG_INFINITY); desc.transforms.len()];
+    let mut add = |k: u32, lo: Vec3, hi: Vec3| {
+        let b = &mut boxes[k as usize];
+        *b = (b.0.min(lo), b.1.max(hi));
+    };
+    for t in &desc.triangles {
+        for v in desc.triangle_vertices(t) {
+            add(t.transform, v, v);
+        }
+    }
+    for m in &desc.models {
+        for &v in &desc.meshes[m.mesh as usize].positions {
+            add(m.transform, v, v);
+        }
+    }
+    for s in &desc.spheres {
+        add(s.transform, s.center - Vec3::splat(s.radius), s.center + Vec3::splat(s.radius));
+    }
+    let (mut lo, mut hi) = (eye, eye);
+    let mut extend = |p: DVec3| {
+        lo = lo.min(p);
+        hi = hi.max(p);
+    };
+    for (m, (blo, bhi)) in desc.transforms.iter().zip(&boxes) {
+        if blo.x <= bhi.x {
+            for k in 0..8 {
+                let pick = |bit: usize, a: f32, b: f32| f64::from(if k & bit == 0 { a } else { b });
+                let corner = DVec3::new(pick(1, blo.x, bhi.x), pick(2, blo.y, bhi.y), pick(4, blo.z, bhi.z));
+                extend(m.transform_point3(corner));
+            }
+        }
+    }
+    for l in &desc.lights {
+        if let LightDesc::Point { position, .. } = l {
+            extend(*position);
+        }
+    }
+    for a in &desc.area_lights {
+        extend(a.center);
+    }
+    let extent = (hi - lo).max_element();
+    if !(extent > 0.0 && extent.is_finite()) {
+        return DVec3::ZERO;
+    }
+    let g = 2f64.powi(extent.log2().ceil() as i32);
+    if lo.abs().max(hi.abs()).max_element() <= 2.0 * g {
+        // World coordinates are already within the bound a moved origin would give.
+        return DVec3::ZERO;
+    }
+    let origin = (eye / g).round() * g;
+    if origin.is_finite() { origin } else { DVec3::ZERO }
+}
+
 /// Compiles a parsed scene.
 pub fn compile(desc: &SceneDesc, options: &CompileOptions) -> CompiledScene {
     let start = Instant::now();
     let settings = options.settings;
-    let camera = Camera::new(&settings.camera.unwrap_or(desc.camera), desc.width, desc.height);
+    let camera_desc = settings.camera.unwrap_or(desc.camera);
+    let origin = render_origin(desc, camera_desc.eye.as_dvec3());
+    let camera = Camera::new(&camera_desc, desc.width, desc.height).moved_by(origin);
     let normal_from_object: Vec<Mat3> =
-        desc.transforms.iter().map(|m| Mat3::from_mat4(*m).inverse().transpose()).collect();
+        desc.transforms.iter().map(|m| DMat3::from_mat4(*m).inverse().transpose().as_mat3()).collect();
     let vertex_normals = desc.triangles.iter().any(|t| t.smooth)
         || desc.models.iter().any(|m| desc.meshes[m.mesh as usize].normals.is_some());
     let textured = !desc.models.is_empty();
-    let world = WorldTriangles::new(desc);
+    let world = WorldTriangles::new(desc, origin);
     let n_tri = world.len();
 
     // Spheres as centre, map and radius (in f64, rounded once); world bounds from the rows of
@@ -324,7 +416,7 @@ pub fn compile(desc: &SceneDesc, options: &CompileOptions) -> CompiledScene {
     let mut unit_maps = Vec::with_capacity(desc.spheres.len());
     let mut sphere_bounds = Vec::with_capacity(desc.spheres.len());
     for s in &desc.spheres {
-        let m = glam::DAffine3::from_mat4(desc.transforms[s.transform as usize].as_dmat4());
+        let m = glam::DAffine3::from_mat4(world.render_from_object[s.transform as usize]);
         let world_from_unit = m
             * glam::DAffine3::from_translation(s.center.as_dvec3())
             * glam::DAffine3::from_scale(glam::DVec3::splat(f64::from(s.radius)));
@@ -452,12 +544,12 @@ pub fn compile(desc: &SceneDesc, options: &CompileOptions) -> CompiledScene {
                 Light::Directional { direction: direction.as_dvec3().normalize().as_vec3(), color }
             }
             LightDesc::Point { position, color, attenuation } => {
-                Light::Point { position, color, attenuation }
+                Light::Point { position: (position - origin).as_vec3(), color, attenuation }
             }
         })
         .collect();
     lights.extend(desc.area_lights.iter().map(|a| Light::Area {
-        center: a.center,
+        center: (a.center - origin).as_vec3(),
         radius: a.radius,
         color: a.color,
         attenuation: a.attenuation,
@@ -478,6 +570,7 @@ pub fn compile(desc: &SceneDesc, options: &CompileOptions) -> CompiledScene {
     };
     let bvh_depth = bvh::depth(&flat.nodes);
     CompiledScene {
+        origin,
         width: desc.width,
         height: desc.height,
         max_depth: desc.max_depth,

@@ -19,7 +19,7 @@ pub use parser::{
 
 use crate::model::Mesh;
 use crate::texture::Texture;
-use glam::{Mat4, Vec3};
+use glam::{DMat4, DVec3, Vec3};
 use std::path::PathBuf;
 
 /// Default recursion depth of the course format: a ray tree of 5 levels (the primary ray and up to 4
@@ -107,7 +107,8 @@ pub const DEFAULT_AREA_SAMPLES: u32 = 16;
 /// then. The 4-parameter form is a white light (colour 1 1 1).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct AreaLightDesc {
-    pub center: Vec3,
+    /// World space, in `f64` (the compiler stores it relative to the camera).
+    pub center: DVec3,
     pub radius: f32,
     pub color: Vec3,
     pub attenuation: Vec3,
@@ -161,7 +162,8 @@ pub enum LightDesc {
     /// `directional x y z r g b`: `direction` points toward the light (not normalised yet).
     Directional { direction: Vec3, color: Vec3 },
     /// `point x y z r g b` with the `attenuation` (constant, linear, quadratic) current then.
-    Point { position: Vec3, color: Vec3, attenuation: Vec3 },
+    /// `position` is in world space, in `f64` (the compiler stores it relative to the camera).
+    Point { position: DVec3, color: Vec3, attenuation: Vec3 },
 }
 
 /// An object: the primitives declared under one transform between push/pop (or one sphere, or one
@@ -193,8 +195,9 @@ pub struct SceneDesc {
     pub vertices: Vec<Vec3>,
     /// `vertexnormal` positions and normals in object space, in file order.
     pub vertex_normals: Vec<(Vec3, Vec3)>,
-    /// `world_from_object` matrices; index 0 is the identity.
-    pub transforms: Vec<Mat4>,
+    /// `world_from_object` matrices, composed in `f64` from the file's numbers read as `f64`;
+    /// index 0 is the identity.
+    pub transforms: Vec<DMat4>,
     pub materials: Vec<Material>,
     pub objects: Vec<ObjectDesc>,
     pub triangles: Vec<TriangleDesc>,

@@ -19,7 +19,7 @@ use super::{
 use crate::model::Mesh;
 use crate::texture::Texture;
 use crate::util::fs::{human_bytes, read_regular};
-use glam::{DVec3, Mat4, Vec3};
+use glam::{DMat4, DVec3, Vec3};
 use std::collections::HashMap;
 use std::num::IntErrorKind;
 use std::path::{Path, PathBuf};
@@ -197,7 +197,7 @@ fn default_threads() -> usize {
 /// transform list.
 #[derive(Clone, Copy)]
 struct StackEntry {
-    matrix: Mat4,
+    matrix: DMat4,
     index: Option<u32>,
 }
 
@@ -217,7 +217,7 @@ struct Parser {
     vertices: Vec<Vec3>,
     vertex_normals: Vec<(Vec3, Vec3)>,
     stack: Vec<StackEntry>,
-    transforms: Vec<Mat4>,
+    transforms: Vec<DMat4>,
     material: Material,
     material_index: Option<u32>,
     materials: Vec<Material>,
@@ -279,8 +279,8 @@ impl Parser {
             cameras: Vec::new(),
             vertices: Vec::new(),
             vertex_normals: Vec::new(),
-            stack: vec![StackEntry { matrix: Mat4::IDENTITY, index: Some(0) }],
-            transforms: vec![Mat4::IDENTITY],
+            stack: vec![StackEntry { matrix: DMat4::IDENTITY, index: Some(0) }],
+            transforms: vec![DMat4::IDENTITY],
             material: Material::default(),
             material_index: None,
             materials: Vec::new(),
@@ -486,26 +486,28 @@ impl Parser {
     fn transform_command(&mut self, command: &str, args: &[&str], signature: &'static str) -> KindResult<()> {
         match command {
             "translate" => {
-                let [x, y, z] = numbers(args, signature)?;
-                self.multiply(Mat4::from_translation(Vec3::new(x, y, z)));
+                let [x, y, z] = numbers64(args, signature)?;
+                self.multiply(DMat4::from_translation(DVec3::new(x, y, z)));
             }
             "rotate" => {
-                let [x, y, z, deg] = numbers(args, signature)?;
-                // In f64 so that a long but finite axis (1e30 0 0) does not overflow to infinity.
-                let axis = DVec3::new(f64::from(x), f64::from(y), f64::from(z));
+                let [x, y, z, deg] = numbers64(args, signature)?;
+                // In f64 (as every transform) so that a long but finite axis (1e30 0 0) does not
+                // overflow to infinity.
+                let axis = DVec3::new(x, y, z);
                 let length = axis.length();
                 if length == 0.0 {
+                    let [x, y, z] = [x, y, z].map(|v| v as f32);
                     return Err(invalid(format!("rotation axis must not be zero, found {x} {y} {z}")));
                 }
-                let axis = (axis / length).as_vec3();
-                self.multiply(Mat4::from_axis_angle(axis, deg.to_radians()));
+                self.multiply(DMat4::from_axis_angle(axis / length, deg.to_radians()));
             }
             "scale" => {
-                let [x, y, z] = numbers(args, signature)?;
+                let [x, y, z] = numbers64(args, signature)?;
                 if x == 0.0 || y == 0.0 || z == 0.0 {
+                    let [x, y, z] = [x, y, z].map(|v| v as f32);
                     return Err(invalid(format!("scale factors must be non-zero, found {x} {y} {z}")));
                 }
-                self.multiply(Mat4::from_scale(Vec3::new(x, y, z)));
+                self.multiply(DMat4::from_scale(DVec3::new(x, y, z)));
             }
             "pushTransform" => {
                 // Push even when the line has stray parameters, so the later popTransform matches.
@@ -537,7 +539,8 @@ impl Parser {
         match command {
             "directional" => {
                 let [x, y, z, r, g, b] = numbers(args, signature)?;
-                let direction = self.top().transform_vector3(Vec3::new(x, y, z));
+                let direction =
+                    self.top().transform_vector3(DVec3::new(x.into(), y.into(), z.into())).as_vec3();
                 // In f64: the squared length of a finite f32 vector can overflow f32.
                 let length = direction.as_dvec3().length();
                 if !direction.is_finite() {
@@ -554,11 +557,11 @@ impl Parser {
             }
             "point" => {
                 let [x, y, z, r, g, b] = numbers(args, signature)?;
-                let position = self.top().transform_point3(Vec3::new(x, y, z));
-                if !position.is_finite() {
+                let position = self.top().transform_point3(position64(args, [x, y, z]));
+                if !position.as_vec3().is_finite() {
                     return Err(invalid(format!(
                         "light position {x} {y} {z} is not finite under the current transform ({})",
-                        triple(position)
+                        triple(position.as_vec3())
                     )));
                 }
                 let color = colour(r, g, b)?;
@@ -591,14 +594,14 @@ impl Parser {
                 if v[3] <= 0.0 {
                     return Err(invalid(format!("radius must be positive, found {}", v[3])));
                 }
-                let center = self.top().transform_point3(Vec3::new(v[0], v[1], v[2]));
-                if !center.is_finite() {
+                let center = self.top().transform_point3(position64(args, [v[0], v[1], v[2]]));
+                if !center.as_vec3().is_finite() {
                     return Err(invalid(format!(
                         "light centre {} {} {} is not finite under the current transform ({})",
                         v[0],
                         v[1],
                         v[2],
-                        triple(center)
+                        triple(center.as_vec3())
                     )));
                 }
                 let color = colour(v[4], v[5], v[6])?;
@@ -700,12 +703,12 @@ impl Parser {
         Ok(())
     }
 
-    fn top(&self) -> Mat4 {
+    fn top(&self) -> DMat4 {
         self.stack.last().expect("the stack always holds the base matrix").matrix
     }
 
     /// Right-multiplies the top of the stack, as OpenGL does.
-    fn multiply(&mut self, m: Mat4) {
+    fn multiply(&mut self, m: DMat4) {
         let top = self.stack.last_mut().expect("the stack always holds the base matrix");
         top.matrix *= m;
         top.index = None;
@@ -1009,6 +1012,27 @@ fn numbers<const N: usize>(args: &[&str], signature: &'static str) -> KindResult
         }
     }
     Ok(values)
+}
+
+/// [`numbers`] read as `f64` (for transforms, which are composed in `f64`): the same checks and
+/// messages, a value being too large when it is too large for `f32`.
+fn numbers64<const N: usize>(args: &[&str], signature: &'static str) -> KindResult<[f64; N]> {
+    let checked: [f32; N] = numbers(args, signature)?;
+    let tokens: [&str; N] = count(args, signature)?;
+    let mut values = checked.map(f64::from);
+    for (value, text) in values.iter_mut().zip(tokens) {
+        if let Ok(parsed) = text.parse::<f64>() {
+            *value = parsed;
+        }
+    }
+    Ok(values)
+}
+
+/// The first three parameters as `f64` (a light's position), given that [`numbers`] accepted
+/// them as `xyz`.
+fn position64(args: &[&str], xyz: [f32; 3]) -> DVec3 {
+    let at = |i: usize| args[i].parse::<f64>().unwrap_or(f64::from(xyz[i]));
+    DVec3::new(at(0), at(1), at(2))
 }
 
 /// The error of parameter `i` (0-based), `text`, that is not a finite number (`parsed` is what
