@@ -254,10 +254,11 @@ fn bounding_spheres(
 /// in leaf order) rather than keep a third copy of every vertex.
 struct WorldTriangles<'a> {
     desc: &'a SceneDesc,
-    /// `render_from_object` of each transform (world − origin, in f64), and whether it is the
-    /// identity (then points are copied, not transformed).
+    /// `render_from_object` of each transform (world − origin, in f64).
     render_from_object: Vec<DMat4>,
-    identity: Vec<bool>,
+    /// How each transform places a point: the same result as `render_from_object` in `f64`
+    /// rounded once, by the cheapest exact means.
+    placement: Vec<Placement>,
     /// World-space positions of each model's mesh.
     model_positions: Vec<Vec<Vec3>>,
     /// Index of each model's first triangle, then the number of triangles.
@@ -268,11 +269,11 @@ impl<'a> WorldTriangles<'a> {
     fn new(desc: &'a SceneDesc, origin: DVec3) -> Self {
         let render_from_object: Vec<DMat4> =
             desc.transforms.iter().map(|m| DMat4::from_translation(-origin) * *m).collect();
-        let identity = render_from_object.iter().map(|m| *m == DMat4::IDENTITY).collect();
+        let placement = render_from_object.iter().map(Placement::of).collect();
         let mut world = WorldTriangles {
             desc,
             render_from_object,
-            identity,
+            placement,
             model_positions: Vec::new(),
             model_start: Vec::new(),
         };
@@ -296,10 +297,10 @@ impl<'a> WorldTriangles<'a> {
     /// Object-space point `p` under transform `k`, in render space, rounded once from `f64`.
     #[inline]
     fn place(&self, k: u32, p: Vec3) -> Vec3 {
-        if self.identity[k as usize] {
-            p
-        } else {
-            self.render_from_object[k as usize].transform_point3(p.as_dvec3()).as_vec3()
+        match &self.placement[k as usize] {
+            Placement::Identity => p,
+            Placement::Translate(t) => p + *t,
+            Placement::General(m) => m.transform_point3(p.as_dvec3()).as_vec3(),
         }
     }
 
@@ -330,6 +331,31 @@ impl<'a> WorldTriangles<'a> {
                 let mesh = &desc.meshes[desc.models[k].mesh as usize];
                 mesh.triangles[j].map(|v| self.model_positions[k][v as usize])
             }
+        }
+    }
+}
+
+/// How a transform maps an object-space `f32` point into render space, exactly as the `f64`
+/// product rounded once.
+enum Placement {
+    Identity,
+    /// A translation by an `f32` vector: `p + t` in `f32` is correctly rounded, as `f64` would be.
+    Translate(Vec3),
+    General(glam::DAffine3),
+}
+
+impl Placement {
+    fn of(m: &DMat4) -> Placement {
+        let affine = glam::DAffine3::from_mat4(*m);
+        let t = affine.translation;
+        if affine.matrix3 != DMat3::IDENTITY {
+            Placement::General(affine)
+        } else if t == DVec3::ZERO {
+            Placement::Identity
+        } else if t.as_vec3().as_dvec3() == t {
+            Placement::Translate(t.as_vec3())
+        } else {
+            Placement::General(affine)
         }
     }
 }
