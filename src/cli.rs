@@ -89,11 +89,15 @@ pub struct Cli {
 
 #[derive(Subcommand, Debug)]
 pub enum Command {
-    /// Trace each ray kind of a scene with each engine and report Mrays/s.
+    /// Trace each ray kind of a scene with each engine and report Mrays/s. The rays are those of
+    /// the first bounce only: primary rays (one per pixel centre), shadow rays (from each primary
+    /// hit to each light, an area light's centre) and reflection rays (one mirror ray from each primary hit); deeper
+    /// bounces, area-light samples and --spp are not part of it.
     Bench(BenchArgs),
     /// Assemble partial images (from --tile or --crop) into the full image.
     Merge(MergeArgs),
     /// Compare image A with reference B: RMSE, PSNR, relative MSE, share of pixels over a threshold.
+    /// Reads PNG, PPM, JPEG, EXR and PFM (a float image as its 8-bit image, as rt writes PNG).
     /// With --max-rmse, --max-share-over or --min-psnr: exit status 1 when a limit is exceeded,
     /// 0 otherwise; 2 for usage and I/O errors.
     Diff(DiffArgs),
@@ -157,8 +161,8 @@ fn parse_share_over(s: &str) -> Result<(u8, f64), String> {
 /// Options shared by rendering and benchmarking.
 #[derive(Args, Debug, Clone)]
 pub struct TraceArgs {
-    /// Worker threads (default: one per core).
-    #[arg(long, short = 't')]
+    /// Worker threads, 1 or more (default: one per core; more than 256 run as 256).
+    #[arg(long, short = 't', value_parser = parse_at_least_one)]
     pub threads: Option<usize>,
     /// BVH build preset of obvhs.
     #[arg(long, value_enum, default_value_t = BvhArg::from(rt::compile::BvhQuality::default()))]
@@ -285,6 +289,14 @@ fn parse_view(s: &str) -> Result<rt::scene::CameraDesc, String> {
     Ok(camera)
 }
 
+/// `--threads`, `--repeats`, `--mesh`: a whole number of 1 or more (0 is refused, not changed).
+fn parse_at_least_one(s: &str) -> Result<usize, String> {
+    match s.parse::<usize>() {
+        Ok(n) if n >= 1 => Ok(n),
+        _ => Err(format!("expected a whole number of 1 or more, found `{s}`")),
+    }
+}
+
 /// `--scale F`: a finite factor above 0.
 fn parse_scale(s: &str) -> Result<f64, String> {
     match s.parse::<f64>() {
@@ -309,14 +321,15 @@ pub struct BenchArgs {
     /// The scene file.
     #[arg(required_unless_present = "mesh")]
     pub scene: Option<PathBuf>,
-    /// Benchmark a generated mesh of about this many triangles instead of a scene file.
-    #[arg(long, value_name = "TRIANGLES", conflicts_with = "scene")]
+    /// Benchmark a generated mesh of about this many triangles (1 or more; at least 8 are
+    /// generated) instead of a scene file.
+    #[arg(long, value_name = "TRIANGLES", conflicts_with = "scene", value_parser = parse_at_least_one)]
     pub mesh: Option<usize>,
     /// Print one JSON object per line instead of a table.
     #[arg(long)]
     pub json: bool,
-    /// Timed repeats of each measurement (best and median are reported).
-    #[arg(long, default_value_t = 5)]
+    /// Timed repeats of each measurement, 1 or more (best and median are reported).
+    #[arg(long, default_value_t = 5, value_parser = parse_at_least_one)]
     pub repeats: usize,
     /// Also trace the rays through Embree (needs the `embree` feature).
     #[arg(long)]

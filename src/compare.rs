@@ -261,6 +261,9 @@ impl std::fmt::Display for FileDiff {
 pub enum DiffError {
     #[error("cannot read image {path}: {source}")]
     Read { path: std::path::PathBuf, source: image::ImageError },
+    /// A `.pfm` file (`PF` or `Pf` at its start) that cannot be decoded.
+    #[error("cannot read image {}: {message}", .path.display())]
+    Pfm { path: std::path::PathBuf, message: String },
     #[error("the images differ in size: {0}x{1} against {2}x{3}")]
     Size(u32, u32, u32, u32),
     /// The heatmap's name has an unknown extension, or it cannot be written.
@@ -270,7 +273,8 @@ pub enum DiffError {
     OverInput(#[from] crate::util::fs::OverInput),
 }
 
-/// Compares image file `a` with reference `b` (any format the `image` crate reads), optionally
+/// Compares image file `a` with reference `b` (any format the `image` crate reads, and PFM; float
+/// images as their 8-bit image, clamped and truncated as rt writes PNG), optionally
 /// writing the [`heatmap`] (full scale at 4 × `threshold`) to `heatmap_out`.
 pub fn diff_files(
     a: &std::path::Path,
@@ -284,16 +288,31 @@ pub fn diff_files(
             return Err(crate::util::fs::OverInput { path: out.to_path_buf(), input: what }.into());
         }
     }
-    // Each image is decoded from the handle that was checked to be a regular file.
-    let load = |p: &std::path::Path| {
+    // Each image is decoded from the handle that was checked to be a regular file. Float images
+    // (.exr, .pfm) are compared as their 8-bit image, as rt would write it (clamp, truncate).
+    let load = |p: &std::path::Path| -> Result<image::RgbImage, DiffError> {
+        use std::io::BufRead as _;
         let read = |source| DiffError::Read { path: p.to_path_buf(), source };
-        let file = crate::util::fs::open_regular(p).map_err(|e| read(image::ImageError::IoError(e)))?;
-        image::ImageReader::new(std::io::BufReader::new(file))
-            .with_guessed_format()
-            .map_err(|e| read(image::ImageError::IoError(e)))?
-            .decode()
-            .map(|i| i.to_rgb8())
-            .map_err(read)
+        let io = |e| read(image::ImageError::IoError(e));
+        let file = crate::util::fs::open_regular(p).map_err(io)?;
+        let len = file.metadata().map_err(io)?.len();
+        let mut reader = std::io::BufReader::new(file);
+        if matches!(reader.fill_buf().map_err(io)?, [b'P', b'F' | b'f', ..]) {
+            let (w, h, rgb) = crate::image_io::read_pfm(&mut reader, len)
+                .map_err(|message| DiffError::Pfm { path: p.to_path_buf(), message })?;
+            let rgb = rgb.into_iter().map(crate::image_io::to_u8).collect();
+            return Ok(image::RgbImage::from_raw(w, h, rgb).expect("read_pfm gives w·h·3 values"));
+        }
+        let decoded = image::ImageReader::new(reader).with_guessed_format().map_err(io)?.decode().map_err(read)?;
+        Ok(match decoded {
+            image::DynamicImage::ImageRgb32F(_) | image::DynamicImage::ImageRgba32F(_) => {
+                let f = decoded.to_rgb32f();
+                let (w, h) = f.dimensions();
+                let rgb = f.into_raw().into_iter().map(crate::image_io::to_u8).collect();
+                image::RgbImage::from_raw(w, h, rgb).expect("same size")
+            }
+            other => other.to_rgb8(),
+        })
     };
     if let Some(out) = heatmap_out {
         crate::image_io::format_for(out)?;

@@ -320,6 +320,73 @@ pub fn read_partial(path: &Path, max_pixels: u64) -> Result<(PartInfo, Vec<u8>),
     Ok((info, rgb))
 }
 
+/// The most bytes of pixel data [`read_pfm`] takes (the `image` crate's default allocation limit
+/// for the formats it decodes).
+pub const MAX_PFM_BYTES: u64 = 512 << 20;
+
+/// Decodes a Portable Float Map (`PF` colour or `Pf` grey, either byte order, rows bottom to
+/// top) into interleaved float RGB, top row first: `(width, height, pixels)`. `len` is the
+/// file's length, which the header must agree with before any pixel memory is taken.
+pub fn read_pfm(r: &mut impl std::io::BufRead, len: u64) -> Result<(u32, u32, Vec<f32>), String> {
+    // The header: magic, width, height and scale, each ended by one white-space byte.
+    let mut header = Vec::new();
+    let mut words: Vec<String> = Vec::new();
+    while words.len() < 4 {
+        let mut byte = [0u8];
+        r.read_exact(&mut byte).map_err(|_| "the PFM header ends early".to_string())?;
+        header.push(byte[0]);
+        if byte[0].is_ascii_whitespace() {
+            if let Some(word) = std::str::from_utf8(&header).ok().map(str::trim).filter(|w| !w.is_empty()) {
+                words.push(word.to_string());
+            }
+            header.clear();
+        } else if header.len() > 32 {
+            return Err("not a PFM header (PF or Pf, width, height, scale)".to_string());
+        }
+    }
+    let channels = match words[0].as_str() {
+        "PF" => 3,
+        "Pf" => 1,
+        _ => return Err(format!("not a PFM file (starts with `{}`, not PF or Pf)", words[0])),
+    };
+    let number = |w: &str, what: &str| {
+        w.parse::<u32>().ok().filter(|&n| n > 0).ok_or(format!("PFM {what} `{w}` is not a whole number above 0"))
+    };
+    let (width, height) = (number(&words[1], "width")?, number(&words[2], "height")?);
+    let scale: f32 = words[3].parse().ok().filter(|s: &f32| *s != 0.0 && s.is_finite()).ok_or(format!(
+        "PFM scale `{}` is not a number other than 0 (its sign gives the byte order)",
+        words[3]
+    ))?;
+    let bytes = u64::from(width) * u64::from(height) * channels * 4;
+    if bytes > MAX_PFM_BYTES {
+        return Err(format!("a {width}x{height} PFM is over the limit of {MAX_PFM_BYTES} bytes of pixels"));
+    }
+    let header_len = words.iter().map(|w| w.len() as u64 + 1).sum::<u64>();
+    if len < header_len + bytes {
+        return Err(format!("the file holds less than the {bytes} bytes of pixels of a {width}x{height} PFM"));
+    }
+    let mut data = vec![0u8; bytes as usize];
+    r.read_exact(&mut data).map_err(|e| format!("cannot read the PFM pixels: {e}"))?;
+    let little = scale < 0.0;
+    let values: Vec<f32> = data
+        .chunks_exact(4)
+        .map(|b| {
+            let b = [b[0], b[1], b[2], b[3]];
+            if little { f32::from_le_bytes(b) } else { f32::from_be_bytes(b) }
+        })
+        .collect();
+    let row = width as usize * channels as usize;
+    let mut rgb = Vec::with_capacity(width as usize * height as usize * 3);
+    for line in values.chunks_exact(row).rev() {
+        if channels == 3 {
+            rgb.extend_from_slice(line);
+        } else {
+            rgb.extend(line.iter().flat_map(|&v| [v, v, v]));
+        }
+    }
+    Ok((width, height, rgb))
+}
+
 /// Reads any image `image` can decode as 8-bit RGB: `(width, height, pixels)`.
 pub fn read_rgb8(path: &Path) -> Result<(u32, u32, Vec<u8>), ImageIoError> {
     let img = image::open(path)

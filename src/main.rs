@@ -269,7 +269,7 @@ fn run(cli: Cli) -> Result<()> {
         Some(Command::Bench(args)) => {
             let options = rt::bench::BenchOptions {
                 threads: args.trace.threads.unwrap_or_else(default_threads).clamp(1, rt::render::MAX_THREADS),
-                repeats: args.repeats.max(1),
+                repeats: args.repeats,
                 bvh: args.trace.bvh.into(),
                 object_culling: args.trace.object_culling,
                 intersection: args.trace.intersection.into(),

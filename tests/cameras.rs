@@ -161,3 +161,46 @@ fn a_bad_commented_camera_is_reported_at_its_line_when_chosen() {
     assert!(String::from_utf8_lossy(&o.stderr).contains("the scene has 2 camera positions"));
     ok(rt(&["--camera", "2", "-o", out.to_str().unwrap(), file.to_str().unwrap()]));
 }
+
+/// `--all-cameras` with `--tile` and with `--crop`: each camera's parts are named
+/// `<stem>.camera-N.part-K-of-M.png` (or `.crop-…`), and `rt merge` puts each camera's parts back
+/// into that camera's whole image, byte for byte (at a quarter of the size, for speed).
+#[test]
+fn all_cameras_with_tiles_and_crops_merge_into_each_camera_image() {
+    let dir = Scratch::new("parts");
+    let path = |name: &str| dir.0.join(name).display().to_string();
+    let scene1 = scene("scene1");
+    let base = ["--threads", "2", "--all-cameras", "--scale", "0.25", "-o"];
+    let run = |extra: &[&str]| {
+        let mut args: Vec<String> = base.iter().map(|s| s.to_string()).collect();
+        args.push(path("s.png"));
+        args.extend(extra.iter().map(|s| s.to_string()));
+        args.push(scene1.clone());
+        ok(rt(&args.iter().map(String::as_str).collect::<Vec<_>>()))
+    };
+    run(&[]);
+    let printed = run(&["--tile", "1/2"]) + &run(&["--tile", "2/2"]);
+    let left = run(&["--crop", "0", "0", "70", "120"]);
+    let right = run(&["--crop", "70", "0", "160", "120"]);
+    for k in 1..=4 {
+        for t in 1..=2 {
+            let part = path(&format!("s.camera-{k}.part-{t}-of-2.png"));
+            assert!(printed.contains(&format!("{part}: ")), "{part} in:\n{printed}");
+        }
+        assert!(left.contains(&path(&format!("s.camera-{k}.crop-0-0-70-120.png"))), "{left}");
+        assert!(right.contains(&path(&format!("s.camera-{k}.crop-70-0-160-120.png"))), "{right}");
+        let whole = rt::image_io::read_rgb8(&dir.0.join(format!("s.camera-{k}.png"))).unwrap();
+        assert_eq!((whole.0, whole.1), (160, 120));
+        for (name, parts) in [
+            ("tiles", [format!("s.camera-{k}.part-1-of-2.png"), format!("s.camera-{k}.part-2-of-2.png")]),
+            ("crops", [format!("s.camera-{k}.crop-0-0-70-120.png"), format!("s.camera-{k}.crop-70-0-160-120.png")]),
+        ] {
+            let merged = path(&format!("m-{name}-{k}.png"));
+            ok(rt(&["merge", "-o", &merged, &path(&parts[0]), &path(&parts[1])]));
+            assert_eq!(rt::image_io::read_rgb8(Path::new(&merged)).unwrap(), whole, "camera {k}, {name}");
+        }
+    }
+    // The cameras do look from different places.
+    let read = |k: u32| rt::image_io::read_rgb8(&dir.0.join(format!("s.camera-{k}.png"))).unwrap().2;
+    assert!((2..=4).all(|k| read(k) != read(1)));
+}

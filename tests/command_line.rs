@@ -371,3 +371,54 @@ fn every_example_in_help_and_readme_runs() {
         }
     }
 }
+
+/// `rt bench --mesh 0`, `--repeats 0` and `--threads 0` (and a render's `--threads 0`) are usage
+/// errors (status 2) that say what is expected, not values silently changed to 1.
+#[test]
+fn zero_counts_are_refused() {
+    let dir = Scratch::new("zero");
+    dir.write("s.test", &scene("8 6", "s.png"));
+    for (args, flag) in [
+        (&["bench", "--mesh", "0"][..], "--mesh <TRIANGLES>"),
+        (&["bench", "--repeats", "0", "s.test"][..], "--repeats <REPEATS>"),
+        (&["bench", "--threads", "0", "s.test"][..], "--threads <THREADS>"),
+        (&["--threads", "0", "s.test"][..], "--threads <THREADS>"),
+    ] {
+        let o = rt_in(&dir.0, args);
+        assert_eq!(o.status.code(), Some(2), "{args:?}");
+        let value = args[args.iter().position(|a| a.starts_with("--")).unwrap() + 1];
+        assert!(
+            err(&o).starts_with(&format!(
+                "error: invalid value '{value}' for '{flag}': expected a whole number of 1 or more, found `{value}`\n"
+            )),
+            "{args:?}: {}",
+            err(&o)
+        );
+    }
+    assert!(!dir.0.join("s.png").exists(), "nothing rendered");
+}
+
+/// The bench table says which rays it counts (the first bounce only) and, without --embree,
+/// has no columns of ratios to Embree.
+#[test]
+fn bench_table_names_its_rays_and_drops_empty_columns() {
+    let dir = Scratch::new("bench-table");
+    dir.write("s.test", &scene("16 12", "s.png"));
+    let o = rt_in(&dir.0, &["bench", "--repeats", "1", "--threads", "1", "s.test"]);
+    assert_eq!(o.status.code(), Some(0), "{}", err(&o));
+    let table = out(&o);
+    assert!(table.contains(&format!("  {}\n", rt::bench::report::FIRST_BOUNCE)), "{table}");
+    assert!(table.starts_with("s.test: 0 triangles, 1 sphere, 1 object (culling off); "), "{table}");
+    let header = table.lines().find(|l| l.starts_with("kind")).expect("a header line");
+    assert_eq!(header.split_whitespace().collect::<Vec<_>>(), [
+        "kind", "rays", "engine", "best", "Mr/s", "median", "vs", "scalar", "agreement"
+    ]);
+    // Each row has as many columns: kind, rays, engine, best, median, vs scalar, agreement.
+    let rows: Vec<&str> =
+        table.lines().filter(|l| ["primary ", "shadow ", "reflection "].iter().any(|k| l.starts_with(k))).collect();
+    assert_eq!(rows.len(), 15, "5 engines, 3 ray kinds:\n{table}");
+    for row in rows {
+        assert_eq!(row.split_whitespace().count(), 7, "{row}");
+        assert!(row.ends_with('%'), "{row}");
+    }
+}

@@ -98,6 +98,70 @@ fn pfm_holds_the_render_exactly_bottom_row_first() {
     }
 }
 
+/// `rt diff` reads every format rt writes: a float image is compared as its 8-bit image (clamped
+/// and truncated, as rt writes PNG), so the four files of one render are equal to each other.
+#[test]
+fn diff_reads_what_rt_writes() {
+    let dir = Scratch::new("diff-read");
+    let names = ["b.png", "b.ppm", "b.exr", "b.pfm"];
+    let files: Vec<String> = names.iter().map(|n| render_to(&dir, n)).collect();
+    for a in &files {
+        for b in &files {
+            let o = rt(&["diff", "--json", "--max-rmse", "0", "--max-share-over", "0:0", a, b]);
+            let out = String::from_utf8_lossy(&o.stdout);
+            assert_eq!(o.status.code(), Some(0), "{a} against {b}: {out}{}", stderr(&o));
+            assert!(out.contains("\"rmse\":0,") && out.contains("\"width\":24,\"height\":16"), "{out}");
+        }
+    }
+    // A float image that differs is seen to differ: the bright render against a dimmer one.
+    let dim = dir.path("dim.test");
+    std::fs::write(&dim, BRIGHT.replace("point 1 1 3 3 2.5 2", "point 1 1 3 0.3 0.25 0.2")).unwrap();
+    let dim_pfm = dir.path("dim.pfm");
+    assert_eq!(rt(&["-q", "-o", &dim_pfm, &dim]).status.code(), Some(0));
+    let o = rt(&["diff", "--max-rmse", "1", &dim_pfm, &files[2]]);
+    assert_eq!(o.status.code(), Some(1), "{}", String::from_utf8_lossy(&o.stdout));
+    // A cut PFM is an I/O error naming the file (status 2), not a panic.
+    let cut = dir.path("cut.pfm");
+    let bytes = std::fs::read(&files[3]).unwrap();
+    std::fs::write(&cut, &bytes[..bytes.len() - 1]).unwrap();
+    let o = rt(&["diff", &cut, &files[0]]);
+    assert_eq!(o.status.code(), Some(2));
+    assert_eq!(
+        stderr(&o),
+        format!("rt: cannot read image {cut}: the file holds less than the 4608 bytes of pixels of a 24x16 PFM\n")
+    );
+}
+
+/// The PFM reader takes both byte orders and grey `Pf` maps, and puts the top row first.
+#[test]
+fn pfm_reader_takes_both_byte_orders_and_grey() {
+    // 1×2 grey, big-endian (positive scale): bottom row 0.25, top row 2.0.
+    let mut grey = b"Pf\n1 2\n1.0\n".to_vec();
+    grey.extend(0.25f32.to_be_bytes());
+    grey.extend(2.0f32.to_be_bytes());
+    let len = grey.len() as u64;
+    let (w, h, rgb) = rt::image_io::read_pfm(&mut &grey[..], len).unwrap();
+    assert_eq!((w, h, rgb), (1, 2, vec![2.0, 2.0, 2.0, 0.25, 0.25, 0.25]));
+    // 2×1 colour, little-endian.
+    let mut colour = b"PF 2 1 -1\n".to_vec();
+    for v in [0.1f32, 0.2, 0.3, 4.0, 5.0, 6.0] {
+        colour.extend(v.to_le_bytes());
+    }
+    let len = colour.len() as u64;
+    assert_eq!(rt::image_io::read_pfm(&mut &colour[..], len).unwrap().2, vec![0.1, 0.2, 0.3, 4.0, 5.0, 6.0]);
+    // Bad headers are refused before any pixel memory is taken.
+    for (text, why) in [
+        ("PF\n0 2\n-1\n", "PFM width `0` is not a whole number above 0"),
+        ("PF\n2 2\n0\n", "PFM scale `0` is not a number other than 0 (its sign gives the byte order)"),
+        ("PF\n100000 100000\n-1\n", "a 100000x100000 PFM is over the limit of 536870912 bytes of pixels"),
+        ("PF\n2 2\n-1\n", "the file holds less than the 48 bytes of pixels of a 2x2 PFM"),
+        ("PF\n2", "the PFM header ends early"),
+    ] {
+        let len = text.len() as u64;
+        assert_eq!(rt::image_io::read_pfm(&mut text.as_bytes(), len).unwrap_err(), why, "{text:?}");
+    }
+}
+
 #[test]
 fn png_and_ppm_keep_the_course_truncation() {
     let dir = Scratch::new("png");

@@ -83,6 +83,40 @@ fn too_many_parameters() {
     );
 }
 
+/// rt has no end-of-line comments (docs/scene-format.md): a `# note` after a command is an error
+/// at its line, and the message says that a comment takes a line of its own.
+#[test]
+fn a_comment_after_a_command_is_an_error_with_a_hint() {
+    let hint = "; a `#` comment takes a line of its own (`#` starts a comment only as a line's first word)";
+    assert_eq!(
+        bad("sphere 0 0 0 1 # ball"),
+        format!("bad.test:3: sphere: expected 4 parameters (x y z radius), found 6{hint}")
+    );
+    assert_eq!(
+        bad("diffuse 1 0 0 # red"),
+        format!("bad.test:3: diffuse: expected 3 parameters (r g b), found 5{hint}")
+    );
+    // Lines the parallel scanner decodes (vertex, tri) take the same path.
+    assert_eq!(
+        error_at("vertex 0 0 0 # origin", 3),
+        format!("bad.test:3: vertex: expected 3 parameters (x y z), found 5{hint}")
+    );
+    assert_eq!(
+        error_at("vertex 0 0 0\nvertex 1 0 0\nvertex 0 1 0\ntri 0 1 2 #front", 6),
+        format!("bad.test:6: tri: expected 3 parameters (v1 v2 v3), found 4{hint}")
+    );
+    // A value that is itself a comment, and the `area` light's own count message.
+    assert_eq!(bad("maxdepth #3"), format!("bad.test:3: maxdepth: parameter 1 (depth) `#3` is not an integer{hint}"));
+    assert_eq!(
+        bad("area 0 0 4 1 # lamp"),
+        format!("bad.test:3: area: expected 4 parameters (x y z radius) or 7 (x y z radius r g b), found 6{hint}")
+    );
+    // No hint for an unknown command, nor for a line without a `#` word; `#` inside a word is a word.
+    assert_eq!(bad("frobnicate 1 # x"), "bad.test:3: frobnicate: unknown command");
+    assert_eq!(bad("sphere 0 0 0 1 5"), "bad.test:3: sphere: expected 4 parameters (x y z radius), found 5");
+    assert_eq!(good("output a#1.png").output, Some(("a#1.png".to_string(), 3)));
+}
+
 // ---- numbers ----
 
 #[test]
@@ -485,7 +519,19 @@ fn vertex_count_limit() {
     };
     assert_eq!(e.len(), 1);
     assert_eq!(e[0].to_string(), "bad.test:5: vertex: more than 2 vertices and vertex normals");
-    assert_eq!(bad("maxverts -1"), "bad.test:3: maxverts: maxverts must be from 0 to 268435456, found -1");
+    let limit = "the most vertex and vertexnormal lines a scene may have (the limit follows --max-memory)";
+    assert_eq!(bad("maxverts -1"), format!("bad.test:3: maxverts: maxverts must be from 0 to 268435456, {limit}, found -1"));
+    // Over the limit: the same message, which speaks of no memory (maxverts reserves none).
+    assert_eq!(
+        bad("maxvertnorms 268435457"),
+        format!("bad.test:3: maxvertnorms: maxvertnorms must be from 0 to 268435456, {limit}, found 268435457")
+    );
+    let limits = Limits { max_vertices: 2, ..Limits::default() };
+    let Err(SceneErrors::Parse(e)) = parse_str(&format!("{HEADER}maxverts 3\n"), Path::new("bad.test"), &limits)
+    else {
+        panic!("maxverts over the limit");
+    };
+    assert_eq!(e[0].to_string(), format!("bad.test:3: maxverts: maxverts must be from 0 to 2, {limit}, found 3"));
 }
 
 // ---- files that cannot be read ----

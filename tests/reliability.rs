@@ -288,10 +288,12 @@ const HEADER: &str = "size 8 6\ncamera 0 0 5 0 0 0 0 1 0 45\n";
 fn absurd_sizes_and_counts_say_how_much_memory() {
     let e = parse_error("size 1000000 1000000\ncamera 0 0 5 0 0 0 0 1 0 45\n");
     assert!(e.contains("would need 27000000000000 bytes (24.6 TiB) of memory (27 bytes per pixel)"), "{e}");
+    // `maxverts` reserves nothing (docs/scene-format.md): its message names the vertex limit, not memory.
     let e = parse_error(&format!("{HEADER}maxverts 1000000000000\n"));
-    assert!(e.contains("maxverts 1000000000000 would need") && e.contains("TiB"), "{e}");
+    assert!(e.contains("maxverts must be from 0 to ") && e.ends_with(", found 1000000000000"), "{e}");
+    assert!(!e.contains("memory;") && !e.contains("would need"), "{e}");
     let e = parse_error(&format!("{HEADER}maxvertnorms 9223372036854775807\n"));
-    assert!(e.contains("would need") && e.contains("of memory"), "{e}");
+    assert!(e.contains("the limit follows --max-memory), found 9223372036854775807"), "{e}");
     let e = parse_error(&format!("{HEADER}maxdepth 100000\n"));
     assert!(e.contains("maxdepth must be from 1 to 64, found 100000"), "{e}");
     let e = parse_error(&format!("{HEADER}areasamples 100000000\n"));

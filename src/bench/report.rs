@@ -48,6 +48,16 @@ pub struct Report {
     pub lines: Vec<Measurement>,
 }
 
+/// What the rays of a benchmark are, printed above its table (`rt bench --help` says the same).
+pub const FIRST_BOUNCE: &str = "rays of the first bounce only: primary (one per pixel centre), shadow (each primary \
+     hit to each light, an area light's centre), reflection (one mirror ray per primary hit); no deeper \
+     bounces, area-light samples or --spp";
+
+/// `1 sphere`, `2 spheres`.
+fn counted(n: usize, noun: &str) -> String {
+    format!("{n} {noun}{}", if n == 1 { "" } else { "s" })
+}
+
 pub(crate) fn mrays(rays: usize, t: Duration) -> f64 {
     rays as f64 / t.as_secs_f64().max(1e-12) / 1e6
 }
@@ -64,11 +74,11 @@ impl Report {
         let mut s = String::new();
         let _ = writeln!(
             s,
-            "{}: {} triangles, {} spheres, {} objects (culling {}); BVH ({:?}) {:.1} ms, {:.1} bytes per primitive; {} thread{}",
+            "{}: {}, {}, {} (culling {}); BVH ({:?}) {:.1} ms, {:.1} bytes per primitive; {} thread{}",
             self.scene,
-            self.triangles,
-            self.spheres,
-            self.objects,
+            counted(self.triangles, "triangle"),
+            counted(self.spheres, "sphere"),
+            counted(self.objects, "object"),
             if self.object_culling { "on" } else { "off" },
             self.bvh,
             self.bvh_build.as_secs_f64() * 1e3,
@@ -79,44 +89,46 @@ impl Report {
         for n in &self.notes {
             let _ = writeln!(s, "  {n}");
         }
-        let _ = writeln!(
+        let _ = writeln!(s, "  {FIRST_BOUNCE}");
+        // The ratio columns to Embree, only those measured (none without --embree).
+        let ratios: [(&str, fn(&Measurement) -> Option<f64>); 4] = [
+            ("vs e8", |m| m.embree8_ratio),
+            ("vs e16", |m| m.embree16_ratio),
+            ("vs o8", |m| m.other8_ratio),
+            ("vs o16", |m| m.other16_ratio),
+        ];
+        let ratios: Vec<_> =
+            ratios.into_iter().filter(|(_, r)| self.lines.iter().any(|m| r(m).is_some())).collect();
+        let _ = write!(
             s,
-            "{:<11} {:>8}  {:<28} {:>10} {:>10} {:>9} {:>8} {:>8} {:>8} {:>8} {:>10}",
-            "kind",
-            "rays",
-            "engine",
-            "best Mr/s",
-            "median",
-            "vs scalar",
-            "vs e8",
-            "vs e16",
-            "vs o8",
-            "vs o16",
-            "agreement"
+            "{:<11} {:>8}  {:<28} {:>10} {:>10} {:>9}",
+            "kind", "rays", "engine", "best Mr/s", "median", "vs scalar"
         );
+        for (title, _) in &ratios {
+            let _ = write!(s, " {title:>8}");
+        }
+        let _ = writeln!(s, " {:>10}", "agreement");
         for m in &self.lines {
             let scalar = self
                 .lines
                 .iter()
                 .find(|o| o.kind == m.kind && o.engine == "rt-scalar")
                 .map_or(f64::NAN, |o| m.best / o.best);
-            let ratio = |r: Option<f64>| r.map_or("".to_string(), |r| format!("{r:.2}x"));
             let agree = m.agreement.map_or("".to_string(), |a| format!("{:.4}%", 100.0 * a));
-            let _ = writeln!(
+            let _ = write!(
                 s,
-                "{:<11} {:>8}  {:<28} {:>10.2} {:>10.2} {:>8.2}x {:>8} {:>8} {:>8} {:>8} {:>10}",
+                "{:<11} {:>8}  {:<28} {:>10.2} {:>10.2} {:>8.2}x",
                 m.kind.name(),
                 m.rays,
                 m.engine,
                 m.best,
                 m.median,
                 scalar,
-                ratio(m.embree8_ratio),
-                ratio(m.embree16_ratio),
-                ratio(m.other8_ratio),
-                ratio(m.other16_ratio),
-                agree
             );
+            for (_, ratio) in &ratios {
+                let _ = write!(s, " {:>8}", ratio(m).map_or("".to_string(), |r| format!("{r:.2}x")));
+            }
+            let _ = writeln!(s, " {agree:>10}");
         }
         s
     }

@@ -67,6 +67,10 @@ pub enum SceneErrorKind {
     /// A `model` texture that could not be loaded.
     #[error(transparent)]
     Texture(#[from] crate::texture::TextureError),
+    /// An error on a line that goes on with a `#` word after the command: rt has no end-of-line
+    /// comments, so the comment is most likely what made the line wrong.
+    #[error("{0}; a `#` comment takes a line of its own (`#` starts a comment only as a line's first word)")]
+    CommentAfterCommand(Box<SceneErrorKind>),
     /// The errors past the first [`MAX_ERRORS`], counted but not kept.
     #[error("and {} more error{} (rt lists the first {MAX_ERRORS})", .0, if *.0 == 1 { "" } else { "s" })]
     More(u64),

@@ -331,7 +331,18 @@ impl Parser {
                     self.comment(&tokens, line);
                     return;
                 }
-                (command, self.command(command, args, line))
+                let result = self.command(command, args, line);
+                // A `# note` after the command: say why the line went wrong.
+                let result = match result {
+                    Err(kind)
+                        if !matches!(kind, SceneErrorKind::UnknownCommand { .. })
+                            && args.iter().any(|a| a.starts_with('#')) =>
+                    {
+                        Err(SceneErrorKind::CommentAfterCommand(Box::new(kind)))
+                    }
+                    other => other,
+                };
+                (command, result)
             }
         };
         if let Err(kind) = result {
@@ -419,20 +430,13 @@ impl Parser {
                 self.spheres.push(SphereDesc { center, radius: r, transform, material, object, line });
             }
             "maxverts" | "maxvertnorms" => {
+                // Only checked: rt reserves nothing from it (the lists grow as lines come).
                 let [n] = integers(args, signature)?;
-                if n > 0 && n as u64 > self.limits.max_vertices {
-                    let bytes = u128::from(n as u64) * size_of::<(Vec3, Vec3)>() as u128;
+                let max = self.limits.max_vertices;
+                if n < 0 || n as u64 > max {
                     return Err(invalid(format!(
-                        "{command} {n} would need {} of memory; the limit is {} ({})",
-                        human_bytes(bytes),
-                        self.limits.max_vertices,
-                        human_bytes(u128::from(self.limits.max_vertices) * size_of::<(Vec3, Vec3)>() as u128),
-                    )));
-                }
-                if n < 0 {
-                    return Err(invalid(format!(
-                        "{command} must be from 0 to {}, found {n}",
-                        self.limits.max_vertices
+                        "{command} must be from 0 to {max}, the most vertex and vertexnormal lines \
+                         a scene may have (the limit follows --max-memory), found {n}"
                     )));
                 }
             }
