@@ -49,6 +49,17 @@ value_enum!(
 );
 
 value_enum!(
+    /// `--area-sampling`: how an area light's samples are spent.
+    AreaSamplingArg => rt::compile::AreaSampling {
+        /// Every sample traced at every hit.
+        Fixed,
+        /// About √N samples first (one per row and column of the pattern), the rest traced only
+        /// where their shadow rays disagree (a penumbra), elsewhere given their visibility.
+        Adaptive,
+    }
+);
+
+value_enum!(
     /// `--engine`: which tracer runs the rays.
     EngineArg => rt::trace::stream::Engine {
         /// One ray at a time: the oracle.
@@ -207,6 +218,10 @@ pub struct RenderArgs {
     /// Shadow samples per area light (overrides the scene's `areasamples`; default 16).
     #[arg(long, value_name = "N", value_parser = clap::value_parser!(u32).range(1..=65536))]
     pub area_samples: Option<u32>,
+    /// How those samples are spent: fixed (all traced everywhere) or adaptive (a pilot of about
+    /// √N, the rest traced only in penumbrae); docs/accuracy.md has the trade.
+    #[arg(long, value_enum, default_value_t = AreaSamplingArg::from(rt::compile::AreaSampling::default()))]
+    pub area_sampling: AreaSamplingArg,
     /// Samples per pixel, stratified (correlated multi-jittered per pixel) and the same for every
     /// thread count and engine; 1 (the default) traces through pixel centres, the course's image.
     /// Area lights take their samples per pixel sample.

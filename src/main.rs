@@ -316,6 +316,7 @@ fn run(cli: Cli) -> Result<()> {
                     settings: rt::compile::Settings {
                         intersection: args.trace.intersection.into(),
                         area_samples: args.area_samples,
+                        area_sampling: args.area_sampling.into(),
                         camera: None,
                         spp: args.spp,
                     },

@@ -558,6 +558,7 @@ impl Settings {
             "object_culling": o.compile.object_culling,
             "spp": o.compile.settings.spp.max(1),
             "area_samples": self.area_samples,
+            "area_sampling": kebab(o.compile.settings.area_sampling),
             "max_depth": self.max_depth,
             "resolution": resolution,
             "camera": {

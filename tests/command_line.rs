@@ -217,7 +217,7 @@ fn stats_json_carries_build_machine_scene_and_settings() {
         serde_json::json!({
             "threads": 1, "engine": "packet", "bvh": "medium", "intersection": "watertight",
             "packing": { "primary": "group", "shadow": "group", "reflection": "group" },
-            "object_culling": false, "spp": 2, "area_samples": 16, "max_depth": 5,
+            "object_culling": false, "spp": 2, "area_samples": 16, "area_sampling": "fixed", "max_depth": 5,
             "resolution": { "scale": 2.0 }, "tile_size": 16,
             "camera": { "number": null, "view": true, "eye": [0.0, 0.0, 6.0], "center": [0.0, 0.0, 0.0],
                         "up": [0.0, 1.0, 0.0], "fovy": 40.0 },

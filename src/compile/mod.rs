@@ -16,7 +16,7 @@ pub mod soa;
 
 pub use bvh::{BvhQuality, EMPTY_LANE, Node, NodeKind, WideNode};
 pub use camera::Camera;
-pub use settings::Settings;
+pub use settings::{AreaSampling, Settings};
 pub use soa::{Intersection, SphereSoa, TriangleSoa};
 
 use crate::scene::{CameraDesc, DEFAULT_AREA_SAMPLES, LightDesc, Material, Optics, SceneDesc};

@@ -1,7 +1,7 @@
 //! The one owner of every setting that changes pixels.
 //!
 //! [`Settings`] holds what a run chooses beyond the scene file (`--intersection`,
-//! `--area-samples`, `--camera`/`--view`, `--spp`), and nothing that leaves pixels as they are (threads,
+//! `--area-samples`, `--area-sampling`, `--camera`/`--view`, `--spp`), and nothing that leaves pixels as they are (threads,
 //! engine, packing, BVH quality, object culling, tile size: tests/render.rs checks that images
 //! are bit-identical across those). [`compile`](super::compile) takes it; a partial image records
 //! it beside the digest of every file the scene read ([`crate::scene::InputFile`]), so that
@@ -11,6 +11,24 @@
 use super::Intersection;
 use crate::scene::CameraDesc;
 
+/// How the `N` samples of an area light are spent at each shading point.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum AreaSampling {
+    /// All `N` samples traced everywhere.
+    #[default]
+    Fixed,
+    /// A pilot of about `√N` of the `N` samples, one per row and per column of the pattern's
+    /// coarse grid, is traced first. Where its shadow rays agree (all free, all blocked, or all
+    /// passing the same share through translucent surfaces) the other samples take that
+    /// visibility untraced, their unshadowed light still evaluated; where they disagree (a
+    /// penumbra) the other samples are traced. The image equals the fixed one (up to the order of
+    /// the sums) wherever the pilot's agreement holds for all `N` samples; elsewhere a light's term
+    /// is off by at most the share of its samples whose visibility the pilot missed times its
+    /// unshadowed term.
+    Adaptive,
+}
+
 /// The settings that change pixels; `None` means the scene file's own choice.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Settings {
@@ -19,6 +37,11 @@ pub struct Settings {
     /// Shadow samples per area light and shading point (`--area-samples`), instead of the
     /// scene's `areasamples`.
     pub area_samples: Option<u32>,
+    /// How those samples are spent (`--area-sampling`): all of them everywhere, or the rest of a
+    /// pilot only where the pilot's shadow rays disagree. Missing in a part written before the
+    /// option existed: fixed, what those parts used.
+    #[serde(default)]
+    pub area_sampling: AreaSampling,
     /// The camera to look through (`--camera N`, `--view`), instead of the scene's last `camera`.
     pub camera: Option<CameraDesc>,
     /// Samples per pixel (`--spp`), at least 1; 1 traces through pixel centres (the course's
@@ -28,7 +51,13 @@ pub struct Settings {
 
 impl Default for Settings {
     fn default() -> Self {
-        Settings { intersection: Intersection::default(), area_samples: None, camera: None, spp: 1 }
+        Settings {
+            intersection: Intersection::default(),
+            area_samples: None,
+            area_sampling: AreaSampling::Fixed,
+            camera: None,
+            spp: 1,
+        }
     }
 }
 

@@ -165,9 +165,23 @@ fn rand_float(mut i: u32, p: u32) -> f32 {
 /// Sample `s` of `n` of the correlated multi-jittered pattern `pattern`, in [0, 1)².
 #[inline]
 pub fn cmj(s: u32, n: u32, pattern: u32) -> [f32; 2] {
-    let m = ((n as f32).sqrt() as u32).max(1);
+    cmj_cell(permute(s, n, pattern.wrapping_mul(0x51633e2d)), n, pattern)
+}
+
+/// Columns of the coarse grid of a pattern of `n` samples (`⌊√n⌋`, at least 1).
+#[inline]
+fn columns(n: u32) -> u32 {
+    ((n as f32).sqrt() as u32).max(1)
+}
+
+/// The sample of pattern `pattern` in cell `c` (row `c / m`, column `c mod m` of the coarse grid
+/// before its permutations, `m` = [`columns`]). The `n` cells hold the same `n` points as
+/// [`cmj`] over `0..n`, in another order.
+#[inline]
+pub fn cmj_cell(c: u32, n: u32, pattern: u32) -> [f32; 2] {
+    let m = columns(n);
     let rows = n.div_ceil(m);
-    let s = permute(s, n, pattern.wrapping_mul(0x51633e2d));
+    let s = c;
     let sx = permute(s % m, m, pattern.wrapping_mul(0x68bc21eb));
     let sy = permute(s / m, rows, pattern.wrapping_mul(0x02e5be93));
     let jx = rand_float(s, pattern.wrapping_mul(0x967a889b));
@@ -177,12 +191,46 @@ pub fn cmj(s: u32, n: u32, pattern: u32) -> [f32; 2] {
     [x.min(ONE_BELOW), y.min(ONE_BELOW)]
 }
 
+/// Whether cell `c` of a pattern of `n` samples is in its pilot: the cell of column `r mod m` in
+/// each row `r`, so one per row and (for a square `n`) one per column of the coarse grid after
+/// the permutations too, which permute rows and columns as wholes. `⌈n/m⌉` cells: 4 of 16, 8 of
+/// 64, 32 of 1024; every cell for `n` ≤ 3.
+#[inline]
+pub fn in_pilot(c: u32, n: u32) -> bool {
+    let m = columns(n);
+    c % m == (c / m) % m
+}
+
 /// The largest f32 below 1.
 const ONE_BELOW: f32 = 1.0 - f32::EPSILON / 2.0;
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn cells_are_the_pattern_and_the_pilot_is_spread() {
+        for n in [1, 2, 3, 5, 16, 17, 64, 1024] {
+            let p = hash(&[9, n]);
+            let bits = |v: [f32; 2]| (v[0].to_bits(), v[1].to_bits());
+            let mut by_index: Vec<_> = (0..n).map(|s| bits(cmj(s, n, p))).collect();
+            let mut by_cell: Vec<_> = (0..n).map(|c| bits(cmj_cell(c, n, p))).collect();
+            by_index.sort_unstable();
+            by_cell.sort_unstable();
+            assert_eq!(by_index, by_cell, "n = {n}: the cells hold the pattern's points");
+            let pilot: Vec<u32> = (0..n).filter(|&c| in_pilot(c, n)).collect();
+            let m = columns(n);
+            assert_eq!(pilot.len() as u32, n.div_ceil(m).min(n), "n = {n}: one pilot cell per row");
+            if n == m * m {
+                // One per column of the coarse grid: the points' x strata are all different.
+                let mut xs: Vec<u32> =
+                    pilot.iter().map(|&c| (cmj_cell(c, n, p)[0] * m as f32) as u32).collect();
+                xs.sort_unstable();
+                assert_eq!(xs, (0..m).collect::<Vec<_>>(), "n = {n}");
+            }
+        }
+        assert!((0..3).all(|c| in_pilot(c, 3)), "tiny patterns are all pilot");
+    }
 
     #[test]
     fn cmj_is_stratified_in_each_axis() {

@@ -55,7 +55,7 @@ impl PixelSample {
 const PIXEL_SALT: u32 = 0x5bd1_e995;
 
 use crate::compile::camera::primary_rays_for;
-use crate::compile::{CompiledScene, Light, NO_HIT};
+use crate::compile::{AreaSampling, CompiledScene, Light, NO_HIT};
 use crate::trace::sphere::Sph;
 use crate::trace::stream::{Packing, Packings, Tracer};
 use crate::trace::{Hit, Ray};
@@ -338,6 +338,20 @@ pub struct TileScratch {
     budget: Vec<u32>,
     /// The scene's [`split_gain`], computed at the first tile (keyed by the scene's address).
     gain: Option<(usize, f32)>,
+    /// Adaptive area sampling: each hit and area light's pilot, then whether its rays agreed.
+    pilots: Vec<Pilot>,
+    agreed: Vec<Option<f32>>,
+}
+
+/// The pilot rays of one hit (`lit`, an index into the hits to light) and one area light: a run
+/// of `count` shadow rays from `first`, of the light's pattern `pattern`.
+#[derive(Clone, Copy)]
+struct Pilot {
+    lit: u32,
+    light: u32,
+    pattern: u32,
+    first: u32,
+    count: u32,
 }
 
 /// Renders one sample of each pixel of a tile into `out` (linear RGB, row-major within the tile,
@@ -434,21 +448,25 @@ pub fn shade_tile(
         }
         // Shadow rays light by light, so that each light's rays form a coherent run; per pixel
         // the contributions still arrive in light order (then sample order).
+        let adaptive = scene.settings.area_sampling == AreaSampling::Adaptive;
+        s.pilots.clear();
         for (index, light) in scene.lights.iter().enumerate() {
             match *light {
                 Light::Area { center, radius, color, attenuation } => {
                     let n = scene.area_samples;
-                    for lit in &s.surfaces {
+                    for (at, lit) in s.surfaces.iter().enumerate() {
                         let m = &scene.materials[lit.surface.material as usize];
-                        let (x, y) = (lit.pixel % tile.width(), lit.pixel / tile.width());
-                        let (px, py) = (tile.x0 + x, tile.y0 + y);
-                        let pattern = if sample.count <= 1 {
-                            light::hash(&[px, py, index as u32, depth])
-                        } else {
-                            light::hash(&[px, py, index as u32, depth, sample.index])
-                        };
+                        let pattern = area_pattern(tile, lit.pixel, index, depth, sample);
+                        let first = s.shadow_rays.len() as u32;
                         for k in 0..n {
-                            let xi = light::cmj(k, n, pattern);
+                            let xi = if adaptive {
+                                if !light::in_pilot(k, n) {
+                                    continue;
+                                }
+                                light::cmj_cell(k, n, pattern)
+                            } else {
+                                light::cmj(k, n, pattern)
+                            };
                             let ls =
                                 light::sample_area(center, radius, color, attenuation, lit.surface.p, xi);
                             let c = light_term(lit, m, &ls, ls.radiance * inv_samples);
@@ -460,6 +478,16 @@ pub fn shade_tile(
                             if features.translucency {
                                 s.shadow_targets.push(ls.position);
                             }
+                        }
+                        if adaptive {
+                            let count = s.shadow_rays.len() as u32 - first;
+                            s.pilots.push(Pilot {
+                                lit: at as u32,
+                                light: index as u32,
+                                pattern,
+                                first,
+                                count,
+                            });
                         }
                     }
                 }
@@ -480,29 +508,109 @@ pub fn shade_tile(
                 }
             }
         }
-        if !s.shadow_rays.is_empty() {
-            counts.shadow += s.shadow_rays.len() as u64;
-            if features.translucency {
-                counts.shadow += transmittance(tracer, packings.shadow, s);
-                for (&(pixel, c), &share) in s.shadow_paths.iter().zip(&s.transmitted) {
-                    if share > 0.0 {
-                        out[pixel as usize] += c * share;
-                    }
-                }
-            } else {
-                tracer.occluded(&s.shadow_rays, packings.shadow, &mut s.blocked);
-                for (&(pixel, c), &blocked) in s.shadow_paths.iter().zip(&s.blocked) {
-                    if !blocked {
-                        out[pixel as usize] += c;
-                    }
-                }
-            }
+        trace_shadows(tracer, packings.shadow, s, out, &mut counts);
+        if !s.pilots.is_empty() {
+            area_rest(scene, s, out, inv_samples);
+            trace_shadows(tracer, packings.shadow, s, out, &mut counts);
         }
         std::mem::swap(&mut s.rays, &mut s.next_rays);
         std::mem::swap(&mut s.paths, &mut s.next_paths);
         counts.reflection += s.rays.len() as u64;
     }
     counts
+}
+
+/// The permutation of the area-light pattern of one pixel sample's hit at `depth` for light
+/// `index`: a hash of the pixel, the light and the depth (and the pixel sample, when several).
+#[inline]
+fn area_pattern(tile: &PixelRect, pixel: u32, index: usize, depth: u32, sample: PixelSample) -> u32 {
+    let (x, y) = (pixel % tile.width(), pixel / tile.width());
+    let (px, py) = (tile.x0 + x, tile.y0 + y);
+    if sample.count <= 1 {
+        light::hash(&[px, py, index as u32, depth])
+    } else {
+        light::hash(&[px, py, index as u32, depth, sample.index])
+    }
+}
+
+/// Traces the queued shadow rays (`s.shadow_rays`, with their pixels and unshadowed terms in
+/// `s.shadow_paths`) and adds what arrives to `out`; the visibility of each stays in
+/// `s.blocked` or, with translucency, `s.transmitted`.
+fn trace_shadows(
+    tracer: &mut Tracer,
+    packing: Packing,
+    s: &mut TileScratch,
+    out: &mut [Vec3],
+    counts: &mut RayCounts,
+) {
+    if s.shadow_rays.is_empty() {
+        return;
+    }
+    counts.shadow += s.shadow_rays.len() as u64;
+    if tracer.scene.features.translucency {
+        counts.shadow += transmittance(tracer, packing, s);
+        for (&(pixel, c), &share) in s.shadow_paths.iter().zip(&s.transmitted) {
+            if share > 0.0 {
+                out[pixel as usize] += c * share;
+            }
+        }
+    } else {
+        tracer.occluded(&s.shadow_rays, packing, &mut s.blocked);
+        for (&(pixel, c), &blocked) in s.shadow_paths.iter().zip(&s.blocked) {
+            if !blocked {
+                out[pixel as usize] += c;
+            }
+        }
+    }
+}
+
+/// Adaptive area sampling ([`AreaSampling::Adaptive`]), after the pilots are traced: each
+/// hit and area light whose pilot rays agree adds the other samples' terms with the pilot's
+/// visibility, untraced; the others (a penumbra, or a pilot with no ray) queue the other samples'
+/// shadow rays in place of the pilots'.
+fn area_rest(scene: &CompiledScene, s: &mut TileScratch, out: &mut [Vec3], inv_samples: f32) {
+    let translucency = scene.features.translucency;
+    let visibility =
+        |i: usize| if translucency { s.transmitted[i] } else { f32::from(u8::from(!s.blocked[i])) };
+    // The pilot's common visibility, or None where the rest must be traced.
+    s.agreed.clear();
+    s.agreed.extend(s.pilots.iter().map(|p| {
+        let (first, count) = (p.first as usize, p.count as usize);
+        let v = (count > 0).then(|| visibility(first))?;
+        (first + 1..first + count).all(|i| visibility(i) == v).then_some(v)
+    }));
+    s.shadow_rays.clear();
+    s.shadow_paths.clear();
+    s.shadow_targets.clear();
+    let n = scene.area_samples;
+    for (p, &agreed) in s.pilots.iter().zip(&s.agreed) {
+        let Light::Area { center, radius, color, attenuation } = scene.lights[p.light as usize] else {
+            unreachable!("pilots are of area lights")
+        };
+        if agreed == Some(0.0) {
+            continue;
+        }
+        let lit = &s.surfaces[p.lit as usize];
+        let m = &scene.materials[lit.surface.material as usize];
+        for k in (0..n).filter(|&k| !light::in_pilot(k, n)) {
+            let xi = light::cmj_cell(k, n, p.pattern);
+            let ls = light::sample_area(center, radius, color, attenuation, lit.surface.p, xi);
+            let c = light_term(lit, m, &ls, ls.radiance * inv_samples);
+            if c == Vec3::ZERO {
+                continue;
+            }
+            match agreed {
+                Some(v) => out[lit.pixel as usize] += c * v,
+                None => {
+                    s.shadow_rays.push(ls.shadow_ray(lit.surface.offset_origin(ls.l)));
+                    s.shadow_paths.push((lit.pixel, c));
+                    if translucency {
+                        s.shadow_targets.push(ls.position);
+                    }
+                }
+            }
+        }
+    }
 }
 
 /// The course's light terms of one light sample at a hit, before visibility: `radiance` is the
