@@ -1,11 +1,13 @@
 //! Measures the trade of speed against accuracy for docs/accuracy.md: for each knob (intersection
-//! mode, BVH preset, area-light samples) and scene, the render time against the error relative to a
-//! high-quality reference render, as a Markdown table on stdout, a CSV, and a log–log SVG plot of
-//! error against time. Also prints what each compiled scene contains.
+//! mode, BVH preset, area-light samples fixed and adaptive, samples per pixel) and scene, the
+//! render time against the error relative to a high-quality reference render, as Markdown tables
+//! on stdout (with adaptive area sampling's speed-up at equal error), a CSV, and a log–log SVG
+//! plot of error against time. Also prints what each compiled scene contains.
 //!
-//! `cargo run --release --bin accuracy [-- --threads N --out docs/images/accuracy.svg]`
+//! `cargo run --release --bin accuracy [-- --threads N --scale F --out docs/images/accuracy.svg]`
+//! (`--scale` renders every scene at F times its size, same field of view, for a quicker run).
 
-use rt::compile::Intersection;
+use rt::compile::{AreaSampling, Intersection};
 use rt::compile::{BvhQuality, CompileOptions, CompiledScene, Settings, compile};
 use rt::render::{RenderOptions, render};
 use rt::scene::{Limits, parse_file};
@@ -18,10 +20,17 @@ struct Setting {
     intersection: Intersection,
     bvh: BvhQuality,
     area_samples: Option<u32>,
+    area_sampling: AreaSampling,
+    spp: u32,
 }
 
-const DEFAULT: Setting =
-    Setting { intersection: Intersection::Watertight, bvh: BvhQuality::Medium, area_samples: None };
+const DEFAULT: Setting = Setting {
+    intersection: Intersection::Watertight,
+    bvh: BvhQuality::Medium,
+    area_samples: None,
+    area_sampling: AreaSampling::Fixed,
+    spp: 1,
+};
 
 struct Measured {
     scene: String,
@@ -35,16 +44,24 @@ struct Measured {
     over: f64,
 }
 
-fn compile_with(path: &Path, s: Setting) -> CompiledScene {
-    let desc = parse_file(path, &Limits::default()).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    let settings =
-        Settings { intersection: s.intersection, area_samples: s.area_samples, ..Settings::default() };
+fn compile_with(path: &Path, s: Setting, scale: f64) -> CompiledScene {
+    let mut desc = parse_file(path, &Limits::default()).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    // As --scale: each side rounded, the vertical field of view kept.
+    desc.width = ((f64::from(desc.width) * scale).round() as u32).max(1);
+    desc.height = ((f64::from(desc.height) * scale).round() as u32).max(1);
+    let settings = Settings {
+        intersection: s.intersection,
+        area_samples: s.area_samples,
+        area_sampling: s.area_sampling,
+        spp: s.spp,
+        ..Settings::default()
+    };
     compile(&desc, &CompileOptions { bvh_quality: s.bvh, settings, ..CompileOptions::default() })
 }
 
 /// Best wall time of `repeats` renders (compile excluded), and the 8-bit image.
-fn run(path: &Path, s: Setting, threads: usize, repeats: usize) -> (f64, Vec<u8>, u32, u32) {
-    let scene = compile_with(path, s);
+fn run(path: &Path, s: Setting, scale: f64, threads: usize, repeats: usize) -> (f64, Vec<u8>, u32, u32) {
+    let scene = compile_with(path, s, scale);
     let options = RenderOptions { threads, ..RenderOptions::default() };
     let mut best = f64::INFINITY;
     let mut image = Vec::new();
@@ -92,32 +109,42 @@ fn contents(name: &str, scene: &CompiledScene) -> String {
 
 fn main() {
     let mut threads = 2;
+    let mut scale = 1.0;
     let mut out = PathBuf::from("docs/images/accuracy.svg");
     let mut args = std::env::args().skip(1);
     while let Some(a) = args.next() {
         match a.as_str() {
             "--threads" => threads = args.next().and_then(|v| v.parse().ok()).expect("--threads N"),
+            "--scale" => scale = args.next().and_then(|v| v.parse().ok()).expect("--scale F"),
             "--out" => out = PathBuf::from(args.next().expect("--out FILE")),
             other => panic!("unknown argument {other}"),
         }
     }
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let scenes: [(&str, PathBuf, bool); 3] = [
-        ("scene7", root.join("tests/conformance/scenes/scene7.test"), false),
-        ("chess", root.join("scenes/chess.test"), true),
-        ("spheres", root.join("scenes/spheres.test"), true),
+    // (name, file, has area lights, spp of the reference for the --spp rows and the rows' spp).
+    let scenes: [(&str, PathBuf, bool, u32, &[u32]); 5] = [
+        ("scene7", root.join("tests/conformance/scenes/scene7.test"), false, 64, &[1, 2, 4, 8, 16]),
+        ("chess", root.join("scenes/chess.test"), true, 16, &[1, 2, 4]),
+        ("spheres", root.join("scenes/spheres.test"), true, 0, &[]),
+        ("table", root.join("scenes/table.test"), true, 0, &[]),
+        ("dice", root.join("scenes/dice.test"), true, 0, &[]),
     ];
     let mut rows: Vec<Measured> = Vec::new();
     let mut inventory = Vec::new();
-    for (name, path, area) in &scenes {
-        inventory.push(contents(name, &compile_with(path, DEFAULT)));
-        // The reference: watertight, slowest BVH build, 256 area samples.
-        let reference = Setting { bvh: BvhQuality::VerySlow, area_samples: area.then_some(256), ..DEFAULT };
-        let (_, ref_image, w, h) = run(path, reference, threads, 1);
+    for (name, path, area, ref_spp, spps) in &scenes {
+        inventory.push(contents(name, &compile_with(path, DEFAULT, scale)));
+        // The reference: watertight, slowest BVH build, 1024 fixed area samples.
+        let reference = Setting { bvh: BvhQuality::VerySlow, area_samples: area.then_some(1024), ..DEFAULT };
+        let (_, ref_image, w, h) = run(path, reference, scale, threads, 1);
+        // The --spp rows against an antialiased reference (scene's own area samples).
+        let spp_ref =
+            (*ref_spp > 0).then(|| run(path, Setting { spp: *ref_spp, ..DEFAULT }, scale, threads, 1).1);
         let mut measure = |knob: &'static str, value: String, s: Setting| {
-            let (seconds, image, ..) = run(path, s, threads, 2);
-            let c = rt::compare::compare(&image, &ref_image, w, h, 8, false);
-            let flip = rt::compare::flip_mean(&image, &ref_image, w, h);
+            let (seconds, image, ..) = run(path, s, scale, threads, 2);
+            let reference =
+                if knob == "spp" { spp_ref.as_ref().expect("an spp reference") } else { &ref_image };
+            let c = rt::compare::compare(&image, reference, w, h, 8, false);
+            let flip = rt::compare::flip_mean(&image, reference, w, h);
             eprintln!("{name} {knob} {value}: {seconds:.3} s, rmse {:.3}, flip {flip:.5}", c.rmse);
             rows.push(Measured {
                 scene: name.to_string(),
@@ -138,9 +165,16 @@ fn main() {
             measure("bvh", format!("{bvh:?}"), Setting { bvh, ..DEFAULT });
         }
         if *area {
-            for n in [1, 2, 4, 8, 16, 32, 64] {
+            for n in [1, 2, 4, 8, 16, 32, 64, 256] {
                 measure("area-samples", n.to_string(), Setting { area_samples: Some(n), ..DEFAULT });
             }
+            for n in [16, 64, 256] {
+                let s = Setting { area_samples: Some(n), area_sampling: AreaSampling::Adaptive, ..DEFAULT };
+                measure("area-adaptive", n.to_string(), s);
+            }
+        }
+        for &n in spps.iter() {
+            measure("spp", n.to_string(), Setting { spp: n, ..DEFAULT });
         }
     }
 
@@ -181,10 +215,48 @@ fn main() {
         )
         .unwrap();
     }
+    writeln!(md).unwrap();
+    md += &equal_error(&rows);
     print!("{md}");
     std::fs::write(out.with_extension("csv"), csv).expect("write csv");
     std::fs::write(&out, plot(&rows)).expect("write svg");
     eprintln!("wrote {} and {}", out.display(), out.with_extension("csv").display());
+}
+
+/// The time fixed-count sampling needs for the error of each adaptive row, interpolated
+/// log–log between the fixed rows around it (for FLIP and for RMSE), and the speed-up.
+fn equal_error(rows: &[Measured]) -> String {
+    let mut md = String::from(
+        "| scene | adaptive N | render s | FLIP | fixed s at that FLIP | speed-up | RMSE | fixed s at that RMSE | speed-up |\n\
+         | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |\n",
+    );
+    let at = |fixed: &[&Measured], error: f64, of: fn(&Measured) -> f64| -> Option<f64> {
+        fixed.windows(2).find_map(|w| {
+            let (e0, e1) = (of(w[0]).max(1e-9), of(w[1]).max(1e-9));
+            if !(e1 <= error && error <= e0) || e0 == e1 {
+                return None;
+            }
+            let s = (error.ln() - e0.ln()) / (e1.ln() - e0.ln());
+            Some((w[0].seconds.ln() + s * (w[1].seconds.ln() - w[0].seconds.ln())).exp())
+        })
+    };
+    let show = |t: Option<f64>, own: f64| match t {
+        Some(t) => (format!("{t:.3}"), format!("{:.2}x", t / own)),
+        None => ("out of range".to_string(), "–".to_string()),
+    };
+    for r in rows.iter().filter(|r| r.knob == "area-adaptive") {
+        let fixed: Vec<&Measured> =
+            rows.iter().filter(|f| f.scene == r.scene && f.knob == "area-samples").collect();
+        let (tf, sf) = show(at(&fixed, f64::from(r.flip), |m| f64::from(m.flip)), r.seconds);
+        let (tr, sr) = show(at(&fixed, r.rmse, |m| m.rmse), r.seconds);
+        writeln!(
+            md,
+            "| {} | {} | {:.3} | {:.4} | {tf} | {sf} | {:.3} | {tr} | {sr} |",
+            r.scene, r.value, r.seconds, r.flip, r.rmse
+        )
+        .unwrap();
+    }
+    md
 }
 
 /// Mean FLIP against render time, log–log, one polyline per (scene, knob). Zero errors sit on the
