@@ -201,7 +201,7 @@ fn is_bad_input(e: &anyhow::Error) -> bool {
             || c.downcast_ref::<rt::util::fs::OverInput>().is_some()
             || matches!(
                 c.downcast_ref::<rt::bench::BenchError>(),
-                Some(rt::bench::BenchError::MeshTooLarge { .. })
+                Some(rt::bench::BenchError::MeshTooLarge { .. } | rt::bench::BenchError::NoEmbree)
             )
             || matches!(
                 c.downcast_ref::<rt::merge::MergeError>(),

@@ -422,3 +422,15 @@ fn bench_table_names_its_rays_and_drops_empty_columns() {
         assert!(row.ends_with('%'), "{row}");
     }
 }
+
+/// `rt bench --embree` in a build without Embree is a usage error (status 2) that says how to build.
+#[cfg(not(feature = "embree"))]
+#[test]
+fn bench_embree_without_the_feature_is_refused() {
+    let dir = Scratch::new("no-embree");
+    dir.write("s.test", &scene("8 6", "s.png"));
+    let o = rt_in(&dir.0, &["bench", "--embree", "--repeats", "1", "s.test"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert_eq!(err(&o), "rt: --embree needs a build with `--features embree`\n");
+    assert!(out(&o).is_empty());
+}
