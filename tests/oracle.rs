@@ -330,3 +330,42 @@ fn rays_from_sphere_surfaces_take_the_same_near_term_on_every_path() {
         }
     }
 }
+
+/// The BVH invariants hold on every scene (compile checks them in debug builds too), and
+/// `validate` notices when one is broken.
+#[test]
+fn bvh_invariants_hold_and_validate_notices_broken_ones() {
+    let mut scenes: Vec<(String, rt::compile::CompiledScene)> =
+        SCENES.iter().map(|name| (name.to_string(), compile_text(&scene_text(name)))).collect();
+    scenes.push(("empty".to_string(), compile_text("size 8 8\ncamera 0 0 1 0 0 0 0 1 0 45\n")));
+    let mesh = rt::bench::generated_mesh(20_000);
+    scenes.push(("mesh".to_string(), compile_text(&mesh)));
+    for (name, scene) in &scenes {
+        assert_eq!(scene.validate(), Ok(()), "{name}");
+    }
+    let (_, scene) = scenes.iter_mut().find(|(n, _)| n == "scene7").expect("scene7");
+    let original = scene.nodes.clone();
+    let inner = scene.nodes.iter().position(|n| !n.is_leaf()).expect("an inner node");
+    let leaf = scene.nodes.iter().position(|n| n.is_leaf()).expect("a leaf");
+    let breakages: [(&str, &dyn Fn(&mut Vec<rt::compile::Node>)); 4] = [
+        ("not inside", &|n| n[leaf].max[0] = n[leaf].min[0]),
+        ("ordered by centroid", &|n| {
+            let first = n[inner].first as usize;
+            n.swap(first, first + 1);
+        }),
+        ("beyond", &|n| n[inner].first = u32::MAX - 1),
+        ("in no leaf", &|n| {
+            let two =
+                |k: rt::compile::NodeKind| matches!(k, rt::compile::NodeKind::Triangles { count: 2.., .. });
+            let big = n.iter().position(|x| two(x.kind())).expect("a leaf of two triangles");
+            n[big].packed -= 1;
+        }),
+    ];
+    for (what, breakage) in breakages {
+        breakage(&mut scene.nodes);
+        let e = scene.validate().expect_err(what);
+        assert!(e.contains(what), "{what}: {e}");
+        scene.nodes = original.clone();
+    }
+    assert_eq!(scene.validate(), Ok(()));
+}

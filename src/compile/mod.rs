@@ -13,6 +13,7 @@ pub mod bvh;
 pub mod camera;
 pub mod settings;
 pub mod soa;
+mod validate;
 
 pub use bvh::{BvhQuality, EMPTY_LANE, Node, NodeKind, WideNode};
 pub use camera::Camera;
@@ -595,7 +596,7 @@ pub fn compile(desc: &SceneDesc, options: &CompileOptions) -> CompiledScene {
         textures: textured,
     };
     let bvh_depth = bvh::depth(&flat.nodes);
-    CompiledScene {
+    let scene = CompiledScene {
         origin,
         width: desc.width,
         height: desc.height,
@@ -625,5 +626,10 @@ pub fn compile(desc: &SceneDesc, options: &CompileOptions) -> CompiledScene {
         line,
         compile_time: start.elapsed(),
         bvh_build_time,
+    };
+    #[cfg(debug_assertions)]
+    if let Err(e) = scene.validate() {
+        panic!("compile built a broken BVH: {e}");
     }
+    scene
 }

@@ -46,14 +46,8 @@ impl TriangleSoa {
         }
     }
 
-    /// Vertex 0 and the two edges `v1 − v0`, `v2 − v0` of triangle `i`.
-    #[inline]
-    pub fn get(&self, i: usize) -> [Vec3; 3] {
-        let [v0, v1, v2] = self.vertices(i);
-        [v0, v1 - v0, v2 - v0]
-    }
-
-    /// The three world-space vertices of triangle `i`.
+    /// The three world-space vertices of triangle `i`: the one way to read a triangle back (the
+    /// kernels' [`Tri`](crate::trace::triangle::Tri), shading, the bench and Embree use it).
     #[inline]
     pub fn vertices(&self, i: usize) -> [Vec3; 3] {
         let at = |a: &[Vec<f32>; 3]| Vec3::new(a[0][i], a[1][i], a[2][i]);

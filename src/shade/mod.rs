@@ -87,7 +87,8 @@ impl Surface {
         debug_assert!(hit.prim != NO_HIT);
         let prim = hit.prim as usize;
         let (p, p_err, ng, n) = if prim < scene.triangle_count() {
-            let [v0, e1, e2] = scene.triangles.get(prim);
+            let [v0, v1, v2] = scene.triangles.vertices(prim);
+            let (e1, e2) = (v1 - v0, v2 - v0);
             let (u, v) = (hit.u, hit.v);
             let p = v0 + u * e1 + v * e2;
             let p_err = gamma(7) * (v0.abs() + (u * e1).abs() + (v * e2).abs());

@@ -42,8 +42,8 @@ impl Tri {
     /// Triangle `i` of the compiled arrays.
     #[inline(always)]
     pub fn load(soa: &TriangleSoa, i: usize) -> Tri {
-        let at = |a: &[Vec<f32>; 3]| [a[0][i], a[1][i], a[2][i]];
-        Tri { mode: soa.mode, v0: at(&soa.v0), v1: at(&soa.v1), v2: at(&soa.v2) }
+        let [v0, v1, v2] = soa.vertices(i).map(|v| v.to_array());
+        Tri { mode: soa.mode, v0, v1, v2 }
     }
 }
 

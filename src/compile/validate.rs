@@ -1,0 +1,184 @@
+//! [`CompiledScene::validate`]: the invariants of the two BVH layouts written in `bvh.rs`,
+//! checked over a whole compiled scene, as obvhs's own `validate` does for its trees. Run after
+//! every compile in debug builds (so in every test) and called by tests/oracle.rs on every scene.
+
+use super::CompiledScene;
+use super::bvh::{NodeKind, WIDTH};
+use glam::Vec3;
+
+impl CompiledScene {
+    /// Checks the BVH: every binary node reachable from the root once, children in range, each
+    /// child's box inside its parent's and the children ordered by centroid along the node's
+    /// axis; leaves non-empty, within the primitive arrays, together covering every primitive
+    /// exactly once, each triangle inside its leaf's box; the recorded depth; and the same of the
+    /// 4-wide tree: each inner lane a wide node reached once, leaf lanes covering every primitive
+    /// exactly once, each triangle inside its lane's box, the recorded wide depth. Returns the first broken invariant, naming the node.
+    pub fn validate(&self) -> Result<(), String> {
+        self.validate_binary()?;
+        self.validate_wide()
+    }
+
+    fn validate_binary(&self) -> Result<(), String> {
+        let nodes = &self.nodes;
+        let (n_tri, n_sph) = (self.triangle_count(), self.sphere_count());
+        if nodes.is_empty() {
+            return Err("no root node".to_string());
+        }
+        if n_tri + n_sph == 0 {
+            return match nodes[0].kind() {
+                NodeKind::Triangles { count: 0, .. } if nodes.len() == 1 => Ok(()),
+                k => Err(format!("an empty scene's root is {k:?}, not one empty leaf")),
+            };
+        }
+        let mut seen = vec![false; nodes.len()];
+        let mut tri_seen = vec![false; n_tri];
+        let mut sph_seen = vec![false; n_sph];
+        let mut depth = 0;
+        let mut stack = vec![(0usize, 1usize)];
+        let inside = |inner: &super::Node, outer: &super::Node| {
+            (0..3).all(|a| inner.min[a] >= outer.min[a] && inner.max[a] <= outer.max[a])
+        };
+        while let Some((i, d)) = stack.pop() {
+            let node = &nodes[i];
+            if std::mem::replace(&mut seen[i], true) {
+                return Err(format!("node {i} is reached twice"));
+            }
+            depth = depth.max(d);
+            match node.kind() {
+                NodeKind::Inner { left, axis } => {
+                    let (l, r) = (left as usize, left as usize + 1);
+                    if r >= nodes.len() {
+                        return Err(format!("node {i}: children {l}, {r} beyond the {} nodes", nodes.len()));
+                    }
+                    if axis > 2 {
+                        return Err(format!("node {i}: axis {axis}"));
+                    }
+                    for c in [l, r] {
+                        if !inside(&nodes[c], node) {
+                            return Err(format!("node {i}: child {c}'s box is not inside its own"));
+                        }
+                    }
+                    let centre = |n: &super::Node| 0.5 * (n.min[axis as usize] + n.max[axis as usize]);
+                    if centre(&nodes[l]) > centre(&nodes[r]) {
+                        return Err(format!("node {i}: children not ordered by centroid along axis {axis}"));
+                    }
+                    stack.push((l, d + 1));
+                    stack.push((r, d + 1));
+                }
+                NodeKind::Triangles { first, count } | NodeKind::Spheres { first, count } => {
+                    let triangles = matches!(node.kind(), NodeKind::Triangles { .. });
+                    let (covered, len) =
+                        if triangles { (&mut tri_seen, n_tri) } else { (&mut sph_seen, n_sph) };
+                    let range = first as usize..first as usize + count as usize;
+                    if count == 0 || range.end > len {
+                        return Err(format!("leaf {i}: primitives {range:?} of {len}"));
+                    }
+                    for p in range {
+                        if std::mem::replace(&mut covered[p], true) {
+                            return Err(format!("leaf {i}: primitive {p} is in two leaves"));
+                        }
+                        if triangles {
+                            let (lo, hi) = (Vec3::from(node.min), Vec3::from(node.max));
+                            let out = self
+                                .triangles
+                                .vertices(p)
+                                .iter()
+                                .any(|v| v.cmplt(lo).any() || v.cmpgt(hi).any());
+                            if out {
+                                return Err(format!("leaf {i}: triangle {p} is not inside its box"));
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        if let Some(i) = seen.iter().position(|s| !s) {
+            return Err(format!("node {i} is not reachable from the root"));
+        }
+        if let Some(p) = tri_seen.iter().position(|s| !s) {
+            return Err(format!("triangle {p} is in no leaf"));
+        }
+        if let Some(p) = sph_seen.iter().position(|s| !s) {
+            return Err(format!("sphere {p} is in no leaf"));
+        }
+        if depth != self.bvh_depth {
+            return Err(format!("depth {depth}, recorded as {}", self.bvh_depth));
+        }
+        Ok(())
+    }
+
+    fn validate_wide(&self) -> Result<(), String> {
+        let wide = &self.wide;
+        let (n_tri, n_sph) = (self.triangle_count(), self.sphere_count());
+        if wide.is_empty() {
+            return Err("no wide root".to_string());
+        }
+        let mut wide_seen = vec![false; wide.len()];
+        let mut tri_seen = vec![false; n_tri];
+        let mut sph_seen = vec![false; n_sph];
+        let mut depth = 0;
+        let mut stack = vec![(0usize, 1usize)];
+        while let Some((i, d)) = stack.pop() {
+            if std::mem::replace(&mut wide_seen[i], true) {
+                return Err(format!("wide node {i} is reached twice"));
+            }
+            depth = depth.max(d);
+            let w = &wide[i];
+            for lane in (0..WIDTH).filter(|l| w.valid() & (1 << l) != 0) {
+                match w.kind(lane) {
+                    NodeKind::Inner { left, .. } if (left as usize) < wide.len() => {
+                        stack.push((left as usize, d + 1))
+                    }
+                    NodeKind::Inner { left, .. } => {
+                        return Err(format!(
+                            "wide node {i} lane {lane}: child {left} beyond the {} wide nodes",
+                            wide.len()
+                        ));
+                    }
+                    kind @ (NodeKind::Triangles { first, count } | NodeKind::Spheres { first, count }) => {
+                        let triangles = matches!(kind, NodeKind::Triangles { .. });
+                        let (covered, len) =
+                            if triangles { (&mut tri_seen, n_tri) } else { (&mut sph_seen, n_sph) };
+                        let range = first as usize..first as usize + count as usize;
+                        if range.end > len || (count == 0 && n_tri + n_sph > 0) {
+                            return Err(format!("wide node {i} lane {lane}: primitives {range:?} of {len}"));
+                        }
+                        let lo = Vec3::new(w.min[0][lane], w.min[1][lane], w.min[2][lane]);
+                        let hi = Vec3::new(w.max[0][lane], w.max[1][lane], w.max[2][lane]);
+                        for p in range {
+                            if std::mem::replace(&mut covered[p], true) {
+                                return Err(format!(
+                                    "wide node {i} lane {lane}: primitive {p} is in two lanes"
+                                ));
+                            }
+                            if triangles
+                                && self
+                                    .triangles
+                                    .vertices(p)
+                                    .iter()
+                                    .any(|v| v.cmplt(lo).any() || v.cmpgt(hi).any())
+                            {
+                                return Err(format!(
+                                    "wide node {i} lane {lane}: triangle {p} is not inside its box"
+                                ));
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        if let Some(i) = wide_seen.iter().position(|s| !s) {
+            return Err(format!("wide node {i} is not reachable from the root"));
+        }
+        if let Some(p) = tri_seen.iter().position(|s| !s) {
+            return Err(format!("triangle {p} is in no wide lane"));
+        }
+        if let Some(p) = sph_seen.iter().position(|s| !s) {
+            return Err(format!("sphere {p} is in no wide lane"));
+        }
+        if depth != self.wide_depth {
+            return Err(format!("wide depth {depth}, recorded as {}", self.wide_depth));
+        }
+        Ok(())
+    }
+}
