@@ -79,7 +79,8 @@ value_enum!(
         /// Packets of eight consecutive rays, each traversed alone.
         Plain,
         /// No packets: each ray alone through the 8-wide BVH.
-        Single,
+        #[value(alias = "single")]
+        Unpacked,
     }
 );
 
@@ -89,7 +90,7 @@ value_enum!(
     version = rt::util::build::LONG_VERSION,
     about = "A packet ray tracer for the .test scene format",
     args_conflicts_with_subcommands = true,
-    after_help = "Examples:\n  rt --threads 2 scenes/spheres.test\n  rt -o out.png scene.test\n  rt --quiet --stats-json stats.json scene.test\n  rt --area-samples 64 scenes/chess.test\n  rt --tile 2/4 scene.test      # band 2 of 4 -> scene.part-2-of-4.png\n  rt --crop 0 0 320 240 scene.test\n  rt merge -o scene.png scene.part-*-of-4.png\n  rt diff a.png reference.png --heatmap err.png\n  rt diff a.png reference.png --max-share-over 16:0.5   # exit 1 past the limit\n  rt --all-cameras --spp 4 scene.test   # scene.camera-N.png, antialiased\n  rt --scale 0.25 -o preview.exr scene.test\n  rt completions bash > rt.bash\n  rt bench --json tests/conformance/scenes/scene7.test\n  rt --engine scalar --bvh fast scene.test\n  rt --primary-packing plain --shadow-packing sorted --reflection-packing single scene.test\n  rt --object-culling --intersection moller-trumbore scene.test\n\nA progress bar is drawn on standard error when it is a terminal (not with --quiet).\nCtrl-C stops a render and leaves the old image untouched (exit status 130)."
+    after_help = "Examples:\n  rt --threads 2 scenes/spheres.test\n  rt -o out.png scene.test\n  rt --quiet --stats-json stats.json scene.test\n  rt --area-samples 64 scenes/chess.test\n  rt --tile 2/4 scene.test      # band 2 of 4 -> scene.part-2-of-4.png\n  rt --crop 0 0 320 240 scene.test\n  rt merge -o scene.png scene.part-*-of-4.png\n  rt diff a.png reference.png --heatmap err.png\n  rt diff a.png reference.png --max-share-over 16:0.5   # exit 1 past the limit\n  rt --all-cameras --spp 4 scene.test   # scene.camera-N.png, antialiased\n  rt --scale 0.25 -o preview.exr scene.test\n  rt completions bash > rt.bash\n  rt bench --json tests/conformance/scenes/scene7.test\n  rt --engine scalar --bvh fast scene.test\n  rt --primary-packing plain --shadow-packing sorted --reflection-packing unpacked scene.test\n  rt --object-culling --intersection moller-trumbore scene.test\n\nA progress bar is drawn on standard error when it is a terminal (not with --quiet).\nCtrl-C stops a render and leaves the old image untouched (exit status 130)."
 )]
 pub struct Cli {
     #[command(subcommand)]

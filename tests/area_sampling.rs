@@ -55,7 +55,7 @@ fn adaptive_images_do_not_depend_on_threads_engine_or_packing() {
     assert!(one == pixels(PENUMBRAE, AreaSampling::Adaptive, None, Engine::Scalar, 2), "scalar differs");
     let scene =
         compile_with(PENUMBRAE, Settings { area_sampling: AreaSampling::Adaptive, ..Settings::default() });
-    for p in [Packing::Sorted, Packing::Plain, Packing::Single] {
+    for p in [Packing::Sorted, Packing::Plain, Packing::Unpacked] {
         let options = RenderOptions {
             threads: 2,
             packings: Packings { primary: p, shadow: p, reflection: p },

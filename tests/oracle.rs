@@ -150,7 +150,7 @@ fn axis_parallel_and_signed_zero_directions() {
 
 #[test]
 fn single_ray_wide_bvh_equals_scalar() {
-    use rt::trace::single;
+    use rt::trace::wide;
     for name in SCENES {
         let scene = compile_text(&scene_text(name));
         let mut rays = random_rays(&scene, 4000, 13);
@@ -163,12 +163,12 @@ fn single_ray_wide_bvh_equals_scalar() {
         });
         for (i, ray) in rays.iter().enumerate() {
             assert_eq!(
-                single::intersect1(&scene, ray),
+                wide::intersect1(&scene, ray),
                 scalar::intersect(&scene, ray),
                 "{name}: ray {i} {ray:?}"
             );
             assert_eq!(
-                single::occluded1(&scene, ray),
+                wide::occluded1(&scene, ray),
                 scalar::occluded(&scene, ray),
                 "{name}: occluded ray {i}"
             );

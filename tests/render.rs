@@ -27,7 +27,7 @@ fn every_packing_gives_the_same_image() {
     for name in ["scene5", "scene6"] {
         let scene = compile_text(&scene_text(name));
         let reference = render_rgb8(&scene, Engine::Scalar, 1);
-        for p in [Packing::Group, Packing::Sorted, Packing::Plain, Packing::Single] {
+        for p in [Packing::Group, Packing::Sorted, Packing::Plain, Packing::Unpacked] {
             let packings = Packings { primary: p, shadow: p, reflection: p };
             let options = rt::render::RenderOptions { threads: 2, packings, ..Default::default() };
             let image = rt::render::render(&scene, &options, None, None).unwrap();

@@ -12,7 +12,7 @@ use rt::render::{RenderOptions, render};
 use rt::shade::Surface;
 use rt::trace::packet::{Hit8, Ray8};
 use rt::trace::stream::Engine;
-use rt::trace::{Hit, Ray, scalar, single, traverse};
+use rt::trace::{Hit, Ray, scalar, traverse, wide};
 
 fn compile_with(text: &str, intersection: Intersection) -> CompiledScene {
     compile(
@@ -77,8 +77,8 @@ fn all_paths(scene: &CompiledScene, rays: &[Ray]) -> Vec<Hit> {
     let expect: Vec<Hit> = rays.iter().map(|r| scalar::intersect(scene, r)).collect();
     let blocked: Vec<bool> = rays.iter().map(|r| scalar::occluded(scene, r)).collect();
     for (i, ray) in rays.iter().enumerate() {
-        assert_eq!(single::intersect1(scene, ray), expect[i], "single ray {i} {ray:?}");
-        assert_eq!(single::occluded1(scene, ray), blocked[i], "single occluded {i} {ray:?}");
+        assert_eq!(wide::intersect1(scene, ray), expect[i], "single ray {i} {ray:?}");
+        assert_eq!(wide::occluded1(scene, ray), blocked[i], "single occluded {i} {ray:?}");
     }
     for (p, chunk) in rays.chunks(8).enumerate() {
         let packet = Ray8::from_rays(chunk);

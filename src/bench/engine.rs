@@ -50,7 +50,7 @@ impl BenchEngine {
             BenchEngine::RtPacket(Packing::Group) => "rt-packet-group",
             BenchEngine::RtPacket(Packing::Sorted) => "rt-packet-sorted",
             BenchEngine::RtPacket(Packing::Plain) => "rt-packet-plain",
-            BenchEngine::RtPacket(Packing::Single) => "rt-packet-single",
+            BenchEngine::RtPacket(Packing::Unpacked) => "rt-unpacked",
             BenchEngine::RtScalar => "rt-scalar",
             BenchEngine::Embree1 => "embree-1",
             BenchEngine::Embree8 { coherent: true } => "embree-8-coherent",

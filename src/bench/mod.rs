@@ -170,7 +170,7 @@ fn run_desc(
         (BenchEngine::RtPacket(Packing::Group), rt_engine(Engine::Packet, Packing::Group)),
         (BenchEngine::RtPacket(Packing::Sorted), rt_engine(Engine::Packet, Packing::Sorted)),
         (BenchEngine::RtPacket(Packing::Plain), rt_engine(Engine::Packet, Packing::Plain)),
-        (BenchEngine::RtPacket(Packing::Single), rt_engine(Engine::Packet, Packing::Single)),
+        (BenchEngine::RtPacket(Packing::Unpacked), rt_engine(Engine::Packet, Packing::Unpacked)),
         (BenchEngine::RtScalar, rt_engine(Engine::Scalar, Packing::Plain)),
     ];
     #[cfg(feature = "embree")]

@@ -1,18 +1,27 @@
-//! Geometry only: rays in, compact hits out.
+//! Geometry only: rays in, compact hits out. The module map, from the oracle outwards:
 //!
-//! - [`scalar`]: one ray at a time, the oracle every faster path is tested against, plus brute
-//!   force over all primitives, the oracle of the oracle.
-//! - [`packet`] and [`traverse`]: 8-wide packets through the BVH (`intersect8`, `occluded8`).
-//! - [`stream`]: incoherent rays gathered, sorted, repacked into packets and scattered back.
-//! - [`triangle`] and [`sphere`]: the leaf kernels, scalar and 8-wide, with the same arithmetic.
+//! - [`scalar`]: one ray at a time through the binary BVH, the oracle every faster path is tested
+//!   against, plus brute force over all primitives, the oracle of the oracle.
+//! - [`triangle`] and [`sphere`]: the leaf kernels, scalar and 8-wide, with the same arithmetic
+//!   (watertight and Möller–Trumbore triangles; spheres and ellipsoids as unit-sphere maps).
+//! - [`packet`]: eight rays in SoA lanes ([`packet::Ray8`], [`packet::Hit8`]) with the per-packet
+//!   shear of the watertight test.
+//! - [`traverse`]: packets and groups of packets through the binary BVH (`intersect8`,
+//!   `occluded8`, the group traversal with a mask of the packets in play).
+//! - [`wide`]: one ray at a time through the 8-wide BVH, for incoherent rays.
+//! - [`stream`]: the tracer the renderer calls: a stream of rays packed as [`stream::Packing`]
+//!   says (grouped, sorted, plain packets, or unpacked), traced by [`stream::Engine`], scattered
+//!   back in order.
+//!
+//! [`Ray`] lives below the stages (`util::ray`), since the camera and the shader make rays too.
 
 pub mod packet;
 pub mod scalar;
-pub mod single;
 pub mod sphere;
 pub mod stream;
 pub mod traverse;
 pub mod triangle;
+pub mod wide;
 
 pub use crate::util::ray::Ray;
 

@@ -13,7 +13,7 @@
 //! - `Plain`: consecutive rays in packets of eight, each traced alone.
 
 use super::packet::{Hit8, Ray8};
-use super::{Hit, Ray, scalar, single, traverse};
+use super::{Hit, Ray, scalar, traverse, wide};
 use crate::compile::CompiledScene;
 use crate::simd::{F8, Isa, LANES};
 
@@ -36,7 +36,7 @@ pub enum Packing {
     /// Packets of eight consecutive rays, each traversed alone.
     Plain,
     /// No packets: each ray alone through the 8-wide BVH.
-    Single,
+    Unpacked,
 }
 
 /// Packets per group: a 16×16 tile.
@@ -92,9 +92,9 @@ impl<'a> Tracer<'a> {
         hits.resize(rays.len(), Hit::miss(0.0));
         let scene = self.scene;
         match packing {
-            Packing::Single => {
+            Packing::Unpacked => {
                 for (ray, out) in rays.iter().zip(hits.iter_mut()) {
-                    *out = single::intersect1(scene, ray);
+                    *out = wide::intersect1(scene, ray);
                 }
             }
             Packing::Group => {
@@ -139,9 +139,9 @@ impl<'a> Tracer<'a> {
         blocked.resize(rays.len(), false);
         let scene = self.scene;
         match packing {
-            Packing::Single => {
+            Packing::Unpacked => {
                 for (ray, out) in rays.iter().zip(blocked.iter_mut()) {
-                    *out = single::occluded1(scene, ray);
+                    *out = wide::occluded1(scene, ray);
                 }
             }
             Packing::Group => {
