@@ -78,7 +78,7 @@ value_enum!(
         Sorted,
         /// Packets of eight consecutive rays, each traversed alone.
         Plain,
-        /// No packets: each ray alone through the 8-wide BVH.
+        /// No packets: each ray alone through the 4-wide BVH.
         #[value(alias = "single")]
         Unpacked,
     }

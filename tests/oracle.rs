@@ -293,7 +293,7 @@ fn object_culling_changes_no_answer() {
 /// and in a scene of huge spheres seen from close by: every path equals the scalar one.
 #[test]
 fn rays_from_sphere_surfaces_take_the_same_near_term_on_every_path() {
-    use rt::trace::single;
+    use rt::trace::wide;
     let huge = "size 64 48\ncamera 0 0.01 0 3 -0.5 -2 0 1 0 60\noutput huge.png\n\
                 sphere 0 -1e6 0 1e6\nsphere 5 -1 -3 1\npushTransform\ntranslate 0 -2e7 0\n\
                 scale 3e7 2e7 3e7\nsphere 0 0 0 1\npopTransform\n";
@@ -325,8 +325,8 @@ fn rays_from_sphere_surfaces_take_the_same_near_term_on_every_path() {
         check_packets(scene, &rays, name);
         check_groups(scene, &rays, name);
         for (i, ray) in rays.iter().enumerate() {
-            assert_eq!(single::intersect1(scene, ray), scalar::intersect(scene, ray), "{name}: ray {i}");
-            assert_eq!(single::occluded1(scene, ray), scalar::occluded(scene, ray), "{name}: ray {i}");
+            assert_eq!(wide::intersect1(scene, ray), scalar::intersect(scene, ray), "{name}: ray {i}");
+            assert_eq!(wide::occluded1(scene, ray), scalar::occluded(scene, ray), "{name}: ray {i}");
         }
     }
 }
@@ -366,6 +366,30 @@ fn bvh_invariants_hold_and_validate_notices_broken_ones() {
         let e = scene.validate().expect_err(what);
         assert!(e.contains(what), "{what}: {e}");
         scene.nodes = original.clone();
+    }
+    assert_eq!(scene.validate(), Ok(()));
+    let original = scene.wide.clone();
+    let leaf_lane = |w: &rt::compile::WideNode| (0..4).find(|&l| w.valid() & (1 << l) != 0 && !w.is_inner(l));
+    let (at, lane) =
+        scene.wide.iter().enumerate().find_map(|(i, w)| leaf_lane(w).map(|l| (i, l))).expect("a wide leaf");
+    let inner_at = scene.wide.iter().position(|w| (0..4).any(|l| w.valid() & (1 << l) != 0 && w.is_inner(l)));
+    let inner_at = inner_at.expect("a wide inner node");
+    let inner_lane = (0..4).find(|&l| scene.wide[inner_at].is_inner(l)).expect("an inner lane");
+    let wide_breakages: [(&str, &dyn Fn(&mut Vec<rt::compile::WideNode>)); 3] = [
+        ("not inside its box", &|w| w[at].max[0][lane] = w[at].min[0][lane] - 1.0),
+        ("beyond", &|w| w[inner_at].child[inner_lane] = u32::MAX >> 4),
+        ("reached twice", &|w| {
+            let c = w[inner_at].child[inner_lane];
+            let other = (0..4).find(|&l| l != inner_lane && w[inner_at].valid() & (1 << l) != 0).unwrap();
+            w[inner_at].child[other] = c;
+            w[inner_at].meta[other] = w[inner_at].meta[inner_lane];
+        }),
+    ];
+    for (what, breakage) in wide_breakages {
+        breakage(&mut scene.wide);
+        let e = scene.validate().expect_err(what);
+        assert!(e.contains(what), "{what}: {e}");
+        scene.wide = original.clone();
     }
     assert_eq!(scene.validate(), Ok(()));
 }

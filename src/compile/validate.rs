@@ -1,4 +1,5 @@
-//! [`CompiledScene::validate`]: the invariants of the two BVH layouts written in `bvh.rs`,
+//! [`CompiledScene::validate`]: the invariants of the two BVH layouts written in `bvh.rs` (the
+//! binary tree and the 4-wide tree collapsed from it),
 //! checked over a whole compiled scene, as obvhs's own `validate` does for its trees. Run after
 //! every compile in debug builds (so in every test) and called by tests/oracle.rs on every scene.
 
@@ -11,8 +12,9 @@ impl CompiledScene {
     /// child's box inside its parent's and the children ordered by centroid along the node's
     /// axis; leaves non-empty, within the primitive arrays, together covering every primitive
     /// exactly once, each triangle inside its leaf's box; the recorded depth; and the same of the
-    /// 4-wide tree: each inner lane a wide node reached once, leaf lanes covering every primitive
-    /// exactly once, each triangle inside its lane's box, the recorded wide depth. Returns the first broken invariant, naming the node.
+    /// 4-wide tree when it was built: each inner lane a wide node reached once, leaf lanes covering
+    /// every primitive exactly once, each triangle inside its lane's box, the recorded wide depth.
+    /// Returns the first broken invariant, naming the node.
     pub fn validate(&self) -> Result<(), String> {
         self.validate_binary()?;
         self.validate_wide()
@@ -111,7 +113,8 @@ impl CompiledScene {
         let wide = &self.wide;
         let (n_tri, n_sph) = (self.triangle_count(), self.sphere_count());
         if wide.is_empty() {
-            return Err("no wide root".to_string());
+            // Left out by `CompileOptions::skip_wide_tree` (the scalar engine reads the binary tree).
+            return if self.wide_depth == 0 { Ok(()) } else { Err("no wide root".to_string()) };
         }
         let mut wide_seen = vec![false; wide.len()];
         let mut tri_seen = vec![false; n_tri];

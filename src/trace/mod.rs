@@ -6,9 +6,9 @@
 //!   (watertight and Möller–Trumbore triangles; spheres and ellipsoids as unit-sphere maps).
 //! - [`packet`]: eight rays in SoA lanes ([`packet::Ray8`], [`packet::Hit8`]) with the per-packet
 //!   shear of the watertight test.
-//! - [`traverse`]: packets and groups of packets through the binary BVH (`intersect8`,
-//!   `occluded8`, the group traversal with a mask of the packets in play).
-//! - [`wide`]: one ray at a time through the 8-wide BVH, for incoherent rays.
+//! - [`traverse`]: groups of packets through the 4-wide BVH (`intersect8` and `occluded8` are
+//!   groups of one), each stack entry carrying the mask of the packets in play.
+//! - [`wide`]: one ray at a time through the 4-wide BVH, for incoherent rays.
 //! - [`stream`]: the tracer the renderer calls: a stream of rays packed as [`stream::Packing`]
 //!   says (grouped, sorted, plain packets, or unpacked), traced by [`stream::Engine`], scattered
 //!   back in order.

@@ -35,7 +35,7 @@ pub enum Packing {
     Sorted,
     /// Packets of eight consecutive rays, each traversed alone.
     Plain,
-    /// No packets: each ray alone through the 8-wide BVH.
+    /// No packets: each ray alone through the 4-wide BVH.
     Unpacked,
 }
 

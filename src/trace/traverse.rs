@@ -5,7 +5,7 @@
 //! cheaper box tests when the group's rays share direction signs or an origin (`Frame`). The
 //! children of a wide node are pushed nearest last by the direction of one ray of the group, and
 //! each child's box (a lane of its parent's SoA rows) is tested when it is popped, against the
-//! hits found so far. The tree is the one single-ray traversal reads ([`super::single`]), as in
+//! hits found so far. The tree is the one single-ray traversal reads ([`super::wide`]), as in
 //! Embree's hybrid kernels over BVH8.
 //!
 //! Every lane computes exactly what the scalar path computes for its ray, so the results agree
@@ -13,9 +13,9 @@
 //! makes the closest hit independent of that order.
 
 use super::packet::{Hit8, Ray8};
-use super::single;
 use super::sphere::{self, Sph};
 use super::triangle::{self, Leaf};
+use super::wide;
 use crate::compile::bvh::WIDTH;
 use crate::compile::{CompiledScene, NodeKind, WideNode};
 use crate::simd::{self, F4, F8, I8, Isa, M8, V3x8, bits, mask_from_bits};
@@ -239,7 +239,7 @@ fn push_children(
 }
 
 /// Lanes at or below which a lone packet leaves the closest-hit group traversal and finishes its
-/// lanes one by one through the same tree ([`super::single`]): the hybrid of Benthin, Wald, Woop, Ernst and
+/// lanes one by one through the same tree ([`super::wide`]): the hybrid of Benthin, Wald, Woop, Ernst and
 /// Mark, "Combining Single and Packet-Ray Tracing for Arbitrary Ray Distributions on the Intel
 /// MIC Architecture", TVCG 2012 (Embree's `BVHNIntersectorKHybrid`). Callgrind, scene7's
 /// reflection rays: 5.2% fewer instructions at 2 lanes, the same at 4; primary rays unchanged;
@@ -348,7 +348,7 @@ fn intersect_group_body(scene: &CompiledScene, rays: &[Ray8], hits: &mut [Hit8])
                     while m != 0 {
                         let l = m.trailing_zeros() as usize;
                         m &= m - 1;
-                        let hit = single::intersect_from(scene, left, &rays[p].lane(l), hits[p].lane(l));
+                        let hit = wide::intersect_from(scene, left, &rays[p].lane(l), hits[p].lane(l));
                         hits[p].set_lane(l, hit);
                     }
                 }
