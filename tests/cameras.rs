@@ -4,9 +4,9 @@
 
 mod common;
 
-use common::conformance_dir;
+use common::{TempDir, conformance_dir};
 use rt::compare::compare;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Command, Output, Stdio};
 
 const RT: &str = env!("CARGO_BIN_EXE_rt");
@@ -15,24 +15,6 @@ const RT: &str = env!("CARGO_BIN_EXE_rt");
 /// over 24/255.
 const JPEG_THRESHOLD: u8 = 24;
 const MAX_OVER: f64 = 0.005;
-
-/// A fresh folder under the system temp dir, removed when dropped.
-struct Scratch(PathBuf);
-
-impl Scratch {
-    fn new(name: &str) -> Scratch {
-        let dir = std::env::temp_dir().join(format!("rt-cameras-{}-{name}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir).expect("create temp dir");
-        Scratch(dir)
-    }
-}
-
-impl Drop for Scratch {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
-}
 
 fn rt(args: &[&str]) -> Output {
     Command::new(RT).args(args).stdin(Stdio::null()).output().expect("run rt")
@@ -58,26 +40,26 @@ fn over(image: &Path, reference: &str) -> f64 {
 
 #[test]
 fn all_cameras_of_scene1_match_the_course_images() {
-    let dir = Scratch::new("scene1");
-    let out = dir.0.join("scene1.png");
+    let dir = TempDir::new("scene1");
+    let out = dir.join("scene1.png");
     let printed = ok(rt(&["--threads", "2", "--all-cameras", "-o", out.to_str().unwrap(), &scene("scene1")]));
     assert_eq!(printed.lines().count(), 4, "one summary line per camera:\n{printed}");
     for k in 1..=4 {
-        let image = dir.0.join(format!("scene1.camera-{k}.png"));
+        let image = dir.join(format!("scene1.camera-{k}.png"));
         assert!(printed.contains(&format!("{}: 640x480", image.display())), "{printed}");
         let share = over(&image, &format!("scene1-camera{k}.jpg"));
         println!("scene1 camera {k}: {:.3}% over {JPEG_THRESHOLD}", 100.0 * share);
         assert!(share <= MAX_OVER, "scene1 camera {k}: {:.3}% of pixels over", 100.0 * share);
     }
     // Nothing but the four images.
-    assert_eq!(std::fs::read_dir(&dir.0).unwrap().count(), 4);
+    assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 4);
 }
 
 #[test]
 fn each_camera_of_scene2_by_number_matches_the_course_image() {
-    let dir = Scratch::new("scene2");
+    let dir = TempDir::new("scene2");
     for k in 1..=3 {
-        let image = dir.0.join(format!("cam{k}.png"));
+        let image = dir.join(format!("cam{k}.png"));
         let n = k.to_string();
         ok(rt(&["--threads", "2", "--camera", &n, "-o", image.to_str().unwrap(), &scene("scene2")]));
         let share = over(&image, &format!("scene2-camera{k}.jpg"));
@@ -90,14 +72,14 @@ fn each_camera_of_scene2_by_number_matches_the_course_image() {
 /// the default is the scene's `camera` line.
 #[test]
 fn view_equals_the_numbered_camera_and_the_default_is_the_camera_line() {
-    let dir = Scratch::new("view");
-    let path = |name: &str| dir.0.join(name).display().to_string();
+    let dir = TempDir::new("view");
+    let path = |name: &str| dir.join(name).display().to_string();
     let scene1 = scene("scene1");
     ok(rt(&["--view", "0 -3 3 0 0 0 0 1 0 30", "-o", &path("view.png"), &scene1]));
     ok(rt(&["--camera", "2", "-o", &path("two.png"), &scene1]));
     ok(rt(&["--camera", "4", "-o", &path("four.png"), &scene1]));
     ok(rt(&["-o", &path("default.png"), &scene1]));
-    let read = |name: &str| std::fs::read(dir.0.join(name)).unwrap();
+    let read = |name: &str| std::fs::read(dir.join(name)).unwrap();
     assert_eq!(read("view.png"), read("two.png"));
     assert_eq!(read("default.png"), read("four.png"));
     assert_ne!(read("default.png"), read("two.png"));
@@ -136,15 +118,15 @@ fn a_bad_view_is_a_usage_error() {
 /// is otherwise only a comment; prose comments mentioning a camera are not cameras.
 #[test]
 fn a_bad_commented_camera_is_reported_at_its_line_when_chosen() {
-    let dir = Scratch::new("bad");
-    let file = dir.0.join("s.test");
+    let dir = TempDir::new("bad");
+    let file = dir.join("s.test");
     std::fs::write(
         &file,
         "size 8 6\n# camera positions follow\n#camera 0 0 5 0 0 5 0 1 0 45\ncamera 0 0 5 0 0 0 0 1 0 45\n\
          #camera 0 0 5 0 0 0 0 1 0 45 extra\nsphere 0 0 0 1\n",
     )
     .unwrap();
-    let out = dir.0.join("o.png");
+    let out = dir.join("o.png");
     let o = rt(&["--camera", "1", "-o", out.to_str().unwrap(), file.to_str().unwrap()]);
     assert_eq!(o.status.code(), Some(2));
     let err = String::from_utf8_lossy(&o.stderr);
@@ -167,8 +149,8 @@ fn a_bad_commented_camera_is_reported_at_its_line_when_chosen() {
 /// into that camera's whole image, byte for byte (at a quarter of the size, for speed).
 #[test]
 fn all_cameras_with_tiles_and_crops_merge_into_each_camera_image() {
-    let dir = Scratch::new("parts");
-    let path = |name: &str| dir.0.join(name).display().to_string();
+    let dir = TempDir::new("parts");
+    let path = |name: &str| dir.join(name).display().to_string();
     let scene1 = scene("scene1");
     let base = ["--threads", "2", "--all-cameras", "--scale", "0.25", "-o"];
     let run = |extra: &[&str]| {
@@ -189,7 +171,7 @@ fn all_cameras_with_tiles_and_crops_merge_into_each_camera_image() {
         }
         assert!(left.contains(&path(&format!("s.camera-{k}.crop-0-0-70-120.png"))), "{left}");
         assert!(right.contains(&path(&format!("s.camera-{k}.crop-70-0-160-120.png"))), "{right}");
-        let whole = rt::image_io::read_rgb8(&dir.0.join(format!("s.camera-{k}.png"))).unwrap();
+        let whole = rt::image_io::read_rgb8(&dir.join(format!("s.camera-{k}.png"))).unwrap();
         assert_eq!((whole.0, whole.1), (160, 120));
         for (name, parts) in [
             ("tiles", [format!("s.camera-{k}.part-1-of-2.png"), format!("s.camera-{k}.part-2-of-2.png")]),
@@ -201,6 +183,6 @@ fn all_cameras_with_tiles_and_crops_merge_into_each_camera_image() {
         }
     }
     // The cameras do look from different places.
-    let read = |k: u32| rt::image_io::read_rgb8(&dir.0.join(format!("s.camera-{k}.png"))).unwrap().2;
+    let read = |k: u32| rt::image_io::read_rgb8(&dir.join(format!("s.camera-{k}.png"))).unwrap().2;
     assert!((2..=4).all(|k| read(k) != read(1)));
 }

@@ -2,33 +2,13 @@
 //! --stats-json, shell completions and the man page, and every example command of `rt --help`
 //! and the README.
 
-use std::path::{Path, PathBuf};
+mod common;
+
+use common::TempDir;
+use std::path::Path;
 use std::process::{Command, Output, Stdio};
 
 const RT: &str = env!("CARGO_BIN_EXE_rt");
-
-struct Scratch(PathBuf);
-
-impl Scratch {
-    fn new(name: &str) -> Scratch {
-        let dir = std::env::temp_dir().join(format!("rt-cmdline-{}-{name}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir).expect("create temp dir");
-        Scratch(dir)
-    }
-
-    fn write(&self, name: &str, text: &str) -> PathBuf {
-        let path = self.0.join(name);
-        std::fs::write(&path, text).expect("write scene");
-        path
-    }
-}
-
-impl Drop for Scratch {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
-}
 
 fn rt_in(dir: &Path, args: &[&str]) -> Output {
     Command::new(RT).args(args).current_dir(dir).stdin(Stdio::null()).output().expect("run rt")
@@ -50,69 +30,69 @@ fn scene(size: &str, output: &str) -> String {
 
 #[test]
 fn several_scenes_render_in_turn_one_line_each() {
-    let dir = Scratch::new("several");
+    let dir = TempDir::new("several");
     dir.write("a.test", &scene("8 6", "a.png"));
     dir.write("b.test", &scene("10 4", "b.ppm"));
-    let o = rt_in(&dir.0, &["--threads", "2", "a.test", "b.test"]);
+    let o = rt_in(dir.path(), &["--threads", "2", "a.test", "b.test"]);
     assert_eq!(o.status.code(), Some(0), "{}", err(&o));
     let text = out(&o);
     let lines: Vec<&str> = text.lines().collect();
     assert_eq!(lines.len(), 2, "{text}");
     assert!(lines[0].starts_with("a.png: 8x6, 0 triangles, 1 sphere; "), "{text}");
     assert!(lines[1].starts_with("b.ppm: 10x4, 0 triangles, 1 sphere; "), "{text}");
-    assert!(dir.0.join("a.png").is_file() && dir.0.join("b.ppm").is_file());
+    assert!(dir.join("a.png").is_file() && dir.join("b.ppm").is_file());
 }
 
 #[test]
 fn a_bad_scene_among_several_is_reported_and_the_others_rendered() {
-    let dir = Scratch::new("bad-among");
+    let dir = TempDir::new("bad-among");
     dir.write("a.test", &scene("8 6", "a.png"));
     dir.write("bad.test", "size 8 6\nsphere 0 0 0 1\n");
     dir.write("c.test", &scene("8 6", "c.png"));
-    let o = rt_in(&dir.0, &["-q", "a.test", "bad.test", "c.test"]);
+    let o = rt_in(dir.path(), &["-q", "a.test", "bad.test", "c.test"]);
     assert_eq!(o.status.code(), Some(2), "bad input: status 2");
     assert_eq!(
         err(&o),
         "bad.test: no `camera eye center up fovy` command\nrt: 1 error in bad.test; no image written\n\
          rt: 1 of 3 scenes failed\n"
     );
-    assert!(dir.0.join("a.png").is_file() && dir.0.join("c.png").is_file());
+    assert!(dir.join("a.png").is_file() && dir.join("c.png").is_file());
 }
 
 #[test]
 fn one_output_name_for_several_scenes_is_a_usage_error() {
-    let dir = Scratch::new("one-o");
+    let dir = TempDir::new("one-o");
     dir.write("a.test", &scene("8 6", "a.png"));
     dir.write("b.test", &scene("8 6", "b.png"));
-    let o = rt_in(&dir.0, &["-o", "x.png", "a.test", "b.test"]);
+    let o = rt_in(dir.path(), &["-o", "x.png", "a.test", "b.test"]);
     assert_eq!(o.status.code(), Some(2));
     assert!(
         err(&o).starts_with("error: -o names one image; with several scenes each goes to its own `output`\n")
     );
-    assert!(!dir.0.join("a.png").exists() && !dir.0.join("x.png").exists());
+    assert!(!dir.join("a.png").exists() && !dir.join("x.png").exists());
 }
 
 #[test]
 fn size_renders_what_the_scene_would_at_that_size() {
-    let dir = Scratch::new("size");
+    let dir = TempDir::new("size");
     dir.write("full.test", &scene("40 30", "full.png"));
     dir.write("small.test", &scene("16 12", "small.png"));
-    let o = rt_in(&dir.0, &["--size", "16", "12", "-o", "preview.png", "full.test"]);
+    let o = rt_in(dir.path(), &["--size", "16", "12", "-o", "preview.png", "full.test"]);
     assert_eq!(o.status.code(), Some(0), "{}", err(&o));
     assert!(out(&o).starts_with("preview.png: 16x12, "), "{}", out(&o));
-    let o = rt_in(&dir.0, &["-q", "small.test"]);
+    let o = rt_in(dir.path(), &["-q", "small.test"]);
     assert_eq!(o.status.code(), Some(0), "{}", err(&o));
-    let read = |name: &str| std::fs::read(dir.0.join(name)).unwrap();
+    let read = |name: &str| std::fs::read(dir.join(name)).unwrap();
     assert_eq!(read("preview.png"), read("small.png"));
     // --scale 0.4 of 40x30 is 16x12 too.
-    let o = rt_in(&dir.0, &["-q", "--scale", "0.4", "-o", "scaled.png", "full.test"]);
+    let o = rt_in(dir.path(), &["-q", "--scale", "0.4", "-o", "scaled.png", "full.test"]);
     assert_eq!(o.status.code(), Some(0), "{}", err(&o));
     assert_eq!(read("scaled.png"), read("small.png"));
 }
 
 #[test]
 fn scaled_tiles_merge_into_the_scaled_image() {
-    let dir = Scratch::new("scale-merge");
+    let dir = TempDir::new("scale-merge");
     dir.write("s.test", &scene("40 30", "s.png"));
     for args in [
         &["-q", "--scale", "0.5", "-o", "whole.png", "s.test"][..],
@@ -120,38 +100,38 @@ fn scaled_tiles_merge_into_the_scaled_image() {
         &["-q", "--scale", "0.5", "--tile", "2/2", "s.test"][..],
         &["merge", "-o", "merged.png", "s.part-1-of-2.png", "s.part-2-of-2.png"][..],
     ] {
-        let o = rt_in(&dir.0, args);
+        let o = rt_in(dir.path(), args);
         assert_eq!(o.status.code(), Some(0), "{args:?}: {}", err(&o));
     }
-    let (w, h, whole) = rt::image_io::read_rgb8(&dir.0.join("whole.png")).unwrap();
+    let (w, h, whole) = rt::image_io::read_rgb8(&dir.join("whole.png")).unwrap();
     assert_eq!((w, h), (20, 15));
-    assert_eq!(rt::image_io::read_rgb8(&dir.0.join("merged.png")).unwrap().2, whole);
+    assert_eq!(rt::image_io::read_rgb8(&dir.join("merged.png")).unwrap().2, whole);
     // A part of another resolution is refused.
-    let o = rt_in(&dir.0, &["-q", "--tile", "2/2", "-o", "full-2.png", "s.test"]);
+    let o = rt_in(dir.path(), &["-q", "--tile", "2/2", "-o", "full-2.png", "s.test"]);
     assert_eq!(o.status.code(), Some(0), "{}", err(&o));
-    let o = rt_in(&dir.0, &["merge", "-o", "bad.png", "s.part-1-of-2.png", "full-2.png"]);
+    let o = rt_in(dir.path(), &["merge", "-o", "bad.png", "s.part-1-of-2.png", "full-2.png"]);
     assert_eq!(o.status.code(), Some(2));
     assert!(err(&o).contains("full size 40x30, not 20x15"), "{}", err(&o));
 }
 
 #[test]
 fn bad_previews_are_refused() {
-    let dir = Scratch::new("bad-scale");
+    let dir = TempDir::new("bad-scale");
     dir.write("s.test", &scene("40 30", "s.png"));
-    let o = rt_in(&dir.0, &["--scale", "0", "s.test"]);
+    let o = rt_in(dir.path(), &["--scale", "0", "s.test"]);
     assert_eq!(o.status.code(), Some(2));
     assert!(err(&o).contains("expected a factor above 0, such as 0.25, found `0`"), "{}", err(&o));
-    let o = rt_in(&dir.0, &["--scale", "1e4", "s.test"]);
+    let o = rt_in(dir.path(), &["--scale", "1e4", "s.test"]);
     assert_eq!(o.status.code(), Some(2));
     assert_eq!(
         err(&o),
         "rt: s.test: a 400000x300000 image (--scale 10000 of 40x30) is over the limit of 268435456 pixels\n"
     );
-    let o = rt_in(&dir.0, &["--size", "0", "5", "s.test"]);
+    let o = rt_in(dir.path(), &["--size", "0", "5", "s.test"]);
     assert_eq!(o.status.code(), Some(2));
-    let o = rt_in(&dir.0, &["--size", "8", "6", "--scale", "2", "s.test"]);
+    let o = rt_in(dir.path(), &["--size", "8", "6", "--scale", "2", "s.test"]);
     assert_eq!(o.status.code(), Some(2));
-    assert_eq!(std::fs::read_dir(&dir.0).unwrap().count(), 1, "nothing written");
+    assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1, "nothing written");
 }
 
 #[test]
@@ -181,10 +161,10 @@ fn version_names_the_commit_and_the_features() {
 
 #[test]
 fn stats_json_carries_build_machine_scene_and_settings() {
-    let dir = Scratch::new("stats");
+    let dir = TempDir::new("stats");
     dir.write("a.test", &scene("8 6", "a.png"));
     let o = rt_in(
-        &dir.0,
+        dir.path(),
         &[
             "--stats-json",
             "-",
@@ -229,9 +209,9 @@ fn stats_json_carries_build_machine_scene_and_settings() {
     );
     assert_eq!(v["rays"]["primary"], 16 * 12 * 2);
     // To a file, the summary line stays on stdout.
-    let o = rt_in(&dir.0, &["--stats-json", "s.json", "a.test"]);
+    let o = rt_in(dir.path(), &["--stats-json", "s.json", "a.test"]);
     assert_eq!(out(&o).lines().count(), 1);
-    let file = std::fs::read_to_string(dir.0.join("s.json")).unwrap();
+    let file = std::fs::read_to_string(dir.join("s.json")).unwrap();
     assert!(file.starts_with("{\"rt\":{") && file.ends_with("}\n") && file.lines().count() == 1, "{file}");
 }
 
@@ -303,10 +283,10 @@ fn copy_dir(from: &Path, to: &Path) {
 /// take one repeat and a 20,000-triangle mesh; `--embree` examples run only in an Embree build.
 #[test]
 fn every_example_in_help_and_readme_runs() {
-    let dir = Scratch::new("examples");
+    let dir = TempDir::new("examples");
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    copy_dir(&root.join("scenes"), &dir.0.join("scenes"));
-    copy_dir(&root.join("tests/conformance/scenes"), &dir.0.join("tests/conformance/scenes"));
+    copy_dir(&root.join("scenes"), &dir.join("scenes"));
+    copy_dir(&root.join("tests/conformance/scenes"), &dir.join("tests/conformance/scenes"));
     let mut text = scene("640 480", "scene.png");
     text.push_str(
         "#camera 0 0 6 0 0 0 0 1 0 45\n#camera 3 0 4 0 0 0 0 1 0 45\n#camera 0 3 4 0 0 0 0 0 1 45\n",
@@ -317,7 +297,7 @@ fn every_example_in_help_and_readme_runs() {
         (&["-q", "-o", "a.png", "scene.test"][..], "a.png"),
         (&["-q", "-o", "reference.png", "scene.test"][..], "reference.png"),
     ] {
-        assert_eq!(rt_in(&dir.0, args).status.code(), Some(0), "{what}");
+        assert_eq!(rt_in(dir.path(), args).status.code(), Some(0), "{what}");
     }
     let commands = example_commands();
     assert!(commands.len() >= 30, "found only {} examples: {commands:?}", commands.len());
@@ -355,7 +335,7 @@ fn every_example_in_help_and_readme_runs() {
         if args.first().map(String::as_str) == Some("merge") {
             for k in 1..=4 {
                 let band = format!("{k}/4");
-                assert_eq!(rt_in(&dir.0, &["-q", "--tile", &band, "scene.test"]).status.code(), Some(0));
+                assert_eq!(rt_in(dir.path(), &["-q", "--tile", &band, "scene.test"]).status.code(), Some(0));
             }
             // The shell's glob.
             if let Some(i) = args.iter().position(|a| a.contains('*')) {
@@ -363,11 +343,11 @@ fn every_example_in_help_and_readme_runs() {
             }
         }
         let refs: Vec<&str> = args.iter().map(String::as_str).collect();
-        let o = rt_in(&dir.0, &refs);
+        let o = rt_in(dir.path(), &refs);
         assert_eq!(o.status.code(), Some(0), "`{command}` (run as {args:?}) failed:\n{}{}", out(&o), err(&o));
         if let Some(name) = redirect {
             assert!(!o.stdout.is_empty(), "`{command}` printed nothing");
-            std::fs::write(dir.0.join(name), &o.stdout).unwrap();
+            std::fs::write(dir.join(name), &o.stdout).unwrap();
         }
     }
 }
@@ -376,7 +356,7 @@ fn every_example_in_help_and_readme_runs() {
 /// errors (status 2) that say what is expected, not values silently changed to 1.
 #[test]
 fn zero_counts_are_refused() {
-    let dir = Scratch::new("zero");
+    let dir = TempDir::new("zero");
     dir.write("s.test", &scene("8 6", "s.png"));
     for (args, flag) in [
         (&["bench", "--mesh", "0"][..], "--mesh <TRIANGLES>"),
@@ -384,7 +364,7 @@ fn zero_counts_are_refused() {
         (&["bench", "--threads", "0", "s.test"][..], "--threads <THREADS>"),
         (&["--threads", "0", "s.test"][..], "--threads <THREADS>"),
     ] {
-        let o = rt_in(&dir.0, args);
+        let o = rt_in(dir.path(), args);
         assert_eq!(o.status.code(), Some(2), "{args:?}");
         let value = args[args.iter().position(|a| a.starts_with("--")).unwrap() + 1];
         assert!(
@@ -395,16 +375,16 @@ fn zero_counts_are_refused() {
             err(&o)
         );
     }
-    assert!(!dir.0.join("s.png").exists(), "nothing rendered");
+    assert!(!dir.join("s.png").exists(), "nothing rendered");
 }
 
 /// The bench table says which rays it counts (the first bounce only) and, without --embree,
 /// has no columns of ratios to Embree.
 #[test]
 fn bench_table_names_its_rays_and_drops_empty_columns() {
-    let dir = Scratch::new("bench-table");
+    let dir = TempDir::new("bench-table");
     dir.write("s.test", &scene("16 12", "s.png"));
-    let o = rt_in(&dir.0, &["bench", "--repeats", "1", "--threads", "1", "s.test"]);
+    let o = rt_in(dir.path(), &["bench", "--repeats", "1", "--threads", "1", "s.test"]);
     assert_eq!(o.status.code(), Some(0), "{}", err(&o));
     let table = out(&o);
     assert!(table.contains(&format!("  {}\n", rt::bench::report::FIRST_BOUNCE)), "{table}");
@@ -427,9 +407,9 @@ fn bench_table_names_its_rays_and_drops_empty_columns() {
 #[cfg(not(feature = "embree"))]
 #[test]
 fn bench_embree_without_the_feature_is_refused() {
-    let dir = Scratch::new("no-embree");
+    let dir = TempDir::new("no-embree");
     dir.write("s.test", &scene("8 6", "s.png"));
-    let o = rt_in(&dir.0, &["bench", "--embree", "--repeats", "1", "s.test"]);
+    let o = rt_in(dir.path(), &["bench", "--embree", "--repeats", "1", "s.test"]);
     assert_eq!(o.status.code(), Some(2));
     assert_eq!(err(&o), "rt: --embree needs a build with `--features embree`\n");
     assert!(out(&o).is_empty());

@@ -1,44 +1,26 @@
 //! `rt diff` as a gate in a script: exit status 0 within the limits, 1 past any of them, 2 for
 //! usage and I/O errors; `--json` carries every measure and gate.
 
-use std::path::{Path, PathBuf};
+mod common;
+
+use common::TempDir;
+use std::path::Path;
 use std::process::{Command, Output, Stdio};
 
 const RT: &str = env!("CARGO_BIN_EXE_rt");
-
-struct Scratch(PathBuf);
-
-impl Scratch {
-    fn new(name: &str) -> Scratch {
-        let dir = std::env::temp_dir().join(format!("rt-diff-{}-{name}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir).expect("create temp dir");
-        Scratch(dir)
-    }
-
-    fn path(&self, name: &str) -> String {
-        self.0.join(name).display().to_string()
-    }
-}
-
-impl Drop for Scratch {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
-}
 
 fn rt(args: &[&str]) -> Output {
     Command::new(RT).args(args).stdin(Stdio::null()).output().expect("run rt")
 }
 
 /// A 10×10 grey image, and a copy with `n` pixels off by `by` in the red channel.
-fn pair(dir: &Scratch, n: usize, by: u8) -> (String, String) {
+fn pair(dir: &TempDir, n: usize, by: u8) -> (String, String) {
     let a = vec![100u8; 300];
     let mut b = a.clone();
     for p in 0..n {
         b[p * 3] += by;
     }
-    let (pa, pb) = (dir.path("a.png"), dir.path("b.png"));
+    let (pa, pb) = (dir.arg("a.png"), dir.arg("b.png"));
     rt::image_io::write_rgb8(Path::new(&pa), 10, 10, &a).unwrap();
     rt::image_io::write_rgb8(Path::new(&pb), 10, 10, &b).unwrap();
     (pa, pb)
@@ -50,7 +32,7 @@ fn text(o: &Output) -> (String, String) {
 
 #[test]
 fn limits_decide_the_exit_status() {
-    let dir = Scratch::new("limits");
+    let dir = TempDir::new("limits");
     // 4 of 100 pixels off by 20 in one channel: RMSE sqrt(4·400/300) = 2.3094, 4% over 16.
     let (a, b) = pair(&dir, 4, 20);
     let run = |extra: &[&str]| {
@@ -86,7 +68,7 @@ fn limits_decide_the_exit_status() {
 
 #[test]
 fn json_holds_the_measures_and_the_gates() {
-    let dir = Scratch::new("json");
+    let dir = TempDir::new("json");
     let (a, b) = pair(&dir, 4, 20);
     let o = rt(&["diff", &a, &b, "--json", "--max-rmse", "1", "--max-share-over", "16:5"]);
     assert_eq!(o.status.code(), Some(1));
@@ -112,10 +94,10 @@ fn json_holds_the_measures_and_the_gates() {
 
 #[test]
 fn usage_and_io_errors_exit_2() {
-    let dir = Scratch::new("errors");
+    let dir = TempDir::new("errors");
     let (a, b) = pair(&dir, 1, 1);
-    let missing = dir.path("missing.png");
-    let small = dir.path("small.png");
+    let missing = dir.arg("missing.png");
+    let small = dir.arg("small.png");
     rt::image_io::write_rgb8(Path::new(&small), 2, 2, &[0; 12]).unwrap();
     for args in [
         vec!["diff", &a, &missing],

@@ -6,40 +6,10 @@ mod common;
 
 use common::*;
 use rt::render::{RenderOptions, render};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Command, Output, Stdio};
 
 const RT: &str = env!("CARGO_BIN_EXE_rt");
-
-struct Scratch(PathBuf);
-
-impl Scratch {
-    fn new(name: &str) -> Scratch {
-        let dir = std::env::temp_dir().join(format!("rt-formats-{}-{name}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir).expect("create temp dir");
-        Scratch(dir)
-    }
-
-    fn path(&self, name: &str) -> String {
-        self.0.join(name).display().to_string()
-    }
-
-    fn names(&self) -> Vec<String> {
-        let mut names: Vec<String> = std::fs::read_dir(&self.0)
-            .unwrap()
-            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
-            .collect();
-        names.sort();
-        names
-    }
-}
-
-impl Drop for Scratch {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
-}
 
 fn rt(args: &[&str]) -> Output {
     Command::new(RT).args(args).stdin(Stdio::null()).output().expect("run rt")
@@ -58,10 +28,10 @@ fn reference_pixels() -> Vec<glam::Vec3> {
     render(&scene, &RenderOptions { threads: 2, ..RenderOptions::default() }, None, None).unwrap().pixels
 }
 
-fn render_to(dir: &Scratch, name: &str) -> String {
-    let scene = dir.path("bright.test");
+fn render_to(dir: &TempDir, name: &str) -> String {
+    let scene = dir.arg("bright.test");
     std::fs::write(&scene, BRIGHT).unwrap();
-    let out = dir.path(name);
+    let out = dir.arg(name);
     let o = rt(&["-q", "--threads", "2", "-o", &out, &scene]);
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
     out
@@ -69,7 +39,7 @@ fn render_to(dir: &Scratch, name: &str) -> String {
 
 #[test]
 fn exr_holds_the_render_exactly() {
-    let dir = Scratch::new("exr");
+    let dir = TempDir::new("exr");
     let out = render_to(&dir, "b.EXR");
     let img = image::open(&out).expect("an OpenEXR file the image crate reads").into_rgb32f();
     assert_eq!(img.dimensions(), (24, 16));
@@ -81,7 +51,7 @@ fn exr_holds_the_render_exactly() {
 
 #[test]
 fn pfm_holds_the_render_exactly_bottom_row_first() {
-    let dir = Scratch::new("pfm");
+    let dir = TempDir::new("pfm");
     let out = render_to(&dir, "b.pfm");
     let bytes = std::fs::read(&out).unwrap();
     let header = b"PF\n24 16\n-1.0\n";
@@ -102,7 +72,7 @@ fn pfm_holds_the_render_exactly_bottom_row_first() {
 /// and truncated, as rt writes PNG), so the four files of one render are equal to each other.
 #[test]
 fn diff_reads_what_rt_writes() {
-    let dir = Scratch::new("diff-read");
+    let dir = TempDir::new("diff-read");
     let names = ["b.png", "b.ppm", "b.exr", "b.pfm"];
     let files: Vec<String> = names.iter().map(|n| render_to(&dir, n)).collect();
     for a in &files {
@@ -114,14 +84,14 @@ fn diff_reads_what_rt_writes() {
         }
     }
     // A float image that differs is seen to differ: the bright render against a dimmer one.
-    let dim = dir.path("dim.test");
+    let dim = dir.arg("dim.test");
     std::fs::write(&dim, BRIGHT.replace("point 1 1 3 3 2.5 2", "point 1 1 3 0.3 0.25 0.2")).unwrap();
-    let dim_pfm = dir.path("dim.pfm");
+    let dim_pfm = dir.arg("dim.pfm");
     assert_eq!(rt(&["-q", "-o", &dim_pfm, &dim]).status.code(), Some(0));
     let o = rt(&["diff", "--max-rmse", "1", &dim_pfm, &files[2]]);
     assert_eq!(o.status.code(), Some(1), "{}", String::from_utf8_lossy(&o.stdout));
     // A cut PFM is an I/O error naming the file (status 2), not a panic.
-    let cut = dir.path("cut.pfm");
+    let cut = dir.arg("cut.pfm");
     let bytes = std::fs::read(&files[3]).unwrap();
     std::fs::write(&cut, &bytes[..bytes.len() - 1]).unwrap();
     let o = rt(&["diff", &cut, &files[0]]);
@@ -164,7 +134,7 @@ fn pfm_reader_takes_both_byte_orders_and_grey() {
 
 #[test]
 fn png_and_ppm_keep_the_course_truncation() {
-    let dir = Scratch::new("png");
+    let dir = TempDir::new("png");
     let expected = rt::image_io::to_rgb8(&reference_pixels());
     for name in ["b.png", "b.ppm"] {
         let out = render_to(&dir, name);
@@ -172,13 +142,13 @@ fn png_and_ppm_keep_the_course_truncation() {
         assert_eq!((w, h), (24, 16));
         assert_eq!(rgb, expected, "{name}");
     }
-    assert!(std::fs::read(dir.path("b.ppm")).unwrap().starts_with(b"P6\n"));
+    assert!(std::fs::read(dir.arg("b.ppm")).unwrap().starts_with(b"P6\n"));
 }
 
 #[test]
 fn unknown_extensions_are_refused_before_any_work_everywhere() {
-    let dir = Scratch::new("unknown");
-    let scene = dir.path("s.test");
+    let dir = TempDir::new("unknown");
+    let scene = dir.arg("s.test");
     std::fs::write(&scene, BRIGHT).unwrap();
     let png = render_to(&dir, "a.png");
     let expected = |path: &str, ext: &str| {
@@ -187,18 +157,18 @@ fn unknown_extensions_are_refused_before_any_work_everywhere() {
         )
     };
     // Render.
-    let jpg = dir.path("x.jpg");
+    let jpg = dir.arg("x.jpg");
     let o = rt(&["-o", &jpg, &scene]);
     assert_eq!(o.status.code(), Some(2));
     assert_eq!(stderr(&o), format!("rt: {}\n", expected(&jpg, "jpg")));
     // Heatmap: refused before the images are read (the second one does not exist).
-    let heat = dir.path("h.jpg");
-    let o = rt(&["diff", &png, &dir.path("missing.png"), "--heatmap", &heat]);
+    let heat = dir.arg("h.jpg");
+    let o = rt(&["diff", &png, &dir.arg("missing.png"), "--heatmap", &heat]);
     assert_eq!(o.status.code(), Some(2));
     assert_eq!(stderr(&o), format!("rt: heatmap: {}\n", expected(&heat, "jpg")));
     // Merge: refused before the parts are read (there are none).
-    let merged = dir.path("m.tga");
-    let o = rt(&["merge", "-o", &merged, &dir.path("missing.part-1-of-2.png")]);
+    let merged = dir.arg("m.tga");
+    let o = rt(&["merge", "-o", &merged, &dir.arg("missing.part-1-of-2.png")]);
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains(&expected(&merged, "tga")), "{}", stderr(&o));
     assert_eq!(dir.names(), ["a.png", "bright.test", "s.test"]);
@@ -206,10 +176,10 @@ fn unknown_extensions_are_refused_before_any_work_everywhere() {
 
 #[test]
 fn heatmaps_follow_the_extension() {
-    let dir = Scratch::new("heat");
+    let dir = TempDir::new("heat");
     let a = render_to(&dir, "a.png");
-    let ppm = dir.path("h.ppm");
-    let exr = dir.path("h.exr");
+    let ppm = dir.arg("h.ppm");
+    let exr = dir.arg("h.exr");
     for heat in [&ppm, &exr] {
         let o = rt(&["diff", &a, &a, "--heatmap", heat]);
         assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
@@ -222,15 +192,15 @@ fn heatmaps_follow_the_extension() {
 
 #[test]
 fn merge_refuses_float_output() {
-    let dir = Scratch::new("merge");
-    let scene = dir.path("s.test");
+    let dir = TempDir::new("merge");
+    let scene = dir.arg("s.test");
     std::fs::write(&scene, BRIGHT).unwrap();
     for k in ["1/2", "2/2"] {
         let o = rt(&["-q", "--tile", k, &scene]);
         assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
     }
-    let parts = [dir.path("s.part-1-of-2.png"), dir.path("s.part-2-of-2.png")];
-    let exr = dir.path("m.exr");
+    let parts = [dir.arg("s.part-1-of-2.png"), dir.arg("s.part-2-of-2.png")];
+    let exr = dir.arg("m.exr");
     let o = rt(&["merge", "-o", &exr, &parts[0], &parts[1]]);
     assert_eq!(o.status.code(), Some(2));
     assert_eq!(
@@ -240,28 +210,28 @@ fn merge_refuses_float_output() {
              whole image to get .exr or .pfm)\n"
         )
     );
-    let o = rt(&["merge", "-o", &dir.path("m.ppm"), &parts[0], &parts[1]]);
+    let o = rt(&["merge", "-o", &dir.arg("m.ppm"), &parts[0], &parts[1]]);
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
 }
 
 #[test]
 fn the_output_folder_is_checked_before_the_render() {
-    let dir = Scratch::new("folder");
-    let scene = dir.path("s.test");
+    let dir = TempDir::new("folder");
+    let scene = dir.arg("s.test");
     std::fs::write(&scene, BRIGHT).unwrap();
-    let missing = dir.path("no-such-folder/x.png");
+    let missing = dir.arg("no-such-folder/x.png");
     let o = rt(&["-o", &missing, &scene]);
     assert_eq!(o.status.code(), Some(2));
     let err = stderr(&o);
     assert!(
-        err.starts_with(&format!("rt: {missing}: cannot write into folder {}: ", dir.path("no-such-folder"))),
+        err.starts_with(&format!("rt: {missing}: cannot write into folder {}: ", dir.arg("no-such-folder"))),
         "{err}"
     );
-    let o = rt(&["-o", &dir.0.display().to_string(), &scene]);
+    let o = rt(&["-o", &dir.path().display().to_string(), &scene]);
     assert_eq!(o.status.code(), Some(2));
     assert_eq!(
         stderr(&o),
-        format!("rt: {}: is a folder; name an image file (.png, .ppm, .exr or .pfm)\n", dir.0.display())
+        format!("rt: {}: is a folder; name an image file (.png, .ppm, .exr or .pfm)\n", dir.path().display())
     );
     // Neither took render time: no summary, no image.
     assert!(o.stdout.is_empty());

@@ -1,11 +1,14 @@
 //! The scene reader on bad and good input: every error names the file, the line, the command and
 //! what was expected; one parse reports every error it finds; good input is read as the format says.
 
+mod common;
+
+use common::TempDir;
 use glam::{DMat4 as Mat4, DVec3, Vec3};
 use rt::scene::{
     DEFAULT_MAX_DEPTH, LightDesc, Limits, Material, SceneDesc, SceneErrors, parse_file, parse_str,
 };
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 /// A valid header: the lines `bad` and `good` put before the line under test (which is line 3).
 const HEADER: &str = "size 8 6\ncamera 0 0 5 0 0 0 0 1 0 45\n";
@@ -536,26 +539,10 @@ fn vertex_count_limit() {
 
 // ---- files that cannot be read ----
 
-/// A fresh folder under the system temp dir, removed when dropped (also when a test fails).
-struct Scratch(PathBuf);
-
-impl Drop for Scratch {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
-}
-
-fn scratch_dir(name: &str) -> Scratch {
-    let dir = std::env::temp_dir().join(format!("rt-parse-errors-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).expect("temp dir");
-    Scratch(dir)
-}
-
 #[test]
 fn missing_file_names_the_path() {
-    let scratch = scratch_dir("missing");
-    let path = scratch.0.join("no-such-scene.test");
+    let scratch = TempDir::new("missing");
+    let path = scratch.join("no-such-scene.test");
     let err = parse_file(&path, &Limits::default()).expect_err("file does not exist");
     let SceneErrors::Io { path: p, source } = &err else {
         panic!("not an I/O error: {err}");
@@ -567,8 +554,8 @@ fn missing_file_names_the_path() {
 
 #[test]
 fn directory_names_the_path() {
-    let scratch = scratch_dir("directory");
-    let dir = &scratch.0;
+    let scratch = TempDir::new("directory");
+    let dir = scratch.path();
     let err = parse_file(dir, &Limits::default()).expect_err("a directory is not a scene");
     let SceneErrors::Io { path: p, source } = &err else {
         panic!("not an I/O error: {err}");
@@ -580,8 +567,8 @@ fn directory_names_the_path() {
 
 #[test]
 fn parse_file_reports_the_file_name_in_errors() {
-    let scratch = scratch_dir("named");
-    let path = scratch.0.join("broken.test");
+    let scratch = TempDir::new("named");
+    let path = scratch.join("broken.test");
     std::fs::write(&path, "size 8 6\ncamera 0 0 5 0 0 0 0 1 0 45\nbogus\n").unwrap();
     let err = parse_file(&path, &Limits::default()).expect_err("bogus line");
     assert_eq!(err.to_string(), format!("{}:3: bogus: unknown command", path.display()));

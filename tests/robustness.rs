@@ -770,8 +770,7 @@ fn shadow_rays_from_a_large_floor_seen_at_a_grazing_angle_do_not_find_it_again()
 
 #[test]
 fn rt_diff_reports_every_measure_and_writes_a_heatmap() {
-    let dir = std::env::temp_dir().join(format!("rt-diff-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = TempDir::new("diff");
     let (w, h) = (64u32, 48u32);
     let a: Vec<u8> = (0..w * h * 3).map(|i| (i % 251) as u8).collect();
     let mut b = a.clone();
@@ -807,5 +806,4 @@ fn rt_diff_reports_every_measure_and_writes_a_heatmap() {
         .output()
         .unwrap();
     assert!(!bad.status.success());
-    let _ = std::fs::remove_dir_all(&dir);
 }

@@ -164,6 +164,16 @@ impl TempDir {
         &self.0
     }
 
+    /// The path of `name` in the folder.
+    pub fn join(&self, name: impl AsRef<Path>) -> PathBuf {
+        self.0.join(name)
+    }
+
+    /// The path of `name` in the folder as a command-line argument.
+    pub fn arg(&self, name: &str) -> String {
+        self.0.join(name).display().to_string()
+    }
+
     /// Writes `contents` to `name` (folders created as needed); returns its path.
     pub fn write(&self, name: &str, contents: impl AsRef<[u8]>) -> PathBuf {
         let path = self.0.join(name);
