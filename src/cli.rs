@@ -357,3 +357,73 @@ pub struct BenchArgs {
     #[command(flatten)]
     pub trace: TraceArgs,
 }
+
+impl TraceArgs {
+    /// `--threads`, else one per core; from 1 to [`rt::render::MAX_THREADS`].
+    pub fn threads(&self) -> usize {
+        let cores = || std::thread::available_parallelism().map_or(1, |n| n.get());
+        self.threads.unwrap_or_else(cores).clamp(1, rt::render::MAX_THREADS)
+    }
+}
+
+impl From<&RenderArgs> for rt::render::RenderOptions {
+    fn from(args: &RenderArgs) -> Self {
+        use rt::render::{CameraChoice, Part, Resolution};
+        rt::render::RenderOptions {
+            threads: args.trace.threads(),
+            engine: args.engine.into(),
+            packings: Packings {
+                primary: args.primary_packing.into(),
+                shadow: args.shadow_packing.into(),
+                reflection: args.reflection_packing.into(),
+            },
+            compile: rt::compile::CompileOptions {
+                bvh_quality: args.trace.bvh.into(),
+                object_culling: args.trace.object_culling,
+                settings: rt::compile::Settings {
+                    intersection: args.trace.intersection.into(),
+                    area_samples: args.area_samples,
+                    area_sampling: args.area_sampling.into(),
+                    camera: None,
+                    spp: args.spp,
+                },
+                ..rt::compile::CompileOptions::default()
+            },
+            resolution: match (args.scale, args.size.as_deref()) {
+                (Some(f), _) => Some(Resolution::Scale(f)),
+                (None, Some(&[w, h])) => Some(Resolution::Size(w, h)),
+                _ => None,
+            },
+            part: match (args.tile, args.crop.as_deref()) {
+                (Some((index, count)), _) => Some(Part::Band { index, count }),
+                (None, Some(&[x0, y0, x1, y1])) => {
+                    Some(Part::Rect(rt::util::rect::PixelRect { x0, y0, x1, y1 }))
+                }
+                _ => None,
+            },
+            camera: match (args.view, args.camera, args.all_cameras) {
+                (Some(view), _, _) => CameraChoice::View(view),
+                (None, Some(n), _) => CameraChoice::Index(n),
+                (None, None, true) => CameraChoice::All,
+                (None, None, false) => CameraChoice::Scene,
+            },
+            max_memory: args.trace.max_memory,
+            ..rt::render::RenderOptions::default()
+        }
+    }
+}
+
+impl From<&BenchArgs> for rt::bench::BenchOptions {
+    fn from(args: &BenchArgs) -> Self {
+        rt::bench::BenchOptions {
+            threads: args.trace.threads(),
+            repeats: args.repeats,
+            bvh: args.trace.bvh.into(),
+            object_culling: args.trace.object_culling,
+            intersection: args.trace.intersection.into(),
+            embree: args.embree,
+            dump: args.dump.clone(),
+            max_memory: args.trace.max_memory,
+        }
+    }
+}

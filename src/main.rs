@@ -213,216 +213,186 @@ fn is_bad_input(e: &anyhow::Error) -> bool {
 
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
-        Some(Command::Completions { shell }) => {
-            let mut script = Vec::new();
-            clap_complete::generate(shell, &mut Cli::command(), "rt", &mut script);
-            print_out(&String::from_utf8_lossy(&script))?;
-            Ok(())
-        }
-        Some(Command::Man) => {
-            let mut page = Vec::new();
-            clap_mangen::Man::new(Cli::command()).render(&mut page)?;
-            print_out(&String::from_utf8_lossy(&page))?;
-            Ok(())
-        }
-        Some(Command::Diff(args)) => {
-            use rt::compare::Gate;
-            let d = rt::compare::diff_files(&args.a, &args.b, args.threshold, args.heatmap.as_deref())?;
-            let gates: Vec<Gate> = args
-                .max_rmse
-                .map(Gate::MaxRmse)
-                .into_iter()
-                .chain(
-                    args.max_share_over
-                        .iter()
-                        .map(|&(threshold, percent)| Gate::MaxShareOver { threshold, percent }),
-                )
-                .chain(args.min_psnr.map(Gate::MinPsnr))
-                .collect();
-            let results = d.check(&gates);
-            if args.json {
-                print_out(&d.json(&results))?;
-            } else {
-                let mut text = format!("{d}\n");
-                for r in &results {
-                    text.push_str(&format!("{r}\n"));
-                }
-                print_out(&text)?;
-            }
-            if results.iter().all(|r| r.pass) {
-                Ok(())
-            } else {
-                Err(GatesFailed(results.iter().filter(|r| !r.pass).count()).into())
-            }
-        }
-        Some(Command::Merge(args)) => {
-            let merged = rt::merge::merge(&args.parts, &args.output)?;
-            print_out(&format!(
-                "{}: {}x{}, merged from {} parts\n",
-                args.output.display(),
-                merged.width,
-                merged.height,
-                merged.parts
-            ))?;
-            Ok(())
-        }
-        Some(Command::Bench(args)) => {
-            let options = rt::bench::BenchOptions {
-                threads: args.trace.threads.unwrap_or_else(default_threads).clamp(1, rt::render::MAX_THREADS),
-                repeats: args.repeats,
-                bvh: args.trace.bvh.into(),
-                object_culling: args.trace.object_culling,
-                intersection: args.trace.intersection.into(),
-                embree: args.embree,
-                dump: args.dump,
-                max_memory: args.trace.max_memory,
-            };
-            let report = match (&args.scene, args.mesh) {
-                (_, Some(triangles)) => rt::bench::run_generated(triangles, &options)?,
-                (Some(scene), None) => rt::bench::run(scene, &options)?,
-                (None, None) => unreachable!("clap requires a scene or --mesh"),
-            };
-            print_out(&if args.json { report.json() } else { report.table() })?;
-            Ok(())
-        }
-        None => {
-            stop_render_on_signals();
-            let args = cli.render;
-            if args.scenes.is_empty() {
-                // A usage error: clap prints it with the usage line and exits with status 2.
-                Cli::command()
-                    .error(clap::error::ErrorKind::MissingRequiredArgument, "no scene file given")
-                    .exit();
-            }
-            if args.scenes.len() > 1 && args.output.is_some() {
-                Cli::command()
-                    .error(
-                        clap::error::ErrorKind::ArgumentConflict,
-                        "-o names one image; with several scenes each goes to its own `output`",
-                    )
-                    .exit();
-            }
-            let options = RenderOptions {
-                threads: args.trace.threads.unwrap_or_else(default_threads).clamp(1, rt::render::MAX_THREADS),
-                engine: args.engine.into(),
-                packings: rt::trace::stream::Packings {
-                    primary: args.primary_packing.into(),
-                    shadow: args.shadow_packing.into(),
-                    reflection: args.reflection_packing.into(),
-                },
-                compile: rt::compile::CompileOptions {
-                    bvh_quality: args.trace.bvh.into(),
-                    object_culling: args.trace.object_culling,
-                    settings: rt::compile::Settings {
-                        intersection: args.trace.intersection.into(),
-                        area_samples: args.area_samples,
-                        area_sampling: args.area_sampling.into(),
-                        camera: None,
-                        spp: args.spp,
-                    },
-                    ..rt::compile::CompileOptions::default()
-                },
-                resolution: match (args.scale, args.size.as_deref()) {
-                    (Some(f), _) => Some(rt::render::Resolution::Scale(f)),
-                    (None, Some(&[w, h])) => Some(rt::render::Resolution::Size(w, h)),
-                    _ => None,
-                },
-                part: match (args.tile, args.crop.as_deref()) {
-                    (Some((index, count)), _) => Some(rt::render::Part::Band { index, count }),
-                    (None, Some(&[x0, y0, x1, y1])) => {
-                        Some(rt::render::Part::Rect(rt::util::rect::PixelRect { x0, y0, x1, y1 }))
-                    }
-                    _ => None,
-                },
-                camera: match (args.view, args.camera, args.all_cameras) {
-                    (Some(view), _, _) => rt::render::CameraChoice::View(view),
-                    (None, Some(n), _) => rt::render::CameraChoice::Index(n),
-                    (None, None, true) => rt::render::CameraChoice::All,
-                    (None, None, false) => rt::render::CameraChoice::Scene,
-                },
-                max_memory: args.trace.max_memory,
-                ..RenderOptions::default()
-            };
-            // A bar on standard error only when a person is watching it.
-            let bar = (!args.quiet && std::io::stderr().is_terminal()).then(|| {
-                let bar = indicatif::ProgressBar::with_draw_target(
-                    None,
-                    indicatif::ProgressDrawTarget::stderr_with_hz(10),
-                );
-                if let Ok(style) = indicatif::ProgressStyle::with_template(
-                    "{spinner} [{elapsed_precise}] {wide_bar} {pos}/{len} tiles, {eta} left",
-                ) {
-                    bar.set_style(style);
-                }
-                bar
-            });
-            let progress = |done: usize, all: usize| {
-                if let Some(bar) = &bar {
-                    bar.set_length(all as u64);
-                    bar.set_position(done as u64);
-                }
-            };
-            let progress: Option<&(dyn Fn(usize, usize) + Sync)> =
-                if bar.is_some() { Some(&progress) } else { None };
-            // `--stats-json -` takes standard output for the JSON alone.
-            let json_to_stdout = args.stats_json.as_deref() == Some(std::path::Path::new("-"));
-            // Several scenes: each in turn; a scene that fails is reported and the next one rendered
-            // (an interrupt stops them all).
-            let mut all = Vec::new();
-            let mut failed: Vec<anyhow::Error> = Vec::new();
-            // Never the JSON over a scene (nor an image over it: render_file checks that).
-            let over_a_scene =
-                |p: &&std::path::Path| args.scenes.iter().any(|s| rt::util::fs::same_file(p, s));
-            if let Some(path) = args.stats_json.as_deref().filter(over_a_scene) {
-                return Err(
-                    rt::util::fs::OverInput { path: path.to_path_buf(), input: "a scene file" }.into()
-                );
-            }
-            for scene in &args.scenes {
-                let result = render_file(scene, args.output.as_deref(), &options, progress, Some(&CANCEL));
-                if let Some(bar) = &bar {
-                    bar.reset();
-                }
-                let summaries = match result {
-                    Ok(s) => s,
-                    Err(e @ RenderError::Cancelled(_)) => return Err(e.into()),
-                    Err(e) if args.scenes.len() == 1 => return Err(e.into()),
-                    Err(e) => {
-                        let e = anyhow::Error::from(e);
-                        report(&e);
-                        failed.push(e);
-                        continue;
-                    }
-                };
-                for warning in summaries.iter().filter_map(|s| s.warning()) {
-                    let _ = writeln!(std::io::stderr(), "rt: warning: {warning}");
-                }
-                if !args.quiet && !json_to_stdout {
-                    for summary in &summaries {
-                        print_out(&format!("{summary}\n"))?;
-                    }
-                }
-                all.extend(summaries);
-            }
-            if let Some(bar) = &bar {
-                bar.finish_and_clear();
-            }
-            if let Some(path) = &args.stats_json {
-                // Never the JSON over an image of this run.
-                if let Some(s) = all.iter().find(|s| rt::util::fs::same_file(path, &s.output)) {
-                    let input = "an image this command wrote";
-                    return Err(rt::util::fs::OverInput { path: s.output.clone(), input }.into());
-                }
-                let json: String = all.iter().map(|s| s.json()).collect();
-                if json_to_stdout { print_out(&json)? } else { write_text(path, &json)? }
-            }
-            if !failed.is_empty() {
-                let bad_input = failed.iter().all(is_bad_input);
-                return Err(ScenesFailed { failed: failed.len(), total: args.scenes.len(), bad_input }.into());
-            }
-            Ok(())
-        }
+        Some(Command::Completions { shell }) => print_completions(shell),
+        Some(Command::Man) => print_man_page(),
+        Some(Command::Diff(args)) => diff(&args),
+        Some(Command::Merge(args)) => merge(&args),
+        Some(Command::Bench(args)) => bench(&args),
+        None => render_scenes(&cli.render),
     }
+}
+
+/// `rt completions SHELL`: the completion script clap generates from the definition.
+fn print_completions(shell: clap_complete::Shell) -> Result<()> {
+    let mut script = Vec::new();
+    clap_complete::generate(shell, &mut Cli::command(), "rt", &mut script);
+    Ok(print_out(&String::from_utf8_lossy(&script))?)
+}
+
+/// `rt man`: the man page clap generates from the definition.
+fn print_man_page() -> Result<()> {
+    let mut page = Vec::new();
+    clap_mangen::Man::new(Cli::command()).render(&mut page)?;
+    Ok(print_out(&String::from_utf8_lossy(&page))?)
+}
+
+/// `rt diff A B`: the measures, then the gates asked for; an error when any gate fails.
+fn diff(args: &cli::DiffArgs) -> Result<()> {
+    use rt::compare::Gate;
+    let d = rt::compare::diff_files(&args.a, &args.b, args.threshold, args.heatmap.as_deref())?;
+    let gates: Vec<Gate> = args
+        .max_rmse
+        .map(Gate::MaxRmse)
+        .into_iter()
+        .chain(
+            args.max_share_over.iter().map(|&(threshold, percent)| Gate::MaxShareOver { threshold, percent }),
+        )
+        .chain(args.min_psnr.map(Gate::MinPsnr))
+        .collect();
+    let results = d.check(&gates);
+    if args.json {
+        print_out(&d.json(&results))?;
+    } else {
+        let mut text = format!("{d}\n");
+        for r in &results {
+            text.push_str(&format!("{r}\n"));
+        }
+        print_out(&text)?;
+    }
+    if results.iter().all(|r| r.pass) {
+        Ok(())
+    } else {
+        Err(GatesFailed(results.iter().filter(|r| !r.pass).count()).into())
+    }
+}
+
+/// `rt merge -o FILE PARTS...`.
+fn merge(args: &cli::MergeArgs) -> Result<()> {
+    let merged = rt::merge::merge(&args.parts, &args.output)?;
+    Ok(print_out(&format!(
+        "{}: {}x{}, merged from {} parts\n",
+        args.output.display(),
+        merged.width,
+        merged.height,
+        merged.parts
+    ))?)
+}
+
+/// `rt bench`: a scene file or a generated mesh, as a table or JSON lines.
+fn bench(args: &cli::BenchArgs) -> Result<()> {
+    let options = rt::bench::BenchOptions::from(args);
+    let report = match (&args.scene, args.mesh) {
+        (_, Some(triangles)) => rt::bench::run_generated(triangles, &options)?,
+        (Some(scene), None) => rt::bench::run(scene, &options)?,
+        (None, None) => unreachable!("clap requires a scene or --mesh"),
+    };
+    Ok(print_out(&if args.json { report.json() } else { report.table() })?)
+}
+
+/// Exits with clap's usage error (status 2) for argument combinations clap cannot express.
+fn check_render_usage(args: &cli::RenderArgs) {
+    if args.scenes.is_empty() {
+        Cli::command().error(clap::error::ErrorKind::MissingRequiredArgument, "no scene file given").exit();
+    }
+    if args.scenes.len() > 1 && args.output.is_some() {
+        Cli::command()
+            .error(
+                clap::error::ErrorKind::ArgumentConflict,
+                "-o names one image; with several scenes each goes to its own `output`",
+            )
+            .exit();
+    }
+}
+
+/// A bar on standard error only when a person is watching it.
+fn progress_bar(quiet: bool) -> Option<indicatif::ProgressBar> {
+    (!quiet && std::io::stderr().is_terminal()).then(|| {
+        let bar =
+            indicatif::ProgressBar::with_draw_target(None, indicatif::ProgressDrawTarget::stderr_with_hz(10));
+        if let Ok(style) = indicatif::ProgressStyle::with_template(
+            "{spinner} [{elapsed_precise}] {wide_bar} {pos}/{len} tiles, {eta} left",
+        ) {
+            bar.set_style(style);
+        }
+        bar
+    })
+}
+
+/// `rt SCENE...`: each scene in turn with its summary line; a scene that fails is reported and
+/// the next one rendered (an interrupt stops them all); then `--stats-json`.
+fn render_scenes(args: &cli::RenderArgs) -> Result<()> {
+    stop_render_on_signals();
+    check_render_usage(args);
+    let options = RenderOptions::from(args);
+    let bar = progress_bar(args.quiet);
+    let progress = |done: usize, all: usize| {
+        if let Some(bar) = &bar {
+            bar.set_length(all as u64);
+            bar.set_position(done as u64);
+        }
+    };
+    let progress: Option<&(dyn Fn(usize, usize) + Sync)> = if bar.is_some() { Some(&progress) } else { None };
+    // `--stats-json -` takes standard output for the JSON alone.
+    let json_to_stdout = args.stats_json.as_deref() == Some(std::path::Path::new("-"));
+    // Never the JSON over a scene (nor an image over it: render_file checks that).
+    let over_a_scene = |p: &&std::path::Path| args.scenes.iter().any(|s| rt::util::fs::same_file(p, s));
+    if let Some(path) = args.stats_json.as_deref().filter(over_a_scene) {
+        return Err(rt::util::fs::OverInput { path: path.to_path_buf(), input: "a scene file" }.into());
+    }
+    let mut all = Vec::new();
+    let mut failed: Vec<anyhow::Error> = Vec::new();
+    for scene in &args.scenes {
+        let result = render_file(scene, args.output.as_deref(), &options, progress, Some(&CANCEL));
+        if let Some(bar) = &bar {
+            bar.reset();
+        }
+        let summaries = match result {
+            Ok(s) => s,
+            Err(e @ RenderError::Cancelled(_)) => return Err(e.into()),
+            Err(e) if args.scenes.len() == 1 => return Err(e.into()),
+            Err(e) => {
+                let e = anyhow::Error::from(e);
+                report(&e);
+                failed.push(e);
+                continue;
+            }
+        };
+        for warning in summaries.iter().filter_map(|s| s.warning()) {
+            let _ = writeln!(std::io::stderr(), "rt: warning: {warning}");
+        }
+        if !args.quiet && !json_to_stdout {
+            for summary in &summaries {
+                print_out(&format!("{summary}\n"))?;
+            }
+        }
+        all.extend(summaries);
+    }
+    if let Some(bar) = &bar {
+        bar.finish_and_clear();
+    }
+    if let Some(path) = &args.stats_json {
+        write_stats_json(path, json_to_stdout, &all)?;
+    }
+    if !failed.is_empty() {
+        let bad_input = failed.iter().all(is_bad_input);
+        return Err(ScenesFailed { failed: failed.len(), total: args.scenes.len(), bad_input }.into());
+    }
+    Ok(())
+}
+
+/// `--stats-json`: one object per image, to standard output or through a temporary into `path`,
+/// never over an image of this run.
+fn write_stats_json(
+    path: &std::path::Path,
+    to_stdout: bool,
+    summaries: &[rt::render::Summary],
+) -> Result<()> {
+    if let Some(s) = summaries.iter().find(|s| rt::util::fs::same_file(path, &s.output)) {
+        let input = "an image this command wrote";
+        return Err(rt::util::fs::OverInput { path: s.output.clone(), input }.into());
+    }
+    let json: String = summaries.iter().map(|s| s.json()).collect();
+    if to_stdout { Ok(print_out(&json)?) } else { write_text(path, &json) }
 }
 
 /// Writes a small text file through a temporary and a rename, like the images.
@@ -450,8 +420,4 @@ fn stop_render_on_signals() {
             CANCEL.store(true, Ordering::SeqCst);
         }
     });
-}
-
-fn default_threads() -> usize {
-    std::thread::available_parallelism().map_or(1, |n| n.get())
 }
