@@ -92,8 +92,30 @@ impl Texturing {
     }
 }
 
-/// The compiled scene: everything rendering reads, nothing it does not.
+/// The compiled scene: everything rendering reads, nothing it does not. Its fields are grouped
+/// by who reads them.
 pub struct CompiledScene {
+    // What the traversal reads (trace/): the primitive arrays and the trees over them.
+    pub triangles: TriangleSoa,
+    pub spheres: SphereSoa,
+    /// The binary BVH: the scalar oracle traverses it, and the wide tree is collapsed from it.
+    pub nodes: Vec<Node>,
+    /// Depth of the BVH, which bounds every traversal stack.
+    pub bvh_depth: usize,
+    /// The same tree collapsed to wide nodes, which the packet engine traverses (groups and
+    /// single rays); empty when compiled with [`CompileOptions::skip_wide_tree`].
+    pub wide: Vec<WideNode>,
+    /// Depth of the wide tree.
+    pub wide_depth: usize,
+    /// A bounding sphere per object (by the object index stored in BVH leaves), only when
+    /// `object_culling` is on (empty otherwise).
+    pub objects: Vec<BoundingSphere>,
+    /// Packets are tested against every object's bounding sphere before traversal and skip the
+    /// leaves of objects they miss. Set from [`CompileOptions::object_culling`], and only when
+    /// the scene has from 2 to 64 objects.
+    pub object_culling: bool,
+
+    // What shading reads (shade/, render.rs): image, camera, materials, lights, extensions.
     /// The world position of render space's origin: every position here (vertices, spheres,
     /// lights, the camera's eye, and so every ray) is `world − origin`, rounded once from `f64`.
     /// See [`render_origin`].
@@ -102,8 +124,6 @@ pub struct CompiledScene {
     pub height: u32,
     pub max_depth: u32,
     pub camera: Camera,
-    pub triangles: TriangleSoa,
-    pub spheres: SphereSoa,
     /// Material of each triangle, then of each sphere (by [`PrimId`]).
     pub material: Vec<u32>,
     pub materials: Vec<Material>,
@@ -121,25 +141,12 @@ pub struct CompiledScene {
     /// Shadow samples per area light and shading point: [`Settings::area_samples`], else the
     /// scene's `areasamples`, else [`DEFAULT_AREA_SAMPLES`].
     pub area_samples: u32,
+    pub features: Features,
     /// The pixel-changing settings the scene was compiled with (and, after
     /// [`CompiledScene::look_through`], the camera it now looks through).
     pub settings: Settings,
-    pub nodes: Vec<Node>,
-    /// The same tree collapsed to wide nodes, which the packet engine traverses (groups and
-    /// single rays); empty when compiled with [`CompileOptions::skip_wide_tree`].
-    pub wide: Vec<WideNode>,
-    /// Depth of the wide tree.
-    pub wide_depth: usize,
-    /// A bounding sphere per object (by the object index stored in BVH leaves), only when
-    /// `object_culling` is on (empty otherwise).
-    pub objects: Vec<BoundingSphere>,
-    /// Packets are tested against every object's bounding sphere before traversal and skip the
-    /// leaves of objects they miss. Set from [`CompileOptions::object_culling`], and only when
-    /// the scene has from 2 to 64 objects.
-    pub object_culling: bool,
-    /// Depth of the BVH, which bounds every traversal stack.
-    pub bvh_depth: usize,
-    pub features: Features,
+
+    // Statistics and messages (the summary line, --stats-json, the ray-cap warning).
     /// Source line of each primitive (by [`PrimId`]), for messages.
     pub line: Vec<u32>,
     /// Time of the whole compile, and of the BVH build (obvhs and flattening) within it.
