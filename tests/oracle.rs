@@ -344,52 +344,43 @@ fn bvh_invariants_hold_and_validate_notices_broken_ones() {
         assert_eq!(scene.validate(), Ok(()), "{name}");
     }
     let (_, scene) = scenes.iter_mut().find(|(n, _)| n == "scene7").expect("scene7");
-    let original = scene.nodes.clone();
+    let (nodes, wide) = (scene.nodes.clone(), scene.wide.clone());
     let inner = scene.nodes.iter().position(|n| !n.is_leaf()).expect("an inner node");
     let leaf = scene.nodes.iter().position(|n| n.is_leaf()).expect("a leaf");
-    let breakages: [(&str, &dyn Fn(&mut Vec<rt::compile::Node>)); 4] = [
-        ("not inside", &|n| n[leaf].max[0] = n[leaf].min[0]),
-        ("ordered by centroid", &|n| {
-            let first = n[inner].first as usize;
-            n.swap(first, first + 1);
+    let valid = |w: &rt::compile::WideNode, l: usize| w.valid() & (1 << l) != 0;
+    let leaf_lane = |w: &rt::compile::WideNode| (0..4).find(|&l| valid(w, l) && !w.is_inner(l));
+    let (at, lane) =
+        scene.wide.iter().enumerate().find_map(|(i, w)| leaf_lane(w).map(|l| (i, l))).expect("a wide leaf");
+    let inner_at = scene.wide.iter().position(|w| (0..4).any(|l| valid(w, l) && w.is_inner(l)));
+    let inner_at = inner_at.expect("a wide inner node");
+    let inner_lane = (0..4).find(|&l| scene.wide[inner_at].is_inner(l)).expect("an inner lane");
+    let breakages: [(&str, &dyn Fn(&mut rt::compile::CompiledScene)); 7] = [
+        ("not inside", &|s| s.nodes[leaf].max[0] = s.nodes[leaf].min[0]),
+        ("ordered by centroid", &|s| {
+            let first = s.nodes[inner].first as usize;
+            s.nodes.swap(first, first + 1);
         }),
-        ("beyond", &|n| n[inner].first = u32::MAX - 1),
-        ("in no leaf", &|n| {
+        ("beyond", &|s| s.nodes[inner].first = u32::MAX - 1),
+        ("in no leaf", &|s| {
             let two =
                 |k: rt::compile::NodeKind| matches!(k, rt::compile::NodeKind::Triangles { count: 2.., .. });
-            let big = n.iter().position(|x| two(x.kind())).expect("a leaf of two triangles");
-            n[big].packed -= 1;
+            let big = s.nodes.iter().position(|x| two(x.kind())).expect("a leaf of two triangles");
+            s.nodes[big].packed -= 1;
+        }),
+        ("not inside its box", &|s| s.wide[at].max[0][lane] = s.wide[at].min[0][lane] - 1.0),
+        ("beyond", &|s| s.wide[inner_at].child[inner_lane] = u32::MAX >> 4),
+        ("reached twice", &|s| {
+            let w = &mut s.wide[inner_at];
+            let other = (0..4).find(|&l| l != inner_lane && valid(w, l)).expect("a second lane");
+            w.child[other] = w.child[inner_lane];
+            w.meta[other] = w.meta[inner_lane];
         }),
     ];
     for (what, breakage) in breakages {
-        breakage(&mut scene.nodes);
+        breakage(scene);
         let e = scene.validate().expect_err(what);
         assert!(e.contains(what), "{what}: {e}");
-        scene.nodes = original.clone();
-    }
-    assert_eq!(scene.validate(), Ok(()));
-    let original = scene.wide.clone();
-    let leaf_lane = |w: &rt::compile::WideNode| (0..4).find(|&l| w.valid() & (1 << l) != 0 && !w.is_inner(l));
-    let (at, lane) =
-        scene.wide.iter().enumerate().find_map(|(i, w)| leaf_lane(w).map(|l| (i, l))).expect("a wide leaf");
-    let inner_at = scene.wide.iter().position(|w| (0..4).any(|l| w.valid() & (1 << l) != 0 && w.is_inner(l)));
-    let inner_at = inner_at.expect("a wide inner node");
-    let inner_lane = (0..4).find(|&l| scene.wide[inner_at].is_inner(l)).expect("an inner lane");
-    let wide_breakages: [(&str, &dyn Fn(&mut Vec<rt::compile::WideNode>)); 3] = [
-        ("not inside its box", &|w| w[at].max[0][lane] = w[at].min[0][lane] - 1.0),
-        ("beyond", &|w| w[inner_at].child[inner_lane] = u32::MAX >> 4),
-        ("reached twice", &|w| {
-            let c = w[inner_at].child[inner_lane];
-            let other = (0..4).find(|&l| l != inner_lane && w[inner_at].valid() & (1 << l) != 0).unwrap();
-            w[inner_at].child[other] = c;
-            w[inner_at].meta[other] = w[inner_at].meta[inner_lane];
-        }),
-    ];
-    for (what, breakage) in wide_breakages {
-        breakage(&mut scene.wide);
-        let e = scene.validate().expect_err(what);
-        assert!(e.contains(what), "{what}: {e}");
-        scene.wide = original.clone();
+        (scene.nodes, scene.wide) = (nodes.clone(), wide.clone());
     }
     assert_eq!(scene.validate(), Ok(()));
 }

@@ -22,19 +22,17 @@ impl CompiledScene {
 
     fn validate_binary(&self) -> Result<(), String> {
         let nodes = &self.nodes;
-        let (n_tri, n_sph) = (self.triangle_count(), self.sphere_count());
         if nodes.is_empty() {
             return Err("no root node".to_string());
         }
-        if n_tri + n_sph == 0 {
+        if self.primitive_count() == 0 {
             return match nodes[0].kind() {
                 NodeKind::Triangles { count: 0, .. } if nodes.len() == 1 => Ok(()),
                 k => Err(format!("an empty scene's root is {k:?}, not one empty leaf")),
             };
         }
         let mut seen = vec![false; nodes.len()];
-        let mut tri_seen = vec![false; n_tri];
-        let mut sph_seen = vec![false; n_sph];
+        let mut cover = Coverage::new(self);
         let mut depth = 0;
         let mut stack = vec![(0usize, 1usize)];
         let inside = |inner: &super::Node, outer: &super::Node| {
@@ -67,42 +65,16 @@ impl CompiledScene {
                     stack.push((l, d + 1));
                     stack.push((r, d + 1));
                 }
-                NodeKind::Triangles { first, count } | NodeKind::Spheres { first, count } => {
-                    let triangles = matches!(node.kind(), NodeKind::Triangles { .. });
-                    let (covered, len) =
-                        if triangles { (&mut tri_seen, n_tri) } else { (&mut sph_seen, n_sph) };
-                    let range = first as usize..first as usize + count as usize;
-                    if count == 0 || range.end > len {
-                        return Err(format!("leaf {i}: primitives {range:?} of {len}"));
-                    }
-                    for p in range {
-                        if std::mem::replace(&mut covered[p], true) {
-                            return Err(format!("leaf {i}: primitive {p} is in two leaves"));
-                        }
-                        if triangles {
-                            let (lo, hi) = (Vec3::from(node.min), Vec3::from(node.max));
-                            let out = self
-                                .triangles
-                                .vertices(p)
-                                .iter()
-                                .any(|v| v.cmplt(lo).any() || v.cmpgt(hi).any());
-                            if out {
-                                return Err(format!("leaf {i}: triangle {p} is not inside its box"));
-                            }
-                        }
-                    }
+                leaf => {
+                    let (lo, hi) = (Vec3::from(node.min), Vec3::from(node.max));
+                    cover.leaf(leaf, lo, hi, &|| format!("leaf {i}"))?;
                 }
             }
         }
         if let Some(i) = seen.iter().position(|s| !s) {
             return Err(format!("node {i} is not reachable from the root"));
         }
-        if let Some(p) = tri_seen.iter().position(|s| !s) {
-            return Err(format!("triangle {p} is in no leaf"));
-        }
-        if let Some(p) = sph_seen.iter().position(|s| !s) {
-            return Err(format!("sphere {p} is in no leaf"));
-        }
+        cover.complete("leaf")?;
         if depth != self.bvh_depth {
             return Err(format!("depth {depth}, recorded as {}", self.bvh_depth));
         }
@@ -111,14 +83,12 @@ impl CompiledScene {
 
     fn validate_wide(&self) -> Result<(), String> {
         let wide = &self.wide;
-        let (n_tri, n_sph) = (self.triangle_count(), self.sphere_count());
         if wide.is_empty() {
             // Left out by `CompileOptions::skip_wide_tree` (the scalar engine reads the binary tree).
             return if self.wide_depth == 0 { Ok(()) } else { Err("no wide root".to_string()) };
         }
         let mut wide_seen = vec![false; wide.len()];
-        let mut tri_seen = vec![false; n_tri];
-        let mut sph_seen = vec![false; n_sph];
+        let mut cover = Coverage::new(self);
         let mut depth = 0;
         let mut stack = vec![(0usize, 1usize)];
         while let Some((i, d)) = stack.pop() {
@@ -138,34 +108,10 @@ impl CompiledScene {
                             wide.len()
                         ));
                     }
-                    kind @ (NodeKind::Triangles { first, count } | NodeKind::Spheres { first, count }) => {
-                        let triangles = matches!(kind, NodeKind::Triangles { .. });
-                        let (covered, len) =
-                            if triangles { (&mut tri_seen, n_tri) } else { (&mut sph_seen, n_sph) };
-                        let range = first as usize..first as usize + count as usize;
-                        if range.end > len || (count == 0 && n_tri + n_sph > 0) {
-                            return Err(format!("wide node {i} lane {lane}: primitives {range:?} of {len}"));
-                        }
+                    leaf => {
                         let lo = Vec3::new(w.min[0][lane], w.min[1][lane], w.min[2][lane]);
                         let hi = Vec3::new(w.max[0][lane], w.max[1][lane], w.max[2][lane]);
-                        for p in range {
-                            if std::mem::replace(&mut covered[p], true) {
-                                return Err(format!(
-                                    "wide node {i} lane {lane}: primitive {p} is in two lanes"
-                                ));
-                            }
-                            if triangles
-                                && self
-                                    .triangles
-                                    .vertices(p)
-                                    .iter()
-                                    .any(|v| v.cmplt(lo).any() || v.cmpgt(hi).any())
-                            {
-                                return Err(format!(
-                                    "wide node {i} lane {lane}: triangle {p} is not inside its box"
-                                ));
-                            }
-                        }
+                        cover.leaf(leaf, lo, hi, &|| format!("wide node {i} lane {lane}"))?;
                     }
                 }
             }
@@ -173,14 +119,63 @@ impl CompiledScene {
         if let Some(i) = wide_seen.iter().position(|s| !s) {
             return Err(format!("wide node {i} is not reachable from the root"));
         }
-        if let Some(p) = tri_seen.iter().position(|s| !s) {
-            return Err(format!("triangle {p} is in no wide lane"));
-        }
-        if let Some(p) = sph_seen.iter().position(|s| !s) {
-            return Err(format!("sphere {p} is in no wide lane"));
-        }
+        cover.complete("wide lane")?;
         if depth != self.wide_depth {
             return Err(format!("wide depth {depth}, recorded as {}", self.wide_depth));
+        }
+        Ok(())
+    }
+}
+
+/// The primitives the leaves of one tree have claimed so far, for "every primitive exactly once".
+struct Coverage<'a> {
+    scene: &'a CompiledScene,
+    triangles: Vec<bool>,
+    spheres: Vec<bool>,
+}
+
+impl<'a> Coverage<'a> {
+    fn new(scene: &'a CompiledScene) -> Self {
+        Coverage {
+            scene,
+            triangles: vec![false; scene.triangle_count()],
+            spheres: vec![false; scene.sphere_count()],
+        }
+    }
+
+    /// Claims the primitives of leaf `kind`, whose box is `lo..hi`: a range within the arrays,
+    /// empty only in an empty scene, no primitive claimed twice, each triangle inside the box.
+    /// `at` names the leaf in the error.
+    fn leaf(&mut self, kind: NodeKind, lo: Vec3, hi: Vec3, at: &dyn Fn() -> String) -> Result<(), String> {
+        let any = self.triangles.len() + self.spheres.len() > 0;
+        let (first, count, claimed, triangles) = match kind {
+            NodeKind::Triangles { first, count } => (first, count, &mut self.triangles, true),
+            NodeKind::Spheres { first, count } => (first, count, &mut self.spheres, false),
+            NodeKind::Inner { .. } => unreachable!("leaf() takes leaves"),
+        };
+        let range = first as usize..first as usize + count as usize;
+        if range.end > claimed.len() || (count == 0 && any) {
+            return Err(format!("{}: primitives {range:?} of {}", at(), claimed.len()));
+        }
+        for p in range {
+            if std::mem::replace(&mut claimed[p], true) {
+                return Err(format!("{}: primitive {p} is in two leaves", at()));
+            }
+            let outside = |v: &Vec3| v.cmplt(lo).any() || v.cmpgt(hi).any();
+            if triangles && self.scene.triangles.vertices(p).iter().any(outside) {
+                return Err(format!("{}: triangle {p} is not inside its box", at()));
+            }
+        }
+        Ok(())
+    }
+
+    /// Whether every primitive was claimed; `place` names what should have claimed it.
+    fn complete(&self, place: &str) -> Result<(), String> {
+        if let Some(p) = self.triangles.iter().position(|s| !s) {
+            return Err(format!("triangle {p} is in no {place}"));
+        }
+        if let Some(p) = self.spheres.iter().position(|s| !s) {
+            return Err(format!("sphere {p} is in no {place}"));
         }
         Ok(())
     }
