@@ -3,6 +3,7 @@
 Markdown tables of docs/performance.md: Mrays/s per ray kind and engine, and rt's ratios to each
 Embree path measured in the same run (8- and 16-wide, robust and default mode)."""
 import json
+import os
 import sys
 
 rows = {}
@@ -32,7 +33,21 @@ for (scene, threads, kind) in sorted(rows, key=lambda k: (k[0], k[1], order[k[2]
     o8, o16 = other(e, 8), other(e, 16)
     a = e["rt-packet"].get("agreement", float("nan")) * 100
     s = e["rt-packet"].get("strict_agreement", float("nan")) * 100
-    name = scene.replace("tests/conformance/scenes/", "").replace("/tmp/big/", "")
+    name = os.path.basename(scene)
     print(f"| {name} | {threads} | {kind} | {rt:.2f} | {g(e, 'rt-scalar'):.2f} | {g(e, 'embree-1'):.2f} "
           f"| {e8:.2f} | {e16:.2f} | {o8:.2f} | {o16:.2f} | {rt / e8:.2f} | {rt / e16:.2f} | {rt / o8:.2f} "
           f"| {rt / o16:.2f} | {rt / g(e, 'rt-scalar'):.2f} | {a:.4f}% ({s:.4f}%) |")
+
+# The packings no default uses and the AVX-512 kernels (`rt-packet-avx512`, default packings), as a
+# share of the default x86-64-v3 groups' Mrays/s in the same run.
+print()
+print("| scene | threads | kind | rt-packet (groups) | sorted | plain | unpacked | avx512 | sorted / groups "
+      "| plain / groups | unpacked / groups | avx512 / v3 |")
+print("| --- | --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
+for (scene, threads, kind) in sorted(rows, key=lambda k: (k[0], k[1], order[k[2]])):
+    e = rows[(scene, threads, kind)]
+    rt = g(e, "rt-packet")
+    p = [g(e, n) for n in ("rt-packet-sorted", "rt-packet-plain", "rt-unpacked", "rt-packet-avx512")]
+    name = os.path.basename(scene)
+    print(f"| {name} | {threads} | {kind} | {rt:.2f} | " + " | ".join(f"{x:.2f}" for x in p) + " | "
+          + " | ".join(f"{x / rt:.2f}" for x in p) + " |")

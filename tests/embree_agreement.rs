@@ -33,7 +33,7 @@ fn rt_agrees_with_embree_on_every_conformance_scene() {
                 Kind::Shadow => packings.shadow,
                 Kind::Reflection => packings.reflection,
             };
-            let ours = RtTracer { scene: &scene, engine: Engine::Packet, packing };
+            let ours = RtTracer { scene: &scene, engine: Engine::Packet, packing, isa: None };
             let (mut total, mut agree1, mut agree8) = (0usize, 0usize, 0usize);
             let mut out = Vec::new();
             for rays in &set.tiles {

@@ -4,6 +4,7 @@
 use super::agreement::Answer;
 use super::rays::{Kind, RaySet};
 use crate::compile::CompiledScene;
+use crate::simd::Isa;
 use crate::trace::Ray;
 use crate::trace::stream::{Engine, Packing, Packings, Tracer};
 use crate::util::pool::run_pinned;
@@ -14,6 +15,9 @@ use std::time::{Duration, Instant};
 pub enum BenchEngine {
     /// rt's packet engine with one packing for every kind.
     RtPacket(Packing),
+    /// rt's packet engine with its default packings and the AVX-512 kernels, measured beside the
+    /// default (x86-64-v3) ones where the CPU has AVX-512.
+    RtPacketAvx512,
     RtScalar,
     /// Embree `rtcIntersect1` / `rtcOccluded1`.
     Embree1,
@@ -51,6 +55,7 @@ impl BenchEngine {
             BenchEngine::RtPacket(Packing::Sorted) => "rt-packet-sorted",
             BenchEngine::RtPacket(Packing::Plain) => "rt-packet-plain",
             BenchEngine::RtPacket(Packing::Unpacked) => "rt-unpacked",
+            BenchEngine::RtPacketAvx512 => "rt-packet-avx512",
             BenchEngine::RtScalar => "rt-scalar",
             BenchEngine::Embree1 => "embree-1",
             BenchEngine::Embree8 { coherent: true } => "embree-8-coherent",
@@ -92,12 +97,17 @@ pub struct RtTracer<'a> {
     pub scene: &'a CompiledScene,
     pub engine: Engine,
     pub packing: Packing,
+    /// The packet kernels' instruction set; `None`: [`Isa::best`].
+    pub isa: Option<Isa>,
 }
 
 impl TileTracer for RtTracer<'_> {
     fn worker(&self) -> Box<Worker<'_>> {
         // One tracer and one result buffer per worker, reused from tile to tile as in a render.
         let mut tracer = Tracer::new(self.scene, self.engine);
+        if let Some(isa) = self.isa {
+            tracer.isa = isa;
+        }
         let (mut hits, mut blocked) = (Vec::new(), Vec::new());
         Box::new(move |kind, rays, out| {
             if kind.any_hit() {

@@ -22,6 +22,7 @@ pub use report::{Measurement, Report};
 
 use crate::compile::{BvhQuality, CompileOptions, compile};
 use crate::scene::{Limits, SceneErrors, parse_file};
+use crate::simd::Isa;
 use crate::trace::stream::{Engine, Packing};
 use engine::run_once;
 use report::best_median;
@@ -163,7 +164,7 @@ fn run_desc(
         None => None,
     };
     let rt_engine = |engine, packing| -> Box<dyn TileTracer + '_> {
-        Box::new(RtTracer { scene: &scene, engine, packing })
+        Box::new(RtTracer { scene: &scene, engine, packing, isa: None })
     };
     #[allow(unused_mut)] // Embree engines are added with the `embree` feature.
     let mut engines: Vec<(BenchEngine, Box<dyn TileTracer + '_>)> = vec![
@@ -173,6 +174,16 @@ fn run_desc(
         (BenchEngine::RtPacket(Packing::Unpacked), rt_engine(Engine::Packet, Packing::Unpacked)),
         (BenchEngine::RtScalar, rt_engine(Engine::Scalar, Packing::Plain)),
     ];
+    // The AVX-512 kernels beside the default ones, in the same run, where the CPU has them.
+    if Isa::Avx512.available() && Isa::best() != Isa::Avx512 {
+        let tracer = RtTracer {
+            scene: &scene,
+            engine: Engine::Packet,
+            packing: Packing::Group,
+            isa: Some(Isa::Avx512),
+        };
+        engines.push((BenchEngine::RtPacketAvx512, Box::new(tracer)));
+    }
     #[cfg(feature = "embree")]
     if let Some((s, other)) = &embree_scenes {
         for e in [
