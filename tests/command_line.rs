@@ -396,7 +396,9 @@ fn bench_table_names_its_rays_and_drops_empty_columns() {
     // Each row has as many columns: kind, rays, engine, best, median, vs scalar, agreement.
     let rows: Vec<&str> =
         table.lines().filter(|l| ["primary ", "shadow ", "reflection "].iter().any(|k| l.starts_with(k))).collect();
-    assert_eq!(rows.len(), 15, "5 engines, 3 ray kinds:\n{table}");
+    // Five engines, and the AVX-512 kernels beside them where the CPU has AVX-512.
+    let engines = 5 + rt::simd::Isa::Avx512.available() as usize;
+    assert_eq!(rows.len(), 3 * engines, "{engines} engines, 3 ray kinds:\n{table}");
     for row in rows {
         assert_eq!(row.split_whitespace().count(), 7, "{row}");
         assert!(row.ends_with('%'), "{row}");
