@@ -34,7 +34,16 @@ macro_rules! value_enum {
 
 value_enum!(
     /// `--bvh`: the obvhs build preset.
-    BvhArg => rt::compile::BvhQuality { Fastest, VeryFast, Fast, Medium, Slow, VerySlow }
+    BvhArg => rt::compile::BvhQuality {
+        /// Picked from the rays the render will trace per primitive (`rt bench`: medium).
+        Auto,
+        Fastest,
+        VeryFast,
+        Fast,
+        Medium,
+        Slow,
+        VerySlow,
+    }
 );
 
 value_enum!(
@@ -176,7 +185,8 @@ pub struct TraceArgs {
     /// Worker threads, 1 or more (default: one per core; more than 256 run as 256).
     #[arg(long, short = 't', value_parser = parse_at_least_one)]
     pub threads: Option<usize>,
-    /// BVH build preset of obvhs.
+    /// BVH build preset of obvhs; auto picks very-fast, fast or medium from the rays the render
+    /// will trace per primitive (docs/performance.md), and medium for `rt bench`.
     #[arg(long, value_enum, default_value_t = BvhArg::from(rt::compile::BvhQuality::default()))]
     pub bvh: BvhArg,
     /// Test packets against each object's bounding sphere and skip the leaves of objects they

@@ -508,6 +508,25 @@ pub struct Summary {
     pub scene: PathBuf,
     /// Everything the render was asked for.
     pub settings: Settings,
+    /// Peak RSS per stage and the traversal's bytes (`memory` of `--stats-json`).
+    pub memory: Memory,
+}
+
+/// Memory of a run: the process's peak resident set at the end of each stage (the peak so far,
+/// so each is at least the one before; 0 where the system does not say), and the bytes the
+/// traversal reads.
+#[derive(Clone, Copy, Debug, Default, serde::Serialize)]
+pub struct Memory {
+    /// Peak RSS in bytes once the scene is parsed (text, description, meshes and textures).
+    pub peak_rss_parse: u64,
+    /// Peak RSS in bytes once the scene is compiled (the BVH build's peak included).
+    pub peak_rss_compile: u64,
+    /// Peak RSS in bytes once this image is rendered and written.
+    pub peak_rss_render: u64,
+    /// Bytes of the BVH nodes and primitive arrays the traversal reads.
+    pub trace_bytes: u64,
+    /// `trace_bytes` per primitive (triangles and spheres).
+    pub bytes_per_primitive: f64,
 }
 
 /// The settings of a render as they took effect: the options, with the scene's own values where
@@ -521,6 +540,11 @@ pub struct Settings {
     /// The camera position's number in the file (`--camera`, `--all-cameras`), if chosen by number.
     pub camera_number: Option<u32>,
     pub camera: CameraDesc,
+    /// The preset the BVH was built with: `--bvh`, or the one `auto` picked.
+    pub bvh_preset: crate::compile::BvhQuality,
+    /// The bound on the run's rays that `--bvh auto` chose from ([`crate::compile::expected_rays`]
+    /// of every image rendered).
+    pub expected_rays: u64,
 }
 
 /// A unit enum variant as its command-line value: `VeryFast` → `very-fast`.
@@ -554,6 +578,8 @@ impl Settings {
                 "reflection": kebab(o.packings.reflection),
             },
             "bvh": kebab(o.compile.bvh_quality),
+            "bvh_preset": kebab(self.bvh_preset),
+            "expected_rays": self.expected_rays,
             "intersection": kebab(o.compile.settings.intersection),
             "object_culling": o.compile.object_culling,
             "spp": o.compile.settings.spp.max(1),
@@ -621,6 +647,7 @@ impl Summary {
             seconds: Seconds,
             rays: Rays<'a>,
             mrays_per_s: f64,
+            memory: Memory,
         }
         #[derive(serde::Serialize)]
         struct Seconds {
@@ -655,6 +682,7 @@ impl Summary {
             },
             rays: Rays { counts: &self.counts, total: self.counts.total() },
             mrays_per_s: self.mrays_per_s(),
+            memory: self.memory,
         };
         serde_json::to_string(&stats).expect("the summary serialises") + "\n"
     }
@@ -827,10 +855,19 @@ pub fn render_file(
         }
     }
     let parse = start.elapsed();
+    let peak_rss_parse = crate::util::rss::peak();
     let mut compile_options = options.compile;
     if options.camera != CameraChoice::Scene {
         compile_options.settings.camera = Some(cameras[0].1);
     }
+    // `--bvh auto` picks the preset from the rays of every image this run renders.
+    let pixels = match part {
+        Some(r) => u64::from(r.width()) * u64::from(r.height()),
+        None => u64::from(desc.width) * u64::from(desc.height),
+    };
+    let expected_rays = crate::compile::expected_rays(&desc, &compile_options.settings, pixels)
+        .saturating_mul(cameras.len() as u64);
+    compile_options.expected_rays = Some(expected_rays);
     let mut scene = compile(&desc, &compile_for_engine(compile_options, options));
     // What messages and partial images quote of the description; nothing else of it is kept
     // after the compile.
@@ -838,6 +875,8 @@ pub fn render_file(
     let (samples_at, trees_at) = (sample_lines(&desc, area_samples), tree_lines(&desc, area_samples));
     let inputs = desc.inputs.clone();
     drop(desc);
+    let peak_rss_compile = crate::util::rss::peak();
+    let trace_bytes = scene.trace_bytes() as u64;
     let rays = shadow_rays_per_point(&scene);
     if tile_size_for(&scene).is_none() {
         return Err(RenderError::TooManySamples {
@@ -891,7 +930,15 @@ pub fn render_file(
                 image_io::write_image_in(&dir, &output, rendered.width, rendered.height, &rendered.pixels)?
             }
         }
+        let memory = Memory {
+            peak_rss_parse,
+            peak_rss_compile,
+            peak_rss_render: crate::util::rss::peak(),
+            trace_bytes,
+            bytes_per_primitive: trace_bytes as f64 / scene.primitive_count().max(1) as f64,
+        };
         summaries.push(Summary {
+            memory,
             output,
             width: scene.width,
             height: scene.height,
@@ -912,6 +959,8 @@ pub fn render_file(
                 max_depth: scene.max_depth,
                 camera_number,
                 camera,
+                bvh_preset: scene.bvh_quality,
+                expected_rays,
             },
         });
     }

@@ -195,7 +195,8 @@ fn stats_json_carries_build_machine_scene_and_settings() {
     assert_eq!(
         v["settings"],
         serde_json::json!({
-            "threads": 1, "engine": "packet", "bvh": "medium", "intersection": "watertight",
+            "threads": 1, "engine": "packet", "bvh": "auto", "bvh_preset": "medium",
+            "expected_rays": 16 * 12 * 2 * 2, "intersection": "watertight",
             "packing": { "primary": "group", "shadow": "group", "reflection": "group" },
             "object_culling": false, "spp": 2, "area_samples": 16, "area_sampling": "fixed", "max_depth": 5,
             "resolution": { "scale": 2.0 }, "tile_size": 16,
@@ -208,11 +209,64 @@ fn stats_json_carries_build_machine_scene_and_settings() {
         (Some("a.png"), Some(16), Some(12))
     );
     assert_eq!(v["rays"]["primary"], 16 * 12 * 2);
+    let memory = &v["memory"];
+    let stage = |name: &str| memory[name].as_u64().unwrap_or(0);
+    let (parse, compile, render) = (stage("peak_rss_parse"), stage("peak_rss_compile"), stage("peak_rss_render"));
+    assert!(parse > 1 << 20 && parse <= compile && compile <= render, "{memory}");
+    // One primitive: its bytes are all the traversal's.
+    assert!(stage("trace_bytes") > 0, "{memory}");
+    assert_eq!(memory["bytes_per_primitive"].as_f64(), Some(stage("trace_bytes") as f64), "{memory}");
     // To a file, the summary line stays on stdout.
     let o = rt_in(dir.path(), &["--stats-json", "s.json", "a.test"]);
     assert_eq!(out(&o).lines().count(), 1);
     let file = std::fs::read_to_string(dir.join("s.json")).unwrap();
     assert!(file.starts_with("{\"rt\":{") && file.ends_with("}\n") && file.lines().count() == 1, "{file}");
+}
+
+/// A scene of `n` triangles in a row (the preset `--bvh auto` picks depends on the ray bound per
+/// primitive; scenes under 4096 primitives always get medium), lit by one point light.
+fn triangles_scene(n: usize) -> String {
+    let mut text = String::from("size 160 100\noutput t.png\ncamera 0 0 8 0 0 0 0 1 0 45\npoint 0 0 9 1 1 1\ndiffuse .5 .5 .5\n");
+    for i in 0..n {
+        let x = i as f32 * 1e-3 - 2.5;
+        text += &format!("vertex {x} 0 0\nvertex {} 0 0\nvertex {x} 1 0\n", x + 1e-3);
+    }
+    for i in 0..n {
+        text += &format!("tri {} {} {}\n", 3 * i, 3 * i + 1, 3 * i + 2);
+    }
+    text
+}
+
+#[test]
+fn bvh_auto_picks_the_preset_from_the_ray_bound_per_primitive() {
+    let dir = Scratch::new("auto");
+    dir.write("t.test", &triangles_scene(5000));
+    let picked = |args: &[&str]| {
+        let mut all = vec!["--stats-json", "-", "-q", "--threads", "1"];
+        all.extend_from_slice(args);
+        all.push("t.test");
+        let o = rt_in(&dir.0, &all);
+        assert_eq!(o.status.code(), Some(0), "{}", err(&o));
+        let v: serde_json::Value = serde_json::from_str(&out(&o)).expect("JSON");
+        let s = &v["settings"];
+        (s["bvh"].as_str().unwrap().to_string(), s["bvh_preset"].as_str().unwrap().to_string(), s["expected_rays"].as_u64().unwrap())
+    };
+    let auto = |preset: &str, rays: u64| ("auto".to_string(), preset.to_string(), rays);
+    // 160 × 100 pixels, a primary and a shadow ray each: 32000 rays, 6.4 per triangle.
+    assert_eq!(picked(&[]), auto("very-fast", 32_000));
+    // A preview at a tenth of the pixels: 0.64 per triangle.
+    assert_eq!(picked(&["--size", "40", "40"]), auto("very-fast", 3_200));
+    // A band of a quarter of the rows: 1.6 per triangle.
+    assert_eq!(picked(&["--tile", "1/4"]), auto("very-fast", 8_000));
+    // 8 samples per pixel: 51.2 per triangle (fast from 16).
+    assert_eq!(picked(&["--spp", "8"]), auto("fast", 256_000));
+    // 81 samples per pixel: 518.4 per triangle (medium from 512).
+    assert_eq!(picked(&["--spp", "81"]), auto("medium", 2_592_000));
+    // A preset asked for is built whatever the work.
+    assert_eq!(picked(&["--bvh", "slow"]), ("slow".to_string(), "slow".to_string(), 32_000));
+    // Below 4096 primitives the build is cheap whatever the preset: medium.
+    dir.write("t.test", &triangles_scene(4000));
+    assert_eq!(picked(&["--size", "40", "40"]), auto("medium", 3_200));
 }
 
 /// The example commands of `rt --help`, `rt merge --help` and README.md: each `rt …` line of the

@@ -111,15 +111,22 @@ fn run_desc(
     if options.embree && !cfg!(feature = "embree") {
         return Err(BenchError::NoEmbree);
     }
+    // The bench measures trace speed beside Embree's medium-quality build: `auto` builds the
+    // medium tree here, whatever the scene's image would pick.
+    let bvh_quality = match options.bvh {
+        BvhQuality::Auto => BvhQuality::Medium,
+        preset => preset,
+    };
     let scene = compile(
         desc,
         &CompileOptions {
-            bvh_quality: options.bvh,
+            bvh_quality,
             object_culling: options.object_culling,
             settings: crate::compile::Settings { intersection: options.intersection, ..Default::default() },
             // Every engine is measured: the packet engine reads the wide tree.
             skip_wide_tree: false,
             threads: options.threads.max(1),
+            expected_rays: None,
         },
     );
     let sets = ray_sets(&scene, 16);
@@ -309,7 +316,7 @@ fn run_desc(
         objects: desc.objects.len(),
         object_culling: scene.object_culling,
         threads,
-        bvh: options.bvh,
+        bvh: scene.bvh_quality,
         bvh_build: scene.bvh_build_time,
         embree_build,
         bytes_per_primitive: scene.trace_bytes() as f64 / scene.primitive_count().max(1) as f64,

@@ -76,25 +76,66 @@ impl Node {
     }
 }
 
-/// The obvhs build presets, from fastest build to best tree.
+/// The obvhs build presets, from fastest build to best tree, and `Auto`, which picks one of them
+/// from the work the tree will serve ([`BvhQuality::for_work`]).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub enum BvhQuality {
+    /// The preset [`BvhQuality::for_work`] picks for the rays the render will trace per
+    /// primitive; [`super::compile`] resolves it before the build.
+    #[default]
+    Auto,
     Fastest,
     VeryFast,
     Fast,
-    #[default]
     Medium,
     Slow,
     VerySlow,
 }
 
+/// The ray bound per primitive from which [`BvhQuality::for_work`] picks each preset, cheapest
+/// first: a better tree pays for its longer build once enough rays go through it. Measured on two
+/// million-triangle scenes of different shape (docs/performance.md, "The build preset against
+/// the work"): `fastest` traces 25–30 % slower than `very-fast` for the same build, `fast` gains
+/// up to 4 % over `very-fast` for 10–20 % more build, `medium` and the slow presets gained
+/// nothing measurable over `fast` there for 1.3–10× its build, so they are never picked below
+/// many rays per primitive (slow and very slow never).
+pub const AUTO_THRESHOLDS: [(f64, BvhQuality); 3] =
+    [(0.0, BvhQuality::VeryFast), (AUTO_FAST_FROM, BvhQuality::Fast), (AUTO_MEDIUM_FROM, BvhQuality::Medium)];
+
+/// Rays per primitive from which `Auto` builds with [`BvhQuality::Fast`].
+pub const AUTO_FAST_FROM: f64 = 16.0;
+/// Rays per primitive from which `Auto` builds with [`BvhQuality::Medium`].
+pub const AUTO_MEDIUM_FROM: f64 = 512.0;
+
 impl BvhQuality {
+    /// The preset for a render that traces `rays` rays (an upper bound known before the build,
+    /// [`super::expected_rays`]) through `primitives` primitives: build time grows with the
+    /// primitives, the time a better tree saves with the rays, so the choice follows their ratio
+    /// ([`AUTO_THRESHOLDS`]). Scenes of fewer than 4096 primitives build in a few milliseconds
+    /// whatever the preset and always get [`BvhQuality::Medium`].
+    pub fn for_work(rays: u64, primitives: usize) -> BvhQuality {
+        if primitives < 4096 {
+            return BvhQuality::Medium;
+        }
+        let per_primitive = rays as f64 / primitives as f64;
+        AUTO_THRESHOLDS.iter().rev().find(|(from, _)| per_primitive >= *from).map_or(BvhQuality::VeryFast, |t| t.1)
+    }
+
+    /// `self`, or for `Auto` the preset [`BvhQuality::for_work`] picks.
+    pub fn resolve(self, rays: u64, primitives: usize) -> BvhQuality {
+        match self {
+            BvhQuality::Auto => BvhQuality::for_work(rays, primitives),
+            preset => preset,
+        }
+    }
+
+    /// The obvhs parameters of a preset; `Auto` unresolved builds as `Medium`.
     pub fn params(self) -> BvhBuildParams {
         match self {
             BvhQuality::Fastest => BvhBuildParams::fastest_build(),
             BvhQuality::VeryFast => BvhBuildParams::very_fast_build(),
             BvhQuality::Fast => BvhBuildParams::fast_build(),
-            BvhQuality::Medium => BvhBuildParams::medium_build(),
+            BvhQuality::Auto | BvhQuality::Medium => BvhBuildParams::medium_build(),
             BvhQuality::Slow => BvhBuildParams::slow_build(),
             BvhQuality::VerySlow => BvhBuildParams::very_slow_build(),
         }
@@ -519,5 +560,35 @@ fn empty_wide() -> WideNode {
         max: [[f32::NEG_INFINITY; WIDTH]; 3],
         child: [u32::MAX; WIDTH],
         meta: [EMPTY_LANE; WIDTH],
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::BvhQuality::{self, *};
+
+    #[test]
+    fn auto_follows_the_rays_per_primitive() {
+        let n = 1_000_000;
+        let pick = |per_primitive: f64| BvhQuality::for_work((per_primitive * n as f64) as u64, n);
+        assert_eq!(pick(0.0), VeryFast);
+        assert_eq!(pick(super::AUTO_FAST_FROM * 0.99), VeryFast);
+        assert_eq!(pick(super::AUTO_FAST_FROM), Fast);
+        assert_eq!(pick(super::AUTO_MEDIUM_FROM * 0.99), Fast);
+        assert_eq!(pick(super::AUTO_MEDIUM_FROM), Medium);
+        assert_eq!(pick(1e6), Medium);
+        // Small scenes: medium whatever the rays.
+        assert_eq!(BvhQuality::for_work(0, 4095), Medium);
+        assert_eq!(BvhQuality::for_work(0, 4096), VeryFast);
+        assert_eq!(BvhQuality::for_work(u64::MAX, 0), Medium);
+    }
+
+    #[test]
+    fn a_preset_resolves_to_itself() {
+        for preset in [Fastest, VeryFast, Fast, Medium, Slow, VerySlow] {
+            assert_eq!(preset.resolve(0, 1 << 20), preset);
+            assert_eq!(preset.resolve(u64::MAX, 1 << 20), preset);
+        }
+        assert_eq!(Auto.resolve(1 << 30, 1 << 20), Medium);
     }
 }

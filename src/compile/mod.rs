@@ -149,6 +149,8 @@ pub struct CompiledScene {
     // Statistics and messages (the summary line, --stats-json, the ray-cap warning).
     /// Source line of each primitive (by [`PrimId`]), for messages.
     pub line: Vec<u32>,
+    /// The preset the BVH was built with (never [`BvhQuality::Auto`]: the one it picked).
+    pub bvh_quality: BvhQuality,
     /// Time of the whole compile, and of the BVH build (obvhs and flattening) within it.
     pub compile_time: Duration,
     pub bvh_build_time: Duration,
@@ -206,6 +208,37 @@ pub struct CompileOptions {
     pub skip_wide_tree: bool,
     /// Threads of the BVH build; 0 means one per core.
     pub threads: usize,
+    /// The rays the render will trace, which [`BvhQuality::Auto`] picks the preset from; `None`:
+    /// [`expected_rays`] of the scene's whole image from its camera.
+    pub expected_rays: Option<u64>,
+}
+
+/// Shadow samples per area light: the setting, else the scene's `areasamples`, else
+/// [`DEFAULT_AREA_SAMPLES`].
+fn area_samples(desc: &SceneDesc, settings: &Settings) -> u32 {
+    settings.area_samples.or(desc.area_samples.map(|(n, _)| n)).unwrap_or(DEFAULT_AREA_SAMPLES)
+}
+
+/// An upper bound on the rays a render of `pixels` pixels traces, known before the build:
+/// `pixels × spp × (1 + shadow rays per shading point) × depth`, where a shading point queues
+/// one shadow ray per point or directional light and `area_samples` per area light (none when
+/// nothing is lit), and the depth is `maxdepth` when some material reflects or lets light
+/// through, else 1. Rays that miss or stop early make the real count lower.
+pub fn expected_rays(desc: &SceneDesc, settings: &Settings, pixels: u64) -> u64 {
+    let lit = desc.materials.iter().any(|m| m.diffuse != Vec3::ZERO || m.specular != Vec3::ZERO);
+    let area_samples = area_samples(desc, settings);
+    let shadow = if lit {
+        (desc.lights.len() as u64).saturating_add((desc.area_lights.len() as u64).saturating_mul(u64::from(area_samples)))
+    } else {
+        0
+    };
+    let secondary = desc.materials.iter().any(|m| m.specular != Vec3::ZERO)
+        || desc.optics.iter().any(|o| !o.is_opaque());
+    let depth = if secondary { u64::from(desc.max_depth.max(1)) } else { 1 };
+    pixels
+        .saturating_mul(u64::from(settings.spp.max(1)))
+        .saturating_mul(shadow.saturating_add(1))
+        .saturating_mul(depth)
 }
 
 /// A sphere that holds every primitive of one object.
@@ -479,8 +512,12 @@ pub fn compile(desc: &SceneDesc, options: &CompileOptions) -> CompiledScene {
     let leaf_objects: Vec<u32> =
         if object_culling { (0..bounds.len()).map(object_of).collect() } else { Vec::new() };
 
+    let rays = options.expected_rays.unwrap_or_else(|| {
+        expected_rays(desc, &settings, u64::from(desc.width) * u64::from(desc.height))
+    });
+    let bvh_quality = options.bvh_quality.resolve(rays, bounds.len());
     let bvh_start = Instant::now();
-    let flat = bvh::build(&bounds, n_tri, &leaf_objects, options.bvh_quality, options.threads);
+    let flat = bvh::build(&bounds, n_tri, &leaf_objects, bvh_quality, options.threads);
     drop(bounds);
     let (wide, wide_depth) = if options.skip_wide_tree { (Vec::new(), 0) } else { bvh::widen(&flat.nodes) };
     let bvh_build_time = bvh_start.elapsed();
@@ -618,10 +655,7 @@ pub fn compile(desc: &SceneDesc, options: &CompileOptions) -> CompiledScene {
         lights,
         optics: translucency.then(|| desc.optics.clone()),
         texturing,
-        area_samples: settings
-            .area_samples
-            .or(desc.area_samples.map(|(n, _)| n))
-            .unwrap_or(DEFAULT_AREA_SAMPLES),
+        area_samples: area_samples(desc, &settings),
         settings,
         nodes: flat.nodes,
         wide,
@@ -631,6 +665,7 @@ pub fn compile(desc: &SceneDesc, options: &CompileOptions) -> CompiledScene {
         bvh_depth,
         features,
         line,
+        bvh_quality,
         compile_time: start.elapsed(),
         bvh_build_time,
     };
@@ -639,4 +674,30 @@ pub fn compile(desc: &SceneDesc, options: &CompileOptions) -> CompiledScene {
         panic!("compile built a broken BVH: {e}");
     }
     scene
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{Settings, expected_rays};
+    use crate::scene::{Limits, parse_str};
+
+    fn bound(text: &str, settings: Settings) -> u64 {
+        let desc = parse_str(text, std::path::Path::new("rays.test"), &Limits::default()).expect("parses");
+        expected_rays(&desc, &settings, 100)
+    }
+
+    #[test]
+    fn the_ray_bound_counts_samples_lights_and_depth() {
+        let lights = "size 10 10\ncamera 0 0 5 0 0 0 0 1 0 45\npoint 0 0 1 1 1 1\ndirectional 0 0 1 1 1 1\narea 0 0 2 .5 1 1 1\nareasamples 4\n";
+        let diffuse = format!("{lights}diffuse .5 .5 .5\nsphere 0 0 0 1\n");
+        // 100 pixels, a primary ray and 1 + 1 + 4 shadow rays each, depth 1 (nothing reflects).
+        assert_eq!(bound(&diffuse, Settings::default()), 100 * 7);
+        assert_eq!(bound(&diffuse, Settings { spp: 3, area_samples: Some(10), ..Settings::default() }), 300 * 13);
+        // A specular material: maxdepth (5 by default, here 3) levels.
+        let shiny = format!("{lights}maxdepth 3\ndiffuse .5 .5 .5\nspecular .2 .2 .2\nsphere 0 0 0 1\n");
+        assert_eq!(bound(&shiny, Settings::default()), 100 * 7 * 3);
+        // Nothing lit (ambient and emission only): no shadow rays.
+        let unlit = "size 10 10\ncamera 0 0 5 0 0 0 0 1 0 45\npoint 0 0 1 1 1 1\nambient .2 .2 .2\nsphere 0 0 0 1\n";
+        assert_eq!(bound(unlit, Settings::default()), 100);
+    }
 }

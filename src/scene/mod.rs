@@ -237,6 +237,14 @@ impl InputFile {
 }
 
 impl SceneDesc {
+    /// Primitives the compiled scene will hold: triangles (the scene's own and every model's)
+    /// and spheres.
+    pub fn primitive_count(&self) -> usize {
+        let model_triangles: usize =
+            self.models.iter().map(|m| self.meshes[m.mesh as usize].triangles.len()).sum();
+        self.triangles.len() + model_triangles + self.spheres.len()
+    }
+
     /// The object-space corners of a triangle.
     #[inline]
     pub fn triangle_vertices(&self, t: &TriangleDesc) -> [Vec3; 3] {
