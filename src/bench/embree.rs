@@ -54,6 +54,15 @@ impl EmbreeInput {
         &self,
         robust: bool,
     ) -> Result<(Scene<'_>, std::time::Duration), crate::embree::EmbreeError> {
+        self.build_with(robust, Quality::High)
+    }
+
+    /// [`EmbreeInput::build`] at another build quality.
+    pub fn build_with(
+        &self,
+        robust: bool,
+        quality: Quality,
+    ) -> Result<(Scene<'_>, std::time::Duration), crate::embree::EmbreeError> {
         let start = std::time::Instant::now();
         let sphere_fn = (!self.bounds.is_empty()).then_some(&*self.sphere_fn);
         let scene = Scene::new(
@@ -62,7 +71,7 @@ impl EmbreeInput {
             &self.indices,
             &self.bounds,
             sphere_fn,
-            Quality::High,
+            quality,
             robust,
         )?;
         Ok((scene, start.elapsed()))

@@ -141,6 +141,8 @@ fn run_desc(
     let mut notes = Vec::new();
     #[allow(unused_mut)] // Set only with the `embree` feature.
     let mut embree_build = None;
+    #[allow(unused_mut)] // Set only with the `embree` feature.
+    let mut embree_medium_build = None;
     #[cfg(feature = "embree")]
     let embree_input = if options.embree { Some(embree::EmbreeInput::new(&scene, threads)?) } else { None };
     // The scene in the mode paired with rt's test (robust for watertight), and in the other one.
@@ -151,13 +153,18 @@ fn run_desc(
         Some(input) => {
             let (s, build) = input.build(robust)?;
             let (other, other_build) = input.build(!robust)?;
+            // The medium-quality build is timed only, beside rt's default build.
+            let medium = input.build_with(robust, crate::embree::Quality::Medium)?.1;
             embree_build = Some(build);
+            embree_medium_build = Some(medium);
             notes.push(format!(
-                "{}; high-quality BVH built in {:.1} ms ({:.1} ms in the other mode); {} (embree-*), \
+                "{}; high-quality BVH built in {:.1} ms ({:.1} ms in the other mode, medium quality \
+                 {:.1} ms); {} (embree-*), \
                  {} (embree-{}-*); rays traced on rt's pinned threads",
                 input.device.description(),
                 build.as_secs_f64() * 1e3,
                 other_build.as_secs_f64() * 1e3,
+                medium.as_secs_f64() * 1e3,
                 if robust {
                     "RTC_SCENE_FLAG_ROBUST (watertight, as rt's default test)"
                 } else {
@@ -319,6 +326,7 @@ fn run_desc(
         bvh: scene.bvh_quality,
         bvh_build: scene.bvh_build_time,
         embree_build,
+        embree_medium_build,
         bytes_per_primitive: scene.trace_bytes() as f64 / scene.primitive_count().max(1) as f64,
         notes,
         lines,

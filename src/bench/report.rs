@@ -42,6 +42,8 @@ pub struct Report {
     pub bvh_build: Duration,
     /// Embree's high-quality BVH build over the same primitives, when measured.
     pub embree_build: Option<Duration>,
+    /// Embree's medium-quality build over the same primitives (timed, not traced).
+    pub embree_medium_build: Option<Duration>,
     /// Bytes of the arrays the traversal reads, per primitive (triangles and spheres).
     pub bytes_per_primitive: f64,
     pub notes: Vec<String>,
@@ -149,6 +151,7 @@ impl Report {
                 bvh_build_ms: self.bvh_build.as_secs_f64() * 1e3,
                 bytes_per_primitive: self.bytes_per_primitive,
                 embree_bvh_build_ms: self.embree_build.map(|b| b.as_secs_f64() * 1e3),
+                embree_medium_bvh_build_ms: self.embree_medium_build.map(|b| b.as_secs_f64() * 1e3),
                 embree8_ratio: m.embree8_ratio,
                 embree16_ratio: m.embree16_ratio,
                 other8_ratio: m.other8_ratio,
@@ -178,6 +181,8 @@ struct JsonLine<'a> {
     bytes_per_primitive: f64,
     #[serde(skip_serializing_if = "Option::is_none")]
     embree_bvh_build_ms: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    embree_medium_bvh_build_ms: Option<f64>,
     #[serde(skip_serializing_if = "Option::is_none")]
     embree8_ratio: Option<f64>,
     #[serde(skip_serializing_if = "Option::is_none")]
