@@ -239,13 +239,13 @@ fn triangles_scene(n: usize) -> String {
 
 #[test]
 fn bvh_auto_picks_the_preset_from_the_ray_bound_per_primitive() {
-    let dir = Scratch::new("auto");
+    let dir = TempDir::new("auto");
     dir.write("t.test", &triangles_scene(5000));
     let picked = |args: &[&str]| {
         let mut all = vec!["--stats-json", "-", "-q", "--threads", "1"];
         all.extend_from_slice(args);
         all.push("t.test");
-        let o = rt_in(&dir.0, &all);
+        let o = rt_in(dir.path(), &all);
         assert_eq!(o.status.code(), Some(0), "{}", err(&o));
         let v: serde_json::Value = serde_json::from_str(&out(&o)).expect("JSON");
         let s = &v["settings"];
