@@ -355,7 +355,11 @@ fn bvh_invariants_hold_and_validate_notices_broken_ones() {
     let inner_at = inner_at.expect("a wide inner node");
     let inner_lane = (0..4).find(|&l| scene.wide[inner_at].is_inner(l)).expect("an inner lane");
     let breakages: [(&str, &dyn Fn(&mut rt::compile::CompiledScene)); 7] = [
-        ("not inside", &|s| s.nodes[leaf].max[0] = s.nodes[leaf].min[0]),
+        ("not inside", &|s| {
+            // Collapse the box to its centre plane: the centroid order of its parent still holds.
+            let mid = 0.5 * (s.nodes[leaf].min[0] + s.nodes[leaf].max[0]);
+            (s.nodes[leaf].min[0], s.nodes[leaf].max[0]) = (mid, mid);
+        }),
         ("ordered by centroid", &|s| {
             let first = s.nodes[inner].first as usize;
             s.nodes.swap(first, first + 1);
