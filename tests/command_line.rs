@@ -144,6 +144,7 @@ fn version_names_the_commit_and_the_features() {
     assert!(text.starts_with(&expected_start), "{text}");
     assert!(text.contains(&format!("; features: {features}; compiled for: ")), "{text}");
     assert!(text.contains("avx2") && text.contains("fma"), "the x86-64-v3 build: {text}");
+    assert!(text.contains("packet kernels also compiled for avx512, run with RT_ISA=avx512"), "{text}");
     // In a git checkout, the commit is HEAD's.
     let head = Command::new("git")
         .args(["rev-parse", "--short=12", "HEAD"])

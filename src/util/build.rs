@@ -8,7 +8,8 @@ pub const VERSION: &str = env!("CARGO_PKG_VERSION");
 /// The git commit the build was made from (12 hex digits), or `unknown` outside a git checkout.
 pub const COMMIT: &str = env!("RT_GIT_COMMIT");
 
-/// `rt --version`'s text after the name: version, commit, features and compiled-in ISA.
+/// `rt --version`'s text after the name: version, commit, features, compiled-in ISA and the
+/// second instruction set the packet kernels are compiled for ([`crate::simd::Isa`]).
 pub const LONG_VERSION: &str = concat!(
     env!("CARGO_PKG_VERSION"),
     " (commit ",
@@ -17,6 +18,7 @@ pub const LONG_VERSION: &str = concat!(
     env!("RT_FEATURES"),
     "; compiled for: ",
     env!("RT_TARGET_ISA"),
+    "; packet kernels also compiled for avx512, run with RT_ISA=avx512 where the CPU has it",
     ")"
 );
 
