@@ -66,7 +66,8 @@ fn main() {
 fn preset_curve(scene: &str, threads: usize, repeats: usize, spp: u32) {
     let path = Path::new(scene);
     let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{scene}: {e}"));
-    let desc: SceneDesc = parse_str_with(&text, path, &Limits::default(), threads).unwrap_or_else(|e| panic!("{e}"));
+    let desc: SceneDesc =
+        parse_str_with(&text, path, &Limits::default(), threads).unwrap_or_else(|e| panic!("{e}"));
     drop(text);
     let primitives = desc.primitive_count();
     let settings = rt::compile::Settings { spp, ..Default::default() };

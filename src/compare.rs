@@ -303,7 +303,8 @@ pub fn diff_files(
             let rgb = rgb.into_iter().map(crate::image_io::to_u8).collect();
             return Ok(image::RgbImage::from_raw(w, h, rgb).expect("read_pfm gives w·h·3 values"));
         }
-        let decoded = image::ImageReader::new(reader).with_guessed_format().map_err(io)?.decode().map_err(read)?;
+        let decoded =
+            image::ImageReader::new(reader).with_guessed_format().map_err(io)?.decode().map_err(read)?;
         Ok(match decoded {
             image::DynamicImage::ImageRgb32F(_) | image::DynamicImage::ImageRgba32F(_) => {
                 let f = decoded.to_rgb32f();

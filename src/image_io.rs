@@ -350,7 +350,10 @@ pub fn read_pfm(r: &mut impl std::io::BufRead, len: u64) -> Result<(u32, u32, Ve
         _ => return Err(format!("not a PFM file (starts with `{}`, not PF or Pf)", words[0])),
     };
     let number = |w: &str, what: &str| {
-        w.parse::<u32>().ok().filter(|&n| n > 0).ok_or(format!("PFM {what} `{w}` is not a whole number above 0"))
+        w.parse::<u32>()
+            .ok()
+            .filter(|&n| n > 0)
+            .ok_or(format!("PFM {what} `{w}` is not a whole number above 0"))
     };
     let (width, height) = (number(&words[1], "width")?, number(&words[2], "height")?);
     let scale: f32 = words[3].parse().ok().filter(|s: &f32| *s != 0.0 && s.is_finite()).ok_or(format!(
@@ -363,7 +366,9 @@ pub fn read_pfm(r: &mut impl std::io::BufRead, len: u64) -> Result<(u32, u32, Ve
     }
     let header_len = words.iter().map(|w| w.len() as u64 + 1).sum::<u64>();
     if len < header_len + bytes {
-        return Err(format!("the file holds less than the {bytes} bytes of pixels of a {width}x{height} PFM"));
+        return Err(format!(
+            "the file holds less than the {bytes} bytes of pixels of a {width}x{height} PFM"
+        ));
     }
     let mut data = vec![0u8; bytes as usize];
     r.read_exact(&mut data).map_err(|e| format!("cannot read the PFM pixels: {e}"))?;

@@ -175,7 +175,10 @@ fn all_cameras_with_tiles_and_crops_merge_into_each_camera_image() {
         assert_eq!((whole.0, whole.1), (160, 120));
         for (name, parts) in [
             ("tiles", [format!("s.camera-{k}.part-1-of-2.png"), format!("s.camera-{k}.part-2-of-2.png")]),
-            ("crops", [format!("s.camera-{k}.crop-0-0-70-120.png"), format!("s.camera-{k}.crop-70-0-160-120.png")]),
+            (
+                "crops",
+                [format!("s.camera-{k}.crop-0-0-70-120.png"), format!("s.camera-{k}.crop-70-0-160-120.png")],
+            ),
         ] {
             let merged = path(&format!("m-{name}-{k}.png"));
             ok(rt(&["merge", "-o", &merged, &path(&parts[0]), &path(&parts[1])]));

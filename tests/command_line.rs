@@ -212,7 +212,8 @@ fn stats_json_carries_build_machine_scene_and_settings() {
     assert_eq!(v["rays"]["primary"], 16 * 12 * 2);
     let memory = &v["memory"];
     let stage = |name: &str| memory[name].as_u64().unwrap_or(0);
-    let (parse, compile, render) = (stage("peak_rss_parse"), stage("peak_rss_compile"), stage("peak_rss_render"));
+    let (parse, compile, render) =
+        (stage("peak_rss_parse"), stage("peak_rss_compile"), stage("peak_rss_render"));
     assert!(parse > 1 << 20 && parse <= compile && compile <= render, "{memory}");
     // One primitive: its bytes are all the traversal's.
     assert!(stage("trace_bytes") > 0, "{memory}");
@@ -227,7 +228,9 @@ fn stats_json_carries_build_machine_scene_and_settings() {
 /// A scene of `n` triangles in a row (the preset `--bvh auto` picks depends on the ray bound per
 /// primitive; scenes under 4096 primitives always get medium), lit by one point light.
 fn triangles_scene(n: usize) -> String {
-    let mut text = String::from("size 160 100\noutput t.png\ncamera 0 0 8 0 0 0 0 1 0 45\npoint 0 0 9 1 1 1\ndiffuse .5 .5 .5\n");
+    let mut text = String::from(
+        "size 160 100\noutput t.png\ncamera 0 0 8 0 0 0 0 1 0 45\npoint 0 0 9 1 1 1\ndiffuse .5 .5 .5\n",
+    );
     for i in 0..n {
         let x = i as f32 * 1e-3 - 2.5;
         text += &format!("vertex {x} 0 0\nvertex {} 0 0\nvertex {x} 1 0\n", x + 1e-3);
@@ -250,7 +253,11 @@ fn bvh_auto_picks_the_preset_from_the_ray_bound_per_primitive() {
         assert_eq!(o.status.code(), Some(0), "{}", err(&o));
         let v: serde_json::Value = serde_json::from_str(&out(&o)).expect("JSON");
         let s = &v["settings"];
-        (s["bvh"].as_str().unwrap().to_string(), s["bvh_preset"].as_str().unwrap().to_string(), s["expected_rays"].as_u64().unwrap())
+        (
+            s["bvh"].as_str().unwrap().to_string(),
+            s["bvh_preset"].as_str().unwrap().to_string(),
+            s["expected_rays"].as_u64().unwrap(),
+        )
     };
     let auto = |preset: &str, rays: u64| ("auto".to_string(), preset.to_string(), rays);
     // 160 × 100 pixels, a primary and a shadow ray each: 32000 rays, 6.4 per triangle.
@@ -445,12 +452,15 @@ fn bench_table_names_its_rays_and_drops_empty_columns() {
     assert!(table.contains(&format!("  {}\n", rt::bench::report::FIRST_BOUNCE)), "{table}");
     assert!(table.starts_with("s.test: 0 triangles, 1 sphere, 1 object (culling off); "), "{table}");
     let header = table.lines().find(|l| l.starts_with("kind")).expect("a header line");
-    assert_eq!(header.split_whitespace().collect::<Vec<_>>(), [
-        "kind", "rays", "engine", "best", "Mr/s", "median", "vs", "scalar", "agreement"
-    ]);
+    assert_eq!(
+        header.split_whitespace().collect::<Vec<_>>(),
+        ["kind", "rays", "engine", "best", "Mr/s", "median", "vs", "scalar", "agreement"]
+    );
     // Each row has as many columns: kind, rays, engine, best, median, vs scalar, agreement.
-    let rows: Vec<&str> =
-        table.lines().filter(|l| ["primary ", "shadow ", "reflection "].iter().any(|k| l.starts_with(k))).collect();
+    let rows: Vec<&str> = table
+        .lines()
+        .filter(|l| ["primary ", "shadow ", "reflection "].iter().any(|k| l.starts_with(k)))
+        .collect();
     // Five engines, and the AVX-512 kernels beside them where the CPU has AVX-512.
     let engines = 5 + rt::simd::Isa::Avx512.available() as usize;
     assert_eq!(rows.len(), 3 * engines, "{engines} engines, 3 ray kinds:\n{table}");

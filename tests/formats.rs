@@ -98,7 +98,9 @@ fn diff_reads_what_rt_writes() {
     assert_eq!(o.status.code(), Some(2));
     assert_eq!(
         stderr(&o),
-        format!("rt: cannot read image {cut}: the file holds less than the 4608 bytes of pixels of a 24x16 PFM\n")
+        format!(
+            "rt: cannot read image {cut}: the file holds less than the 4608 bytes of pixels of a 24x16 PFM\n"
+        )
     );
 }
 

@@ -109,10 +109,15 @@ fn a_comment_after_a_command_is_an_error_with_a_hint() {
         format!("bad.test:6: tri: expected 3 parameters (v1 v2 v3), found 4{hint}")
     );
     // A value that is itself a comment, and the `area` light's own count message.
-    assert_eq!(bad("maxdepth #3"), format!("bad.test:3: maxdepth: parameter 1 (depth) `#3` is not an integer{hint}"));
+    assert_eq!(
+        bad("maxdepth #3"),
+        format!("bad.test:3: maxdepth: parameter 1 (depth) `#3` is not an integer{hint}")
+    );
     assert_eq!(
         bad("area 0 0 4 1 # lamp"),
-        format!("bad.test:3: area: expected 4 parameters (x y z radius) or 7 (x y z radius r g b), found 6{hint}")
+        format!(
+            "bad.test:3: area: expected 4 parameters (x y z radius) or 7 (x y z radius r g b), found 6{hint}"
+        )
     );
     // No hint for an unknown command, nor for a line without a `#` word; `#` inside a word is a word.
     assert_eq!(bad("frobnicate 1 # x"), "bad.test:3: frobnicate: unknown command");
@@ -523,18 +528,27 @@ fn vertex_count_limit() {
     assert_eq!(e.len(), 1);
     assert_eq!(e[0].to_string(), "bad.test:5: vertex: more than 2 vertices and vertex normals");
     let limit = "the most vertex and vertexnormal lines a scene may have (the limit follows --max-memory)";
-    assert_eq!(bad("maxverts -1"), format!("bad.test:3: maxverts: maxverts must be from 0 to 268435456, {limit}, found -1"));
+    assert_eq!(
+        bad("maxverts -1"),
+        format!("bad.test:3: maxverts: maxverts must be from 0 to 268435456, {limit}, found -1")
+    );
     // Over the limit: the same message, which speaks of no memory (maxverts reserves none).
     assert_eq!(
         bad("maxvertnorms 268435457"),
-        format!("bad.test:3: maxvertnorms: maxvertnorms must be from 0 to 268435456, {limit}, found 268435457")
+        format!(
+            "bad.test:3: maxvertnorms: maxvertnorms must be from 0 to 268435456, {limit}, found 268435457"
+        )
     );
     let limits = Limits { max_vertices: 2, ..Limits::default() };
-    let Err(SceneErrors::Parse(e)) = parse_str(&format!("{HEADER}maxverts 3\n"), Path::new("bad.test"), &limits)
+    let Err(SceneErrors::Parse(e)) =
+        parse_str(&format!("{HEADER}maxverts 3\n"), Path::new("bad.test"), &limits)
     else {
         panic!("maxverts over the limit");
     };
-    assert_eq!(e[0].to_string(), format!("bad.test:3: maxverts: maxverts must be from 0 to 2, {limit}, found 3"));
+    assert_eq!(
+        e[0].to_string(),
+        format!("bad.test:3: maxverts: maxverts must be from 0 to 2, {limit}, found 3")
+    );
 }
 
 // ---- files that cannot be read ----

@@ -118,7 +118,11 @@ impl BvhQuality {
             return BvhQuality::Medium;
         }
         let per_primitive = rays as f64 / primitives as f64;
-        AUTO_THRESHOLDS.iter().rev().find(|(from, _)| per_primitive >= *from).map_or(BvhQuality::VeryFast, |t| t.1)
+        AUTO_THRESHOLDS
+            .iter()
+            .rev()
+            .find(|(from, _)| per_primitive >= *from)
+            .map_or(BvhQuality::VeryFast, |t| t.1)
     }
 
     /// `self`, or for `Auto` the preset [`BvhQuality::for_work`] picks.

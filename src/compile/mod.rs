@@ -228,12 +228,13 @@ pub fn expected_rays(desc: &SceneDesc, settings: &Settings, pixels: u64) -> u64 
     let lit = desc.materials.iter().any(|m| m.diffuse != Vec3::ZERO || m.specular != Vec3::ZERO);
     let area_samples = area_samples(desc, settings);
     let shadow = if lit {
-        (desc.lights.len() as u64).saturating_add((desc.area_lights.len() as u64).saturating_mul(u64::from(area_samples)))
+        (desc.lights.len() as u64)
+            .saturating_add((desc.area_lights.len() as u64).saturating_mul(u64::from(area_samples)))
     } else {
         0
     };
-    let secondary = desc.materials.iter().any(|m| m.specular != Vec3::ZERO)
-        || desc.optics.iter().any(|o| !o.is_opaque());
+    let secondary =
+        desc.materials.iter().any(|m| m.specular != Vec3::ZERO) || desc.optics.iter().any(|o| !o.is_opaque());
     let depth = if secondary { u64::from(desc.max_depth.max(1)) } else { 1 };
     pixels
         .saturating_mul(u64::from(settings.spp.max(1)))
@@ -512,9 +513,9 @@ pub fn compile(desc: &SceneDesc, options: &CompileOptions) -> CompiledScene {
     let leaf_objects: Vec<u32> =
         if object_culling { (0..bounds.len()).map(object_of).collect() } else { Vec::new() };
 
-    let rays = options.expected_rays.unwrap_or_else(|| {
-        expected_rays(desc, &settings, u64::from(desc.width) * u64::from(desc.height))
-    });
+    let rays = options
+        .expected_rays
+        .unwrap_or_else(|| expected_rays(desc, &settings, u64::from(desc.width) * u64::from(desc.height)));
     let bvh_quality = options.bvh_quality.resolve(rays, bounds.len());
     let bvh_start = Instant::now();
     let flat = bvh::build(&bounds, n_tri, &leaf_objects, bvh_quality, options.threads);
@@ -692,12 +693,16 @@ mod tests {
         let diffuse = format!("{lights}diffuse .5 .5 .5\nsphere 0 0 0 1\n");
         // 100 pixels, a primary ray and 1 + 1 + 4 shadow rays each, depth 1 (nothing reflects).
         assert_eq!(bound(&diffuse, Settings::default()), 100 * 7);
-        assert_eq!(bound(&diffuse, Settings { spp: 3, area_samples: Some(10), ..Settings::default() }), 300 * 13);
+        assert_eq!(
+            bound(&diffuse, Settings { spp: 3, area_samples: Some(10), ..Settings::default() }),
+            300 * 13
+        );
         // A specular material: maxdepth (5 by default, here 3) levels.
         let shiny = format!("{lights}maxdepth 3\ndiffuse .5 .5 .5\nspecular .2 .2 .2\nsphere 0 0 0 1\n");
         assert_eq!(bound(&shiny, Settings::default()), 100 * 7 * 3);
         // Nothing lit (ambient and emission only): no shadow rays.
-        let unlit = "size 10 10\ncamera 0 0 5 0 0 0 0 1 0 45\npoint 0 0 1 1 1 1\nambient .2 .2 .2\nsphere 0 0 0 1\n";
+        let unlit =
+            "size 10 10\ncamera 0 0 5 0 0 0 0 1 0 45\npoint 0 0 1 1 1 1\nambient .2 .2 .2\nsphere 0 0 0 1\n";
         assert_eq!(bound(unlit, Settings::default()), 100);
     }
 }
