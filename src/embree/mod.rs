@@ -536,6 +536,35 @@ impl<'a> Scene<'a> {
         Ok(guard)
     }
 
+    /// A new Embree-owned buffer of `items` elements of three 4-byte `T`s (stride 12) in
+    /// `geometry`, as a slice to fill before the geometry is committed.
+    fn new_buffer<T>(
+        &self,
+        geometry: &GeometryGuard,
+        kind: c_int,
+        format: c_int,
+        items: usize,
+        operation: &'static str,
+    ) -> Result<&mut [T], EmbreeError> {
+        const { assert!(size_of::<T>() == 4) };
+        // SAFETY: live, uncommitted geometry; `format` has three 4-byte components, so stride 12
+        // and `items` items. Embree allocates (and pads for its 16-byte vector loads) a buffer it
+        // owns until the geometry is released.
+        let ptr = unsafe { ffi::rtcSetNewGeometryBuffer(geometry.0, kind, 0, format, 12, items) };
+        self.check(operation)?;
+        let ptr = ptr.cast::<T>();
+        if ptr.is_null() || !ptr.is_aligned() {
+            return Err(EmbreeError::Embree {
+                operation,
+                code: ErrorCode::Unknown,
+                message: format!("unusable buffer pointer {ptr:p}"),
+            });
+        }
+        // SAFETY: Embree returned a non-null, aligned buffer of at least 12 * items bytes that
+        // nothing else accesses until commit.
+        Ok(unsafe { std::slice::from_raw_parts_mut(ptr, items * 3) })
+    }
+
     fn attach_triangles(
         &self,
         positions: &[Vec3],
@@ -543,56 +572,23 @@ impl<'a> Scene<'a> {
         quality: Quality,
     ) -> Result<(), EmbreeError> {
         let geometry = self.new_geometry(ffi::RTC_GEOMETRY_TYPE_TRIANGLE, quality)?;
-        // SAFETY: live geometry; FLOAT3 with stride 12 and `positions.len()` items. Embree
-        // allocates (and pads for its 16-byte vector loads) a buffer it owns.
-        let vertex_ptr = unsafe {
-            ffi::rtcSetNewGeometryBuffer(
-                geometry.0,
-                ffi::RTC_BUFFER_TYPE_VERTEX,
-                0,
-                ffi::RTC_FORMAT_FLOAT3,
-                12,
-                positions.len(),
-            )
-        };
-        self.check("rtcSetNewGeometryBuffer(vertex)")?;
-        let vertex_ptr = vertex_ptr.cast::<f32>();
-        if vertex_ptr.is_null() || !vertex_ptr.is_aligned() {
-            return Err(EmbreeError::Embree {
-                operation: "rtcSetNewGeometryBuffer(vertex)",
-                code: ErrorCode::Unknown,
-                message: format!("unusable buffer pointer {vertex_ptr:p}"),
-            });
-        }
-        // SAFETY: Embree returned a non-null, f32-aligned buffer of at least
-        // 12 * positions.len() bytes that nothing else accesses until commit.
-        let vertices = unsafe { std::slice::from_raw_parts_mut(vertex_ptr, positions.len() * 3) };
+        let vertices = self.new_buffer::<f32>(
+            &geometry,
+            ffi::RTC_BUFFER_TYPE_VERTEX,
+            ffi::RTC_FORMAT_FLOAT3,
+            positions.len(),
+            "rtcSetNewGeometryBuffer(vertex)",
+        )?;
         for (dst, p) in vertices.chunks_exact_mut(3).zip(positions) {
             dst.copy_from_slice(&p.to_array());
         }
-
-        // SAFETY: as above, UINT3 with stride 12 and `indices.len()` items.
-        let index_ptr = unsafe {
-            ffi::rtcSetNewGeometryBuffer(
-                geometry.0,
-                ffi::RTC_BUFFER_TYPE_INDEX,
-                0,
-                ffi::RTC_FORMAT_UINT3,
-                12,
-                indices.len(),
-            )
-        };
-        self.check("rtcSetNewGeometryBuffer(index)")?;
-        let index_ptr = index_ptr.cast::<u32>();
-        if index_ptr.is_null() || !index_ptr.is_aligned() {
-            return Err(EmbreeError::Embree {
-                operation: "rtcSetNewGeometryBuffer(index)",
-                code: ErrorCode::Unknown,
-                message: format!("unusable buffer pointer {index_ptr:p}"),
-            });
-        }
-        // SAFETY: non-null, u32-aligned, at least 12 * indices.len() bytes, exclusively ours.
-        let index_slots = unsafe { std::slice::from_raw_parts_mut(index_ptr, indices.len() * 3) };
+        let index_slots = self.new_buffer::<u32>(
+            &geometry,
+            ffi::RTC_BUFFER_TYPE_INDEX,
+            ffi::RTC_FORMAT_UINT3,
+            indices.len(),
+            "rtcSetNewGeometryBuffer(index)",
+        )?;
         for (dst, tri) in index_slots.chunks_exact_mut(3).zip(indices) {
             dst.copy_from_slice(tri);
         }
