@@ -464,150 +464,294 @@ pub fn render_origin(desc: &SceneDesc, eye: DVec3) -> DVec3 {
     if origin.is_finite() { origin } else { DVec3::ZERO }
 }
 
-/// Compiles a parsed scene.
+/// Compiles a parsed scene: the camera and render space, the world-space primitives and their
+/// bounds, the BVH over them, every array in leaf order, the lights, and the features that say
+/// which kernels run.
 pub fn compile(desc: &SceneDesc, options: &CompileOptions) -> CompiledScene {
     let start = Instant::now();
     let settings = options.settings;
-    let camera_desc = settings.camera.unwrap_or(desc.camera);
-    let origin = render_origin(desc, camera_desc.eye.as_dvec3());
-    let camera = Camera::new(&camera_desc, desc.width, desc.height).moved_by(origin);
-    let normal_from_object: Vec<Mat3> =
-        desc.transforms.iter().map(|m| DMat3::from_mat4(*m).inverse().transpose().as_mat3()).collect();
-    let vertex_normals = desc.triangles.iter().any(|t| t.smooth)
-        || desc.models.iter().any(|m| desc.meshes[m.mesh as usize].normals.is_some());
-    let textured = !desc.models.is_empty();
+    let (origin, camera) = camera_and_origin(desc, &settings);
     let world = WorldTriangles::new(desc, origin);
-    let n_tri = world.len();
-
-    // Spheres as centre, map and radius (in f64, rounded once); world bounds from the rows of
-    // world_from_unit, rounded outward.
-    let mut unit_maps = Vec::with_capacity(desc.spheres.len());
-    let mut sphere_bounds = Vec::with_capacity(desc.spheres.len());
-    for s in &desc.spheres {
-        let m = glam::DAffine3::from_mat4(world.render_from_object[s.transform as usize]);
-        let world_from_unit = m
-            * glam::DAffine3::from_translation(s.center.as_dvec3())
-            * glam::DAffine3::from_scale(glam::DVec3::splat(f64::from(s.radius)));
-        let lin = world_from_unit.matrix3;
-        let half = glam::DVec3::new(lin.row(0).length(), lin.row(1).length(), lin.row(2).length());
-        let centre = world_from_unit.translation;
-        let (lo, hi) = ((centre - half).as_vec3(), (centre + half).as_vec3());
-        let (lo, hi) = (lo.to_array().map(f32::next_down), hi.to_array().map(f32::next_up));
-        sphere_bounds.push(Aabb::new(Vec3::from(lo).into(), Vec3::from(hi).into()));
-        unit_maps.push(world_from_unit);
-    }
-
-    // The bounds the tree is built over: every triangle, then every sphere.
-    let mut bounds = Vec::with_capacity(n_tri + sphere_bounds.len());
-    bounds.extend((0..n_tri).map(|i| Aabb::from_points(&world.vertices(i).map(Into::into))));
-    bounds.extend_from_slice(&sphere_bounds);
-
+    let world_spheres = WorldSpheres::new(desc, &world);
     // Leaves are split by object only when culling uses it: the split costs nodes (a leaf per
     // sphere in scene5) and buys nothing otherwise.
     let object_culling = options.object_culling && (2..=64).contains(&desc.objects.len());
-    let object_of = |i: usize| match world.model_of(i) {
+    let tree = build_tree(desc, options, &world, &world_spheres, object_culling);
+    let leaves = LeafArrays::gather(desc, &world, &world_spheres, &tree.flat, &settings);
+    let objects = if object_culling {
+        object_bounds(desc, &world, &world_spheres, &tree.flat, &leaves.triangles)
+    } else {
+        Vec::new()
+    };
+    let lights = lights(desc, origin);
+    let features = features(desc, &leaves, &lights);
+    let bvh_depth = bvh::depth(&tree.flat.nodes);
+    let scene = CompiledScene {
+        origin,
+        width: desc.width,
+        height: desc.height,
+        max_depth: desc.max_depth,
+        camera,
+        triangles: leaves.triangles,
+        spheres: leaves.spheres,
+        material: leaves.material,
+        materials: desc.materials.clone(),
+        vertex_normals: leaves.vertex_normals,
+        sphere_world_from_unit: leaves.sphere_world_from_unit,
+        lights,
+        optics: features.translucency.then(|| desc.optics.clone()),
+        texturing: leaves.texturing,
+        area_samples: area_samples(desc, &settings),
+        settings,
+        nodes: tree.flat.nodes,
+        wide: tree.wide,
+        wide_depth: tree.wide_depth,
+        object_culling,
+        objects,
+        bvh_depth,
+        features,
+        line: leaves.line,
+        bvh_quality: tree.quality,
+        compile_time: start.elapsed(),
+        bvh_build_time: tree.build_time,
+    };
+    #[cfg(debug_assertions)]
+    if let Err(e) = scene.validate() {
+        panic!("compile built a broken BVH: {e}");
+    }
+    scene
+}
+
+/// The render origin (see [`render_origin`]) and the camera that the settings or the scene
+/// name, in render space.
+fn camera_and_origin(desc: &SceneDesc, settings: &Settings) -> (DVec3, Camera) {
+    let camera_desc = settings.camera.unwrap_or(desc.camera);
+    let origin = render_origin(desc, camera_desc.eye.as_dvec3());
+    let camera = Camera::new(&camera_desc, desc.width, desc.height).moved_by(origin);
+    (origin, camera)
+}
+
+/// The scene's spheres in render space, in input order.
+struct WorldSpheres {
+    /// `world_from_unit` of each sphere: centre, map and radius composed in `f64`, rounded once
+    /// when the kernels' form is made from it.
+    unit_maps: Vec<glam::DAffine3>,
+    /// World bounds of each sphere, from the rows of `world_from_unit`, rounded outward.
+    bounds: Vec<Aabb>,
+}
+
+impl WorldSpheres {
+    fn new(desc: &SceneDesc, world: &WorldTriangles) -> Self {
+        let mut unit_maps = Vec::with_capacity(desc.spheres.len());
+        let mut bounds = Vec::with_capacity(desc.spheres.len());
+        for s in &desc.spheres {
+            let m = glam::DAffine3::from_mat4(world.render_from_object[s.transform as usize]);
+            let world_from_unit = m
+                * glam::DAffine3::from_translation(s.center.as_dvec3())
+                * glam::DAffine3::from_scale(glam::DVec3::splat(f64::from(s.radius)));
+            let lin = world_from_unit.matrix3;
+            let half = glam::DVec3::new(lin.row(0).length(), lin.row(1).length(), lin.row(2).length());
+            let centre = world_from_unit.translation;
+            let (lo, hi) = ((centre - half).as_vec3(), (centre + half).as_vec3());
+            let (lo, hi) = (lo.to_array().map(f32::next_down), hi.to_array().map(f32::next_up));
+            bounds.push(Aabb::new(Vec3::from(lo).into(), Vec3::from(hi).into()));
+            unit_maps.push(world_from_unit);
+        }
+        WorldSpheres { unit_maps, bounds }
+    }
+}
+
+/// The object of primitive `i` in input order (the triangles of `world`, then the spheres).
+fn object_of(desc: &SceneDesc, world: &WorldTriangles, i: usize) -> u32 {
+    let n_tri = world.len();
+    match world.model_of(i) {
         _ if i >= n_tri => desc.spheres[i - n_tri].object,
         None => desc.triangles[i].object,
         Some((k, _)) => desc.models[k].object,
-    };
-    let leaf_objects: Vec<u32> =
-        if object_culling { (0..bounds.len()).map(object_of).collect() } else { Vec::new() };
+    }
+}
 
-    let rays = options
-        .expected_rays
-        .unwrap_or_else(|| expected_rays(desc, &settings, u64::from(desc.width) * u64::from(desc.height)));
-    let bvh_quality = options.bvh_quality.resolve(rays, bounds.len());
-    let bvh_start = Instant::now();
-    let flat = bvh::build(&bounds, n_tri, &leaf_objects, bvh_quality, options.threads);
-    drop(bounds);
-    let (wide, wide_depth) = if options.skip_wide_tree { (Vec::new(), 0) } else { bvh::widen(&flat.nodes) };
-    let bvh_build_time = bvh_start.elapsed();
+/// The BVH over every primitive, binary and wide, with the preset it was built with.
+struct Tree {
+    flat: bvh::Flattened,
+    wide: Vec<WideNode>,
+    wide_depth: usize,
+    quality: BvhQuality,
+    /// obvhs's build, flattening and widening.
+    build_time: Duration,
+}
 
-    // Every array in leaf order.
-    let mut triangles = TriangleSoa { mode: settings.intersection, ..TriangleSoa::default() };
-    for a in 0..3 {
-        triangles.v0[a].reserve_exact(n_tri);
-        triangles.v1[a].reserve_exact(n_tri);
-        triangles.v2[a].reserve_exact(n_tri);
-    }
-    let mut spheres = SphereSoa::default();
-    let mut sphere_world_from_unit = Vec::with_capacity(desc.spheres.len());
-    let mut material = Vec::with_capacity(n_tri + desc.spheres.len());
-    let mut line = Vec::with_capacity(material.capacity());
-    let mut normals_out = vertex_normals.then(|| Vec::with_capacity(n_tri));
-    let mut texturing = textured.then(|| Texturing {
-        texture: Vec::with_capacity(n_tri),
-        uv: Vec::with_capacity(n_tri),
-        textures: desc.textures.clone(),
-    });
-    for &i in &flat.triangle_order {
-        let i = i as usize;
-        let p = world.vertices(i);
-        triangles.push(p);
-        let face = || [(p[1] - p[0]).cross(p[2] - p[0]).normalize_or_zero(); 3];
-        match world.model_of(i) {
-            None => {
-                let t = &desc.triangles[i];
-                material.push(t.material);
-                line.push(t.line);
-                if let Some(n) = normals_out.as_mut() {
-                    let nm = &normal_from_object[t.transform as usize];
-                    n.push(match desc.triangle_normals(t) {
-                        Some(vn) => vn.map(|v| (*nm * v).normalize_or_zero()),
-                        None => face(),
-                    });
-                }
-                if let Some(tx) = texturing.as_mut() {
-                    tx.texture.push(NO_TEXTURE);
-                    tx.uv.push([Vec2::ZERO; 3]);
-                }
-            }
-            Some((k, j)) => {
-                let model = &desc.models[k];
-                let mesh = &desc.meshes[model.mesh as usize];
-                let corners = mesh.triangles[j];
-                material.push(model.material);
-                line.push(model.line);
-                if let Some(n) = normals_out.as_mut() {
-                    let nm = &normal_from_object[model.transform as usize];
-                    n.push(match &mesh.normals {
-                        Some(vn) => corners.map(|v| (*nm * vn[v as usize]).normalize_or_zero()),
-                        None => face(),
-                    });
-                }
-                if let Some(tx) = texturing.as_mut() {
-                    tx.texture.push(model.texture);
-                    tx.uv.push(match &mesh.uvs {
-                        Some(uv) => corners.map(|v| uv[v as usize]),
-                        None => [Vec2::ZERO; 3],
-                    });
-                }
-            }
-        }
-    }
-    for &i in &flat.sphere_order {
-        let i = i as usize;
-        let e = soa::SphereExact::from_world_from_unit(unit_maps[i]);
-        spheres.push(e);
-        sphere_world_from_unit.push(e.world_from_unit());
-        material.push(desc.spheres[i].material);
-        line.push(desc.spheres[i].line);
-    }
-    // A bounding sphere per object, only for culling, over the arrays in leaf order.
-    let objects = if object_culling {
-        let leaf_order_objects: Vec<u32> = flat
-            .triangle_order
-            .iter()
-            .map(|&i| object_of(i as usize))
-            .chain(flat.sphere_order.iter().map(|&i| desc.spheres[i as usize].object))
-            .collect();
-        let leaf_sphere_bounds: Vec<Aabb> =
-            flat.sphere_order.iter().map(|&i| sphere_bounds[i as usize]).collect();
-        bounding_spheres(desc.objects.len(), &leaf_order_objects, &triangles, &leaf_sphere_bounds)
+/// Builds the tree over the bounds of every triangle, then every sphere, with the preset that
+/// [`BvhQuality::resolve`] picks for the rays the render will trace. With `object_culling`,
+/// leaves hold one object each.
+fn build_tree(
+    desc: &SceneDesc,
+    options: &CompileOptions,
+    world: &WorldTriangles,
+    spheres: &WorldSpheres,
+    object_culling: bool,
+) -> Tree {
+    let n_tri = world.len();
+    let mut bounds = Vec::with_capacity(n_tri + spheres.bounds.len());
+    bounds.extend((0..n_tri).map(|i| Aabb::from_points(&world.vertices(i).map(Into::into))));
+    bounds.extend_from_slice(&spheres.bounds);
+    let leaf_objects: Vec<u32> = if object_culling {
+        (0..bounds.len()).map(|i| object_of(desc, world, i)).collect()
     } else {
         Vec::new()
     };
 
+    let rays = options.expected_rays.unwrap_or_else(|| {
+        expected_rays(desc, &options.settings, u64::from(desc.width) * u64::from(desc.height))
+    });
+    let quality = options.bvh_quality.resolve(rays, bounds.len());
+    let bvh_start = Instant::now();
+    let flat = bvh::build(&bounds, n_tri, &leaf_objects, quality, options.threads);
+    drop(bounds);
+    let (wide, wide_depth) = if options.skip_wide_tree { (Vec::new(), 0) } else { bvh::widen(&flat.nodes) };
+    Tree { flat, wide, wide_depth, quality, build_time: bvh_start.elapsed() }
+}
+
+/// Every per-primitive array, in BVH leaf order: the intersection data the kernels read and the
+/// shading data beside it.
+struct LeafArrays {
+    triangles: TriangleSoa,
+    spheres: SphereSoa,
+    sphere_world_from_unit: Vec<Affine3A>,
+    /// By [`PrimId`]: triangles, then spheres.
+    material: Vec<u32>,
+    line: Vec<u32>,
+    vertex_normals: Option<Vec<[Vec3; 3]>>,
+    texturing: Option<Texturing>,
+}
+
+impl LeafArrays {
+    /// Gathers the triangles, then the spheres, in the order of the tree's leaves.
+    fn gather(
+        desc: &SceneDesc,
+        world: &WorldTriangles,
+        world_spheres: &WorldSpheres,
+        flat: &bvh::Flattened,
+        settings: &Settings,
+    ) -> Self {
+        let n_tri = world.len();
+        let smooth = desc.triangles.iter().any(|t| t.smooth)
+            || desc.models.iter().any(|m| desc.meshes[m.mesh as usize].normals.is_some());
+        let textured = !desc.models.is_empty();
+        let mut triangles = TriangleSoa { mode: settings.intersection, ..TriangleSoa::default() };
+        for a in 0..3 {
+            triangles.v0[a].reserve_exact(n_tri);
+            triangles.v1[a].reserve_exact(n_tri);
+            triangles.v2[a].reserve_exact(n_tri);
+        }
+        let material = Vec::with_capacity(n_tri + desc.spheres.len());
+        let mut leaves = LeafArrays {
+            triangles,
+            spheres: SphereSoa::default(),
+            sphere_world_from_unit: Vec::with_capacity(desc.spheres.len()),
+            line: Vec::with_capacity(material.capacity()),
+            material,
+            vertex_normals: smooth.then(|| Vec::with_capacity(n_tri)),
+            texturing: textured.then(|| Texturing {
+                texture: Vec::with_capacity(n_tri),
+                uv: Vec::with_capacity(n_tri),
+                textures: desc.textures.clone(),
+            }),
+        };
+        leaves.push_triangles(desc, world, &flat.triangle_order);
+        leaves.push_spheres(desc, world_spheres, &flat.sphere_order);
+        leaves
+    }
+
+    /// The triangles of `order` (indices into `world`): vertices, material, source line, and the
+    /// vertex normals and texture coordinates the scene uses.
+    fn push_triangles(&mut self, desc: &SceneDesc, world: &WorldTriangles, order: &[u32]) {
+        let normal_from_object: Vec<Mat3> =
+            desc.transforms.iter().map(|m| DMat3::from_mat4(*m).inverse().transpose().as_mat3()).collect();
+        for &i in order {
+            let i = i as usize;
+            let p = world.vertices(i);
+            self.triangles.push(p);
+            let face = || [(p[1] - p[0]).cross(p[2] - p[0]).normalize_or_zero(); 3];
+            match world.model_of(i) {
+                None => {
+                    let t = &desc.triangles[i];
+                    self.material.push(t.material);
+                    self.line.push(t.line);
+                    if let Some(n) = self.vertex_normals.as_mut() {
+                        let nm = &normal_from_object[t.transform as usize];
+                        n.push(match desc.triangle_normals(t) {
+                            Some(vn) => vn.map(|v| (*nm * v).normalize_or_zero()),
+                            None => face(),
+                        });
+                    }
+                    if let Some(tx) = self.texturing.as_mut() {
+                        tx.texture.push(NO_TEXTURE);
+                        tx.uv.push([Vec2::ZERO; 3]);
+                    }
+                }
+                Some((k, j)) => {
+                    let model = &desc.models[k];
+                    let mesh = &desc.meshes[model.mesh as usize];
+                    let corners = mesh.triangles[j];
+                    self.material.push(model.material);
+                    self.line.push(model.line);
+                    if let Some(n) = self.vertex_normals.as_mut() {
+                        let nm = &normal_from_object[model.transform as usize];
+                        n.push(match &mesh.normals {
+                            Some(vn) => corners.map(|v| (*nm * vn[v as usize]).normalize_or_zero()),
+                            None => face(),
+                        });
+                    }
+                    if let Some(tx) = self.texturing.as_mut() {
+                        tx.texture.push(model.texture);
+                        tx.uv.push(match &mesh.uvs {
+                            Some(uv) => corners.map(|v| uv[v as usize]),
+                            None => [Vec2::ZERO; 3],
+                        });
+                    }
+                }
+            }
+        }
+    }
+
+    /// The spheres of `order` (indices into the scene's spheres): the exact intersection form,
+    /// its `world_from_unit` for shading, material and source line.
+    fn push_spheres(&mut self, desc: &SceneDesc, world_spheres: &WorldSpheres, order: &[u32]) {
+        for &i in order {
+            let i = i as usize;
+            let e = soa::SphereExact::from_world_from_unit(world_spheres.unit_maps[i]);
+            self.spheres.push(e);
+            self.sphere_world_from_unit.push(e.world_from_unit());
+            self.material.push(desc.spheres[i].material);
+            self.line.push(desc.spheres[i].line);
+        }
+    }
+}
+
+/// A bounding sphere per object, for culling, over the primitives in leaf order (`triangles` is
+/// already in that order).
+fn object_bounds(
+    desc: &SceneDesc,
+    world: &WorldTriangles,
+    world_spheres: &WorldSpheres,
+    flat: &bvh::Flattened,
+    triangles: &TriangleSoa,
+) -> Vec<BoundingSphere> {
+    let leaf_order_objects: Vec<u32> = flat
+        .triangle_order
+        .iter()
+        .map(|&i| object_of(desc, world, i as usize))
+        .chain(flat.sphere_order.iter().map(|&i| desc.spheres[i as usize].object))
+        .collect();
+    let leaf_sphere_bounds: Vec<Aabb> =
+        flat.sphere_order.iter().map(|&i| world_spheres.bounds[i as usize]).collect();
+    bounding_spheres(desc.objects.len(), &leaf_order_objects, triangles, &leaf_sphere_bounds)
+}
+
+/// The scene's lights in render space: point and directional lights in the scene's order, then
+/// the area lights.
+fn lights(desc: &SceneDesc, origin: DVec3) -> Vec<Light> {
     let mut lights: Vec<Light> = desc
         .lights
         .iter()
@@ -626,55 +770,23 @@ pub fn compile(desc: &SceneDesc, options: &CompileOptions) -> CompiledScene {
         color: a.color,
         attenuation: a.attenuation,
     }));
-    let translucency = desc.optics.iter().any(|o| !o.is_opaque());
+    lights
+}
 
+/// What the compiled scene needs, from the primitives it holds, its lights and materials.
+fn features(desc: &SceneDesc, leaves: &LeafArrays, lights: &[Light]) -> Features {
     let lit = desc.materials.iter().any(|m| m.diffuse != Vec3::ZERO || m.specular != Vec3::ZERO);
-    let features = Features {
-        triangles: !triangles.is_empty(),
-        spheres: !spheres.is_empty(),
+    Features {
+        triangles: !leaves.triangles.is_empty(),
+        spheres: !leaves.spheres.is_empty(),
         shadows: !lights.is_empty() && lit,
         reflection: desc.max_depth > 1 && desc.materials.iter().any(|m| m.specular != Vec3::ZERO),
-        vertex_normals,
+        vertex_normals: leaves.vertex_normals.is_some(),
         area_lights: !desc.area_lights.is_empty(),
-        translucency,
+        translucency: desc.optics.iter().any(|o| !o.is_opaque()),
         refraction: desc.optics.iter().any(|o| !o.is_opaque() && o.ior > 0.0),
-        textures: textured,
-    };
-    let bvh_depth = bvh::depth(&flat.nodes);
-    let scene = CompiledScene {
-        origin,
-        width: desc.width,
-        height: desc.height,
-        max_depth: desc.max_depth,
-        camera,
-        triangles,
-        spheres,
-        material,
-        materials: desc.materials.clone(),
-        vertex_normals: normals_out,
-        sphere_world_from_unit,
-        lights,
-        optics: translucency.then(|| desc.optics.clone()),
-        texturing,
-        area_samples: area_samples(desc, &settings),
-        settings,
-        nodes: flat.nodes,
-        wide,
-        wide_depth,
-        object_culling,
-        objects,
-        bvh_depth,
-        features,
-        line,
-        bvh_quality,
-        compile_time: start.elapsed(),
-        bvh_build_time,
-    };
-    #[cfg(debug_assertions)]
-    if let Err(e) = scene.validate() {
-        panic!("compile built a broken BVH: {e}");
+        textures: leaves.texturing.is_some(),
     }
-    scene
 }
 
 #[cfg(test)]
