@@ -1,6 +1,9 @@
 //! Whether two engines answer a ray alike: the same hit or miss, primitive and distance, with
-//! an allowance for ties on edges that two triangles share.
+//! an allowance for ties on edges that two triangles share; and each engine's agreement with the
+//! reference engine over a ray set.
 
+use super::engine::{BenchEngine, Engines, run_once};
+use super::rays::RaySet;
 use crate::compile::CompiledScene;
 use crate::trace::Hit;
 
@@ -51,4 +54,50 @@ pub fn share_edge(scene: &CompiledScene, a: u32, b: u32) -> bool {
     let extent = va.iter().chain(&vb).map(|v| v.abs().max_element()).fold(0.0f32, f32::max);
     let close = |p: glam::Vec3, q: glam::Vec3| (p - q).abs().max_element() <= 1e-6 * extent.max(1e-30);
     va.iter().filter(|p| vb.iter().any(|q| close(**p, *q))).count() >= 2
+}
+
+/// Each engine's agreement with the reference engine over `set`: the fraction of rays that
+/// agree up to shared-edge ties, and the strict fraction. The reference is Embree's single-ray
+/// path when measured, else rt's scalar oracle. Every ray on which an engine disagrees is
+/// written to `dump` (write errors ignored); fails only when a thread cannot be started.
+pub fn against_reference(
+    engines: &Engines<'_>,
+    set: &RaySet,
+    scene: &CompiledScene,
+    threads: usize,
+    mut dump: Option<&mut dyn std::io::Write>,
+) -> std::io::Result<Vec<(f64, f64)>> {
+    let rays = set.len();
+    let reference_engine =
+        engines.iter().position(|(e, _)| *e == BenchEngine::Embree1).unwrap_or_else(|| {
+            engines.iter().position(|(e, _)| *e == BenchEngine::RtScalar).expect("scalar engine")
+        });
+    let (_, reference) = run_once(engines[reference_engine].1.as_ref(), set, threads, true)?;
+    let mut fractions = Vec::with_capacity(engines.len());
+    for (e, tracer) in engines {
+        let (_, answers) = run_once(tracer.as_ref(), set, threads, true)?;
+        let (mut agree, mut exact) = (0, 0);
+        for (t, (ours, theirs)) in answers.iter().zip(&reference).enumerate() {
+            for (k, (a, b)) in ours.iter().zip(theirs).enumerate() {
+                exact += a.agrees(b, 1e-4) as usize;
+                if a.agrees_up_to_ties(b, 1e-4, scene) {
+                    agree += 1;
+                } else if let Some(out) = dump.as_mut() {
+                    let ray = &set.tiles[t][k];
+                    let _ = writeln!(
+                        out,
+                        "{} {} ray {:?} {:?} t_min {} t_max {}: {a:?} vs reference {b:?}",
+                        e.name(set.kind),
+                        set.kind.name(),
+                        ray.origin.to_array(),
+                        ray.dir.to_array(),
+                        ray.t_min,
+                        ray.t_max
+                    );
+                }
+            }
+        }
+        fractions.push((agree as f64 / rays as f64, exact as f64 / rays as f64));
+    }
+    Ok(fractions)
 }

@@ -2,13 +2,14 @@
 //! rt's own sphere test), the same rays, the same packets.
 
 use super::agreement::Answer;
-use super::engine::{BenchEngine, TileTracer, Worker};
+use super::engine::{BenchEngine, Engines, TileTracer, Worker};
 use super::rays::Kind;
-use crate::compile::CompiledScene;
+use crate::compile::{CompiledScene, Intersection};
 use crate::embree::{Device, Quality, Scene, SphereFn};
 use crate::trace::Ray;
 use crate::trace::sphere::{self, Sph};
 use glam::Vec3;
+use std::time::Duration;
 
 /// What Embree's scene is built from; the scene borrows the sphere callback.
 pub struct EmbreeInput {
@@ -50,10 +51,7 @@ impl EmbreeInput {
     /// Builds Embree's high-quality BVH; returns the scene and its build time. `robust` sets
     /// `RTC_SCENE_FLAG_ROBUST` (Embree's watertight mode), the counterpart of rt's watertight
     /// test; without it Embree runs its faster, non-watertight default.
-    pub fn build(
-        &self,
-        robust: bool,
-    ) -> Result<(Scene<'_>, std::time::Duration), crate::embree::EmbreeError> {
+    pub fn build(&self, robust: bool) -> Result<(Scene<'_>, Duration), crate::embree::EmbreeError> {
         self.build_with(robust, Quality::High)
     }
 
@@ -62,7 +60,7 @@ impl EmbreeInput {
         &self,
         robust: bool,
         quality: Quality,
-    ) -> Result<(Scene<'_>, std::time::Duration), crate::embree::EmbreeError> {
+    ) -> Result<(Scene<'_>, Duration), crate::embree::EmbreeError> {
         let start = std::time::Instant::now();
         let sphere_fn = (!self.bounds.is_empty()).then_some(&*self.sphere_fn);
         let scene = Scene::new(
@@ -75,6 +73,72 @@ impl EmbreeInput {
             robust,
         )?;
         Ok((scene, start.elapsed()))
+    }
+}
+
+/// Embree's scenes of one compiled scene, in the mode paired with rt's triangle test (robust for
+/// watertight) and in the other one, with their build times and the report's note on them.
+pub struct EmbreeScenes<'a> {
+    pub paired: Scene<'a>,
+    pub other: Scene<'a>,
+    /// The paired mode is Embree's robust one (rt runs its watertight test).
+    pub robust: bool,
+    /// The paired scene's high-quality build.
+    pub build: Duration,
+    /// A medium-quality build in the paired mode, timed only, beside rt's default build.
+    pub medium_build: Duration,
+    /// The device, the builds and the modes, for the report's notes.
+    pub note: String,
+}
+
+impl EmbreeInput {
+    /// Builds [`EmbreeScenes`] for rt's triangle test `intersection`.
+    pub fn scenes(&self, intersection: Intersection) -> Result<EmbreeScenes<'_>, crate::embree::EmbreeError> {
+        let robust = intersection == Intersection::Watertight;
+        let (paired, build) = self.build(robust)?;
+        let (other, other_build) = self.build(!robust)?;
+        let medium_build = self.build_with(robust, Quality::Medium)?.1;
+        let note = format!(
+            "{}; high-quality BVH built in {:.1} ms ({:.1} ms in the other mode, medium quality \
+             {:.1} ms); {} (embree-*), \
+             {} (embree-{}-*); rays traced on rt's pinned threads",
+            self.device.description(),
+            build.as_secs_f64() * 1e3,
+            other_build.as_secs_f64() * 1e3,
+            medium_build.as_secs_f64() * 1e3,
+            if robust {
+                "RTC_SCENE_FLAG_ROBUST (watertight, as rt's default test)"
+            } else {
+                "Embree's default, non-robust intersection (as rt's Möller–Trumbore mode)"
+            },
+            if robust { "Embree's default mode" } else { "RTC_SCENE_FLAG_ROBUST" },
+            if robust { "default" } else { "robust" },
+        );
+        Ok(EmbreeScenes { paired, other, robust, build, medium_build, note })
+    }
+}
+
+impl EmbreeScenes<'_> {
+    /// Embree's engines: the single-ray path and the 8- and 16-wide paths with and without the
+    /// coherent flag on the paired scene, then the wide paths on the other one.
+    pub fn engines(&self) -> Engines<'_> {
+        let mut engines: Engines<'_> = Vec::new();
+        for e in [
+            BenchEngine::Embree1,
+            BenchEngine::Embree8 { coherent: false },
+            BenchEngine::Embree8 { coherent: true },
+            BenchEngine::Embree16 { coherent: false },
+            BenchEngine::Embree16 { coherent: true },
+        ] {
+            engines.push((e, Box::new(EmbreeTracer { scene: &self.paired, engine: e })));
+        }
+        for wide in [8, 16] {
+            for coherent in [false, true] {
+                let e = BenchEngine::EmbreeOther { wide, coherent, robust: !self.robust };
+                engines.push((e, Box::new(EmbreeTracer { scene: &self.other, engine: e })));
+            }
+        }
+        engines
     }
 }
 

@@ -92,6 +92,30 @@ pub trait TileTracer: Sync {
 /// A worker's tracer: traces one tile, and writes the answers when given a buffer.
 pub type Worker<'a> = dyn FnMut(Kind, &[Ray], Option<&mut Vec<Answer>>) + 'a;
 
+/// The engines of one run, each with its tracer, in the order they are measured and reported.
+pub type Engines<'a> = Vec<(BenchEngine, Box<dyn TileTracer + 'a>)>;
+
+/// rt's engines: the packet engine with each packing, the scalar oracle, and the packet engine
+/// with the AVX-512 kernels beside the default ones, in the same run, where the CPU has them.
+pub fn rt_engines(scene: &CompiledScene) -> Engines<'_> {
+    let rt = |engine, packing| -> Box<dyn TileTracer + '_> {
+        Box::new(RtTracer { scene, engine, packing, isa: None })
+    };
+    let mut engines: Engines<'_> = vec![
+        (BenchEngine::RtPacket(Packing::Group), rt(Engine::Packet, Packing::Group)),
+        (BenchEngine::RtPacket(Packing::Sorted), rt(Engine::Packet, Packing::Sorted)),
+        (BenchEngine::RtPacket(Packing::Plain), rt(Engine::Packet, Packing::Plain)),
+        (BenchEngine::RtPacket(Packing::Unpacked), rt(Engine::Packet, Packing::Unpacked)),
+        (BenchEngine::RtScalar, rt(Engine::Scalar, Packing::Plain)),
+    ];
+    if Isa::Avx512.available() && Isa::best() != Isa::Avx512 {
+        let tracer =
+            RtTracer { scene, engine: Engine::Packet, packing: Packing::Group, isa: Some(Isa::Avx512) };
+        engines.push((BenchEngine::RtPacketAvx512, Box::new(tracer)));
+    }
+    engines
+}
+
 /// rt as a bench engine.
 pub struct RtTracer<'a> {
     pub scene: &'a CompiledScene,
@@ -158,4 +182,22 @@ pub fn run_once(
         Vec::new()
     };
     Ok((time, answers))
+}
+
+/// The wall times of `repeats` runs of every engine over `set` (answers not kept), the engines
+/// alternating within each repeat so that drift on a shared machine affects all alike; by
+/// engine, then repeat.
+pub fn time_engines(
+    engines: &Engines<'_>,
+    set: &RaySet,
+    threads: usize,
+    repeats: usize,
+) -> std::io::Result<Vec<Vec<Duration>>> {
+    let mut times = vec![Vec::with_capacity(repeats); engines.len()];
+    for _ in 0..repeats {
+        for (i, (_, tracer)) in engines.iter().enumerate() {
+            times[i].push(run_once(tracer.as_ref(), set, threads, false)?.0);
+        }
+    }
+    Ok(times)
 }

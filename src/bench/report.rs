@@ -196,3 +196,30 @@ struct JsonLine<'a> {
     #[serde(skip_serializing_if = "Option::is_none")]
     strict_agreement: Option<f64>,
 }
+
+/// Adds the summary lines of Embree's engines, when measured, and sets rt's ratios against them:
+/// `embree-8` is Embree's 8-wide path with the faster of its two context flags; likewise
+/// `embree-16` and the other mode's `embree-default-8` (or `embree-robust-8`) and `-16`.
+pub(crate) fn add_embree_summaries(measured: &mut Vec<Measurement>) {
+    let summaries: [(&str, &'static str, fn(&mut Measurement) -> &mut Option<f64>); 6] = [
+        ("embree-8-", "embree-8", |m| &mut m.embree8_ratio),
+        ("embree-16-", "embree-16", |m| &mut m.embree16_ratio),
+        ("embree-default-8-", "embree-default-8", |m| &mut m.other8_ratio),
+        ("embree-default-16-", "embree-default-16", |m| &mut m.other16_ratio),
+        ("embree-robust-8-", "embree-robust-8", |m| &mut m.other8_ratio),
+        ("embree-robust-16-", "embree-robust-16", |m| &mut m.other16_ratio),
+    ];
+    for (prefix, name, ratio) in summaries {
+        let best = measured
+            .iter()
+            .filter(|m| m.engine.starts_with(prefix))
+            .max_by(|a, b| a.best.total_cmp(&b.best))
+            .cloned();
+        if let Some(e) = best {
+            for m in measured.iter_mut().filter(|m| m.engine.starts_with("rt-")) {
+                *ratio(m) = Some(m.best / e.best);
+            }
+            measured.push(Measurement { engine: name, ..e });
+        }
+    }
+}
