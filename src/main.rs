@@ -50,6 +50,7 @@ fn check_cpu() -> Result<(), String> {
 }
 
 fn main() -> ExitCode {
+    rt::util::memory::return_large_blocks();
     if let Err(message) = check_cpu() {
         let _ = writeln!(std::io::stderr(), "rt: {message}");
         return ExitCode::FAILURE;

@@ -19,14 +19,22 @@ fn describe(result: &Result<SceneDesc, SceneErrors>) -> String {
 }
 
 fn read(text: &str, chunks: Chunks) -> String {
-    describe(&parse_chunked(text, Path::new("cut.test"), &Limits::default(), chunks))
+    read_within(text, chunks, &Limits::default())
+}
+
+fn read_within(text: &str, chunks: Chunks, limits: &Limits) -> String {
+    describe(&parse_chunked(text, Path::new("cut.test"), limits, chunks))
 }
 
 /// Holds every cut of `text` into 1 to `max` chunks to the serial read.
 fn assert_same_for_every_cut(text: &str, max: usize) {
-    let serial = read(text, Chunks::Serial);
+    assert_same_for_every_cut_within(text, max, &Limits::default());
+}
+
+fn assert_same_for_every_cut_within(text: &str, max: usize, limits: &Limits) {
+    let serial = read_within(text, Chunks::Serial, limits);
     for n in 1..=max {
-        let parallel = read(text, Chunks::Parallel(n));
+        let parallel = read_within(text, Chunks::Parallel(n), limits);
         assert!(parallel == serial, "{n} chunks differ from the serial read:\n{parallel}\n---\n{serial}");
     }
 }
@@ -118,6 +126,52 @@ proptest! {
             text.push_str(end);
         }
         assert_same_for_every_cut(&text, 9);
+    }
+
+    /// The same under limits that the scenes cross: runs of decoded lines that would pass the
+    /// most vertices or primitives are read a line at a time, each error on its line.
+    #[test]
+    fn limits_crossed_inside_a_run_of_decoded_lines_read_the_same_in_chunks(
+        lines in proptest::collection::vec(proptest::sample::select(LINES), 0..60),
+        max_vertices in 0u64..8,
+        max_primitives in 0u64..6,
+    ) {
+        let mut text = HEADER.to_string();
+        for line in lines {
+            text.push_str(line);
+            text.push('\n');
+        }
+        let limits = Limits { max_vertices, max_primitives, ..Limits::default() };
+        assert_same_for_every_cut_within(&text, 9, &limits);
+    }
+}
+
+/// Long runs of decoded lines that cross the vertex and primitive limits part-way, around a cut.
+#[test]
+fn a_limit_crossed_in_a_long_run_reports_each_line_after_it() {
+    let mut text = HEADER.to_string();
+    for i in 0..300 {
+        text += &format!("vertex {i} 0 0\n");
+        if i % 7 == 0 {
+            text += "# a comment inside the run\n\n";
+        }
+    }
+    for i in 0..300 {
+        text += &format!("vertexnormal {i} 0 0 0 0 1\n");
+    }
+    for i in 0..200 {
+        text += &format!("tri {i} {} {}\ntrinormal {i} 1 2\n", i + 1, i + 2);
+    }
+    let limits = Limits { max_vertices: 450, max_primitives: 250, ..Limits::default() };
+    let serial = read_within(&text, Chunks::Serial, &limits);
+    // 3 header lines, 300 vertices and 86 comment lines, then the 151st vertex normal.
+    assert!(
+        serial.contains("cut.test:540: vertexnormal: more than 450"),
+        "the first normal past the limit: {serial}"
+    );
+    assert!(!serial.contains("cut.test:539:"), "the last normal within the limit: {serial}");
+    for n in 1..=16 {
+        assert_eq!(read_within(&text, Chunks::Parallel(n), &limits), serial, "{n} chunks");
     }
 }
 

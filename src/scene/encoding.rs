@@ -31,9 +31,14 @@ pub fn decode<'a>(bytes: &'a [u8], path: &Path) -> Result<Cow<'a, str>, SceneErr
         )));
     }
     let mut errors = Vec::new();
-    let mut rest = bytes;
     let mut offset = 0;
-    while let Err(e) = std::str::from_utf8(rest) {
+    loop {
+        let e = match std::str::from_utf8(&bytes[offset..]) {
+            // All of it is UTF-8: borrowed, without a second pass.
+            Ok(text) if offset == 0 => return Ok(Cow::Borrowed(text)),
+            Ok(_) => break,
+            Err(e) => e,
+        };
         let at = offset + e.valid_up_to();
         let line_start = bytes[..at].iter().rposition(|&b| b == b'\n').map_or(0, |i| i + 1);
         let line_end = bytes[at..].iter().position(|&b| b == b'\n').map_or(bytes.len(), |i| at + i);
@@ -56,7 +61,6 @@ pub fn decode<'a>(bytes: &'a [u8], path: &Path) -> Result<Cow<'a, str>, SceneErr
         }
         // Go on after the bad bytes of this line.
         offset = line_end.max(at + 1).min(bytes.len());
-        rest = &bytes[offset..];
     }
     if !errors.is_empty() {
         return Err(SceneErrors::Parse(errors));

@@ -11,7 +11,7 @@
 //! the number of threads.
 
 use super::error::{MAX_ERRORS, SceneError, SceneErrorKind, SceneErrors, Span};
-use super::scan::{self, Op};
+use super::scan::{self, Chunk, Kind, Run, Tri};
 use super::{
     AreaLightDesc, CameraDesc, CameraLine, DEFAULT_MAX_DEPTH, InputFile, LightDesc, Material, ModelDesc,
     ObjectDesc, Optics, SceneDesc, SphereDesc, TriangleDesc,
@@ -98,12 +98,7 @@ pub fn parse_file_with(
     threads: usize,
 ) -> std::result::Result<SceneDesc, SceneErrors> {
     let bytes = read_regular(path).map_err(|source| SceneErrors::Io { path: path.to_path_buf(), source })?;
-    let text = super::encoding::decode(&bytes, path)?;
-    let mut desc = parse_str_with(&text, path, limits, threads)?;
-    let name =
-        path.file_name().map_or_else(|| path.display().to_string(), |n| n.to_string_lossy().into_owned());
-    desc.inputs.insert(0, InputFile::new(&name, &bytes));
-    Ok(desc)
+    parse_bytes_with(&bytes, path, limits, threads)
 }
 
 /// Parses the bytes of a scene file read by the caller (see [`parse_file`]).
@@ -123,10 +118,13 @@ pub fn parse_bytes_with(
     threads: usize,
 ) -> std::result::Result<SceneDesc, SceneErrors> {
     let text = super::encoding::decode(bytes, path)?;
-    let mut desc = parse_str_with(&text, path, limits, threads)?;
     let name =
         path.file_name().map_or_else(|| path.display().to_string(), |n| n.to_string_lossy().into_owned());
-    desc.inputs.insert(0, InputFile::new(&name, bytes));
+    // The file's digest is taken beside the serial half of the read, on a core it leaves idle.
+    let (desc, input) =
+        parse_then(&text, path, limits, chunks_for(&text, threads), || InputFile::new(&name, bytes));
+    let mut desc = desc?;
+    desc.inputs.insert(0, input);
     Ok(desc)
 }
 
@@ -143,8 +141,12 @@ pub fn parse_str_with(
     limits: &Limits,
     threads: usize,
 ) -> std::result::Result<SceneDesc, SceneErrors> {
-    let chunks = if text.len() < scan::MIN_PARALLEL_BYTES { 1 } else { threads };
-    parse_chunked(text, path, limits, Chunks::Parallel(chunks))
+    parse_chunked(text, path, limits, chunks_for(text, threads))
+}
+
+/// One chunk per thread, or one for text under [`scan::MIN_PARALLEL_BYTES`].
+fn chunks_for(text: &str, threads: usize) -> Chunks {
+    Chunks::Parallel(if text.len() < scan::MIN_PARALLEL_BYTES { 1 } else { threads })
 }
 
 /// How [`parse_chunked`] reads: the text cut into so many chunks, each scanned on a thread of its
@@ -165,6 +167,18 @@ pub fn parse_chunked(
     limits: &Limits,
     chunks: Chunks,
 ) -> std::result::Result<SceneDesc, SceneErrors> {
+    parse_then(text, path, limits, chunks, || ()).0
+}
+
+/// [`parse_chunked`], running `side` on a thread of its own while the serial half applies the
+/// lines (on the calling thread when the text is read in one chunk).
+fn parse_then<R: Send>(
+    text: &str,
+    path: &Path,
+    limits: &Limits,
+    chunks: Chunks,
+    side: impl FnOnce() -> R + Send,
+) -> (std::result::Result<SceneDesc, SceneErrors>, R) {
     // A byte order mark, as some Windows editors write, is not part of the first command.
     let text = text.strip_prefix('\u{feff}').unwrap_or(text);
     if text.len() > u32::MAX as usize {
@@ -172,21 +186,40 @@ pub fn parse_chunked(
         // that fit either.
         let mut parser = Parser::new(path, *limits);
         parser.error(0, "", SceneErrorKind::Invalid("scene text over 4 GiB".to_string()));
-        return parser.finish();
+        return (parser.finish(), side());
     }
-    let chunks = match chunks {
+    let scanned = match chunks {
         Chunks::Serial => scan::scan_serial(text),
         Chunks::Parallel(n) => scan::scan(text, n),
     };
-    let mut parser = Parser::new(path, *limits);
-    let mut first_line = 1u32;
-    for chunk in chunks {
-        for (offset, op) in chunk.ops {
-            parser.apply(text, op, first_line.saturating_add(offset));
+    let apply = move || {
+        let mut parser = Parser::new(path, *limits);
+        parser.reserve(&scanned);
+        let mut first_line = 1u32;
+        for chunk in scanned {
+            let newlines = chunk.newlines;
+            parser.apply_chunk(text, chunk, first_line);
+            first_line = first_line.saturating_add(newlines);
         }
-        first_line = first_line.saturating_add(chunk.newlines);
+        parser.finish()
+    };
+    if !matches!(chunks, Chunks::Parallel(n) if n > 1) {
+        return (apply(), side());
     }
-    parser.finish()
+    let (mut side, mut out) = (Some(side), None);
+    let desc = std::thread::scope(|s| {
+        let (side, out) = (&mut side, &mut out);
+        // If no thread can be started, `side` runs below, after the lines.
+        let _ = std::thread::Builder::new()
+            .name("rt-read".to_string())
+            .spawn_scoped(s, move || *out = side.take().map(|f| f()));
+        apply()
+    });
+    let out = match out {
+        Some(out) => out,
+        None => side.take().expect("side ran on no thread")(),
+    };
+    (desc, out)
 }
 
 fn default_threads() -> usize {
@@ -316,34 +349,125 @@ impl Parser {
         self.errors.push(SceneError { span, command: command.to_string(), kind });
     }
 
-    /// Applies one scanned line of `text`, recording its error if it has one.
-    fn apply(&mut self, text: &str, op: Op, line: u32) {
-        let (command, result) = match op {
-            Op::Vertex(v) => ("vertex", self.vertex(Ok(v))),
-            Op::VertexNormal(v) => ("vertexnormal", self.vertex_normal(Ok(v))),
-            Op::Tri(i) => ("tri", self.tri(i.map(i64::from), line)),
-            Op::TriNormal(i) => ("trinormal", self.tri_normal(i.map(i64::from), line)),
-            Op::Other { start, end } => {
-                let raw = &text[start as usize..end as usize];
-                let tokens: Vec<&str> = raw.split_whitespace().collect();
-                let Some((&command, args)) = tokens.split_first() else { return };
-                if command.starts_with('#') {
-                    self.comment(&tokens, line);
-                    return;
+    /// Room for the decoded items of every chunk, within the limits (so the lists grow once).
+    fn reserve(&mut self, chunks: &[Chunk]) {
+        let within = |n: usize, max: u64| n.min(usize::try_from(max).unwrap_or(usize::MAX));
+        let vertices: usize = chunks.iter().map(|c| c.vertices.len()).sum();
+        let normals: usize = chunks.iter().map(|c| c.vertex_normals.len()).sum();
+        let tris: usize = chunks.iter().map(|c| c.tris.len()).sum();
+        self.vertices.reserve_exact(within(vertices, self.limits.max_vertices));
+        self.vertex_normals.reserve_exact(within(normals, self.limits.max_vertices));
+        self.triangles.reserve_exact(within(tris, self.limits.max_primitives));
+    }
+
+    /// Applies a scanned chunk whose first line is `first_line` of the file, run by run.
+    fn apply_chunk(&mut self, text: &str, chunk: Chunk, first_line: u32) {
+        let (mut vertices, mut normals, mut tris) = (0, 0, 0);
+        for &run in &chunk.runs {
+            let (kind, count, start, line, max_index) = match run {
+                Run::Other { start, end, line } => {
+                    self.apply_line(&text[start as usize..end as usize], first_line.saturating_add(line));
+                    continue;
                 }
-                let result = self.command(command, args, line);
-                // A `# note` after the command: say why the line went wrong.
-                let result = match result {
-                    Err(kind)
-                        if !matches!(kind, SceneErrorKind::UnknownCommand { .. })
-                            && args.iter().any(|a| a.starts_with('#')) =>
-                    {
-                        Err(SceneErrorKind::CommentAfterCommand(Box::new(kind)))
+                Run::Decoded { kind, count, start, line, max_index } => {
+                    (kind, count as usize, start as usize, first_line.saturating_add(line), max_index)
+                }
+            };
+            match kind {
+                Kind::Vertex => {
+                    let items = &chunk.vertices[vertices..vertices + count];
+                    vertices += count;
+                    if self.vertex_room() >= count as u64 {
+                        self.vertices.extend_from_slice(items);
+                        continue;
                     }
-                    other => other,
-                };
-                (command, result)
+                    // Past the limit: a line at a time, for the errors and their lines.
+                    for (v, line) in items.iter().zip(scan::run_lines(text, start, line, kind, count)) {
+                        if let Err(kind) = self.vertex(Ok(v.to_array())) {
+                            self.error(line, "vertex", kind);
+                        }
+                    }
+                }
+                Kind::VertexNormal => {
+                    let items = &chunk.vertex_normals[normals..normals + count];
+                    normals += count;
+                    if self.vertex_room() >= count as u64 {
+                        self.vertex_normals.extend_from_slice(items);
+                        continue;
+                    }
+                    for (&(p, n), line) in items.iter().zip(scan::run_lines(text, start, line, kind, count)) {
+                        if let Err(kind) = self.vertex_normal(Ok([p.x, p.y, p.z, n.x, n.y, n.z])) {
+                            self.error(line, "vertexnormal", kind);
+                        }
+                    }
+                }
+                Kind::Tri | Kind::TriNormal => {
+                    let items = &chunk.tris[tris..tris + count];
+                    tris += count;
+                    self.tri_run(kind == Kind::TriNormal, items, first_line, max_index);
+                }
             }
+        }
+    }
+
+    /// Vertices and vertex normals that may still be added.
+    fn vertex_room(&self) -> u64 {
+        self.limits.max_vertices.saturating_sub((self.vertices.len() + self.vertex_normals.len()) as u64)
+    }
+
+    /// A run of `tri` (or, if `smooth`, `trinormal`) lines with no other command between them:
+    /// if every corner is in its list and the run fits the limit, one transform, object and
+    /// material for all; otherwise a line at a time.
+    fn tri_run(&mut self, smooth: bool, tris: &[Tri], first_line: u32, max_index: u32) {
+        let corners = if smooth { self.vertex_normals.len() } else { self.vertices.len() };
+        let primitives = (self.triangles.len() + self.spheres.len()) as u64;
+        if (max_index as usize) < corners && primitives + tris.len() as u64 <= self.limits.max_primitives {
+            let Some(first) = tris.first() else { return };
+            let transform = self.transform_index();
+            let object = self.current_object(transform, first_line.saturating_add(first.line));
+            let material = self.material_index();
+            self.triangles.extend(tris.iter().map(|t| TriangleDesc {
+                corners: t.corners,
+                smooth,
+                transform,
+                material,
+                object,
+                line: first_line.saturating_add(t.line),
+            }));
+            return;
+        }
+        for t in tris {
+            let (indices, line) = (t.corners.map(i64::from), first_line.saturating_add(t.line));
+            let (command, result) = if smooth {
+                ("trinormal", self.tri_normal(indices, line))
+            } else {
+                ("tri", self.tri(indices, line))
+            };
+            if let Err(kind) = result {
+                self.error(line, command, kind);
+            }
+        }
+    }
+
+    /// Applies one line the scanner left to this half (`raw`, without its `\n`), recording its
+    /// error if it has one.
+    fn apply_line(&mut self, raw: &str, line: u32) {
+        let tokens: Vec<&str> = raw.split_whitespace().collect();
+        let Some((&command, args)) = tokens.split_first() else { return };
+        if command.starts_with('#') {
+            self.comment(&tokens, line);
+            return;
+        }
+        let result = self.command(command, args, line);
+        // A `# note` after the command: say why the line went wrong.
+        let result = match result {
+            Err(kind)
+                if !matches!(kind, SceneErrorKind::UnknownCommand { .. })
+                    && args.iter().any(|a| a.starts_with('#')) =>
+            {
+                Err(SceneErrorKind::CommentAfterCommand(Box::new(kind)))
+            }
+            other => other,
         };
         if let Err(kind) = result {
             self.error(line, command, kind);
@@ -830,16 +954,22 @@ impl Parser {
     /// A triangle over `corners` of the vertex list, or of the vertex-normal list if `smooth`.
     fn push_triangle(&mut self, corners: [u32; 3], smooth: bool, line: u32) {
         let transform = self.transform_index();
-        let object = match self.object {
+        let object = self.current_object(transform, line);
+        let material = self.material_index();
+        self.triangles.push(TriangleDesc { corners, smooth, transform, material, object, line });
+    }
+
+    /// The object triangles join: the current one, or a new one under `transform` starting on
+    /// `line`.
+    fn current_object(&mut self, transform: u32, line: u32) -> u32 {
+        match self.object {
             Some(object) => object,
             None => {
                 let object = self.new_object(transform, line);
                 self.object = Some(object);
                 object
             }
-        };
-        let material = self.material_index();
-        self.triangles.push(TriangleDesc { corners, smooth, transform, material, object, line });
+        }
     }
 
     /// A comment line `#camera` (or `# camera`) followed by exactly ten numbers is a camera position

@@ -15,6 +15,24 @@ pub fn default_budget() -> u64 {
     (physical / DEFAULT_SHARE).min(address_space / 2)
 }
 
+/// Blocks of at least this many bytes get a mapping of their own, returned to the system when
+/// they are freed (see [`return_large_blocks`]).
+pub const OWN_MAPPING_BYTES: usize = 4 << 20;
+
+/// Makes the allocator map every block of [`OWN_MAPPING_BYTES`] or more on its own, so that a
+/// stage's big arrays go back to the system when it frees them; glibc only (elsewhere nothing).
+/// By default glibc raises that threshold to the size of each mapped block freed (up to 32 MiB),
+/// so once the reader has freed its scanned chunks the compile's arrays of that size come from
+/// the heap, which keeps what is freed: peak RSS 290 → 274 MB on copies-beast and 321 → 282 MB
+/// on bumpy-1m (`/usr/bin/time -f %M rt --threads 2 -q SCENE`). Call it once, at start-up.
+pub fn return_large_blocks() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    // SAFETY: mallopt only sets one of the allocator's parameters; any value is valid.
+    unsafe {
+        libc::mallopt(libc::M_MMAP_THRESHOLD, OWN_MAPPING_BYTES as libc::c_int);
+    }
+}
+
 /// Parses a size as a person writes it: a whole number of bytes, or with a binary suffix `K`,
 /// `M`, `G`, `T` (optionally followed by `iB` or `B`; case ignored): `512M`, `4GiB`, `1.5G`.
 pub fn parse_size(text: &str) -> Result<u64, String> {
