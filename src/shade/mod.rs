@@ -311,6 +311,43 @@ struct Lit {
     diffuse: Vec3,
 }
 
+/// Shadow rays queued for one trace, with what each carries to its pixel.
+#[derive(Default)]
+struct ShadowQueue {
+    rays: Vec<Ray>,
+    /// Tile-local pixel and unshadowed contribution of each shadow ray.
+    paths: Vec<(u32, Vec3)>,
+    /// The light point each shadow ray ends at (`None` at infinity), only with translucency.
+    targets: Vec<Option<Vec3>>,
+}
+
+impl ShadowQueue {
+    fn clear(&mut self) {
+        self.rays.clear();
+        self.paths.clear();
+        self.targets.clear();
+    }
+
+    fn len(&self) -> usize {
+        self.rays.len()
+    }
+
+    fn is_empty(&self) -> bool {
+        self.rays.is_empty()
+    }
+
+    /// Queues the shadow ray of light sample `ls` at `lit`, which brings `c` to its pixel if
+    /// nothing blocks it; the ray's end point is kept only with `translucency`.
+    #[inline]
+    fn push(&mut self, lit: &Lit, ls: &light::LightSample, c: Vec3, translucency: bool) {
+        self.rays.push(ls.shadow_ray(lit.surface.offset_origin(ls.l)));
+        self.paths.push((lit.pixel, c));
+        if translucency {
+            self.targets.push(ls.position);
+        }
+    }
+}
+
 /// Per-worker buffers, reused from tile to tile.
 #[derive(Default)]
 pub struct TileScratch {
@@ -320,11 +357,7 @@ pub struct TileScratch {
     /// What each ray in `rays` carries.
     paths: Vec<PathState>,
     hits: Vec<Hit>,
-    shadow_rays: Vec<Ray>,
-    /// Tile-local pixel and unshadowed contribution of each shadow ray.
-    shadow_paths: Vec<(u32, Vec3)>,
-    /// The light point each shadow ray ends at (`None` at infinity), only with translucency.
-    shadow_targets: Vec<Option<Vec3>>,
+    shadow: ShadowQueue,
     blocked: Vec<bool>,
     /// The share of light each shadow ray lets through, only with translucency.
     transmitted: Vec<f32>,
@@ -344,6 +377,38 @@ pub struct TileScratch {
     agreed: Vec<Option<f32>>,
 }
 
+impl TileScratch {
+    /// Queues the primary rays of `sample` of every pixel of `tile` and gives every pixel its
+    /// full ray budget; returns the number of primary rays.
+    fn start_tile(&mut self, scene: &CompiledScene, tile: &PixelRect, sample: PixelSample) -> u64 {
+        self.rays.clear();
+        self.pixels.clear();
+        primary_rays_for(&scene.camera, tile, |x, y| sample.offset(x, y), &mut self.rays, &mut self.pixels);
+        self.paths.clear();
+        self.paths.extend(self.pixels.iter().map(|&pixel| PathState {
+            pixel,
+            throughput: Vec3::ONE,
+            medium: 1.0,
+        }));
+        self.budget.clear();
+        self.budget.resize(tile.pixel_count(), MAX_RAYS_PER_PIXEL as u32);
+        self.rays.len() as u64
+    }
+
+    /// The scene's [`split_gain`], computed once per scene.
+    fn split_gain(&mut self, scene: &CompiledScene) -> f32 {
+        let key = std::ptr::from_ref(scene) as usize;
+        match self.gain {
+            Some((k, g)) if k == key => g,
+            _ => {
+                let g = split_gain(scene);
+                self.gain = Some((key, g));
+                g
+            }
+        }
+    }
+}
+
 /// The pilot rays of one hit (`lit`, an index into the hits to light) and one area light: a run
 /// of `count` shadow rays from `first`, of the light's pattern `pattern`.
 #[derive(Clone, Copy)]
@@ -358,6 +423,10 @@ struct Pilot {
 /// Renders one sample of each pixel of a tile into `out` (linear RGB, row-major within the tile,
 /// unclamped). Area lights take `areasamples` samples per pixel sample, from patterns that differ
 /// per pixel sample when there are several.
+///
+/// Depth by depth: trace the stream, shade its hits (their own terms, and the secondary rays of
+/// the next depth), queue their shadow rays, trace those; with adaptive area sampling, queue and
+/// trace the rest of the samples where the pilots disagree.
 pub fn shade_tile(
     tracer: &mut Tracer,
     packings: &Packings,
@@ -367,151 +436,29 @@ pub fn shade_tile(
     out: &mut Vec<Vec3>,
 ) -> RayCounts {
     let scene = tracer.scene;
-    let features = scene.features;
     out.clear();
     out.resize(tile.pixel_count(), Vec3::ZERO);
-    let mut counts = RayCounts::default();
-
-    s.rays.clear();
-    s.pixels.clear();
-    primary_rays_for(&scene.camera, tile, |x, y| sample.offset(x, y), &mut s.rays, &mut s.pixels);
-    s.paths.clear();
-    s.paths.extend(s.pixels.iter().map(|&pixel| PathState { pixel, throughput: Vec3::ONE, medium: 1.0 }));
-    counts.primary = s.rays.len() as u64;
-    let secondary_rays = features.reflection || features.translucency;
-    let inv_samples = 1.0 / scene.area_samples as f32;
-    let key = std::ptr::from_ref(scene) as usize;
-    let gain = match s.gain {
-        Some((k, g)) if k == key => g,
-        _ => {
-            let g = split_gain(scene);
-            s.gain = Some((key, g));
-            g
-        }
-    };
+    let mut counts = RayCounts { primary: s.start_tile(scene, tile, sample), ..RayCounts::default() };
+    let secondary_rays = scene.features.reflection || scene.features.translucency;
+    let gain = s.split_gain(scene);
     // A secondary ray costs itself and the shadow rays its hit queues.
     let ray_cost = 1 + shadow_rays_per_point(scene);
-    s.budget.clear();
-    s.budget.resize(tile.pixel_count(), MAX_RAYS_PER_PIXEL as u32);
-
     for depth in 0..scene.max_depth {
         if s.rays.is_empty() {
             break;
         }
         let packing = if depth == 0 { packings.primary } else { packings.reflection };
         tracer.intersect(&s.rays, packing, &mut s.hits);
-        let secondary = secondary_rays && depth + 1 < scene.max_depth;
-        let floor = split_floor(gain, depth + 1);
-        s.shadow_rays.clear();
-        s.shadow_paths.clear();
-        s.shadow_targets.clear();
-        s.next_rays.clear();
-        s.next_paths.clear();
-        s.surfaces.clear();
-        for ((ray, path), hit) in s.rays.iter().zip(&s.paths).zip(&s.hits) {
-            if !hit.is_hit() {
-                continue;
-            }
-            let surface = Surface::at(scene, ray, hit);
-            let m = &scene.materials[surface.material as usize];
-            let texel = match &scene.texturing {
-                Some(tx) => tx.texel(hit.prim as usize, hit.u, hit.v),
-                None => None,
-            };
-            let (ambient, diffuse) = match texel {
-                Some(k) => (m.ambient * k, m.diffuse * k),
-                None => (m.ambient, m.diffuse),
-            };
-            let d = ray.dir.normalize();
-            let sc = scatter(scene, &surface, d, path, secondary);
-            out[path.pixel as usize] += sc.local * (ambient + m.emission);
-            for (ray, next) in [sc.reflected, sc.transmitted].into_iter().flatten() {
-                // Translucent surfaces split paths in two: the floor bounds the tree.
-                if features.translucency && next.throughput.max_element() < floor {
-                    continue;
-                }
-                let budget = &mut s.budget[path.pixel as usize];
-                // Strictly below, so a budget spent by rays is never 0, the mark of a capped pixel.
-                if u64::from(*budget) <= ray_cost {
-                    if *budget != 0 {
-                        *budget = 0;
-                        counts.capped += 1;
-                    }
-                    continue;
-                }
-                *budget -= ray_cost as u32;
-                s.next_rays.push(ray);
-                s.next_paths.push(next);
-            }
-            if features.shadows {
-                s.surfaces.push(Lit { surface, d, pixel: path.pixel, weight: sc.local, diffuse });
-            }
-        }
-        // Shadow rays light by light, so that each light's rays form a coherent run; per pixel
-        // the contributions still arrive in light order (then sample order).
-        let adaptive = scene.settings.area_sampling == AreaSampling::Adaptive;
-        s.pilots.clear();
-        for (index, light) in scene.lights.iter().enumerate() {
-            match *light {
-                Light::Area { center, radius, color, attenuation } => {
-                    let n = scene.area_samples;
-                    for (at, lit) in s.surfaces.iter().enumerate() {
-                        let m = &scene.materials[lit.surface.material as usize];
-                        let pattern = area_pattern(tile, lit.pixel, index, depth, sample);
-                        let first = s.shadow_rays.len() as u32;
-                        for k in 0..n {
-                            let xi = if adaptive {
-                                if !light::in_pilot(k, n) {
-                                    continue;
-                                }
-                                light::cmj_cell(k, n, pattern)
-                            } else {
-                                light::cmj(k, n, pattern)
-                            };
-                            let ls =
-                                light::sample_area(center, radius, color, attenuation, lit.surface.p, xi);
-                            let c = light_term(lit, m, &ls, ls.radiance * inv_samples);
-                            if c == Vec3::ZERO {
-                                continue;
-                            }
-                            s.shadow_rays.push(ls.shadow_ray(lit.surface.offset_origin(ls.l)));
-                            s.shadow_paths.push((lit.pixel, c));
-                            if features.translucency {
-                                s.shadow_targets.push(ls.position);
-                            }
-                        }
-                        if adaptive {
-                            let count = s.shadow_rays.len() as u32 - first;
-                            s.pilots.push(Pilot {
-                                lit: at as u32,
-                                light: index as u32,
-                                pattern,
-                                first,
-                                count,
-                            });
-                        }
-                    }
-                }
-                _ => {
-                    for lit in &s.surfaces {
-                        let m = &scene.materials[lit.surface.material as usize];
-                        let ls = light::sample(light, lit.surface.p);
-                        let c = light_term(lit, m, &ls, ls.radiance);
-                        if c == Vec3::ZERO {
-                            continue;
-                        }
-                        s.shadow_rays.push(ls.shadow_ray(lit.surface.offset_origin(ls.l)));
-                        s.shadow_paths.push((lit.pixel, c));
-                        if features.translucency {
-                            s.shadow_targets.push(ls.position);
-                        }
-                    }
-                }
-            }
-        }
+        let next = NextDepth {
+            secondary: secondary_rays && depth + 1 < scene.max_depth,
+            floor: split_floor(gain, depth + 1),
+            ray_cost,
+        };
+        shade_hits(scene, s, next, out, &mut counts);
+        queue_shadow_rays(scene, s, tile, depth, sample);
         trace_shadows(tracer, packings.shadow, s, out, &mut counts);
         if !s.pilots.is_empty() {
-            area_rest(scene, s, out, inv_samples);
+            area_rest(scene, s, out);
             trace_shadows(tracer, packings.shadow, s, out, &mut counts);
         }
         std::mem::swap(&mut s.rays, &mut s.next_rays);
@@ -519,6 +466,178 @@ pub fn shade_tile(
         counts.reflection += s.rays.len() as u64;
     }
     counts
+}
+
+/// What decides whether a hit's secondary rays are traced at the next depth.
+#[derive(Clone, Copy)]
+struct NextDepth {
+    /// The ray tree may grow (some material reflects or lets light through, and the next depth
+    /// is within `maxdepth`).
+    secondary: bool,
+    /// The weight below which a ray of a translucent scene is dropped ([`split_floor`]).
+    floor: f32,
+    /// What a secondary ray costs its pixel's budget: itself and its hit's shadow rays.
+    ray_cost: u64,
+}
+
+/// Shades the hits of `s.rays`: adds each hit's ambient and emission terms to its pixel, queues
+/// its secondary rays within the pixel's budget in `s.next_rays`, and keeps the hits that lights
+/// may reach in `s.surfaces`.
+fn shade_hits(
+    scene: &CompiledScene,
+    s: &mut TileScratch,
+    next: NextDepth,
+    out: &mut [Vec3],
+    counts: &mut RayCounts,
+) {
+    let features = scene.features;
+    s.next_rays.clear();
+    s.next_paths.clear();
+    s.surfaces.clear();
+    for ((ray, path), hit) in s.rays.iter().zip(&s.paths).zip(&s.hits) {
+        if !hit.is_hit() {
+            continue;
+        }
+        let surface = Surface::at(scene, ray, hit);
+        let m = &scene.materials[surface.material as usize];
+        let texel = match &scene.texturing {
+            Some(tx) => tx.texel(hit.prim as usize, hit.u, hit.v),
+            None => None,
+        };
+        let (ambient, diffuse) = match texel {
+            Some(k) => (m.ambient * k, m.diffuse * k),
+            None => (m.ambient, m.diffuse),
+        };
+        let d = ray.dir.normalize();
+        let sc = scatter(scene, &surface, d, path, next.secondary);
+        out[path.pixel as usize] += sc.local * (ambient + m.emission);
+        for (ray, path_next) in [sc.reflected, sc.transmitted].into_iter().flatten() {
+            // Translucent surfaces split paths in two: the floor bounds the tree.
+            if features.translucency && path_next.throughput.max_element() < next.floor {
+                continue;
+            }
+            if !spend(&mut s.budget[path.pixel as usize], next.ray_cost, counts) {
+                continue;
+            }
+            s.next_rays.push(ray);
+            s.next_paths.push(path_next);
+        }
+        if features.shadows {
+            s.surfaces.push(Lit { surface, d, pixel: path.pixel, weight: sc.local, diffuse });
+        }
+    }
+}
+
+/// Takes `cost` from a pixel's ray budget, or marks the pixel capped (budget 0, counted once in
+/// `counts`) when the budget does not cover it; whether the ray may be traced.
+#[inline]
+fn spend(budget: &mut u32, cost: u64, counts: &mut RayCounts) -> bool {
+    // Strictly below, so a budget spent by rays is never 0, the mark of a capped pixel.
+    if u64::from(*budget) <= cost {
+        if *budget != 0 {
+            *budget = 0;
+            counts.capped += 1;
+        }
+        return false;
+    }
+    *budget -= cost as u32;
+    true
+}
+
+/// Which samples of an area light to take at a hit.
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum AreaSamples {
+    /// All `N` of the correlated multi-jittered pattern ([`AreaSampling::Fixed`]).
+    All,
+    /// The pilot cells of the pattern's grid ([`AreaSampling::Adaptive`], before the rest).
+    Pilot,
+    /// The cells that are not pilots.
+    Rest,
+}
+
+/// Calls `f` with each sample of `light` at the hit `lit` and its light terms before visibility
+/// (the sample's light divided by attenuation, and for an area light by its number of samples,
+/// through [`light_term`]), in sample order; samples whose terms are zero are left out. A point
+/// or directional light has one sample; an area light those of `which`, of the pattern `pattern`
+/// ([`area_pattern`]). Every shadow ray the shader queues comes from here.
+#[inline(always)]
+fn for_each_light_sample(
+    scene: &CompiledScene,
+    light: &Light,
+    lit: &Lit,
+    pattern: u32,
+    which: AreaSamples,
+    mut f: impl FnMut(&light::LightSample, Vec3),
+) {
+    let m = &scene.materials[lit.surface.material as usize];
+    match *light {
+        Light::Area { center, radius, color, attenuation } => {
+            let n = scene.area_samples;
+            let inv_samples = 1.0 / n as f32;
+            for k in 0..n {
+                let xi = match which {
+                    AreaSamples::All => light::cmj(k, n, pattern),
+                    AreaSamples::Pilot | AreaSamples::Rest => {
+                        if light::in_pilot(k, n) != (which == AreaSamples::Pilot) {
+                            continue;
+                        }
+                        light::cmj_cell(k, n, pattern)
+                    }
+                };
+                let ls = light::sample_area(center, radius, color, attenuation, lit.surface.p, xi);
+                let c = light_term(lit, m, &ls, ls.radiance * inv_samples);
+                if c != Vec3::ZERO {
+                    f(&ls, c);
+                }
+            }
+        }
+        _ => {
+            let ls = light::sample(light, lit.surface.p);
+            let c = light_term(lit, m, &ls, ls.radiance);
+            if c != Vec3::ZERO {
+                f(&ls, c);
+            }
+        }
+    }
+}
+
+/// Queues the shadow rays of every hit in `s.surfaces` toward every light, light by light, so
+/// that each light's rays form a coherent run; per pixel the contributions still arrive in light
+/// order (then sample order). With adaptive area sampling an area light queues only its pilots,
+/// and each hit's run of them is kept in `s.pilots`.
+fn queue_shadow_rays(
+    scene: &CompiledScene,
+    s: &mut TileScratch,
+    tile: &PixelRect,
+    depth: u32,
+    sample: PixelSample,
+) {
+    let translucency = scene.features.translucency;
+    let adaptive = scene.settings.area_sampling == AreaSampling::Adaptive;
+    s.shadow.clear();
+    s.pilots.clear();
+    for (index, light) in scene.lights.iter().enumerate() {
+        let Light::Area { .. } = light else {
+            for lit in &s.surfaces {
+                for_each_light_sample(scene, light, lit, 0, AreaSamples::All, |ls, c| {
+                    s.shadow.push(lit, ls, c, translucency);
+                });
+            }
+            continue;
+        };
+        let which = if adaptive { AreaSamples::Pilot } else { AreaSamples::All };
+        for (at, lit) in s.surfaces.iter().enumerate() {
+            let pattern = area_pattern(tile, lit.pixel, index, depth, sample);
+            let first = s.shadow.len() as u32;
+            for_each_light_sample(scene, light, lit, pattern, which, |ls, c| {
+                s.shadow.push(lit, ls, c, translucency);
+            });
+            if adaptive {
+                let count = s.shadow.len() as u32 - first;
+                s.pilots.push(Pilot { lit: at as u32, light: index as u32, pattern, first, count });
+            }
+        }
+    }
 }
 
 /// The permutation of the area-light pattern of one pixel sample's hit at `depth` for light
@@ -534,9 +653,8 @@ fn area_pattern(tile: &PixelRect, pixel: u32, index: usize, depth: u32, sample: 
     }
 }
 
-/// Traces the queued shadow rays (`s.shadow_rays`, with their pixels and unshadowed terms in
-/// `s.shadow_paths`) and adds what arrives to `out`; the visibility of each stays in
-/// `s.blocked` or, with translucency, `s.transmitted`.
+/// Traces the queued shadow rays (`s.shadow`) and adds what arrives to `out`; the visibility of
+/// each stays in `s.blocked` or, with translucency, `s.transmitted`.
 fn trace_shadows(
     tracer: &mut Tracer,
     packing: Packing,
@@ -544,20 +662,20 @@ fn trace_shadows(
     out: &mut [Vec3],
     counts: &mut RayCounts,
 ) {
-    if s.shadow_rays.is_empty() {
+    if s.shadow.is_empty() {
         return;
     }
-    counts.shadow += s.shadow_rays.len() as u64;
+    counts.shadow += s.shadow.len() as u64;
     if tracer.scene.features.translucency {
         counts.shadow += transmittance(tracer, packing, s);
-        for (&(pixel, c), &share) in s.shadow_paths.iter().zip(&s.transmitted) {
+        for (&(pixel, c), &share) in s.shadow.paths.iter().zip(&s.transmitted) {
             if share > 0.0 {
                 out[pixel as usize] += c * share;
             }
         }
     } else {
-        tracer.occluded(&s.shadow_rays, packing, &mut s.blocked);
-        for (&(pixel, c), &blocked) in s.shadow_paths.iter().zip(&s.blocked) {
+        tracer.occluded(&s.shadow.rays, packing, &mut s.blocked);
+        for (&(pixel, c), &blocked) in s.shadow.paths.iter().zip(&s.blocked) {
             if !blocked {
                 out[pixel as usize] += c;
             }
@@ -569,7 +687,7 @@ fn trace_shadows(
 /// hit and area light whose pilot rays agree adds the other samples' terms with the pilot's
 /// visibility, untraced; the others (a penumbra, or a pilot with no ray) queue the other samples'
 /// shadow rays in place of the pilots'.
-fn area_rest(scene: &CompiledScene, s: &mut TileScratch, out: &mut [Vec3], inv_samples: f32) {
+fn area_rest(scene: &CompiledScene, s: &mut TileScratch, out: &mut [Vec3]) {
     let translucency = scene.features.translucency;
     let visibility =
         |i: usize| if translucency { s.transmitted[i] } else { f32::from(u8::from(!s.blocked[i])) };
@@ -580,37 +698,18 @@ fn area_rest(scene: &CompiledScene, s: &mut TileScratch, out: &mut [Vec3], inv_s
         let v = (count > 0).then(|| visibility(first))?;
         (first + 1..first + count).all(|i| visibility(i) == v).then_some(v)
     }));
-    s.shadow_rays.clear();
-    s.shadow_paths.clear();
-    s.shadow_targets.clear();
-    let n = scene.area_samples;
+    s.shadow.clear();
     for (p, &agreed) in s.pilots.iter().zip(&s.agreed) {
-        let Light::Area { center, radius, color, attenuation } = scene.lights[p.light as usize] else {
-            unreachable!("pilots are of area lights")
-        };
         if agreed == Some(0.0) {
             continue;
         }
+        let light = &scene.lights[p.light as usize];
+        debug_assert!(matches!(light, Light::Area { .. }), "pilots are of area lights");
         let lit = &s.surfaces[p.lit as usize];
-        let m = &scene.materials[lit.surface.material as usize];
-        for k in (0..n).filter(|&k| !light::in_pilot(k, n)) {
-            let xi = light::cmj_cell(k, n, p.pattern);
-            let ls = light::sample_area(center, radius, color, attenuation, lit.surface.p, xi);
-            let c = light_term(lit, m, &ls, ls.radiance * inv_samples);
-            if c == Vec3::ZERO {
-                continue;
-            }
-            match agreed {
-                Some(v) => out[lit.pixel as usize] += c * v,
-                None => {
-                    s.shadow_rays.push(ls.shadow_ray(lit.surface.offset_origin(ls.l)));
-                    s.shadow_paths.push((lit.pixel, c));
-                    if translucency {
-                        s.shadow_targets.push(ls.position);
-                    }
-                }
-            }
-        }
+        for_each_light_sample(scene, light, lit, p.pattern, AreaSamples::Rest, |ls, c| match agreed {
+            Some(v) => out[lit.pixel as usize] += c * v,
+            None => s.shadow.push(lit, ls, c, translucency),
+        });
     }
 }
 
@@ -625,16 +724,16 @@ fn light_term(lit: &Lit, m: &crate::scene::Material, ls: &light::LightSample, ra
     lit.weight * radiance * (lit.diffuse * n_dot_l + m.specular * spec)
 }
 
-/// The share of light each of `s.shadow_rays` lets through, into `s.transmitted`: 1 for a free
+/// The share of light each of `s.shadow.rays` lets through, into `s.transmitted`: 1 for a free
 /// segment, 0 for one blocked by an opaque surface, and the product of the translucencies of the
 /// surfaces it crosses otherwise. Returns the number of continuation rays traced.
 fn transmittance(tracer: &mut Tracer, packing: Packing, s: &mut TileScratch) -> u64 {
     let scene = tracer.scene;
     s.transmitted.clear();
-    s.transmitted.resize(s.shadow_rays.len(), 1.0);
+    s.transmitted.resize(s.shadow.len(), 1.0);
     s.crossing.clear();
     s.crossing.extend(
-        s.shadow_rays.iter().zip(&s.shadow_targets).enumerate().map(|(i, (r, t))| (i as u32, *r, *t)),
+        s.shadow.rays.iter().zip(&s.shadow.targets).enumerate().map(|(i, (r, t))| (i as u32, *r, *t)),
     );
     let mut extra = 0;
     for crossing in 0..=MAX_SHADOW_CROSSINGS {
