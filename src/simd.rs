@@ -130,6 +130,13 @@ pub fn bits(m: M8) -> u32 {
     m.to_bitmask()
 }
 
+/// Bit `i` set where `a[i] != b`.
+#[inline(always)]
+pub fn ne4_bits(a: [u32; 4], b: u32) -> u32 {
+    let eq = wide::i32x4::new(bytemuck::cast(a)).simd_eq(wide::i32x4::splat(b as i32));
+    !bytemuck::cast::<_, F4>(eq).to_bitmask() & 0xf
+}
+
 /// The mask with lane `i` set where bit `i` of `bits` is set.
 #[inline(always)]
 pub fn mask_from_bits(bits: u32) -> M8 {

@@ -467,10 +467,17 @@ impl WideNode {
     /// `axis` is 0). Must not be called on an empty lane.
     #[inline(always)]
     pub fn kind(&self, lane: usize) -> NodeKind {
-        let node = Node { min: [0.0; 3], first: self.child[lane], max: [0.0; 3], packed: self.meta[lane] };
-        match node.kind() {
-            NodeKind::Inner { left, .. } => NodeKind::Inner { left, axis: 0 },
-            leaf => leaf,
+        WideNode::kind_of(self.child[lane], self.meta[lane])
+    }
+
+    /// What a lane with `child[lane] == child` and `meta[lane] == meta` holds ([`WideNode::kind`]).
+    #[inline(always)]
+    pub fn kind_of(child: u32, meta: u32) -> NodeKind {
+        let count = meta & COUNT_MASK;
+        match meta >> KIND_SHIFT {
+            INNER => NodeKind::Inner { left: child, axis: 0 },
+            TRIANGLES => NodeKind::Triangles { first: child, count },
+            _ => NodeKind::Spheres { first: child, count },
         }
     }
 
@@ -483,11 +490,7 @@ impl WideNode {
     /// Bit `i` set when lane `i` holds a child.
     #[inline(always)]
     pub fn valid(&self) -> u32 {
-        let mut bits = 0;
-        for (i, &m) in self.meta.iter().enumerate() {
-            bits |= ((m != EMPTY_LANE) as u32) << i;
-        }
-        bits
+        crate::simd::ne4_bits(self.meta, EMPTY_LANE)
     }
 
     /// Whether lane `lane` is an inner node.

@@ -480,22 +480,43 @@ fn load8(a: &[f32], first: usize) -> F8 {
     }
 }
 
+/// One ray as [`intersect_soa8`] tests it against up to eight triangles at once: its terms
+/// splatted once per ray rather than once per leaf.
+#[derive(Clone, Copy, Debug)]
+pub struct Ray1x8 {
+    mode: Intersection,
+    /// Watertight: the shear's axes `kx, ky, kz`.
+    k: [usize; 3],
+    /// Watertight: `o` permuted to `kx, ky, kz`, and the shear constants; Möller–Trumbore: `o`
+    /// and `d`.
+    o: [F8; 3],
+    s: [F8; 3],
+    t_min: F8,
+    t_max: F8,
+}
+
+impl Ray1x8 {
+    #[inline(always)]
+    pub fn new(mode: Intersection, o: [f32; 3], d: [f32; 3], t_min: f32, t_max: f32) -> Ray1x8 {
+        let (k, o, s) = match mode {
+            Intersection::MollerTrumbore => ([0, 1, 2], o.map(F8::splat), d.map(F8::splat)),
+            Intersection::Watertight => {
+                let sh = Shear::new(d);
+                let [kx, ky, kz] = sh.k;
+                (sh.k, [o[kx], o[ky], o[kz]].map(F8::splat), sh.s.map(F8::splat))
+            }
+        };
+        Ray1x8 { mode, k, o, s, t_min: F8::splat(t_min), t_max: F8::splat(t_max) }
+    }
+}
+
 /// One ray against triangles `first..first + count` (lanes past eight ignored) of the arrays: the
 /// lanes that hit within `(t_min, t_max)` as bits, and their `t, u, v`. Each lane evaluates
 /// exactly the expressions of [`intersect1`].
 #[inline(always)]
-pub fn intersect_soa8(
-    tris: &TriangleSoa,
-    first: usize,
-    count: usize,
-    o: [f32; 3],
-    d: [f32; 3],
-    t_min: f32,
-    t_max: f32,
-) -> (u32, F8, F8, F8) {
-    let (t_min8, t_max8) = (F8::splat(t_min), F8::splat(t_max));
+pub fn intersect_soa8(tris: &TriangleSoa, first: usize, count: usize, ray: &Ray1x8) -> (u32, F8, F8, F8) {
     let lanes = if count >= LANES { u32::MAX } else { (1u32 << count) - 1 };
-    let (hit, t, u, v) = match tris.mode {
+    let (hit, t, u, v) = match ray.mode {
         Intersection::MollerTrumbore => {
             let ld = |a: &[Vec<f32>; 3]| V3x8 {
                 x: load8(&a[0], first),
@@ -503,17 +524,19 @@ pub fn intersect_soa8(
                 z: load8(&a[2], first),
             };
             let (v0, v1, v2) = (ld(&tris.v0), ld(&tris.v1), ld(&tris.v2));
-            mt8(v0, v1.sub(v0), v2.sub(v0), &V3x8::splat(o), &V3x8::splat(d), t_min8, t_max8)
+            let [ox, oy, oz] = ray.o;
+            let [dx, dy, dz] = ray.s;
+            let (o, d) = (V3x8 { x: ox, y: oy, z: oz }, V3x8 { x: dx, y: dy, z: dz });
+            mt8(v0, v1.sub(v0), v2.sub(v0), &o, &d, ray.t_min, ray.t_max)
         }
         Intersection::Watertight => {
             // The ray is shared by all lanes: permute by index.
-            let sh = Shear::new(d);
-            let [kx, ky, kz] = sh.k;
-            let [sx, sy, sz] = sh.s.map(F8::splat);
+            let [kx, ky, kz] = ray.k;
+            let [sx, sy, _] = ray.s;
             let shear = |a: &[Vec<f32>; 3]| {
-                let px = load8(&a[kx], first) - F8::splat(o[kx]);
-                let py = load8(&a[ky], first) - F8::splat(o[ky]);
-                let pz = load8(&a[kz], first) - F8::splat(o[kz]);
+                let px = load8(&a[kx], first) - ray.o[0];
+                let py = load8(&a[ky], first) - ray.o[1];
+                let pz = load8(&a[kz], first) - ray.o[2];
                 [px - sx * pz, py - sy * pz, pz]
             };
             watertight_tail8(
@@ -521,9 +544,9 @@ pub fn intersect_soa8(
                 shear(&tris.v0),
                 shear(&tris.v1),
                 shear(&tris.v2),
-                [sx, sy, sz],
-                t_min8,
-                t_max8,
+                ray.s,
+                ray.t_min,
+                ray.t_max,
             )
         }
     };

@@ -11,10 +11,11 @@
 
 use super::sphere::{self, Sph};
 use super::traverse::with_stack;
+use super::triangle::{Ray1x8, intersect_soa8};
 use super::{Hit, Ray};
 use crate::compile::bvh::WIDTH;
-use crate::compile::{CompiledScene, NodeKind, TriangleSoa, WideNode};
-use crate::simd::{self, F4, F8, LANES, safe_recip1};
+use crate::compile::{CompiledScene, NodeKind, WideNode};
+use crate::simd::{self, F4, LANES, safe_recip1};
 use crate::util::float::BOX_FAR_SCALE;
 
 /// The ray, splatted once.
@@ -49,14 +50,6 @@ impl WideRay {
     }
 }
 
-/// One ray against triangles `first..first + count` (at most eight) of the arrays: the lanes that
-/// hit within `(t_min, t_max)`, and their `t, u, v` ([`super::triangle::intersect_soa8`]).
-#[inline(always)]
-fn triangles8(tris: &TriangleSoa, first: usize, count: usize, ray: &Ray) -> (u32, F8, F8, F8) {
-    let (o, d) = (ray.origin.to_array(), ray.dir.to_array());
-    super::triangle::intersect_soa8(tris, first, count, o, d, ray.t_min, ray.t_max)
-}
-
 /// Visits leaves nearest first; `leaf` returns false to stop.
 #[inline(always)]
 fn traverse(
@@ -69,42 +62,62 @@ fn traverse(
     let wray = WideRay::new(ray);
     let wide = &scene.wide;
     // Each level pushes at most three entries more than it pops, and the root one.
-    with_stack((WIDTH - 1) * scene.wide_depth + 1, |stack: &mut [(u32, u8, f32)]| {
+    with_stack((WIDTH - 1) * scene.wide_depth + 1, |stack: &mut [(u32, u32, f32)]| {
         let mut sp = 0;
         let mut current = start;
         loop {
             let node = &wide[current as usize];
             let (near, mut hits) = wray.slab(node, *t_max);
-            let near = near.to_array();
-            // Children entered, nearest first: push them farthest first, then pop until an inner
-            // node entered before the current hit (leaves on the way are intersected).
-            let mut order = [(0.0f32, 0u8); WIDTH];
-            let mut n = 0;
-            while hits != 0 {
+            // The nearest child entered is visited next; the others wait on the stack, farthest
+            // at the bottom, with their entry distances (culled when popped beyond a closer hit).
+            let mut next = None;
+            if hits != 0 {
+                let near = near.to_array();
                 let lane = hits.trailing_zeros() as usize;
                 hits &= hits - 1;
-                let mut i = n;
-                while i > 0 && order[i - 1].0 > near[lane] {
-                    order[i] = order[i - 1];
-                    i -= 1;
+                if hits == 0 {
+                    next = Some((node.child[lane], node.meta[lane]));
+                } else {
+                    let mut order = [(0.0f32, 0u8); WIDTH];
+                    order[0] = (near[lane], lane as u8);
+                    let mut n = 1;
+                    while hits != 0 {
+                        let lane = hits.trailing_zeros() as usize;
+                        hits &= hits - 1;
+                        let mut i = n;
+                        while i > 0 && order[i - 1].0 > near[lane] {
+                            order[i] = order[i - 1];
+                            i -= 1;
+                        }
+                        order[i] = (near[lane], lane as u8);
+                        n += 1;
+                    }
+                    for &(near, lane) in order[1..n].iter().rev() {
+                        let lane = lane as usize;
+                        stack[sp] = (node.child[lane], node.meta[lane], near);
+                        sp += 1;
+                    }
+                    let lane = order[0].1 as usize;
+                    next = Some((node.child[lane], node.meta[lane]));
                 }
-                order[i] = (near[lane], lane as u8);
-                n += 1;
             }
-            for k in (0..n).rev() {
-                stack[sp] = (current, order[k].1, order[k].0);
-                sp += 1;
-            }
+            // Leaves on the way to the next inner node are intersected.
             loop {
-                if sp == 0 {
-                    return;
-                }
-                sp -= 1;
-                let (parent, lane, near) = stack[sp];
-                if near > *t_max * BOX_FAR_SCALE {
-                    continue;
-                }
-                match wide[parent as usize].kind(lane as usize) {
+                let (child, meta) = match next.take() {
+                    Some(entry) => entry,
+                    None => {
+                        if sp == 0 {
+                            return;
+                        }
+                        sp -= 1;
+                        let (child, meta, near) = stack[sp];
+                        if near > *t_max * BOX_FAR_SCALE {
+                            continue;
+                        }
+                        (child, meta)
+                    }
+                };
+                match WideNode::kind_of(child, meta) {
                     NodeKind::Inner { left, .. } => {
                         current = left;
                         break;
@@ -133,6 +146,8 @@ pub fn intersect1(scene: &CompiledScene, ray: &Ray) -> Hit {
 #[inline(always)]
 pub(crate) fn intersect_from(scene: &CompiledScene, start: u32, ray: &Ray, mut hit: Hit) -> Hit {
     let base = scene.triangle_count() as u32;
+    let r8 =
+        Ray1x8::new(scene.triangles.mode, ray.origin.to_array(), ray.dir.to_array(), ray.t_min, ray.t_max);
     let mut t_max = hit.t;
     traverse(scene, start, ray, &mut t_max, |kind, t_max| {
         match kind {
@@ -140,7 +155,7 @@ pub(crate) fn intersect_from(scene: &CompiledScene, start: u32, ray: &Ray, mut h
                 let mut start = first as usize;
                 let end = (first + count) as usize;
                 while start < end {
-                    let (mut lanes, t, u, v) = triangles8(&scene.triangles, start, end - start, ray);
+                    let (mut lanes, t, u, v) = intersect_soa8(&scene.triangles, start, end - start, &r8);
                     let (t, u, v) = (t.to_array(), u.to_array(), v.to_array());
                     while lanes != 0 {
                         let lane = lanes.trailing_zeros() as usize;
@@ -178,6 +193,8 @@ pub fn occluded1(scene: &CompiledScene, ray: &Ray) -> bool {
         return false;
     }
     let mut blocked = false;
+    let r8 =
+        Ray1x8::new(scene.triangles.mode, ray.origin.to_array(), ray.dir.to_array(), ray.t_min, ray.t_max);
     let mut t_max = ray.t_max;
     traverse(scene, 0, ray, &mut t_max, |kind, _| {
         blocked = match kind {
@@ -185,7 +202,7 @@ pub fn occluded1(scene: &CompiledScene, ray: &Ray) -> bool {
                 let (mut start, end) = (first as usize, (first + count) as usize);
                 let mut any = false;
                 while start < end && !any {
-                    any = triangles8(&scene.triangles, start, end - start, ray).0 != 0;
+                    any = intersect_soa8(&scene.triangles, start, end - start, &r8).0 != 0;
                     start += LANES;
                 }
                 any
