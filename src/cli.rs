@@ -75,6 +75,9 @@ value_enum!(
         Scalar,
         /// Eight-ray packets.
         Packet,
+        /// The scalar path in double precision on double-precision geometry: the reference
+        /// that measures the error of `f32` (1.3 to 2.7 times the scalar engine's time).
+        Reference,
     }
 );
 
@@ -99,7 +102,7 @@ value_enum!(
     version = rt::util::build::LONG_VERSION,
     about = "A packet ray tracer for the .test scene format",
     args_conflicts_with_subcommands = true,
-    after_help = "Examples:\n  rt --threads 2 scenes/spheres.test\n  rt -o out.png scene.test\n  rt --quiet --stats-json stats.json scene.test\n  rt --area-samples 64 scenes/chess.test\n  rt --tile 2/4 scene.test      # band 2 of 4 -> scene.part-2-of-4.png\n  rt --crop 0 0 320 240 scene.test\n  rt merge -o scene.png scene.part-*-of-4.png\n  rt diff a.png reference.png --heatmap err.png\n  rt diff a.png reference.png --max-share-over 16:0.5   # exit 1 past the limit\n  rt --all-cameras --spp 4 scene.test   # scene.camera-N.png, antialiased\n  rt --scale 0.25 -o preview.exr scene.test\n  rt completions bash > rt.bash\n  rt bench --json tests/conformance/scenes/scene7.test\n  rt --engine scalar --bvh fast scene.test\n  rt --primary-packing plain --shadow-packing sorted --reflection-packing unpacked scene.test\n  rt --object-culling --intersection moller-trumbore scene.test\n\nA progress bar is drawn on standard error when it is a terminal (not with --quiet).\nCtrl-C stops a render and leaves the old image untouched (exit status 130)."
+    after_help = "Examples:\n  rt --threads 2 scenes/spheres.test\n  rt -o out.png scene.test\n  rt --quiet --stats-json stats.json scene.test\n  rt --area-samples 64 scenes/chess.test\n  rt --tile 2/4 scene.test      # band 2 of 4 -> scene.part-2-of-4.png\n  rt --crop 0 0 320 240 scene.test\n  rt merge -o scene.png scene.part-*-of-4.png\n  rt diff a.png reference.png --heatmap err.png\n  rt diff a.png reference.png --max-share-over 16:0.5   # exit 1 past the limit\n  rt --all-cameras --spp 4 scene.test   # scene.camera-N.png, antialiased\n  rt --scale 0.25 -o preview.exr scene.test\n  rt completions bash > rt.bash\n  rt bench --json tests/conformance/scenes/scene7.test\n  rt --engine scalar --bvh fast scene.test\n  rt --engine reference -o f64.png scene.test   # traced in f64: rt diff shows the error of f32\n  rt --primary-packing plain --shadow-packing sorted --reflection-packing unpacked scene.test\n  rt --object-culling --intersection moller-trumbore scene.test\n\nA progress bar is drawn on standard error when it is a terminal (not with --quiet).\nCtrl-C stops a render and leaves the old image untouched (exit status 130)."
 )]
 pub struct Cli {
     #[command(subcommand)]
@@ -214,7 +217,7 @@ pub struct RenderArgs {
     /// Print nothing but errors.
     #[arg(long, short = 'q')]
     pub quiet: bool,
-    /// Tracer: the packet engine or the scalar oracle.
+    /// Tracer: the packet engine, the scalar oracle, or the scalar path in f64 (reference).
     #[arg(long, value_enum, default_value_t = EngineArg::Packet)]
     pub engine: EngineArg,
     /// Packing of primary rays in the packet engine.

@@ -787,10 +787,16 @@ pub fn camera_file_name(path: &Path, n: u32) -> PathBuf {
     }
 }
 
-/// `compile` on the render's threads, without the wide tree when the scalar engine, which
-/// reads only the binary one, traces the rays.
-fn compile_for_engine(compile: CompileOptions, options: &RenderOptions) -> CompileOptions {
-    CompileOptions { threads: options.threads, skip_wide_tree: options.engine == Engine::Scalar, ..compile }
+/// `compile` on the render's threads, without the wide tree when the scalar or reference
+/// engine, which read only the binary one, traces the rays, and with the `f64` geometry only for
+/// the reference engine.
+pub fn compile_for_engine(compile: CompileOptions, options: &RenderOptions) -> CompileOptions {
+    CompileOptions {
+        threads: options.threads,
+        skip_wide_tree: options.engine != Engine::Packet,
+        reference: options.engine == Engine::Reference,
+        ..compile
+    }
 }
 
 /// Parses, compiles and renders a scene file and writes its image (one per camera with

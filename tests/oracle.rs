@@ -388,3 +388,54 @@ fn bvh_invariants_hold_and_validate_notices_broken_ones() {
     }
     assert_eq!(scene.validate(), Ok(()));
 }
+
+/// The `f64` reference engine against the `f32` oracle on every conformance scene: the same
+/// primitive on all but at most 1 ray in 500 (printed; with these seeds one, in scene1, that
+/// starts 1.5·10⁻⁷ above the quad, within the `f32` test's error bound, where `f32` takes the hit
+/// for the surface the ray leaves and `f64` does not), the same occlusion likewise, hit points within
+/// 10⁻⁵ of the size of the coordinates where both agree (a few hundred `f32` ulps).
+#[test]
+fn the_f64_reference_agrees_with_the_f32_oracle() {
+    use rt::trace::reference::{self, DRay};
+    for name in SCENES {
+        let desc = parse(&scene_text(name), "test.test");
+        let scene = rt::compile::compile(
+            &desc,
+            &rt::compile::CompileOptions { reference: true, ..Default::default() },
+        );
+        // The f64 vertices round to the f32 arrays exactly: the same geometry, unrounded.
+        let geometry = scene.reference.as_ref().expect("compiled with the reference");
+        assert_eq!(geometry.triangles.len(), scene.triangle_count(), "{name}");
+        for (i, tri) in geometry.triangles.iter().enumerate() {
+            let rounded = tri.map(|v| glam::DVec3::from(v).as_vec3());
+            assert_eq!(rounded, scene.triangles.vertices(i), "{name}: triangle {i}");
+        }
+        let n = if scene.primitive_count() > 10_000 { 1000 } else { 4000 };
+        let rays = random_rays(&scene, n, 23);
+        let (mut hits, mut differ, mut worst_t, mut blocked_differ) = (0, 0, 0f64, 0);
+        for ray in &rays {
+            let f32_hit = scalar::intersect(&scene, ray);
+            let f64_hit = reference::intersect_f64(&scene, &DRay::from(ray));
+            hits += f32_hit.is_hit() as usize;
+            if f32_hit.prim != f64_hit.prim {
+                eprintln!("{name}: {ray:?}: f32 {f32_hit:?}, f64 {f64_hit:?}");
+                differ += 1;
+            } else if f32_hit.is_hit() {
+                // The distance between the two hit points, relative to the size of the
+                // coordinates involved (the origin's and the hit point's).
+                let (o, d) = (ray.origin.as_dvec3(), ray.dir.as_dvec3());
+                let scale = o.length().max((o + d * f64_hit.t).length()).max(f64::MIN_POSITIVE);
+                let error = (f64::from(f32_hit.t) - f64_hit.t).abs() * d.length() / scale;
+                worst_t = worst_t.max(error);
+            }
+            blocked_differ += (scalar::occluded(&scene, ray) != reference::occluded(&scene, ray)) as usize;
+        }
+        eprintln!(
+            "{name}: {hits} of {n} hit, {differ} differ in primitive, {blocked_differ} in occlusion, worst relative t {worst_t:.1e}"
+        );
+        assert!(hits > n / 20, "{name}: {hits} of {n} rays hit");
+        assert!(differ * 500 <= n, "{name}: {differ} of {n} rays hit another primitive");
+        assert!(blocked_differ * 500 <= n, "{name}: {blocked_differ} of {n} rays differ in occlusion");
+        assert!(worst_t < 1e-5, "{name}: relative t difference {worst_t:e}");
+    }
+}

@@ -97,3 +97,23 @@ fn huge_light_directions_are_normalised_without_overflow() {
     let image = render_rgb8(&scene, Engine::Packet, 1);
     assert!(image[(4 * 8 + 4) * 3] > 200);
 }
+
+/// The `f64` reference engine renders what the `f32` engines do, up to the error of `f32` itself:
+/// on course scenes with triangles and spheres, RMSE under 0.05 and no channel more than 8 off
+/// (measured: 0.003, 0.005, 0.006 at half size).
+#[test]
+fn the_reference_engine_renders_what_the_f32_engines_render() {
+    use rt::compile::{CompileOptions, compile};
+    for name in ["scene4-diffuse", "scene5", "scene6"] {
+        let mut desc = parse(&scene_text(name), "test.test");
+        (desc.width, desc.height) = (desc.width / 2, desc.height / 2);
+        let f32_scene = compile(&desc, &CompileOptions::default());
+        let f64_scene = compile(&desc, &CompileOptions { reference: true, ..CompileOptions::default() });
+        assert!(f32_scene.reference.is_none(), "{name}: f64 geometry compiled without being asked for");
+        let packet = render_rgb8(&f32_scene, Engine::Packet, 2);
+        let reference = render_rgb8(&f64_scene, Engine::Reference, 2);
+        let c = rt::compare::compare(&packet, &reference, desc.width, desc.height, 8, false);
+        eprintln!("{name}: f32 packet against f64 reference: RMSE {:.4}, max {}", c.rmse, c.max_diff);
+        assert!(c.rmse < 0.05 && c.max_diff <= 8, "{name}: RMSE {} max {}", c.rmse, c.max_diff);
+    }
+}

@@ -807,3 +807,93 @@ fn rt_diff_reports_every_measure_and_writes_a_heatmap() {
         .unwrap();
     assert!(!bad.status.success());
 }
+
+/// [`bare`], also compiled with the `f64` geometry of the reference engine.
+fn bare_with_reference(body: &str) -> CompiledScene {
+    let text = header(Vec3::new(0.0, 0.0, 5.0), Vec3::ZERO, 45.0, (16, 16)) + body;
+    compile(&parse(&text, "reference.test"), &CompileOptions { reference: true, ..CompileOptions::default() })
+}
+
+/// The `f32` oracle's and the `f64` reference's `t` for `ray` (`None`: a miss).
+fn both_t(scene: &CompiledScene, ray: &Ray) -> (Option<f64>, Option<f64>) {
+    use rt::trace::reference::{DRay, intersect_f64};
+    let f32_hit = scalar::intersect(scene, ray);
+    let f64_hit = intersect_f64(scene, &DRay::from(ray));
+    (f32_hit.is_hit().then_some(f64::from(f32_hit.t)), f64_hit.is_hit().then_some(f64_hit.t))
+}
+
+#[test]
+fn the_f64_reference_is_closer_to_the_exact_answer_where_f32_loses() {
+    // Far from the origin, without render space (the camera at 0 keeps the origin at 0): a unit
+    // triangle in the plane x = 0.03 moved by 10⁶, where f32 keeps steps of 1/16. The exact
+    // plane is at 10⁶ + 0.03 (0.03 as f32, the translation exact), and its lower edge at
+    // y = 10⁶ + 0.03: a ray along y = 10⁶ passes 0.03 below it.
+    let plane = bare_with_reference(
+        "maxverts 3\nvertex 0.03 -1 -1\nvertex 0.03 1 -1\nvertex 0.03 0 1\ntranslate 1e6 0 0\ntri 0 1 2\n",
+    );
+    assert_eq!(plane.origin, DVec3::ZERO, "render space kept the world origin");
+    let exact = 1e6 + f64::from(0.03f32);
+    let (t32, t64) = both_t(&plane, &ray(Vec3::ZERO, Vec3::X));
+    let (e32, e64) = ((t32.expect("f32 hits") - exact).abs(), (t64.expect("f64 hits") - exact).abs());
+    eprintln!("plane at 1e6 + 0.03: t error f32 {e32:.1e}, f64 {e64:.1e}");
+    assert!(e32 > 1e-2 && e64 < 1e-9, "t error f32 {e32:e}, f64 {e64:e}");
+    let edge = bare_with_reference(
+        "maxverts 3\nvertex 5 0.03 -1\nvertex 5 0.03 1\nvertex 5 1 0\ntranslate 0 1e6 0\ntri 0 1 2\n",
+    );
+    let (t32, t64) = both_t(&edge, &ray(Vec3::new(0.0, 1e6, 0.0), Vec3::X));
+    assert!(t32.is_some(), "f32 rounds the edge onto the ray and hits it");
+    assert!(t64.is_none(), "f64 sees the ray 0.03 below the edge and misses: {t64:?}");
+
+    // Grazing rays: a tilted plane (normal ≈ (0, −1, 2000)/|·|) seen at angles down to 10⁻⁵ rad;
+    // the exact t from the plane equation, whose products of f32 values are exact in f64.
+    let (a, b, c) = (Vec3::new(-1e3, -1e3, -0.5), Vec3::new(1e3, -1e3, -0.5), Vec3::new(0.0, 1e3, 0.5));
+    let tilted = bare_with_reference(&format!(
+        "maxverts 3\nvertex {:e} {:e} {:e}\nvertex {:e} {:e} {:e}\nvertex {:e} {:e} {:e}\ntri 0 1 2\n",
+        a.x, a.y, a.z, b.x, b.y, b.z, c.x, c.y, c.z
+    ));
+    let n = (b - a).as_dvec3().cross((c - a).as_dvec3());
+    let mut rng = Pcg::new(61);
+    let (mut worst32, mut worst64) = (0f64, 0f64);
+    for k in 0..400 {
+        // A point of the triangle, and a ray that reaches it 400 units on, at `angle` to the
+        // plane (whose slope along y is 1/2000), from above or below.
+        let angle = 10f32.powf(rng.range(-5.0, -2.0));
+        let (x, y) = (rng.range(-200.0, 200.0), rng.range(-500.0, 0.0));
+        let p = Vec3::new(x, y, y / 2000.0);
+        let d = Vec3::new(rng.range(-0.1, 0.1), 1.0, 5e-4 + if k % 2 == 0 { angle } else { -angle });
+        let r = ray(p - 400.0 * d, d);
+        let o = r.origin;
+        let exact = n.dot(a.as_dvec3() - o.as_dvec3()) / n.dot(d.as_dvec3());
+        assert!((exact - 400.0).abs() < 1.0, "ray {k}: exact t {exact}");
+        let (t32, t64) = both_t(&tilted, &r);
+        let (Some(t32), Some(t64)) = (t32, t64) else {
+            panic!("grazing ray {k} {r:?} missed: {t32:?} {t64:?}")
+        };
+        worst32 = worst32.max(((t32 - exact) / exact).abs());
+        worst64 = worst64.max(((t64 - exact) / exact).abs());
+    }
+    eprintln!("grazing rays: worst relative t error f32 {worst32:.1e}, f64 {worst64:.1e}");
+    assert!(worst64 < 1e-9 && worst64 * 1e4 < worst32, "f32 {worst32:e}, f64 {worst64:e}");
+
+    // Huge spheres seen from close: the cases of `huge_spheres_seen_from_close_are_exact`.
+    for r in [1e6f32, 1e8] {
+        let scene = bare_with_reference(&format!("sphere 0 {:e} 0 {:e}\n", -r, r));
+        let (mut worst32, mut worst64) = (0f64, 0f64);
+        for h in [1e-3f32, 1.0, 1e3] {
+            for _ in 0..100 {
+                let w = 0.1 * h;
+                let o = Vec3::new(rng.range(-w, w), h, rng.range(-w, w));
+                let (alpha, phi) = (0.5 * rng.range(0.0, 1.0).sqrt(), rng.range(0.0, std::f32::consts::TAU));
+                let d = Vec3::new(alpha.sin() * phi.cos(), -alpha.cos(), alpha.sin() * phi.sin());
+                let Some(exact) = ground_sphere_t(f64::from(r), o, d) else { continue };
+                let (Some(t32), Some(t64)) = both_t(&scene, &ray(o, d)) else {
+                    panic!("r {r:e} h {h:e}: missed")
+                };
+                worst32 = worst32.max(((t32 - exact) / exact).abs());
+                worst64 = worst64.max(((t64 - exact) / exact).abs());
+            }
+        }
+        eprintln!("sphere r {r:e}: worst relative t error f32 {worst32:.1e}, f64 {worst64:.1e}");
+        assert!(worst64 < 1e-12 && worst64 * 1e4 < worst32, "r {r:e}: f32 {worst32:e}, f64 {worst64:e}");
+    }
+}

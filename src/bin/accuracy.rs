@@ -1,5 +1,6 @@
 //! Measures the trade of speed against accuracy for docs/accuracy.md: for each knob (intersection
-//! mode, BVH preset, area-light samples fixed and adaptive, samples per pixel) and scene, the
+//! mode, BVH preset, area-light samples fixed and adaptive, samples per pixel, the precision of
+//! the tracer: `f32` engines against the `f64` reference engine) and scene, the
 //! render time against the error relative to a high-quality reference render, as Markdown tables
 //! on stdout (with adaptive area sampling's speed-up at equal error), a CSV, and a log–log SVG
 //! plot of error against time. Also prints what each compiled scene contains.
@@ -9,8 +10,9 @@
 
 use rt::compile::{AreaSampling, Intersection};
 use rt::compile::{BvhQuality, CompileOptions, CompiledScene, Settings, compile};
-use rt::render::{RenderOptions, render};
+use rt::render::{RenderOptions, compile_for_engine, render};
 use rt::scene::{Limits, parse_file};
+use rt::trace::stream::Engine;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
@@ -22,6 +24,7 @@ struct Setting {
     area_samples: Option<u32>,
     area_sampling: AreaSampling,
     spp: u32,
+    engine: Engine,
 }
 
 const DEFAULT: Setting = Setting {
@@ -30,6 +33,7 @@ const DEFAULT: Setting = Setting {
     area_samples: None,
     area_sampling: AreaSampling::Fixed,
     spp: 1,
+    engine: Engine::Packet,
 };
 
 struct Measured {
@@ -44,7 +48,7 @@ struct Measured {
     over: f64,
 }
 
-fn compile_with(path: &Path, s: Setting, scale: f64) -> CompiledScene {
+fn compile_with(path: &Path, s: Setting, scale: f64, threads: usize) -> CompiledScene {
     let mut desc = parse_file(path, &Limits::default()).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
     // As --scale: each side rounded, the vertical field of view kept.
     desc.width = ((f64::from(desc.width) * scale).round() as u32).max(1);
@@ -56,13 +60,18 @@ fn compile_with(path: &Path, s: Setting, scale: f64) -> CompiledScene {
         spp: s.spp,
         ..Settings::default()
     };
-    compile(&desc, &CompileOptions { bvh_quality: s.bvh, settings, ..CompileOptions::default() })
+    let options = CompileOptions { bvh_quality: s.bvh, settings, ..CompileOptions::default() };
+    compile(&desc, &compile_for_engine(options, &render_options(s, threads)))
+}
+
+fn render_options(s: Setting, threads: usize) -> RenderOptions {
+    RenderOptions { threads, engine: s.engine, ..RenderOptions::default() }
 }
 
 /// Best wall time of `repeats` renders (compile excluded), and the 8-bit image.
 fn run(path: &Path, s: Setting, scale: f64, threads: usize, repeats: usize) -> (f64, Vec<u8>, u32, u32) {
-    let scene = compile_with(path, s, scale);
-    let options = RenderOptions { threads, ..RenderOptions::default() };
+    let scene = compile_with(path, s, scale, threads);
+    let options = render_options(s, threads);
     let mut best = f64::INFINITY;
     let mut image = Vec::new();
     for _ in 0..repeats {
@@ -132,17 +141,23 @@ fn main() {
     let mut rows: Vec<Measured> = Vec::new();
     let mut inventory = Vec::new();
     for (name, path, area, ref_spp, spps) in &scenes {
-        inventory.push(contents(name, &compile_with(path, DEFAULT, scale)));
+        inventory.push(contents(name, &compile_with(path, DEFAULT, scale, threads)));
         // The reference: watertight, slowest BVH build, 1024 fixed area samples.
         let reference = Setting { bvh: BvhQuality::VerySlow, area_samples: area.then_some(1024), ..DEFAULT };
         let (_, ref_image, w, h) = run(path, reference, scale, threads, 1);
         // The --spp rows against an antialiased reference (scene's own area samples).
         let spp_ref =
             (*ref_spp > 0).then(|| run(path, Setting { spp: *ref_spp, ..DEFAULT }, scale, threads, 1).1);
+        // The precision rows against the f64 reference engine at the default settings.
+        let f64_setting = Setting { engine: Engine::Reference, ..DEFAULT };
+        let f64_ref = run(path, f64_setting, scale, threads, 1).1;
         let mut measure = |knob: &'static str, value: String, s: Setting| {
             let (seconds, image, ..) = run(path, s, scale, threads, 2);
-            let reference =
-                if knob == "spp" { spp_ref.as_ref().expect("an spp reference") } else { &ref_image };
+            let reference = match knob {
+                "spp" => spp_ref.as_ref().expect("an spp reference"),
+                "precision" => &f64_ref,
+                _ => &ref_image,
+            };
             let c = rt::compare::compare(&image, reference, w, h, 8, false);
             let flip = rt::compare::flip_mean(&image, reference, w, h);
             eprintln!("{name} {knob} {value}: {seconds:.3} s, rmse {:.3}, flip {flip:.5}", c.rmse);
@@ -176,6 +191,10 @@ fn main() {
         for &n in spps.iter() {
             measure("spp", n.to_string(), Setting { spp: n, ..DEFAULT });
         }
+        for (value, engine) in [("f32 packet", Engine::Packet), ("f32 scalar", Engine::Scalar)] {
+            measure("precision", value.to_string(), Setting { engine, ..DEFAULT });
+        }
+        measure("precision", "f64 reference".to_string(), f64_setting);
     }
 
     let mut md = String::new();

@@ -114,6 +114,9 @@ pub struct CompiledScene {
     /// leaves of objects they miss. Set from [`CompileOptions::object_culling`], and only when
     /// the scene has from 2 to 64 objects.
     pub object_culling: bool,
+    /// The `f64` triangles of the reference engine, only when compiled with
+    /// [`CompileOptions::reference`] (`None` otherwise: the other engines pay nothing for it).
+    pub reference: Option<soa::ReferenceGeometry>,
 
     // What shading reads (shade/, render.rs): image, camera, materials, lights, extensions.
     /// The world position of render space's origin: every position here (vertices, spheres,
@@ -204,8 +207,11 @@ pub struct CompileOptions {
     /// Everything that changes pixels: the triangle test, area-light samples, the camera.
     pub settings: Settings,
     /// Leave out the wide tree ([`CompiledScene::wide`] stays empty): only the packet engine
-    /// reads it. The renderer sets this for the scalar engine.
+    /// reads it. The renderer sets this for the scalar and reference engines.
     pub skip_wide_tree: bool,
+    /// Also compile the `f64` geometry of [`CompiledScene::reference`], which only the reference
+    /// engine ([`crate::trace::reference`]) reads. The renderer sets this for that engine.
+    pub reference: bool,
     /// Threads of the BVH build; 0 means one per core.
     pub threads: usize,
     /// The rays the render will trace, which [`BvhQuality::Auto`] picks the preset from; `None`:
@@ -375,6 +381,25 @@ impl<'a> WorldTriangles<'a> {
             }
         }
     }
+
+    /// The vertices of triangle `i` in render space as the `f64` products (before the rounding
+    /// that [`WorldTriangles::vertices`] applies).
+    fn vertices_f64(&self, i: usize) -> [[f64; 3]; 3] {
+        let desc = self.desc;
+        let (k, p) = match self.model_of(i) {
+            None => {
+                let t = &desc.triangles[i];
+                (t.transform, desc.triangle_vertices(t))
+            }
+            Some((k, j)) => {
+                let model = &desc.models[k];
+                let mesh = &desc.meshes[model.mesh as usize];
+                (model.transform, mesh.triangles[j].map(|v| mesh.positions[v as usize]))
+            }
+        };
+        let m = &self.render_from_object[k as usize];
+        p.map(|p| m.transform_point3(p.as_dvec3()).to_array())
+    }
 }
 
 /// How a transform maps an object-space `f32` point into render space, exactly as the `f64`
@@ -478,6 +503,7 @@ pub fn compile(desc: &SceneDesc, options: &CompileOptions) -> CompiledScene {
     let object_culling = options.object_culling && (2..=64).contains(&desc.objects.len());
     let tree = build_tree(desc, options, &world, &world_spheres, object_culling);
     let leaves = LeafArrays::gather(desc, &world, &world_spheres, &tree.flat, &settings);
+    let reference = options.reference.then(|| reference_geometry(&world, &tree.flat.triangle_order));
     let objects = if object_culling {
         object_bounds(desc, &world, &world_spheres, &tree.flat, &leaves.triangles)
     } else {
@@ -508,6 +534,7 @@ pub fn compile(desc: &SceneDesc, options: &CompileOptions) -> CompiledScene {
         wide_depth: tree.wide_depth,
         object_culling,
         objects,
+        reference,
         bvh_depth,
         features,
         line: leaves.line,
@@ -579,6 +606,11 @@ struct Tree {
     quality: BvhQuality,
     /// obvhs's build, flattening and widening.
     build_time: Duration,
+}
+
+/// The `f64` triangles of the reference engine, in leaf order.
+fn reference_geometry(world: &WorldTriangles, order: &[u32]) -> soa::ReferenceGeometry {
+    soa::ReferenceGeometry { triangles: order.iter().map(|&i| world.vertices_f64(i as usize)).collect() }
 }
 
 /// Builds the tree over the bounds of every triangle, then every sphere, with the preset that

@@ -153,3 +153,19 @@ impl SphereSoa {
         13 * self.len() * size_of::<f32>()
     }
 }
+
+/// What the `f64` reference engine ([`crate::trace::reference`]) reads beside the `f32` arrays,
+/// compiled only when [`CompileOptions::reference`](super::CompileOptions::reference) asks for it:
+/// the three render-space vertices of each triangle (in BVH leaf order, as [`TriangleSoa`]) as the
+/// `f64` products of the scene's composed `f64` transforms, which [`TriangleSoa`] holds rounded
+/// once. Spheres need nothing more: [`SphereSoa::exact`] is their `f64` form.
+#[derive(Clone, Debug, Default)]
+pub struct ReferenceGeometry {
+    pub triangles: Vec<[[f64; 3]; 3]>,
+}
+
+impl ReferenceGeometry {
+    pub fn bytes(&self) -> usize {
+        self.triangles.len() * size_of::<[[f64; 3]; 3]>()
+    }
+}

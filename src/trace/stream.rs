@@ -13,7 +13,7 @@
 //! - `Plain`: consecutive rays in packets of eight, each traced alone.
 
 use super::packet::{Hit8, Ray8};
-use super::{Hit, Ray, scalar, traverse, wide};
+use super::{Hit, Ray, reference, scalar, traverse, wide};
 use crate::compile::CompiledScene;
 use crate::simd::{F8, Isa, LANES};
 
@@ -24,6 +24,10 @@ pub enum Engine {
     Scalar,
     /// Eight-ray packets.
     Packet,
+    /// One ray at a time in `f64` on `f64` geometry ([`reference`]): the measure of the `f32`
+    /// engines' own error, 1.3–2.7× the time of [`Engine::Scalar`] (docs/accuracy.md). Needs a
+    /// scene compiled with [`CompileOptions::reference`](crate::compile::CompileOptions::reference).
+    Reference,
 }
 
 /// How the packet engine packs a stream (ignored by the scalar engine).
@@ -83,9 +87,10 @@ impl<'a> Tracer<'a> {
 
     /// Closest hits of `rays` into `hits` (cleared first), one per ray, in stream order.
     pub fn intersect(&mut self, rays: &[Ray], packing: Packing, hits: &mut Vec<Hit>) {
-        if self.engine == Engine::Scalar {
+        if self.engine != Engine::Packet {
+            let trace = if self.engine == Engine::Scalar { scalar::intersect } else { reference::intersect };
             hits.clear();
-            hits.extend(rays.iter().map(|r| scalar::intersect(self.scene, r)));
+            hits.extend(rays.iter().map(|r| trace(self.scene, r)));
             return;
         }
         // Every element is written below; resizing without clearing writes only new ones.
@@ -130,9 +135,10 @@ impl<'a> Tracer<'a> {
 
     /// Whether each ray is blocked, into `blocked` (cleared first), in stream order.
     pub fn occluded(&mut self, rays: &[Ray], packing: Packing, blocked: &mut Vec<bool>) {
-        if self.engine == Engine::Scalar {
+        if self.engine != Engine::Packet {
+            let trace = if self.engine == Engine::Scalar { scalar::occluded } else { reference::occluded };
             blocked.clear();
-            blocked.extend(rays.iter().map(|r| scalar::occluded(self.scene, r)));
+            blocked.extend(rays.iter().map(|r| trace(self.scene, r)));
             return;
         }
         // Every element is written below.
