@@ -22,7 +22,7 @@ pub use soa::{Intersection, SphereSoa, TriangleSoa};
 
 use crate::scene::{CameraDesc, DEFAULT_AREA_SAMPLES, LightDesc, Material, Optics, SceneDesc};
 use crate::texture::Texture;
-use glam::{Affine3A, DMat3, DMat4, DVec3, Mat3, Vec2, Vec3};
+use glam::{Affine3A, DAffine3, DMat3, DMat4, DVec3, Mat3, Vec2, Vec3};
 use obvhs::aabb::Aabb;
 use std::time::{Duration, Instant};
 
@@ -302,8 +302,9 @@ fn bounding_spheres(
 /// in leaf order) rather than keep a third copy of every vertex.
 struct WorldTriangles<'a> {
     desc: &'a SceneDesc,
-    /// `render_from_object` of each transform (world − origin, in f64).
-    render_from_object: Vec<DMat4>,
+    /// `render_from_object` of each transform (world − origin, in f64), shared with the spheres
+    /// ([`WorldSpheres`]) and the reference engine's vertices.
+    render_from_object: Vec<DAffine3>,
     /// How each transform places a point: the same result as `render_from_object` in `f64`
     /// rounded once, by the cheapest exact means.
     placement: Vec<Placement>,
@@ -315,8 +316,11 @@ struct WorldTriangles<'a> {
 
 impl<'a> WorldTriangles<'a> {
     fn new(desc: &'a SceneDesc, origin: DVec3) -> Self {
-        let render_from_object: Vec<DMat4> =
-            desc.transforms.iter().map(|m| DMat4::from_translation(-origin) * *m).collect();
+        let render_from_object: Vec<DAffine3> = desc
+            .transforms
+            .iter()
+            .map(|m| DAffine3::from_mat4(DMat4::from_translation(-origin) * *m))
+            .collect();
         let placement = render_from_object.iter().map(Placement::of).collect();
         let mut world = WorldTriangles {
             desc,
@@ -408,12 +412,12 @@ enum Placement {
     Identity,
     /// A translation by an `f32` vector: `p + t` in `f32` is correctly rounded, as `f64` would be.
     Translate(Vec3),
-    General(glam::DAffine3),
+    General(DAffine3),
 }
 
 impl Placement {
-    fn of(m: &DMat4) -> Placement {
-        let affine = glam::DAffine3::from_mat4(*m);
+    fn of(affine: &DAffine3) -> Placement {
+        let affine = *affine;
         let t = affine.translation;
         if affine.matrix3 != DMat3::IDENTITY {
             Placement::General(affine)
@@ -572,10 +576,9 @@ impl WorldSpheres {
         let mut unit_maps = Vec::with_capacity(desc.spheres.len());
         let mut bounds = Vec::with_capacity(desc.spheres.len());
         for s in &desc.spheres {
-            let m = glam::DAffine3::from_mat4(world.render_from_object[s.transform as usize]);
-            let world_from_unit = m
-                * glam::DAffine3::from_translation(s.center.as_dvec3())
-                * glam::DAffine3::from_scale(glam::DVec3::splat(f64::from(s.radius)));
+            let world_from_unit = world.render_from_object[s.transform as usize]
+                * DAffine3::from_translation(s.center.as_dvec3())
+                * DAffine3::from_scale(DVec3::splat(f64::from(s.radius)));
             let lin = world_from_unit.matrix3;
             let half = glam::DVec3::new(lin.row(0).length(), lin.row(1).length(), lin.row(2).length());
             let centre = world_from_unit.translation;
