@@ -151,9 +151,11 @@ fn closed(r: &Ray) -> (f32, f32) {
     (r.t_min.next_up(), t_max)
 }
 
+/// The arguments of an N-wide Embree call: valid lanes, origins, directions, `tnear`, `tfar`.
+type Soa<const N: usize> = ([bool; N], [[f32; N]; 3], [[f32; N]; 3], [f32; N], [f32; N]);
+
 /// Up to `N` rays as the SoA arrays of an N-wide call, the missing lanes invalid.
-#[allow(clippy::type_complexity)]
-fn soa<const N: usize>(rays: &[Ray]) -> ([bool; N], [[f32; N]; 3], [[f32; N]; 3], [f32; N], [f32; N]) {
+fn soa<const N: usize>(rays: &[Ray]) -> Soa<N> {
     let mut valid = [false; N];
     let mut org = [[0.0; N]; 3];
     let mut dir = [[0.0; N]; 3];
@@ -230,30 +232,54 @@ impl EmbreeTracer<'_> {
                 }
             }
             BenchEngine::Embree8 { coherent } | BenchEngine::EmbreeOther { wide: 8, coherent, .. } => {
-                for chunk in rays.chunks(8) {
-                    let (valid, org, dir, t_min, t_max) = soa::<8>(chunk);
-                    if kind.any_hit() {
-                        let b = scene.occluded8(&valid, &org, &dir, &t_min, &t_max, coherent);
-                        blocked.extend_from_slice(&b[..chunk.len()]);
-                    } else {
-                        let h = scene.intersect8(&valid, &org, &dir, &t_min, &t_max, coherent);
-                        hits.extend_from_slice(&h[..chunk.len()]);
-                    }
-                }
+                trace_wide::<8>(
+                    kind,
+                    rays,
+                    hits,
+                    blocked,
+                    |(valid, org, dir, t_min, t_max)| {
+                        scene.occluded8(valid, org, dir, t_min, t_max, coherent)
+                    },
+                    |(valid, org, dir, t_min, t_max)| {
+                        scene.intersect8(valid, org, dir, t_min, t_max, coherent)
+                    },
+                );
             }
             BenchEngine::Embree16 { coherent } | BenchEngine::EmbreeOther { coherent, .. } => {
-                for chunk in rays.chunks(16) {
-                    let (valid, org, dir, t_min, t_max) = soa::<16>(chunk);
-                    if kind.any_hit() {
-                        let b = scene.occluded16(&valid, &org, &dir, &t_min, &t_max, coherent);
-                        blocked.extend_from_slice(&b[..chunk.len()]);
-                    } else {
-                        let h = scene.intersect16(&valid, &org, &dir, &t_min, &t_max, coherent);
-                        hits.extend_from_slice(&h[..chunk.len()]);
-                    }
-                }
+                trace_wide::<16>(
+                    kind,
+                    rays,
+                    hits,
+                    blocked,
+                    |(valid, org, dir, t_min, t_max)| {
+                        scene.occluded16(valid, org, dir, t_min, t_max, coherent)
+                    },
+                    |(valid, org, dir, t_min, t_max)| {
+                        scene.intersect16(valid, org, dir, t_min, t_max, coherent)
+                    },
+                );
             }
             _ => unreachable!("not an Embree engine"),
+        }
+    }
+}
+
+/// Traces `rays` in chunks of `N` through an N-wide Embree call: `occluded` for shadow rays,
+/// appending to `blocked`, or `intersect` for the others, appending to `hits`.
+fn trace_wide<const N: usize>(
+    kind: Kind,
+    rays: &[Ray],
+    hits: &mut Vec<Option<(u32, f32)>>,
+    blocked: &mut Vec<bool>,
+    occluded: impl Fn(&Soa<N>) -> [bool; N],
+    intersect: impl Fn(&Soa<N>) -> [Option<(u32, f32)>; N],
+) {
+    for chunk in rays.chunks(N) {
+        let packet = soa::<N>(chunk);
+        if kind.any_hit() {
+            blocked.extend_from_slice(&occluded(&packet)[..chunk.len()]);
+        } else {
+            hits.extend_from_slice(&intersect(&packet)[..chunk.len()]);
         }
     }
 }

@@ -71,14 +71,7 @@ impl CompiledScene {
                 }
             }
         }
-        if let Some(i) = seen.iter().position(|s| !s) {
-            return Err(format!("node {i} is not reachable from the root"));
-        }
-        cover.complete("leaf")?;
-        if depth != self.bvh_depth {
-            return Err(format!("depth {depth}, recorded as {}", self.bvh_depth));
-        }
-        Ok(())
+        after_walk(&BINARY, &seen, &cover, depth, self.bvh_depth)
     }
 
     fn validate_wide(&self) -> Result<(), String> {
@@ -116,15 +109,38 @@ impl CompiledScene {
                 }
             }
         }
-        if let Some(i) = wide_seen.iter().position(|s| !s) {
-            return Err(format!("wide node {i} is not reachable from the root"));
-        }
-        cover.complete("wide lane")?;
-        if depth != self.wide_depth {
-            return Err(format!("wide depth {depth}, recorded as {}", self.wide_depth));
-        }
-        Ok(())
+        after_walk(&WIDE, &wide_seen, &cover, depth, self.wide_depth)
     }
+}
+
+/// How errors name the parts of one tree.
+struct Names {
+    node: &'static str,
+    /// What claims primitives: a leaf node, or a leaf lane of a wide node.
+    leaf: &'static str,
+    depth: &'static str,
+}
+
+const BINARY: Names = Names { node: "node", leaf: "leaf", depth: "depth" };
+const WIDE: Names = Names { node: "wide node", leaf: "wide lane", depth: "wide depth" };
+
+/// The checks after a walk of one tree from its root: every node reached (`seen`), every
+/// primitive claimed (`cover`), and the depth found as recorded.
+fn after_walk(
+    names: &Names,
+    seen: &[bool],
+    cover: &Coverage,
+    depth: usize,
+    recorded: usize,
+) -> Result<(), String> {
+    if let Some(i) = seen.iter().position(|s| !s) {
+        return Err(format!("{} {i} is not reachable from the root", names.node));
+    }
+    cover.complete(names.leaf)?;
+    if depth != recorded {
+        return Err(format!("{} {depth}, recorded as {recorded}", names.depth));
+    }
+    Ok(())
 }
 
 /// The primitives the leaves of one tree have claimed so far, for "every primitive exactly once".
