@@ -7,12 +7,10 @@
 //! the serial reader always has. So the stateful commands are applied in file order, and every
 //! error and its line come out as a serial read gives them.
 //!
-//! Numbers: a decimal with at most 7 significant digits and at most 10 after the point (what
-//! mesh exporters write) is `m / 10^k` with `m` and `10^k` exact in `f32`, so one correctly
-//! rounded division gives the correctly rounded value (Clinger, "How to read floating point
-//! numbers accurately", PLDI 1990, the fast path). Any other number is read by the standard
-//! library's `str::parse` (Eisel–Lemire, Lemire, "Number parsing at a gigabyte per second",
-//! SPE 2021), which is also correctly rounded: both halves agree on every number.
+//! Numbers are read from the bytes by fast-float2 (Clinger's exact fast path, then Eisel–Lemire:
+//! Lemire, "Number parsing at a gigabyte per second", SPE 2021), which accepts the grammar of
+//! the standard library's `str::parse` and rounds correctly as it does, so the two halves agree
+//! on every number (tested below against `str::parse`).
 
 use glam::Vec3;
 
@@ -338,44 +336,12 @@ fn indices(bytes: &[u8], at: usize) -> Option<([u32; 3], usize)> {
     Some((out, line_done(bytes, i)?))
 }
 
-/// Exact powers of ten in `f32` (up to 10^10: 5^10 < 2^24).
-const POW10: [f32; 11] = [1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9, 1e10];
-
 /// A token as `str::parse::<f32>` reads it, if finite; `None` if that fails or is not finite.
+/// fast-float2 reads the same grammar and rounds the same way as the standard library, from
+/// bytes, so a token needs no UTF-8 check.
 #[inline]
 pub(super) fn float(t: &[u8]) -> Option<f32> {
-    let (negative, digits) = match t.first() {
-        Some(b'-') => (true, &t[1..]),
-        Some(b'+') => (false, &t[1..]),
-        _ => (false, t),
-    };
-    // Fast path: [digits][.digits], 19 digits at most so that the mantissa fits u64.
-    let mut mantissa = 0u64;
-    let mut count = 0usize;
-    let mut point = None;
-    for (i, &b) in digits.iter().enumerate() {
-        match b {
-            b'0'..=b'9' => {
-                // Past 19 digits it wraps, and the count sends the token to the slow path.
-                mantissa = mantissa.wrapping_mul(10).wrapping_add(u64::from(b - b'0'));
-                count += 1;
-            }
-            b'.' if point.is_none() => point = Some(i),
-            _ => return float_slow(t),
-        }
-    }
-    let after = point.map_or(0, |p| digits.len() - p - 1);
-    if count == 0 || count > 19 || mantissa > 1 << 24 || after >= POW10.len() {
-        return float_slow(t);
-    }
-    // Both exact in f32, so the quotient is the correctly rounded value.
-    let v = mantissa as f32 / POW10[after];
-    Some(if negative { -v } else { v })
-}
-
-#[cold]
-fn float_slow(t: &[u8]) -> Option<f32> {
-    std::str::from_utf8(t).ok()?.parse::<f32>().ok().filter(|v| v.is_finite())
+    fast_float2::parse::<f32, _>(t).ok().filter(|v| v.is_finite())
 }
 
 /// A token as `str::parse::<u32>` reads it.
@@ -469,7 +435,7 @@ mod tests {
     }
 
     #[test]
-    fn the_fast_number_path_reads_what_the_standard_library_reads() {
+    fn numbers_are_read_as_the_standard_library_reads_them() {
         // Decimals of every shape around the fast path's limits, both signs.
         let mut tokens: Vec<String> = Vec::new();
         let mut x = 0x2545_f491_4f6c_dd1du64;
@@ -502,6 +468,15 @@ mod tests {
                 "+.5",
                 "5.",
                 "1.2.3",
+                "1e39",
+                "1e-46",
+                "inf",
+                "-infinity",
+                "NaN",
+                "0x10",
+                "1_0",
+                "1e",
+                "+-1",
             ]
             .map(str::to_string),
         );
