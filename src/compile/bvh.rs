@@ -155,19 +155,25 @@ pub struct Flattened {
     pub sphere_order: Vec<u32>,
 }
 
-/// Builds a BVH over `bounds`: `n_tri` triangles followed by spheres. `objects` gives the object
-/// of each primitive in the same order, or is empty when leaves need not be split by object.
-/// Pre-splitting is not used: every primitive is in exactly one leaf. The obvhs build runs on
-/// `threads` threads (0: one per core).
+/// Builds a BVH over `count` primitives, `n_tri` triangles followed by spheres, primitive `i`
+/// bounded by `bound(i)`. `objects` gives the object of each primitive in the same order, or is
+/// empty when leaves need not be split by object. Pre-splitting is not used: every primitive is
+/// in exactly one leaf. The build runs on `threads` threads (0: one per core).
+///
+/// The boxes are computed on those threads, handed to obvhs as its leaves and freed before its
+/// build makes its big arrays, then computed again for our leaves: they would be 32 of the
+/// build's 180 bytes per primitive at its peak (peak RSS 214 → 183 MB on 969k triangles).
 pub fn build(
-    bounds: &[Aabb],
+    count: usize,
+    bound: &(dyn Fn(usize) -> Aabb + Sync),
     n_tri: usize,
     objects: &[u32],
     quality: BvhQuality,
     threads: usize,
 ) -> Flattened {
-    assert!(objects.is_empty() || objects.len() == bounds.len(), "one object per primitive, or none");
-    if bounds.is_empty() {
+    use rayon::prelude::*;
+    assert!(objects.is_empty() || objects.len() == count, "one object per primitive, or none");
+    if count == 0 {
         let empty = Aabb::INVALID;
         return Flattened {
             nodes: vec![Node::new(&empty, 0, TRIANGLES, 0)],
@@ -177,21 +183,36 @@ pub fn build(
     }
     let mut params = quality.params();
     params.pre_split = false;
-    // Large groups of primitives with one centroid are built over as one box each.
-    let units = Units::coincident(bounds);
-    let build = || build_bvh2(units.as_ref().map_or(bounds, |u| &u.bounds), params);
     // obvhs builds on the rayon pool it runs in: one of `threads` workers for this build. When
     // no thread can be started, the calling thread is the pool's one worker.
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .thread_name(|i| format!("rt-build-{i}"))
         .build()
-        .or_else(|_| rayon::ThreadPoolBuilder::new().num_threads(1).use_current_thread().build());
-    let bvh2 = match pool {
-        Ok(pool) => pool.install(build),
-        Err(_) => build(),
+        .or_else(|_| rayon::ThreadPoolBuilder::new().num_threads(1).use_current_thread().build())
+        .ok();
+    let bounds = || -> Vec<Aabb> { (0..count).into_par_iter().map(bound).collect() };
+    let bounds = install(pool.as_ref(), bounds);
+    // Large groups of primitives with one centroid are built over as one box each.
+    let mut units = Units::coincident(&bounds);
+    let boxes = match units.as_mut() {
+        Some(units) => {
+            drop(bounds);
+            std::mem::take(&mut units.bounds)
+        }
+        None => bounds,
     };
-    flatten(&bvh2, units.as_ref(), bounds, objects, n_tri)
+    let bvh2 = install(pool.as_ref(), move || build_bvh2(boxes, params));
+    let bounds = install(pool.as_ref(), || -> Vec<Aabb> { (0..count).into_par_iter().map(bound).collect() });
+    flatten(&bvh2, units.as_ref(), &bounds, objects, n_tri)
+}
+
+/// Runs `f` on `pool`, or on the calling thread without one.
+fn install<R: Send>(pool: Option<&rayon::ThreadPool>, f: impl FnOnce() -> R + Send) -> R {
+    match pool {
+        Some(pool) => pool.install(f),
+        None => f(),
+    }
 }
 
 /// Groups of more primitives than this with exactly one centroid are handed to obvhs as one box.
@@ -291,17 +312,45 @@ impl Units {
 }
 
 /// obvhs's own sequence (`bvh2::builder::build_bvh2`): PLOC over Morton-sorted boxes,
-/// reinsertion, leaf collapse, reinsertion again.
-fn build_bvh2(bounds: &[Aabb], params: BvhBuildParams) -> Bvh2 {
-    use obvhs::bvh2::{leaf_collapser::collapse, reinsertion::ReinsertionOptimizer};
-    let n = bounds.len();
-    let mut bvh2 = obvhs::ploc::PlocBuilder::with_capacity(n).build(
-        params.ploc_search_distance,
-        bounds,
-        (0..n as u32).collect(),
-        params.sort_precision,
-        params.search_depth_threshold,
-    );
+/// reinsertion, leaf collapse, reinsertion again. The leaves are made here from `boxes`, as
+/// `PlocBuilder::build` makes them, so that `boxes` is freed before the build's arrays exist.
+fn build_bvh2(boxes: Vec<Aabb>, params: BvhBuildParams) -> Bvh2 {
+    use obvhs::bvh2::{leaf_collapser::collapse, node::Bvh2Node, reinsertion::ReinsertionOptimizer};
+    use obvhs::ploc::{PlocBuilder, PlocSearchDistance};
+    use rayon::prelude::*;
+    let n = boxes.len();
+    // The union is exact in any order, so it is the total box obvhs would compute.
+    let total = boxes.par_iter().fold(Aabb::empty, |t, b| t.union(b)).reduce(Aabb::empty, |a, b| a.union(&b));
+    // Zeroed allocations, as obvhs makes them: pages the build never writes are never touched.
+    let mut builder = PlocBuilder::with_capacity(n);
+    builder.current_nodes.par_iter_mut().zip(boxes.par_iter()).enumerate().for_each(|(i, (node, b))| {
+        *node = Bvh2Node::new(*b, 1, i as u32);
+    });
+    drop(boxes);
+    let mut bvh2 = Bvh2::zeroed(n);
+    bvh2.reset_for_reuse(n, Some((0..n as u32).collect()));
+    let (precision, threshold) = (params.sort_precision, params.search_depth_threshold);
+    match params.ploc_search_distance {
+        PlocSearchDistance::Minimum => {
+            builder.build_ploc_from_leaves::<1, false>(&mut bvh2, total, precision, threshold)
+        }
+        PlocSearchDistance::VeryLow => {
+            builder.build_ploc_from_leaves::<2, false>(&mut bvh2, total, precision, threshold)
+        }
+        PlocSearchDistance::Low => {
+            builder.build_ploc_from_leaves::<6, false>(&mut bvh2, total, precision, threshold)
+        }
+        PlocSearchDistance::Medium => {
+            builder.build_ploc_from_leaves::<14, false>(&mut bvh2, total, precision, threshold)
+        }
+        PlocSearchDistance::High => {
+            builder.build_ploc_from_leaves::<24, false>(&mut bvh2, total, precision, threshold)
+        }
+        PlocSearchDistance::VeryHigh => {
+            builder.build_ploc_from_leaves::<32, false>(&mut bvh2, total, precision, threshold)
+        }
+    }
+    drop(builder);
     let mut reinsertion = ReinsertionOptimizer::default();
     reinsertion.run(&mut bvh2, params.reinsertion_batch_ratio, None);
     collapse(&mut bvh2, params.max_prims_per_leaf.clamp(1, 255), params.collapse_traversal_cost);

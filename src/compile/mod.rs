@@ -627,22 +627,23 @@ fn build_tree(
     object_culling: bool,
 ) -> Tree {
     let n_tri = world.len();
-    let mut bounds = Vec::with_capacity(n_tri + spheres.bounds.len());
-    bounds.extend((0..n_tri).map(|i| Aabb::from_points(&world.vertices(i).map(Into::into))));
-    bounds.extend_from_slice(&spheres.bounds);
-    let leaf_objects: Vec<u32> = if object_culling {
-        (0..bounds.len()).map(|i| object_of(desc, world, i)).collect()
-    } else {
-        Vec::new()
+    let count = n_tri + spheres.bounds.len();
+    let bound = |i: usize| {
+        if i < n_tri {
+            Aabb::from_points(&world.vertices(i).map(Into::into))
+        } else {
+            spheres.bounds[i - n_tri]
+        }
     };
+    let leaf_objects: Vec<u32> =
+        if object_culling { (0..count).map(|i| object_of(desc, world, i)).collect() } else { Vec::new() };
 
     let rays = options.expected_rays.unwrap_or_else(|| {
         expected_rays(desc, &options.settings, u64::from(desc.width) * u64::from(desc.height))
     });
-    let quality = options.bvh_quality.resolve(rays, bounds.len());
+    let quality = options.bvh_quality.resolve(rays, count);
     let bvh_start = Instant::now();
-    let flat = bvh::build(&bounds, n_tri, &leaf_objects, quality, options.threads);
-    drop(bounds);
+    let flat = bvh::build(count, &bound, n_tri, &leaf_objects, quality, options.threads);
     let (wide, wide_depth) = if options.skip_wide_tree { (Vec::new(), 0) } else { bvh::widen(&flat.nodes) };
     Tree { flat, wide, wide_depth, quality, build_time: bvh_start.elapsed() }
 }
