@@ -830,29 +830,7 @@ pub fn render_file(
         None => None,
     };
     // Every name is checked before any work.
-    let outputs: Vec<PathBuf> = cameras
-        .iter()
-        .map(|(n, _)| {
-            let all = options.camera == CameraChoice::All;
-            let full = match n {
-                Some(n) if all => camera_file_name(&full_output, *n),
-                _ => full_output.clone(),
-            };
-            match (options.part, override_output) {
-                (Some(p), None) => p.file_name(&full),
-                (Some(p), Some(_)) if all => p.file_name(&full),
-                _ => full,
-            }
-        })
-        .collect();
-    for output in &outputs {
-        check_output_folder(output)?;
-        if part.is_some() {
-            image_io::check_partial_name(output)?;
-        } else {
-            image_io::format_for(output)?;
-        }
-    }
+    let outputs = output_paths(&cameras, &full_output, override_output, options)?;
     // The folder is opened once, now; every image of the run is written relative to it.
     let dir = output_dir(&desc, override_output, &full_output)?;
     for output in &outputs {
@@ -883,26 +861,7 @@ pub fn render_file(
     drop(desc);
     let peak_rss_compile = crate::util::rss::peak();
     let trace_bytes = scene.trace_bytes() as u64;
-    let rays = shadow_rays_per_point(&scene);
-    if tile_size_for(&scene).is_none() {
-        return Err(RenderError::TooManySamples {
-            scene: scene_path.to_path_buf(),
-            rays,
-            lights: scene.lights.len(),
-            samples: scene.area_samples,
-            bytes: rays.saturating_mul(SHADOW_RAY_BYTES),
-            lines: samples_at.clone(),
-        });
-    }
-    if rays >= crate::shade::MAX_RAYS_PER_PIXEL {
-        return Err(RenderError::TooManyRays {
-            scene: scene_path.to_path_buf(),
-            rays,
-            lights: scene.lights.len(),
-            samples: scene.area_samples,
-            lines: samples_at.clone(),
-        });
-    }
+    check_shadow_rays(&scene, scene_path, &samples_at)?;
     let mut summaries = Vec::with_capacity(cameras.len());
     for (index, (&(camera_number, camera), output)) in cameras.iter().zip(outputs).enumerate() {
         if index > 0 {
@@ -919,23 +878,7 @@ pub fn render_file(
             }
         };
         let written = Instant::now();
-        match part {
-            Some(region) => {
-                let rgb = image_io::to_rgb8(&rendered.pixels);
-                let info = image_io::PartInfo {
-                    version: image_io::PARTIAL_VERSION,
-                    width: scene.width,
-                    height: scene.height,
-                    region,
-                    settings: scene.settings,
-                    inputs: inputs.clone(),
-                };
-                image_io::write_partial_in(&dir, &output, &info, &rgb)?
-            }
-            None => {
-                image_io::write_image_in(&dir, &output, rendered.width, rendered.height, &rendered.pixels)?
-            }
-        }
+        write_rendered(&dir, &output, &scene, part, &inputs, &rendered)?;
         let memory = Memory {
             peak_rss_parse,
             peak_rss_compile,
@@ -971,6 +914,94 @@ pub fn render_file(
         });
     }
     Ok(summaries)
+}
+
+/// The image file of each camera the run renders: the scene's (or `-o`'s) name, a camera's
+/// number with `--all-cameras`, a part's name with `--tile`/`--crop`; each checked (folder,
+/// extension) before any work.
+fn output_paths(
+    cameras: &[(Option<u32>, CameraDesc)],
+    full_output: &Path,
+    override_output: Option<&Path>,
+    options: &RenderOptions,
+) -> Result<Vec<PathBuf>, RenderError> {
+    let all = options.camera == CameraChoice::All;
+    let outputs: Vec<PathBuf> = cameras
+        .iter()
+        .map(|(n, _)| {
+            let full = match n {
+                Some(n) if all => camera_file_name(full_output, *n),
+                _ => full_output.to_path_buf(),
+            };
+            match (options.part, override_output) {
+                (Some(p), None) => p.file_name(&full),
+                (Some(p), Some(_)) if all => p.file_name(&full),
+                _ => full,
+            }
+        })
+        .collect();
+    for output in &outputs {
+        check_output_folder(output)?;
+        if options.part.is_some() {
+            image_io::check_partial_name(output)?;
+        } else {
+            image_io::format_for(output)?;
+        }
+    }
+    Ok(outputs)
+}
+
+/// Refuses a scene whose shading points would each queue more shadow rays than a tile's
+/// buffers or a pixel's ray cap allow, naming the lines that set the samples.
+fn check_shadow_rays(scene: &CompiledScene, scene_path: &Path, samples_at: &str) -> Result<(), RenderError> {
+    let rays = shadow_rays_per_point(scene);
+    if tile_size_for(scene).is_none() {
+        return Err(RenderError::TooManySamples {
+            scene: scene_path.to_path_buf(),
+            rays,
+            lights: scene.lights.len(),
+            samples: scene.area_samples,
+            bytes: rays.saturating_mul(SHADOW_RAY_BYTES),
+            lines: samples_at.to_string(),
+        });
+    }
+    if rays >= crate::shade::MAX_RAYS_PER_PIXEL {
+        return Err(RenderError::TooManyRays {
+            scene: scene_path.to_path_buf(),
+            rays,
+            lights: scene.lights.len(),
+            samples: scene.area_samples,
+            lines: samples_at.to_string(),
+        });
+    }
+    Ok(())
+}
+
+/// Writes one camera's render: the whole image, or a part with what `rt merge` checks.
+fn write_rendered(
+    dir: &OutputDir,
+    output: &Path,
+    scene: &CompiledScene,
+    part: Option<PixelRect>,
+    inputs: &[crate::scene::InputFile],
+    rendered: &Rendered,
+) -> Result<(), RenderError> {
+    match part {
+        Some(region) => {
+            let rgb = image_io::to_rgb8(&rendered.pixels);
+            let info = image_io::PartInfo {
+                version: image_io::PARTIAL_VERSION,
+                width: scene.width,
+                height: scene.height,
+                region,
+                settings: scene.settings,
+                inputs: inputs.to_vec(),
+            };
+            image_io::write_partial_in(dir, output, &info, &rgb)?
+        }
+        None => image_io::write_image_in(dir, output, rendered.width, rendered.height, &rendered.pixels)?,
+    }
+    Ok(())
 }
 
 /// The lines that make ray trees large: `maxdepth`, the first translucent and the first
