@@ -313,24 +313,28 @@ fn line_done(bytes: &[u8], at: usize) -> Option<usize> {
 /// Exactly `N` finite numbers after the command ending at `at`, with the line's end.
 #[inline]
 fn floats<const N: usize>(bytes: &[u8], at: usize) -> Option<([f32; N], usize)> {
-    let mut out = [0.0; N];
-    let mut i = at;
-    for v in &mut out {
-        let (t, next) = token(bytes, i)?;
-        *v = float(t)?;
-        i = next;
-    }
-    Some((out, line_done(bytes, i)?))
+    tokens(bytes, at, float)
 }
 
 /// Exactly three indices that fit `u32` after the command ending at `at`, with the line's end.
 #[inline]
 fn indices(bytes: &[u8], at: usize) -> Option<([u32; 3], usize)> {
-    let mut out = [0; 3];
+    tokens(bytes, at, index)
+}
+
+/// Exactly `N` tokens that `read` accepts after the command ending at `at`, and nothing else
+/// on the line; with the line's end.
+#[inline]
+fn tokens<T: Copy + Default, const N: usize>(
+    bytes: &[u8],
+    at: usize,
+    read: impl Fn(&[u8]) -> Option<T>,
+) -> Option<([T; N], usize)> {
+    let mut out = [T::default(); N];
     let mut i = at;
     for v in &mut out {
         let (t, next) = token(bytes, i)?;
-        *v = index(t)?;
+        *v = read(t)?;
         i = next;
     }
     Some((out, line_done(bytes, i)?))
