@@ -399,6 +399,7 @@ impl From<&RenderArgs> for rt::render::RenderOptions {
                     area_sampling: args.area_sampling.into(),
                     camera: None,
                     spp: args.spp,
+                    reference: args.engine == EngineArg::Reference,
                 },
                 ..rt::compile::CompileOptions::default()
             },

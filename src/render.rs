@@ -794,7 +794,10 @@ pub fn compile_for_engine(compile: CompileOptions, options: &RenderOptions) -> C
     CompileOptions {
         threads: options.threads,
         skip_wide_tree: options.engine != Engine::Packet,
-        reference: options.engine == Engine::Reference,
+        settings: crate::compile::Settings {
+            reference: options.engine == Engine::Reference,
+            ..compile.settings
+        },
         ..compile
     }
 }

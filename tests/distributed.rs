@@ -165,6 +165,8 @@ fn merge_refuses_parts_of_other_pixel_settings_or_input_files_and_says_which() {
     );
     refused(&merge_with_band_2(&["--area-samples", "5"]), "setting area_samples is 5, not the scene's own");
     refused(&merge_with_band_2(&["--spp", "4"]), "setting spp is 4, not 1");
+    // The f64 reference engine's image differs from the f32 engines' in the last bits.
+    refused(&merge_with_band_2(&["--engine", "reference"]), "setting reference is true, not false");
     refused(
         &merge_with_band_2(&["--view", "0 0 7 0 0 0 0 1 0 40"]),
         "setting camera is {\"center\":[0.0,0.0,0.0],\"eye\":[0.0,0.0,7.0],\"fovy_deg\":40.0,\"up\":[0.0,1.0,0.0]}, not the scene's own",

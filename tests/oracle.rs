@@ -401,7 +401,10 @@ fn the_f64_reference_agrees_with_the_f32_oracle() {
         let desc = parse(&scene_text(name), "test.test");
         let scene = rt::compile::compile(
             &desc,
-            &rt::compile::CompileOptions { reference: true, ..Default::default() },
+            &rt::compile::CompileOptions {
+                settings: rt::compile::Settings { reference: true, ..Default::default() },
+                ..Default::default()
+            },
         );
         // The f64 vertices round to the f32 arrays exactly: the same geometry, unrounded.
         let geometry = scene.reference.as_ref().expect("compiled with the reference");

@@ -108,7 +108,13 @@ fn the_reference_engine_renders_what_the_f32_engines_render() {
         let mut desc = parse(&scene_text(name), "test.test");
         (desc.width, desc.height) = (desc.width / 2, desc.height / 2);
         let f32_scene = compile(&desc, &CompileOptions::default());
-        let f64_scene = compile(&desc, &CompileOptions { reference: true, ..CompileOptions::default() });
+        let f64_scene = compile(
+            &desc,
+            &rt::compile::CompileOptions {
+                settings: rt::compile::Settings { reference: true, ..Default::default() },
+                ..Default::default()
+            },
+        );
         assert!(f32_scene.reference.is_none(), "{name}: f64 geometry compiled without being asked for");
         let packet = render_rgb8(&f32_scene, Engine::Packet, 2);
         let reference = render_rgb8(&f64_scene, Engine::Reference, 2);

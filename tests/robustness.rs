@@ -811,7 +811,13 @@ fn rt_diff_reports_every_measure_and_writes_a_heatmap() {
 /// [`bare`], also compiled with the `f64` geometry of the reference engine.
 fn bare_with_reference(body: &str) -> CompiledScene {
     let text = header(Vec3::new(0.0, 0.0, 5.0), Vec3::ZERO, 45.0, (16, 16)) + body;
-    compile(&parse(&text, "reference.test"), &CompileOptions { reference: true, ..CompileOptions::default() })
+    compile(
+        &parse(&text, "reference.test"),
+        &rt::compile::CompileOptions {
+            settings: rt::compile::Settings { reference: true, ..Default::default() },
+            ..Default::default()
+        },
+    )
 }
 
 /// The `f32` oracle's and the `f64` reference's `t` for `ray` (`None`: a miss).

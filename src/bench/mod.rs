@@ -175,7 +175,6 @@ fn compile_for_bench(desc: &crate::scene::SceneDesc, options: &BenchOptions) -> 
             settings: crate::compile::Settings { intersection: options.intersection, ..Default::default() },
             // Every engine is measured: the packet engine reads the wide tree.
             skip_wide_tree: false,
-            reference: false,
             threads: options.threads.max(1),
             expected_rays: None,
         },

@@ -115,7 +115,7 @@ pub struct CompiledScene {
     /// the scene has from 2 to 64 objects.
     pub object_culling: bool,
     /// The `f64` triangles of the reference engine, only when compiled with
-    /// [`CompileOptions::reference`] (`None` otherwise: the other engines pay nothing for it).
+    /// [`Settings::reference`] (`None` otherwise: the other engines pay nothing for it).
     pub reference: Option<soa::ReferenceGeometry>,
 
     // What shading reads (shade/, render.rs): image, camera, materials, lights, extensions.
@@ -209,9 +209,6 @@ pub struct CompileOptions {
     /// Leave out the wide tree ([`CompiledScene::wide`] stays empty): only the packet engine
     /// reads it. The renderer sets this for the scalar and reference engines.
     pub skip_wide_tree: bool,
-    /// Also compile the `f64` geometry of [`CompiledScene::reference`], which only the reference
-    /// engine ([`crate::trace::reference`]) reads. The renderer sets this for that engine.
-    pub reference: bool,
     /// Threads of the BVH build; 0 means one per core.
     pub threads: usize,
     /// The rays the render will trace, which [`BvhQuality::Auto`] picks the preset from; `None`:
@@ -507,7 +504,7 @@ pub fn compile(desc: &SceneDesc, options: &CompileOptions) -> CompiledScene {
     let object_culling = options.object_culling && (2..=64).contains(&desc.objects.len());
     let tree = build_tree(desc, options, &world, &world_spheres, object_culling);
     let leaves = LeafArrays::gather(desc, &world, &world_spheres, &tree.flat, &settings);
-    let reference = options.reference.then(|| reference_geometry(&world, &tree.flat.triangle_order));
+    let reference = settings.reference.then(|| reference_geometry(&world, &tree.flat.triangle_order));
     let objects = if object_culling {
         object_bounds(desc, &world, &world_spheres, &tree.flat, &leaves.triangles)
     } else {

@@ -1,8 +1,9 @@
 //! The one owner of every setting that changes pixels.
 //!
 //! [`Settings`] holds what a run chooses beyond the scene file (`--intersection`,
-//! `--area-samples`, `--area-sampling`, `--camera`/`--view`, `--spp`), and nothing that leaves pixels as they are (threads,
-//! engine, packing, BVH quality, object culling, tile size: tests/render.rs checks that images
+//! `--area-samples`, `--area-sampling`, `--camera`/`--view`, `--spp`, and whether `--engine
+//! reference` traces in `f64`), and nothing that leaves pixels as they are (threads, the `f32`
+//! engines, packing, BVH quality, object culling, tile size: tests/render.rs checks that images
 //! are bit-identical across those). [`compile`](super::compile) takes it; a partial image records
 //! it beside the digest of every file the scene read ([`crate::scene::InputFile`]), so that
 //! `rt merge` refuses parts that differ in any of them and says which. A new pixel-changing option
@@ -47,6 +48,12 @@ pub struct Settings {
     /// Samples per pixel (`--spp`), at least 1; 1 traces through pixel centres (the course's
     /// image). Read by the renderer, not by compile.
     pub spp: u32,
+    /// Traced in `f64` by the reference engine (`--engine reference`), whose images differ from
+    /// the `f32` engines' in the last bits; compile then also builds
+    /// [`CompiledScene::reference`](super::CompiledScene::reference). Missing in a part written
+    /// before the engine existed: `f32`, what those parts used.
+    #[serde(default)]
+    pub reference: bool,
 }
 
 impl Default for Settings {
@@ -57,6 +64,7 @@ impl Default for Settings {
             area_sampling: AreaSampling::Fixed,
             camera: None,
             spp: 1,
+            reference: false,
         }
     }
 }

@@ -155,7 +155,7 @@ impl SphereSoa {
 }
 
 /// What the `f64` reference engine ([`crate::trace::reference`]) reads beside the `f32` arrays,
-/// compiled only when [`CompileOptions::reference`](super::CompileOptions::reference) asks for it:
+/// compiled only when [`Settings::reference`](super::Settings::reference) asks for it:
 /// the three render-space vertices of each triangle (in BVH leaf order, as [`TriangleSoa`]) as the
 /// `f64` products of the scene's composed `f64` transforms, which [`TriangleSoa`] holds rounded
 /// once. Spheres need nothing more: [`SphereSoa::exact`] is their `f64` form.

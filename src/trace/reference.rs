@@ -17,7 +17,7 @@
 //! ([`super::stream::Engine::Reference`]): its secondary rays are still made in `f32` from these
 //! hits, so an image measures the error of the `f32` intersection tests and geometry, not of the
 //! shading. It needs a scene compiled with
-//! [`CompileOptions::reference`](crate::compile::CompileOptions::reference).
+//! [`Settings::reference`](crate::compile::Settings::reference).
 
 use super::{Hit, Ray};
 use crate::compile::soa::{ReferenceGeometry, SphereExact};
@@ -75,10 +75,7 @@ impl DHit {
 const FAR_SCALE: f64 = 1.0 + 1.0 / (1u64 << 40) as f64;
 
 fn reference(scene: &CompiledScene) -> &ReferenceGeometry {
-    scene
-        .reference
-        .as_ref()
-        .expect("the reference engine needs a scene compiled with CompileOptions::reference")
+    scene.reference.as_ref().expect("the reference engine needs a scene compiled with Settings::reference")
 }
 
 /// Entry distance into the node's box widened by one `f32` step, if within `[t_min, t_max]`.

@@ -26,7 +26,7 @@ pub enum Engine {
     Packet,
     /// One ray at a time in `f64` on `f64` geometry ([`reference`]): the measure of the `f32`
     /// engines' own error, 1.3–2.7× the time of [`Engine::Scalar`] (docs/accuracy.md). Needs a
-    /// scene compiled with [`CompileOptions::reference`](crate::compile::CompileOptions::reference).
+    /// scene compiled with [`Settings::reference`](crate::compile::Settings::reference).
     Reference,
 }
 
