@@ -23,6 +23,7 @@ use super::{Hit, Ray};
 use crate::compile::soa::{ReferenceGeometry, SphereExact};
 use crate::compile::{CompiledScene, NO_HIT, Node, NodeKind, PrimId};
 use crate::trace::sphere::NEAR;
+use crate::util::float::gamma_f64 as gamma;
 
 /// A ray in `f64`: points `origin + t·dir` for `t_min < t < t_max`.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -219,12 +220,6 @@ fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
 
 fn apply(m: &[[f64; 3]; 3], p: [f64; 3]) -> [f64; 3] {
     [dot(m[0], p), dot(m[1], p), dot(m[2], p)]
-}
-
-/// γₙ of `f64`.
-const fn gamma(n: u32) -> f64 {
-    let e = f64::EPSILON * 0.5;
-    (n as f64 * e) / (1.0 - n as f64 * e)
 }
 
 /// The watertight test in `f64`: `(t, u, v)` with `t_min < t < t_max`, `u`, `v` the weights of

@@ -15,3 +15,9 @@ pub const fn gamma(n: u32) -> f32 {
     let e = f32::EPSILON * 0.5;
     (n as f32 * e) / (1.0 - n as f32 * e)
 }
+
+/// [`gamma`] in `f64`, for the reference engine's error bounds.
+pub const fn gamma_f64(n: u32) -> f64 {
+    let e = f64::EPSILON * 0.5;
+    (n as f64 * e) / (1.0 - n as f64 * e)
+}
