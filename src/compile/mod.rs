@@ -385,7 +385,7 @@ impl<'a> WorldTriangles<'a> {
 
     /// The vertices of triangle `i` in render space as the `f64` products (before the rounding
     /// that [`WorldTriangles::vertices`] applies).
-    fn vertices_f64(&self, i: usize) -> [[f64; 3]; 3] {
+    fn vertices_f64(&self, i: usize) -> [glam::DVec3; 3] {
         let desc = self.desc;
         let (k, p) = match self.model_of(i) {
             None => {
@@ -399,7 +399,7 @@ impl<'a> WorldTriangles<'a> {
             }
         };
         let m = &self.render_from_object[k as usize];
-        p.map(|p| m.transform_point3(p.as_dvec3()).to_array())
+        p.map(|p| m.transform_point3(p.as_dvec3()))
     }
 }
 

@@ -3,7 +3,7 @@
 //! Intersection data (what every traversal reads) is kept apart from shading data (read once per
 //! hit), and each component has its own array so that a leaf's triangles load as contiguous lanes.
 
-use glam::Vec3;
+use glam::{DMat3, DVec3, Vec3};
 
 /// Which ray–triangle test the traversal runs.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
@@ -73,15 +73,15 @@ pub struct SphereSoa {
     pub exact: Vec<SphereExact>,
 }
 
-/// One sphere in `f64`: centre `c`, map `m` (row major), radius `r`, and for the constant term
+/// One sphere in `f64`: centre `c`, map `m` (`L`), radius `r`, and for the constant term
 /// of rays that start near the surface, `lc = L·C` and `k = |L·C|² − R²` (summed in double-double,
 /// so `k` is `c` of an origin at 0 to the last bit of `f64`).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct SphereExact {
-    pub c: [f64; 3],
-    pub m: [[f64; 3]; 3],
+    pub c: DVec3,
+    pub m: DMat3,
     pub r: f64,
-    pub lc: [f64; 3],
+    pub lc: DVec3,
     pub k: f64,
 }
 
@@ -113,17 +113,15 @@ impl SphereExact {
             lo += (hi - (s - z)) + (p - z) + e;
             hi = s;
         }
-        let row = |i: usize| l.row(i).to_array();
-        SphereExact { c: c.to_array(), m: [row(0), row(1), row(2)], r, lc: lc.to_array(), k: hi + lo }
+        SphereExact { c, m: l, r, lc, k: hi + lo }
     }
 }
 
 impl SphereExact {
     /// The map from the unit sphere to this one, `u ↦ C + R·L⁻¹·u`, rounded to `f32`.
     pub fn world_from_unit(&self) -> glam::Affine3A {
-        let l = glam::DMat3::from_cols_array_2d(&self.m).transpose();
-        let lin = l.inverse() * self.r;
-        glam::Affine3A::from_mat3_translation(lin.as_mat3(), glam::DVec3::from(self.c).as_vec3())
+        let lin = self.m.inverse() * self.r;
+        glam::Affine3A::from_mat3_translation(lin.as_mat3(), self.c.as_vec3())
     }
 }
 
@@ -140,11 +138,11 @@ impl SphereSoa {
         for r in 0..3 {
             self.centre[r].push(e.c[r] as f32);
             for c in 0..3 {
-                self.lin[r][c].push(e.m[r][c] as f32);
+                self.lin[r][c].push(e.m.col(c)[r] as f32);
             }
         }
         self.radius.push(e.r as f32);
-        self.identity.push(e.m == [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]);
+        self.identity.push(e.m == DMat3::IDENTITY);
         self.exact.push(e);
     }
 
@@ -161,11 +159,11 @@ impl SphereSoa {
 /// once. Spheres need nothing more: [`SphereSoa::exact`] is their `f64` form.
 #[derive(Clone, Debug, Default)]
 pub struct ReferenceGeometry {
-    pub triangles: Vec<[[f64; 3]; 3]>,
+    pub triangles: Vec<[DVec3; 3]>,
 }
 
 impl ReferenceGeometry {
     pub fn bytes(&self) -> usize {
-        self.triangles.len() * size_of::<[[f64; 3]; 3]>()
+        self.triangles.len() * size_of::<[DVec3; 3]>()
     }
 }

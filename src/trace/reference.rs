@@ -24,12 +24,13 @@ use crate::compile::soa::{ReferenceGeometry, SphereExact};
 use crate::compile::{CompiledScene, NO_HIT, Node, NodeKind, PrimId};
 use crate::trace::sphere::NEAR;
 use crate::util::float::gamma_f64 as gamma;
+use glam::DVec3;
 
 /// A ray in `f64`: points `origin + t·dir` for `t_min < t < t_max`.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct DRay {
-    pub origin: [f64; 3],
-    pub dir: [f64; 3],
+    pub origin: DVec3,
+    pub dir: DVec3,
     pub t_min: f64,
     pub t_max: f64,
 }
@@ -37,8 +38,8 @@ pub struct DRay {
 impl From<&Ray> for DRay {
     fn from(r: &Ray) -> DRay {
         DRay {
-            origin: r.origin.as_dvec3().to_array(),
-            dir: r.dir.as_dvec3().to_array(),
+            origin: r.origin.as_dvec3(),
+            dir: r.dir.as_dvec3(),
             t_min: f64::from(r.t_min),
             t_max: f64::from(r.t_max),
         }
@@ -81,7 +82,7 @@ fn reference(scene: &CompiledScene) -> &ReferenceGeometry {
 
 /// Entry distance into the node's box widened by one `f32` step, if within `[t_min, t_max]`.
 #[inline]
-fn slab(node: &Node, o: [f64; 3], inv: [f64; 3], t_min: f64, t_max: f64) -> Option<f64> {
+fn slab(node: &Node, o: DVec3, inv: DVec3, t_min: f64, t_max: f64) -> Option<f64> {
     let (mut near, mut far) = (t_min, t_max);
     for a in 0..3 {
         let t0 = (f64::from(node.min[a].next_down()) - o[a]) * inv[a];
@@ -93,12 +94,12 @@ fn slab(node: &Node, o: [f64; 3], inv: [f64; 3], t_min: f64, t_max: f64) -> Opti
 }
 
 /// `1/d` with `|d|` raised to at least the smallest normal `f64`, so that no slab computes `0·∞`.
-fn safe_inv(d: [f64; 3]) -> [f64; 3] {
+fn safe_inv(d: DVec3) -> DVec3 {
     d.map(|x| 1.0 / x.abs().max(f64::MIN_POSITIVE).copysign(x))
 }
 
 fn valid(r: &DRay) -> bool {
-    r.origin.iter().chain(&r.dir).all(|x| x.is_finite()) && r.dir != [0.0; 3] && r.t_min < r.t_max
+    r.origin.is_finite() && r.dir.is_finite() && r.dir != DVec3::ZERO && r.t_min < r.t_max
 }
 
 /// Closest hit of one `f64` ray.
@@ -210,31 +211,13 @@ fn sphere_of(scene: &CompiledScene, i: usize) -> (&SphereExact, bool) {
     (&scene.spheres.exact[i], scene.spheres.identity[i])
 }
 
-fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
-}
-
-fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
-    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-}
-
-fn apply(m: &[[f64; 3]; 3], p: [f64; 3]) -> [f64; 3] {
-    [dot(m[0], p), dot(m[1], p), dot(m[2], p)]
-}
-
 /// The watertight test in `f64`: `(t, u, v)` with `t_min < t < t_max`, `u`, `v` the weights of
 /// vertices 1 and 2. Rejects `t` within its own rounding error of 0, as the `f32` test does.
-fn triangle(
-    tri: &[[f64; 3]; 3],
-    o: [f64; 3],
-    d: [f64; 3],
-    t_min: f64,
-    t_max: f64,
-) -> Option<(f64, f64, f64)> {
-    let a = d.map(f64::abs);
-    let kz = if a[0] >= a[1] && a[0] >= a[2] {
+fn triangle(tri: &[DVec3; 3], o: DVec3, d: DVec3, t_min: f64, t_max: f64) -> Option<(f64, f64, f64)> {
+    let a = d.abs();
+    let kz = if a.x >= a.y && a.x >= a.z {
         0
-    } else if a[1] >= a[2] {
+    } else if a.y >= a.z {
         1
     } else {
         2
@@ -243,8 +226,8 @@ fn triangle(
     let sz = 1.0 / d[kz];
     let (sx, sy) = (d[kx] * sz, d[ky] * sz);
     // Translated to the origin, permuted, sheared so that the ray is +z.
-    let [a, b, c] = tri.map(|v| sub(v, o));
-    let shear = |p: [f64; 3]| (p[kx] - sx * p[kz], p[ky] - sy * p[kz]);
+    let [a, b, c] = tri.map(|v| v - o);
+    let shear = |p: DVec3| (p[kx] - sx * p[kz], p[ky] - sy * p[kz]);
     let ((ax, ay), (bx, by), (cx, cy)) = (shear(a), shear(b), shear(c));
     let u = cx * by - cy * bx;
     let v = ax * cy - ay * cx;
@@ -271,22 +254,22 @@ fn triangle(
 }
 
 /// The sphere or ellipsoid `|L·(p − C)| = R` in `f64`: `t` of the nearest hit in `(t_min, t_max)`.
-fn sphere(e: &SphereExact, identity: bool, o: [f64; 3], d: [f64; 3], t_min: f64, t_max: f64) -> Option<f64> {
-    let p = sub(o, e.c);
-    let (op, d) = if identity { (p, d) } else { (apply(&e.m, p), apply(&e.m, d)) };
+fn sphere(e: &SphereExact, identity: bool, o: DVec3, d: DVec3, t_min: f64, t_max: f64) -> Option<f64> {
+    let p = o - e.c;
+    let (op, d) = if identity { (p, d) } else { (e.m * p, e.m * d) };
     let rr = e.r * e.r;
-    let a = dot(d, d);
-    let b = -dot(op, d);
+    let a = d.dot(d);
+    let b = -op.dot(d);
     let k = b / a;
-    let l = [op[0] + k * d[0], op[1] + k * d[1], op[2] + k * d[2]];
-    let c = dot(op, op) - rr;
+    let l = op + k * d;
+    let c = op.dot(op) - rr;
     let (c, disc) = if c.abs() < rr * f64::from(NEAR) {
         // Near the surface: |L·o|² − 2·L·o·L·C + (|L·C|² − R²), the last term exact.
-        let q = apply(&e.m, o);
-        let c = (dot(q, q) - 2.0 * dot(q, e.lc)) + e.k;
+        let q = e.m * o;
+        let c = (q.dot(q) - 2.0 * q.dot(e.lc)) + e.k;
         (c, b * k - c)
     } else {
-        (c, rr - dot(l, l))
+        (c, rr - l.dot(l))
     };
     if !(disc >= 0.0) {
         return None;

@@ -40,12 +40,8 @@ pub struct Sph<'a> {
 /// camera, in render space) loses nothing to the size of `C`.
 #[inline(never)]
 pub fn exact_c(e: &SphereExact, o: [f32; 3]) -> f32 {
-    let o = o.map(f64::from);
-    let row = |r: usize| e.m[r][0] * o[0] + e.m[r][1] * o[1] + e.m[r][2] * o[2];
-    let q = [row(0), row(1), row(2)];
-    let qq = q[0] * q[0] + q[1] * q[1] + q[2] * q[2];
-    let ql = q[0] * e.lc[0] + q[1] * e.lc[1] + q[2] * e.lc[2];
-    ((qq - 2.0 * ql) + e.k) as f32
+    let q = e.m * glam::Vec3::from(o).as_dvec3();
+    ((q.dot(q) - 2.0 * q.dot(e.lc)) + e.k) as f32
 }
 
 /// [`exact_c`] for eight origins, four lanes at a time in `f64`, with the same expressions in the
@@ -53,7 +49,7 @@ pub fn exact_c(e: &SphereExact, o: [f32; 3]) -> f32 {
 #[inline(always)]
 pub fn exact_c8(e: &SphereExact, o: &V3x8) -> F8 {
     let (ox, oy, oz) = (o.x.to_array(), o.y.to_array(), o.z.to_array());
-    let m = |r: usize, c: usize| D4::splat(e.m[r][c]);
+    let m = |r: usize, c: usize| D4::splat(e.m.col(c)[r]);
     let half = |lo: usize| {
         let wide = |a: &[f32; 8]| D4::from([a[lo], a[lo + 1], a[lo + 2], a[lo + 3]].map(f64::from));
         let (x, y, z) = (wide(&ox), wide(&oy), wide(&oz));
