@@ -572,7 +572,7 @@ fn coefficients_above_one_keep_the_ray_tree_bounded() {
         &parse_str(AMPLIFYING, Path::new("amp.test"), &Limits::default()).unwrap(),
         &CompileOptions::default(),
     );
-    assert_eq!(rt::shade::split_gain(&scene), 2.5);
+    assert_eq!(scene.split_gain, 2.5);
     let r = render(&scene, &RenderOptions { threads: 1, ..RenderOptions::default() }, None, None).unwrap();
     // The floor's bound: at most 3072 rays per pixel at each depth.
     let per_pixel = r.counts.reflection / 256;
@@ -597,7 +597,7 @@ fn the_floor_is_unchanged_for_coefficients_up_to_one() {
         &parse_str(text, Path::new("d.test"), &Limits::default()).unwrap(),
         &CompileOptions::default(),
     );
-    assert_eq!(rt::shade::split_gain(&scene), 1.0);
+    assert_eq!(scene.split_gain, 1.0);
     assert_eq!(rt::shade::split_floor(1.0, 40), rt::shade::MIN_SPLIT_THROUGHPUT);
 }
 

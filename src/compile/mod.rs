@@ -145,6 +145,12 @@ pub struct CompiledScene {
     /// scene's `areasamples`, else [`DEFAULT_AREA_SAMPLES`].
     pub area_samples: u32,
     pub features: Features,
+    /// The most a split multiplies a path's weight by, summed over the two rays it spawns, in any
+    /// channel: `max((1 − t)·S + t)` over the materials (`S` the largest specular channel where
+    /// the scene reflects, `t` the translucency; reflectance and transmittance share `t` between
+    /// the two rays), and at least 1; exactly 1 in scenes without translucency. Shading's floor on
+    /// the weight of secondary rays grows with it (`shade::MIN_SPLIT_THROUGHPUT`).
+    pub split_gain: f32,
     /// The pixel-changing settings the scene was compiled with (and, after
     /// [`CompiledScene::look_through`], the camera it now looks through).
     pub settings: Settings,
@@ -512,6 +518,8 @@ pub fn compile(desc: &SceneDesc, options: &CompileOptions) -> CompiledScene {
     };
     let lights = lights(desc, origin);
     let features = features(desc, &leaves, &lights);
+    let optics = features.translucency.then(|| desc.optics.clone());
+    let split_gain = split_gain(&features, &desc.materials, optics.as_deref());
     let bvh_depth = bvh::depth(&tree.flat.nodes);
     let scene = CompiledScene {
         origin,
@@ -526,7 +534,8 @@ pub fn compile(desc: &SceneDesc, options: &CompileOptions) -> CompiledScene {
         vertex_normals: leaves.vertex_normals,
         sphere_world_from_unit: leaves.sphere_world_from_unit,
         lights,
-        optics: features.translucency.then(|| desc.optics.clone()),
+        optics,
+        split_gain,
         texturing: leaves.texturing,
         area_samples: area_samples(desc, &settings),
         settings,
@@ -807,6 +816,21 @@ fn lights(desc: &SceneDesc, origin: DVec3) -> Vec<Light> {
 }
 
 /// What the compiled scene needs, from the primitives it holds, its lights and materials.
+/// [`CompiledScene::split_gain`] of these materials; `optics` as [`CompiledScene::optics`].
+fn split_gain(features: &Features, materials: &[Material], optics: Option<&[Optics]>) -> f32 {
+    let Some(optics) = optics.filter(|_| features.translucency) else {
+        return 1.0;
+    };
+    materials
+        .iter()
+        .zip(optics)
+        .map(|(m, o)| {
+            let s = if features.reflection { m.specular.max_element() } else { 0.0 };
+            (1.0 - o.translucency) * s + o.translucency
+        })
+        .fold(1.0, f32::max)
+}
+
 fn features(desc: &SceneDesc, leaves: &LeafArrays, lights: &[Light]) -> Features {
     let lit = desc.materials.iter().any(|m| m.diffuse != Vec3::ZERO || m.specular != Vec3::ZERO);
     Features {

@@ -240,10 +240,10 @@ pub fn scatter(
 }
 
 /// In scenes with translucent materials, a secondary ray at depth `k` whose weight is below
-/// `MIN_SPLIT_THROUGHPUT · gᵏ` in every channel is not traced ([`split_floor`]), where `g` is the
-/// scene's [`split_gain`] (1 unless some coefficient exceeds 1). A split never gives its two
-/// rays more than `g` times the parent's weight in any channel, so the weights of one pixel's
-/// rays at depth `k` sum to at most `gᵏ` per channel, and at most `3 / MIN_SPLIT_THROUGHPUT`
+/// `MIN_SPLIT_THROUGHPUT · gᵏ` in every channel is not traced ([`split_floor`]), where `g` is
+/// the scene's [`CompiledScene::split_gain`] (1 unless some coefficient exceeds 1). A split never
+/// gives its two rays more than `g` times the parent's weight in any channel, so the weights of
+/// one pixel's rays at depth `k` sum to at most `gᵏ` per channel, and at most `3 / MIN_SPLIT_THROUGHPUT`
 /// (3072, [`MAX_LEVEL_WIDTH`]) of them pass the floor: the ray tree of a pixel is bounded
 /// whatever the coefficients. With `g = 1` a dropped ray could add at most a quarter of an 8-bit
 /// step to its pixel, and the image is what it was before the gain was introduced.
@@ -270,24 +270,6 @@ pub fn shadow_rays_per_point(scene: &CompiledScene) -> u64 {
     let area = scene.lights.iter().filter(|l| matches!(l, Light::Area { .. })).count() as u64;
     let other = scene.lights.len() as u64 - area;
     other.saturating_add(area.saturating_mul(u64::from(scene.area_samples)))
-}
-
-/// The most a split multiplies a path's weight by, summed over the two rays it spawns, in any
-/// channel: `max((1 − t)·S + t)` over the scene's materials (`S` the largest specular channel,
-/// `t` the translucency; reflectance and transmittance share `t` between the two rays), and at
-/// least 1.
-pub fn split_gain(scene: &CompiledScene) -> f32 {
-    if !scene.features.translucency {
-        return 1.0;
-    }
-    let reflection = scene.features.reflection;
-    (0..scene.materials.len())
-        .map(|i| {
-            let t = scene.optics_of(i as u32).translucency;
-            let s = if reflection { scene.materials[i].specular.max_element() } else { 0.0 };
-            (1.0 - t) * s + t
-        })
-        .fold(1.0, f32::max)
 }
 
 /// The weight below which a ray at depth `depth` of a scene of gain `gain` is not traced.
@@ -370,8 +352,6 @@ pub struct TileScratch {
     pixels: Vec<u32>,
     /// What each pixel of the tile may still trace (see [`MAX_RAYS_PER_PIXEL`]).
     budget: Vec<u32>,
-    /// The scene's [`split_gain`], computed at the first tile (keyed by the scene's address).
-    gain: Option<(usize, f32)>,
     /// Adaptive area sampling: each hit and area light's pilot, then whether its rays agreed.
     pilots: Vec<Pilot>,
     agreed: Vec<Option<f32>>,
@@ -393,19 +373,6 @@ impl TileScratch {
         self.budget.clear();
         self.budget.resize(tile.pixel_count(), MAX_RAYS_PER_PIXEL as u32);
         self.rays.len() as u64
-    }
-
-    /// The scene's [`split_gain`], computed once per scene.
-    fn split_gain(&mut self, scene: &CompiledScene) -> f32 {
-        let key = std::ptr::from_ref(scene) as usize;
-        match self.gain {
-            Some((k, g)) if k == key => g,
-            _ => {
-                let g = split_gain(scene);
-                self.gain = Some((key, g));
-                g
-            }
-        }
     }
 }
 
@@ -440,7 +407,7 @@ pub fn shade_tile(
     out.resize(tile.pixel_count(), Vec3::ZERO);
     let mut counts = RayCounts { primary: s.start_tile(scene, tile, sample), ..RayCounts::default() };
     let secondary_rays = scene.features.reflection || scene.features.translucency;
-    let gain = s.split_gain(scene);
+    let gain = scene.split_gain;
     // A secondary ray costs itself and the shadow rays its hit queues.
     let ray_cost = 1 + shadow_rays_per_point(scene);
     for depth in 0..scene.max_depth {
