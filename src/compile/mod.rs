@@ -680,12 +680,7 @@ impl LeafArrays {
         let smooth = desc.triangles.iter().any(|t| t.smooth)
             || desc.models.iter().any(|m| desc.meshes[m.mesh as usize].normals.is_some());
         let textured = !desc.models.is_empty();
-        let mut triangles = TriangleSoa { mode: settings.intersection, ..TriangleSoa::default() };
-        for a in 0..3 {
-            triangles.v0[a].reserve_exact(n_tri);
-            triangles.v1[a].reserve_exact(n_tri);
-            triangles.v2[a].reserve_exact(n_tri);
-        }
+        let triangles = TriangleSoa::with_capacity(n_tri, settings.intersection);
         let material = Vec::with_capacity(n_tri + desc.spheres.len());
         let mut leaves = LeafArrays {
             triangles,

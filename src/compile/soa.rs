@@ -1,7 +1,8 @@
 //! Structure-of-arrays primitive buffers, in BVH leaf order.
 //!
 //! Intersection data (what every traversal reads) is kept apart from shading data (read once per
-//! hit), and each component has its own array so that a leaf's triangles load as contiguous lanes.
+//! hit). Triangles are kept in blocks of eight, one row of lanes per component, so that a leaf's
+//! triangles load as contiguous lanes from one place in memory; spheres in one array per component.
 
 use glam::{DMat3, DVec3, Vec3};
 
@@ -16,46 +17,82 @@ pub enum Intersection {
     MollerTrumbore,
 }
 
-/// Triangles as the kernels read them: the three world-space vertices, one array per component.
-/// Every array has the same length; index `i` is triangle `i` in BVH leaf order. The vertices are
-/// stored, not edges, so that a vertex shared by two triangles has the same bits in both (the
-/// watertight kernel needs that); Möller–Trumbore computes its edges `v1 − v0`, `v2 − v0` from
-/// them, the same bits the compiler would have stored. `mode` says which kernel the traversal runs.
+/// Triangles per [`TriangleBlock`], one per lane of an 8-wide kernel.
+pub const BLOCK: usize = 8;
+
+/// Eight consecutive triangles (in BVH leaf order) as one contiguous run of nine rows of eight
+/// `f32`: row `3·vertex + axis` holds that component of the eight triangles' vertex, so that the
+/// 288 bytes a leaf reads lie side by side (4.5 cache lines, one page) rather than in nine arrays
+/// far apart (the AoSoA layout of Embree's `Triangle8v` leaves, without their per-leaf padding).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[repr(C, align(32))]
+pub struct TriangleBlock {
+    pub rows: [[f32; BLOCK]; 9],
+}
+
+const _: () = assert!(size_of::<TriangleBlock>() == 288);
+
+/// Triangles as the kernels read them: the three world-space vertices, in blocks of [`BLOCK`]
+/// ([`TriangleBlock`]); triangle `i` (in BVH leaf order) is lane `i % BLOCK` of block
+/// `i / BLOCK`, and lanes past `len()` in the last block are zero. The vertices are stored, not
+/// edges, so that a vertex shared by two triangles has the same bits in both (the watertight
+/// kernel needs that); Möller–Trumbore computes its edges `v1 − v0`, `v2 − v0` from them, the
+/// same bits the compiler would have stored. `mode` says which kernel the traversal runs.
 #[derive(Clone, Debug, Default)]
 pub struct TriangleSoa {
-    pub v0: [Vec<f32>; 3],
-    pub v1: [Vec<f32>; 3],
-    pub v2: [Vec<f32>; 3],
+    blocks: Vec<TriangleBlock>,
+    len: usize,
     pub mode: Intersection,
 }
 
 impl TriangleSoa {
+    /// No triangles yet, room for `n`, tested by `mode`.
+    pub fn with_capacity(n: usize, mode: Intersection) -> TriangleSoa {
+        TriangleSoa { blocks: Vec::with_capacity(n.div_ceil(BLOCK)), len: 0, mode }
+    }
+
     pub fn len(&self) -> usize {
-        self.v0[0].len()
+        self.len
     }
 
     pub fn is_empty(&self) -> bool {
-        self.len() == 0
+        self.len == 0
     }
 
     pub fn push(&mut self, v: [Vec3; 3]) {
-        for axis in 0..3 {
-            self.v0[axis].push(v[0][axis]);
-            self.v1[axis].push(v[1][axis]);
-            self.v2[axis].push(v[2][axis]);
+        let lane = self.len % BLOCK;
+        if lane == 0 {
+            self.blocks.push(TriangleBlock::default());
         }
+        let block = self.blocks.last_mut().expect("a block for the lane");
+        for (vertex, p) in v.iter().enumerate() {
+            for axis in 0..3 {
+                block.rows[3 * vertex + axis][lane] = p[axis];
+            }
+        }
+        self.len += 1;
     }
 
     /// The three world-space vertices of triangle `i`: the one way to read a triangle back (the
     /// kernels' [`Tri`](crate::trace::triangle::Tri), shading, the bench and Embree use it).
     #[inline]
     pub fn vertices(&self, i: usize) -> [Vec3; 3] {
-        let at = |a: &[Vec<f32>; 3]| Vec3::new(a[0][i], a[1][i], a[2][i]);
-        [at(&self.v0), at(&self.v1), at(&self.v2)]
+        assert!(i < self.len, "triangle {i} of {}", self.len);
+        let b = &self.blocks[i / BLOCK].rows;
+        let lane = i % BLOCK;
+        let at = |v: usize| Vec3::new(b[3 * v][lane], b[3 * v + 1][lane], b[3 * v + 2][lane]);
+        [at(0), at(1), at(2)]
     }
 
+    /// The blocks, triangle `i` in lane `i % BLOCK` of block `i / BLOCK` (the kernels' view).
+    #[inline(always)]
+    pub fn blocks(&self) -> &[TriangleBlock] {
+        &self.blocks
+    }
+
+    /// Bytes of the blocks (the last one's padding lanes included).
     pub fn bytes(&self) -> usize {
-        9 * self.len() * size_of::<f32>()
+        self.blocks.len() * size_of::<TriangleBlock>()
     }
 }
 

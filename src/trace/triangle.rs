@@ -18,14 +18,15 @@
 //! Both are two-sided, and edges and vertices are inclusive. The scalar kernels ([`intersect1`])
 //! and the 8-wide ones ([`intersect8`]: eight rays against one triangle, with the packet's shear
 //! computed once per packet ([`Shear8`]) and the vertices permuted by index when the active lanes
-//! share a dominant axis, by per-lane selects when not; [`intersect_soa8`]: one ray against up to
-//! eight triangles, permutation by index)
+//! share a dominant axis, by per-lane selects when not; [`intersect_block8`]: one ray against the
+//! eight triangles of a block, permutation by index)
 //! evaluate the same expressions in the same order, with no fused multiply-add, so they agree bit
 //! for bit. The `f64` fallback runs lane by lane through the scalar code.
 
 use super::packet::Ray8;
+use crate::compile::soa::{BLOCK, TriangleBlock};
 use crate::compile::{Intersection, TriangleSoa};
-use crate::simd::{self, F8, LANES, M8, V3x8, bits, cross3, dot3, mask_from_bits, max1, sub3};
+use crate::simd::{self, F8, M8, V3x8, bits, cross3, dot3, mask_from_bits, max1, sub3};
 use crate::util::float::gamma;
 use std::ops::Range;
 
@@ -57,52 +58,48 @@ pub fn intersect1(tri: &Tri, o: [f32; 3], d: [f32; 3], t_min: f32, t_max: f32) -
     }
 }
 
-/// The triangles of one BVH leaf, each vertex component sliced to the leaf: made once per leaf
-/// visit, shared by every packet that enters the leaf.
+/// The triangles of one BVH leaf: made once per leaf visit, shared by every packet that enters
+/// the leaf.
 #[derive(Clone, Copy)]
 pub struct Leaf<'a> {
     /// Index of the leaf's first triangle in the arrays.
     pub first: usize,
-    /// `v[vertex][axis]`, every slice of the same length.
-    v: [[&'a [f32]; 3]; 3],
+    len: usize,
+    /// Every block of the arrays (triangle `i` is lane `i % BLOCK` of block `i / BLOCK`).
+    blocks: &'a [TriangleBlock],
     mode: Intersection,
 }
 
 impl<'a> Leaf<'a> {
     #[inline(always)]
     pub fn new(tris: &'a TriangleSoa, range: Range<usize>) -> Leaf<'a> {
-        // Sliced to exactly `n`, so that the loops over the leaf need no bounds checks.
-        let n = range.len();
-        let cut = |a: &'a [Vec<f32>; 3]| {
-            let c = |axis: usize| &a[axis][range.start..][..n];
-            [c(0), c(1), c(2)]
-        };
-        Leaf { first: range.start, v: [cut(&tris.v0), cut(&tris.v1), cut(&tris.v2)], mode: tris.mode }
-    }
-
-    /// The arrays, each re-sliced to `len()` in the caller so that the compiler sees one length.
-    #[inline(always)]
-    fn arrays(&self) -> [[&'a [f32]; 3]; 3] {
-        let n = self.len();
-        let c = |v: &[&'a [f32]; 3]| [&v[0][..n], &v[1][..n], &v[2][..n]];
-        [c(&self.v[0]), c(&self.v[1]), c(&self.v[2])]
+        debug_assert!(range.end <= tris.len());
+        Leaf { first: range.start, len: range.len(), blocks: tris.blocks(), mode: tris.mode }
     }
 
     #[inline(always)]
     pub fn len(&self) -> usize {
-        self.v[0][0].len()
+        self.len
     }
 
     #[inline(always)]
     pub fn is_empty(&self) -> bool {
-        self.len() == 0
+        self.len == 0
+    }
+
+    /// The rows of the block that holds triangle `first + j`, and its lane there.
+    #[inline(always)]
+    fn rows(&self, j: usize) -> (&'a [[f32; BLOCK]; 9], usize) {
+        let i = self.first + j;
+        (&self.blocks[i / BLOCK].rows, i % BLOCK)
     }
 
     /// Triangle `j` of the leaf.
     #[inline(always)]
-    fn tri(arrays: &[[&[f32]; 3]; 3], mode: Intersection, j: usize) -> Tri {
-        let at = |v: &[&[f32]; 3]| [v[0][j], v[1][j], v[2][j]];
-        Tri { mode, v0: at(&arrays[0]), v1: at(&arrays[1]), v2: at(&arrays[2]) }
+    fn tri(&self, j: usize) -> Tri {
+        let (rows, lane) = self.rows(j);
+        let at = |v: usize| [rows[3 * v][lane], rows[3 * v + 1][lane], rows[3 * v + 2][lane]];
+        Tri { mode: self.mode, v0: at(0), v1: at(1), v2: at(2) }
     }
 }
 
@@ -121,22 +118,18 @@ pub fn intersect8(leaf: &Leaf, ray: &Ray8, active: u32, on_hit: impl FnMut(usize
             let sh = &ray.shear;
             let (zx, zy) = sh.masks();
             let o = permute(zx, zy, &ray.origin);
-            let arrays = leaf.arrays();
             leaf8(leaf, active, on_hit, |j, active| {
-                let tri = Leaf::tri(&arrays, leaf.mode, j);
+                let tri = leaf.tri(j);
                 let vertex = |v: [f32; 3]| sh.shear(o, permute(zx, zy, &V3x8::splat(v)));
                 let (a, b, c) = (vertex(tri.v0), vertex(tri.v1), vertex(tri.v2));
                 watertight_tail8(active, a, b, c, sh.s, ray.t_min, ray.t_max)
             })
         }
-        (Intersection::MollerTrumbore, _) => {
-            let arrays = leaf.arrays();
-            leaf8(leaf, active, on_hit, |j, active| {
-                let tri = Leaf::tri(&arrays, leaf.mode, j);
-                let (hit, t, u, v) = moller_trumbore8(&tri, &ray.origin, &ray.dir, ray.t_min, ray.t_max);
-                (hit & mask_from_bits(active), t, u, v)
-            })
-        }
+        (Intersection::MollerTrumbore, _) => leaf8(leaf, active, on_hit, |j, active| {
+            let tri = leaf.tri(j);
+            let (hit, t, u, v) = moller_trumbore8(&tri, &ray.origin, &ray.dir, ray.t_min, ray.t_max);
+            (hit & mask_from_bits(active), t, u, v)
+        }),
     }
 }
 
@@ -150,12 +143,15 @@ fn watertight_leaf8<const KZ: usize>(
 ) {
     let sh = &ray.shear;
     let (kx, ky) = ((KZ + 1) % 3, (KZ + 2) % 3);
-    let v = leaf.arrays();
     let o = [ray.origin.x, ray.origin.y, ray.origin.z];
     let o = [o[kx], o[ky], o[KZ]];
-    let vertex = |v: &[&[f32]; 3], j: usize| sh.shear(o, [v[kx][j], v[ky][j], v[KZ][j]].map(F8::splat));
     leaf8(leaf, active, on_hit, |j, active| {
-        let (a, b, c) = (vertex(&v[0], j), vertex(&v[1], j), vertex(&v[2], j));
+        let (rows, lane) = leaf.rows(j);
+        let vertex = |v: usize| {
+            let r = &rows[3 * v..3 * v + 3];
+            sh.shear(o, [r[kx][lane], r[ky][lane], r[KZ][lane]].map(F8::splat))
+        };
+        let (a, b, c) = (vertex(0), vertex(1), vertex(2));
         watertight_tail8(active, a, b, c, sh.s, ray.t_min, ray.t_max)
     })
 }
@@ -466,21 +462,7 @@ fn permute(zx: M8, zy: M8, p: &V3x8) -> [F8; 3] {
 // ---------------------------------------------------------------------------------------------
 // One ray against up to eight triangles
 
-/// Eight consecutive values of `a` from `first`, lanes past the end zero.
-#[inline(always)]
-fn load8(a: &[f32], first: usize) -> F8 {
-    match a.get(first..first + LANES) {
-        Some(s) => F8::new(s.try_into().expect("eight lanes")),
-        None => {
-            let mut lanes = [0.0; LANES];
-            let rest = &a[first..];
-            lanes[..rest.len()].copy_from_slice(rest);
-            F8::new(lanes)
-        }
-    }
-}
-
-/// One ray as [`intersect_soa8`] tests it against up to eight triangles at once: its terms
+/// One ray as [`intersect_block8`] tests it against up to eight triangles at once: its terms
 /// splatted once per ray rather than once per leaf.
 #[derive(Clone, Copy, Debug)]
 pub struct Ray1x8 {
@@ -510,20 +492,34 @@ impl Ray1x8 {
     }
 }
 
-/// One ray against triangles `first..first + count` (lanes past eight ignored) of the arrays: the
-/// lanes that hit within `(t_min, t_max)` as bits, and their `t, u, v`. Each lane evaluates
-/// exactly the expressions of [`intersect1`].
+/// The blocks that triangles `range` lie in: for each, the index of its lane 0, the block, and
+/// the lanes of `range` in it as bits. A leaf of up to [`BLOCK`] triangles lies in one block or
+/// straddles two.
 #[inline(always)]
-pub fn intersect_soa8(tris: &TriangleSoa, first: usize, count: usize, ray: &Ray1x8) -> (u32, F8, F8, F8) {
-    let lanes = if count >= LANES { u32::MAX } else { (1u32 << count) - 1 };
+pub fn leaf_blocks(
+    tris: &TriangleSoa,
+    range: Range<usize>,
+) -> impl Iterator<Item = (usize, &TriangleBlock, u32)> {
+    let lanes_below = |n: usize| (1u32 << n.min(BLOCK)) - 1;
+    let (start, end) = (range.start, range.end);
+    let blocks = if start < end { start / BLOCK..end.div_ceil(BLOCK) } else { 0..0 };
+    blocks.map(move |b| {
+        let base = b * BLOCK;
+        let lanes = lanes_below(end - base) & !lanes_below(start.saturating_sub(base));
+        (base, &tris.blocks()[b], lanes)
+    })
+}
+
+/// One ray against the triangles of `lanes` (bits) in one block: the lanes that hit within
+/// `(t_min, t_max)` as bits, and their `t, u, v`. Each lane evaluates exactly the expressions of
+/// [`intersect1`].
+#[inline(always)]
+pub fn intersect_block8(block: &TriangleBlock, lanes: u32, ray: &Ray1x8) -> (u32, F8, F8, F8) {
+    let row = |r: usize| F8::new(block.rows[r]);
     let (hit, t, u, v) = match ray.mode {
         Intersection::MollerTrumbore => {
-            let ld = |a: &[Vec<f32>; 3]| V3x8 {
-                x: load8(&a[0], first),
-                y: load8(&a[1], first),
-                z: load8(&a[2], first),
-            };
-            let (v0, v1, v2) = (ld(&tris.v0), ld(&tris.v1), ld(&tris.v2));
+            let ld = |v: usize| V3x8 { x: row(3 * v), y: row(3 * v + 1), z: row(3 * v + 2) };
+            let (v0, v1, v2) = (ld(0), ld(1), ld(2));
             let [ox, oy, oz] = ray.o;
             let [dx, dy, dz] = ray.s;
             let (o, d) = (V3x8 { x: ox, y: oy, z: oz }, V3x8 { x: dx, y: dy, z: dz });
@@ -533,21 +529,13 @@ pub fn intersect_soa8(tris: &TriangleSoa, first: usize, count: usize, ray: &Ray1
             // The ray is shared by all lanes: permute by index.
             let [kx, ky, kz] = ray.k;
             let [sx, sy, _] = ray.s;
-            let shear = |a: &[Vec<f32>; 3]| {
-                let px = load8(&a[kx], first) - ray.o[0];
-                let py = load8(&a[ky], first) - ray.o[1];
-                let pz = load8(&a[kz], first) - ray.o[2];
+            let shear = |v: usize| {
+                let px = row(3 * v + kx) - ray.o[0];
+                let py = row(3 * v + ky) - ray.o[1];
+                let pz = row(3 * v + kz) - ray.o[2];
                 [px - sx * pz, py - sy * pz, pz]
             };
-            watertight_tail8(
-                lanes,
-                shear(&tris.v0),
-                shear(&tris.v1),
-                shear(&tris.v2),
-                ray.s,
-                ray.t_min,
-                ray.t_max,
-            )
+            watertight_tail8(lanes, shear(0), shear(1), shear(2), ray.s, ray.t_min, ray.t_max)
         }
     };
     (bits(hit) & lanes, t, u, v)

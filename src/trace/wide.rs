@@ -11,11 +11,11 @@
 
 use super::sphere::{self, Sph};
 use super::traverse::with_stack;
-use super::triangle::{Ray1x8, intersect_soa8};
+use super::triangle::{Ray1x8, intersect_block8, leaf_blocks};
 use super::{Hit, Ray};
 use crate::compile::bvh::WIDTH;
 use crate::compile::{CompiledScene, NodeKind, WideNode};
-use crate::simd::{self, F4, LANES, safe_recip1};
+use crate::simd::{self, F4, safe_recip1};
 use crate::util::float::BOX_FAR_SCALE;
 
 /// The ray, splatted once.
@@ -152,20 +152,18 @@ pub(crate) fn intersect_from(scene: &CompiledScene, start: u32, ray: &Ray, mut h
     traverse(scene, start, ray, &mut t_max, |kind, t_max| {
         match kind {
             NodeKind::Triangles { first, count } => {
-                let mut start = first as usize;
-                let end = (first + count) as usize;
-                while start < end {
-                    let (mut lanes, t, u, v) = intersect_soa8(&scene.triangles, start, end - start, &r8);
+                let leaf = first as usize..(first + count) as usize;
+                for (base, block, lanes) in leaf_blocks(&scene.triangles, leaf) {
+                    let (mut lanes, t, u, v) = intersect_block8(block, lanes, &r8);
                     let (t, u, v) = (t.to_array(), u.to_array(), v.to_array());
                     while lanes != 0 {
                         let lane = lanes.trailing_zeros() as usize;
                         lanes &= lanes - 1;
-                        let prim = (start + lane) as u32;
+                        let prim = (base + lane) as u32;
                         if hit.beaten_by(t[lane], prim) {
                             hit = Hit { t: t[lane], prim, u: u[lane], v: v[lane] };
                         }
                     }
-                    start += LANES;
                 }
             }
             NodeKind::Spheres { first, count } => {
@@ -199,13 +197,9 @@ pub fn occluded1(scene: &CompiledScene, ray: &Ray) -> bool {
     traverse(scene, 0, ray, &mut t_max, |kind, _| {
         blocked = match kind {
             NodeKind::Triangles { first, count } => {
-                let (mut start, end) = (first as usize, (first + count) as usize);
-                let mut any = false;
-                while start < end && !any {
-                    any = intersect_soa8(&scene.triangles, start, end - start, &r8).0 != 0;
-                    start += LANES;
-                }
-                any
+                let leaf = first as usize..(first + count) as usize;
+                leaf_blocks(&scene.triangles, leaf)
+                    .any(|(_, block, lanes)| intersect_block8(block, lanes, &r8).0 != 0)
             }
             NodeKind::Spheres { first, count } => (first..first + count).any(|i| {
                 let s = Sph::load(&scene.spheres, i as usize);
