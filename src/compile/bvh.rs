@@ -160,9 +160,14 @@ pub struct Flattened {
 /// empty when leaves need not be split by object. Pre-splitting is not used: every primitive is
 /// in exactly one leaf. The build runs on `threads` threads (0: one per core).
 ///
-/// The boxes are computed on those threads, handed to obvhs as its leaves and freed before its
-/// build makes its big arrays, then computed again for our leaves: they would be 32 of the
-/// build's 180 bytes per primitive at its peak (peak RSS 214 → 183 MB on 969k triangles).
+/// A scene of many primitives is built in parts ([`part_count`]): binned-SAH splits of the
+/// primitives' centroids cut it into groups of about equal size ([`partition`]), obvhs builds
+/// each group single-handed, one group per thread at a time, each is flattened on its thread,
+/// and [`join`] puts the parts under the tree of the splits. obvhs's PLOC is mostly serial
+/// (its merge pass is), so this is what makes the build scale with the threads; its top levels
+/// are SAH splits instead of PLOC's clusters (docs/performance.md compares the trees). The
+/// parts depend on the primitive count only, never on `threads`: the same tree on any number
+/// of threads.
 pub fn build(
     count: usize,
     bound: &(dyn Fn(usize) -> Aabb + Sync),
@@ -170,6 +175,19 @@ pub fn build(
     objects: &[u32],
     quality: BvhQuality,
     threads: usize,
+) -> Flattened {
+    build_in_parts(count, bound, n_tri, objects, quality, threads, part_count(count))
+}
+
+/// [`build`] in `parts` parts (at most).
+fn build_in_parts(
+    count: usize,
+    bound: &(dyn Fn(usize) -> Aabb + Sync),
+    n_tri: usize,
+    objects: &[u32],
+    quality: BvhQuality,
+    threads: usize,
+    parts: usize,
 ) -> Flattened {
     use rayon::prelude::*;
     assert!(objects.is_empty() || objects.len() == count, "one object per primitive, or none");
@@ -191,20 +209,232 @@ pub fn build(
         .build()
         .or_else(|_| rayon::ThreadPoolBuilder::new().num_threads(1).use_current_thread().build())
         .ok();
-    let bounds = || -> Vec<Aabb> { (0..count).into_par_iter().map(bound).collect() };
-    let bounds = install(pool.as_ref(), bounds);
-    // Large groups of primitives with one centroid are built over as one box each.
-    let mut units = Units::coincident(&bounds);
-    let boxes = match units.as_mut() {
-        Some(units) => {
-            drop(bounds);
-            std::mem::take(&mut units.bounds)
+    install(pool.as_ref(), || {
+        let bounds: Vec<Aabb> = (0..count).into_par_iter().map(bound).collect();
+        let (parts, top) = partition(&bounds, parts);
+        let flats: Vec<Flattened> = parts
+            .into_par_iter()
+            .map(|prims| {
+                let part_bounds: Vec<Aabb> = prims.iter().map(|&p| bounds[p as usize]).collect();
+                // Large groups of primitives with one centroid are built over as one box each
+                // (no split parts them: a part holds a whole group).
+                let mut units = Units::coincident(&part_bounds);
+                let boxes = match units.as_mut() {
+                    Some(units) => std::mem::take(&mut units.bounds),
+                    None => part_bounds,
+                };
+                let bvh2 = build_bvh2(boxes, params);
+                flatten(&bvh2, units.as_ref(), &prims, &bounds, objects, n_tri)
+            })
+            .collect();
+        join(flats, &top)
+    })
+}
+
+/// How many parts [`build`] splits `count` primitives into: the largest power of two with at
+/// least [`PART_SIZE`] primitives per part, at most [`MAX_PARTS`] (scene7's 10^5 triangles: 4;
+/// 10^6: 8). Enough parts for two threads to share them evenly, few enough that their
+/// boundaries cost little in the tree.
+fn part_count(count: usize) -> usize {
+    let k = (count / PART_SIZE).max(1);
+    (1 << k.ilog2()).min(MAX_PARTS)
+}
+
+/// Fewest primitives per part of a partitioned build (see [`part_count`]).
+pub const PART_SIZE: usize = 1 << 14;
+/// Most parts of a partitioned build.
+pub const MAX_PARTS: usize = 8;
+
+/// The top of a partitioned build: the binned-SAH splits down to the parts.
+enum Top {
+    Part(usize),
+    Pair(Plane, Box<Top>, Box<Top>),
+}
+
+/// One split of [`Top`]: a primitive goes left when its centroid falls in a bin below `split`.
+struct Plane {
+    axis: usize,
+    /// Lower end of the binned range (centroids doubled: `min + max` of a box).
+    lo: f32,
+    /// Bins per unit of doubled centroid.
+    scale: f32,
+    split: usize,
+}
+
+impl Plane {
+    fn bin(&self, b: &Aabb) -> usize {
+        let c = b.min[self.axis] + b.max[self.axis];
+        (((c - self.lo) * self.scale) as usize).min(BINS - 1)
+    }
+}
+
+/// Bins per axis of the splits between parts.
+const BINS: usize = 32;
+
+/// The splits between parts are chosen on every `n / SAMPLES`-th primitive (at least every one).
+const SAMPLES: usize = 1 << 14;
+
+/// Splits the primitives into at most `parts` groups by binned SAH splits over their centroids
+/// (Wald, "On fast Construction of SAH-based Bounding Volume Hierarchies", RT 2007), chosen on a
+/// regular sample of them, each split giving its sides a share of the parts in proportion to
+/// their samples. Returns the groups, each in input order, and the tree of splits over them. A
+/// group whose sampled centroids all coincide is not split.
+fn partition(bounds: &[Aabb], parts: usize) -> (Vec<Vec<u32>>, Top) {
+    use rayon::prelude::*;
+    let n = bounds.len();
+    let step = n.div_ceil(SAMPLES).max(1);
+    let sample: Vec<u32> = (0..n as u32).step_by(step).collect();
+    let mut count = 0;
+    let top = split_top(bounds, sample, parts, &mut count);
+    if count == 1 {
+        return (vec![(0..n as u32).collect()], top);
+    }
+    let part_of = |b: &Aabb| {
+        let mut at = &top;
+        loop {
+            match at {
+                Top::Part(k) => return *k as u8,
+                Top::Pair(plane, l, r) => at = if plane.bin(b) < plane.split { l } else { r },
+            }
         }
-        None => bounds,
     };
-    let bvh2 = install(pool.as_ref(), move || build_bvh2(boxes, params));
-    let bounds = install(pool.as_ref(), || -> Vec<Aabb> { (0..count).into_par_iter().map(bound).collect() });
-    flatten(&bvh2, units.as_ref(), &bounds, objects, n_tri)
+    let ids: Vec<u8> = bounds.par_iter().map(part_of).collect();
+    let groups = (0..count as u8)
+        .into_par_iter()
+        .map(|k| ids.iter().enumerate().filter(|&(_, &id)| id == k).map(|(i, _)| i as u32).collect())
+        .collect();
+    (groups, top)
+}
+
+/// The tree of splits over the sampled primitives `prims` into `parts` groups, numbered from
+/// `*count` on.
+fn split_top(bounds: &[Aabb], prims: Vec<u32>, parts: usize, count: &mut usize) -> Top {
+    let split = if parts > 1 { sah_split(bounds, &prims) } else { None };
+    let Some((plane, left, right)) = split else {
+        *count += 1;
+        return Top::Part(*count - 1);
+    };
+    drop(prims);
+    let share = ((parts * left.len() + (left.len() + right.len()) / 2) / (left.len() + right.len()))
+        .clamp(1, parts - 1);
+    let l = split_top(bounds, left, share, count);
+    let r = split_top(bounds, right, parts - share, count);
+    Top::Pair(plane, Box::new(l), Box::new(r))
+}
+
+/// The best binned-SAH split of `prims` by centroid and its two sides, each in input order, or
+/// `None` when every centroid is the same point.
+fn sah_split(bounds: &[Aabb], prims: &[u32]) -> Option<(Plane, Vec<u32>, Vec<u32>)> {
+    let centre = |p: u32| {
+        let b = &bounds[p as usize];
+        Vec3::from(b.min) + Vec3::from(b.max)
+    };
+    let (mut lo, mut hi) = (Vec3::INFINITY, Vec3::NEG_INFINITY);
+    for &p in prims {
+        (lo, hi) = (lo.min(centre(p)), hi.max(centre(p)));
+    }
+    let extent = hi - lo;
+    let planes: [Plane; 3] = std::array::from_fn(|axis| Plane {
+        axis,
+        lo: lo[axis],
+        scale: if extent[axis] > 0.0 { BINS as f32 / extent[axis] } else { 0.0 },
+        split: 0,
+    });
+    let mut bins = [[(Aabb::INVALID, 0u32); BINS]; 3];
+    for &p in prims {
+        let b = &bounds[p as usize];
+        for (row, plane) in bins.iter_mut().zip(&planes) {
+            let slot = &mut row[plane.bin(b)];
+            *slot = (slot.0.union(b), slot.1 + 1);
+        }
+    }
+    // (cost, axis, first bin of the right side)
+    let mut best = (f32::INFINITY, 0, 0);
+    for (axis, row) in bins.iter().enumerate() {
+        if extent[axis] <= 0.0 {
+            continue;
+        }
+        let mut right = [0f32; BINS];
+        let (mut acc, mut n) = (Aabb::INVALID, 0u32);
+        for k in (1..BINS).rev() {
+            acc = acc.union(&row[k].0);
+            n += row[k].1;
+            right[k] = if n == 0 { f32::INFINITY } else { acc.half_area() * n as f32 };
+        }
+        let (mut acc, mut n) = (Aabb::INVALID, 0u32);
+        for k in 1..BINS {
+            acc = acc.union(&row[k - 1].0);
+            n += row[k - 1].1;
+            let cost = if n == 0 { f32::INFINITY } else { acc.half_area() * n as f32 + right[k] };
+            if cost < best.0 {
+                best = (cost, axis, k);
+            }
+        }
+    }
+    if !best.0.is_finite() {
+        return None;
+    }
+    let [x, y, z] = planes;
+    let plane = Plane { split: best.2, ..[x, y, z].into_iter().nth(best.1).expect("an axis") };
+    let (left, right) = prims.iter().partition(|&&p| plane.bin(&bounds[p as usize]) < plane.split);
+    Some((plane, left, right))
+}
+
+/// Joins the flattened trees of the parts under `top`, the tree of the splits between them.
+/// The top tree's nodes come first, then each part's nodes in order; the primitive arrays are
+/// the parts' in order.
+fn join(mut parts: Vec<Flattened>, top: &Top) -> Flattened {
+    if parts.len() == 1 {
+        return parts.pop().expect("one part");
+    }
+    // Where each part's nodes after its root start, and its primitives' offsets.
+    let top_len = 2 * parts.len() - 1;
+    let mut base = Vec::with_capacity(parts.len());
+    let (mut at, mut tri, mut sph) = (top_len, 0, 0);
+    for p in &parts {
+        base.push((at, tri as u32, sph as u32));
+        at += p.nodes.len() - 1;
+        tri += p.triangle_order.len();
+        sph += p.sphere_order.len();
+    }
+    let moved = |n: &Node, (at, tri, sph): (usize, u32, u32)| -> Node {
+        let first = match n.packed >> KIND_SHIFT {
+            INNER => (at + n.first as usize - 1) as u32,
+            TRIANGLES => n.first + tri,
+            SPHERES => n.first + sph,
+            _ => n.first,
+        };
+        Node { first, ..*n }
+    };
+    let mut out = Flattened {
+        nodes: Vec::with_capacity(at),
+        triangle_order: Vec::with_capacity(tri),
+        sphere_order: Vec::with_capacity(sph),
+    };
+    out.nodes.push(Node::new(&Aabb::INVALID, 0, TRIANGLES, 0));
+    fn place(top: &Top, dst: usize, nodes: &mut Vec<Node>, roots: &[Node]) {
+        match top {
+            Top::Part(k) => nodes[dst] = roots[*k],
+            Top::Pair(_, a, b) => {
+                let pair = push_pair(nodes);
+                place(a, pair as usize, nodes, roots);
+                place(b, pair as usize + 1, nodes, roots);
+                let union = |n: &Node| Aabb::new(Vec3::from(n.min).into(), Vec3::from(n.max).into());
+                let bounds = union(&nodes[pair as usize]).union(&union(&nodes[pair as usize + 1]));
+                nodes[dst] = Node::new(&bounds, pair, INNER, 0);
+                fix_order(nodes, dst);
+            }
+        }
+    }
+    let roots: Vec<Node> = parts.iter().zip(&base).map(|(p, &b)| moved(&p.nodes[0], b)).collect();
+    place(top, 0, &mut out.nodes, &roots);
+    debug_assert_eq!(out.nodes.len(), top_len);
+    for (p, &b) in parts.iter().zip(&base) {
+        out.nodes.extend(p.nodes[1..].iter().map(|n| moved(n, b)));
+        out.triangle_order.extend_from_slice(&p.triangle_order);
+        out.sphere_order.extend_from_slice(&p.sphere_order);
+    }
+    out
 }
 
 /// Runs `f` on `pool`, or on the calling thread without one.
@@ -311,6 +541,25 @@ impl Units {
     }
 }
 
+/// The surface-area cost of a tree: the sum over nodes of their area over the root's, 1 per
+/// inner node and 1 per primitive of a leaf (`traversal_cost` 1 against an intersection of 1).
+pub fn sah_cost(nodes: &[Node]) -> f64 {
+    let area = |n: &Node| {
+        let d =
+            [n.max[0] - n.min[0], n.max[1] - n.min[1], n.max[2] - n.min[2]].map(|v| f64::from(v.max(0.0)));
+        d[0] * d[1] + d[1] * d[2] + d[2] * d[0]
+    };
+    let root = area(&nodes[0]).max(f64::MIN_POSITIVE);
+    nodes
+        .iter()
+        .map(|n| match n.kind() {
+            NodeKind::Triangles { count, .. } | NodeKind::Spheres { count, .. } => area(n) * f64::from(count),
+            _ => area(n),
+        })
+        .sum::<f64>()
+        / root
+}
+
 /// obvhs's own sequence (`bvh2::builder::build_bvh2`): PLOC over Morton-sorted boxes,
 /// reinsertion, leaf collapse, reinsertion again. The leaves are made here from `boxes`, as
 /// `PlocBuilder::build` makes them, so that `boxes` is freed before the build's arrays exist.
@@ -360,7 +609,15 @@ fn build_bvh2(boxes: Vec<Aabb>, params: BvhBuildParams) -> Bvh2 {
 }
 
 /// Our layout from obvhs's tree; `units`, if given, are what its leaves index (else primitives).
-fn flatten(bvh2: &Bvh2, units: Option<&Units>, bounds: &[Aabb], objects: &[u32], n_tri: usize) -> Flattened {
+/// `prims` maps the indices the build saw (units' members, or the leaves' indices) to primitives.
+fn flatten(
+    bvh2: &Bvh2,
+    units: Option<&Units>,
+    prims: &[u32],
+    bounds: &[Aabb],
+    objects: &[u32],
+    n_tri: usize,
+) -> Flattened {
     let mut out = Flattened {
         nodes: vec![Node::new(&Aabb::INVALID, 0, TRIANGLES, 0)],
         triangle_order: Vec::new(),
@@ -378,8 +635,8 @@ fn flatten(bvh2: &Bvh2, units: Option<&Units>, bounds: &[Aabb], objects: &[u32],
                 let index = bvh2.primitive_indices[(node.first_index + k) as usize] as usize;
                 let alone = [index as u32];
                 let unit = units.map_or(&alone[..], |u| u.members(index));
-                for &prim in unit {
-                    let prim = prim as usize;
+                for &local in unit {
+                    let prim = prims[local as usize] as usize;
                     let kind = if prim < n_tri { TRIANGLES } else { SPHERES };
                     groups.push((kind, objects.get(prim).copied().unwrap_or(0), prim));
                 }
@@ -556,58 +813,134 @@ impl WideNode {
 ///
 /// Returns the wide nodes and the depth of the wide tree.
 pub fn widen(nodes: &[Node]) -> (Vec<WideNode>, usize) {
+    widen_from(nodes, 0)
+}
+
+/// [`widen`] on `threads` threads (0: one per core): the top wide nodes one at a time until
+/// [`WIDEN_SUBTREES`] subtrees are left, then those on the threads, each laid out as `widen`
+/// lays out a tree and appended in order. The same lanes as `widen`'s; the nodes below the top
+/// come in another order.
+pub fn widen_on(nodes: &[Node], threads: usize) -> (Vec<WideNode>, usize) {
+    use rayon::prelude::*;
+    if threads == 1 || nodes.len() < 4 * WIDEN_SUBTREES {
+        return widen(nodes);
+    }
+    let mut wide = vec![empty_wide()];
+    // (binary node, wide slot, depth of the slot), breadth first.
+    let mut work = std::collections::VecDeque::from([(0usize, 0usize, 1usize)]);
+    let mut depth = 1;
+    while work.len() < WIDEN_SUBTREES {
+        let Some((src, dst, d)) = work.pop_front() else { break };
+        depth = depth.max(d);
+        let node = wide_node(nodes, src, &mut |k| {
+            wide.push(empty_wide());
+            work.push_back((k, wide.len() - 1, d + 1));
+            wide.len() - 1
+        });
+        wide[dst] = node;
+    }
+    let work: Vec<(usize, usize, usize)> = work.into();
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().ok();
+    let subtrees = || -> Vec<(Vec<WideNode>, usize)> {
+        work.par_iter()
+            .map(|&(src, _, d)| {
+                let (sub, sub_depth) = widen_from(nodes, src);
+                (sub, d - 1 + sub_depth)
+            })
+            .collect()
+    };
+    let subtrees = install(pool.as_ref(), subtrees);
+    for (&(_, dst, _), (sub, sub_depth)) in work.iter().zip(subtrees) {
+        depth = depth.max(sub_depth);
+        // The subtree's node j > 0 lands at base + j.
+        let base = wide.len() - 1;
+        wide[dst] = shifted(&sub[0], base as u32);
+        wide.extend(sub[1..].iter().map(|w| shifted(w, base as u32)));
+    }
+    (wide, depth)
+}
+
+/// `w` with its inner children's indices moved up by `base`.
+fn shifted(w: &WideNode, base: u32) -> WideNode {
+    let mut w = *w;
+    for lane in 0..WIDTH {
+        if w.is_inner(lane) {
+            w.child[lane] += base;
+        }
+    }
+    w
+}
+
+/// Subtrees [`widen_on`] shares out among its threads.
+const WIDEN_SUBTREES: usize = 64;
+
+/// The wide tree of the binary subtree at `root`, laid out depth first from index 0, and its
+/// depth.
+fn widen_from(nodes: &[Node], root: usize) -> (Vec<WideNode>, usize) {
+    let mut wide = vec![empty_wide()];
+    // (binary node, wide slot, depth of the slot)
+    let mut work = vec![(root, 0usize, 1usize)];
+    let mut depth = 1;
+    while let Some((src, dst, d)) = work.pop() {
+        depth = depth.max(d);
+        let node = wide_node(nodes, src, &mut |k| {
+            wide.push(empty_wide());
+            work.push((k, wide.len() - 1, d + 1));
+            wide.len() - 1
+        });
+        wide[dst] = node;
+    }
+    (wide, depth)
+}
+
+/// The wide node over binary node `src`: its children, then the inner child of largest surface
+/// area opened until there are [`WIDTH`]. `slot(k)` gives the wide index of inner child `k`.
+fn wide_node(nodes: &[Node], src: usize, slot: &mut dyn FnMut(usize) -> usize) -> WideNode {
     let area = |n: &Node| {
         let d = [n.max[0] - n.min[0], n.max[1] - n.min[1], n.max[2] - n.min[2]];
         d[0] * d[1] + d[1] * d[2] + d[2] * d[0]
     };
-    let mut wide = Vec::new();
-    // (binary node, wide slot, depth of the slot)
-    let mut work = vec![(0usize, 0usize, 1usize)];
-    let mut depth = 1;
-    wide.push(empty_wide());
-    while let Some((src, dst, d)) = work.pop() {
-        depth = depth.max(d);
-        let mut kids: Vec<usize> = match nodes[src].kind() {
-            NodeKind::Inner { left, .. } => vec![left as usize, left as usize + 1],
-            _ => vec![src],
-        };
-        loop {
-            if kids.len() >= WIDTH {
-                break;
-            }
-            let open = kids
-                .iter()
-                .enumerate()
-                .filter(|(_, k)| !nodes[**k].is_leaf())
-                .max_by(|a, b| area(&nodes[*a.1]).total_cmp(&area(&nodes[*b.1])))
-                .map(|(i, _)| i);
-            let Some(i) = open else { break };
-            let k = kids.remove(i);
-            let NodeKind::Inner { left, .. } = nodes[k].kind() else { unreachable!() };
-            kids.insert(i, left as usize + 1);
-            kids.insert(i, left as usize);
+    let mut kids = [0usize; WIDTH];
+    let mut len = match nodes[src].kind() {
+        NodeKind::Inner { left, .. } => {
+            kids[..2].copy_from_slice(&[left as usize, left as usize + 1]);
+            2
         }
-        let mut node = empty_wide();
-        for (lane, &k) in kids.iter().enumerate() {
-            let n = &nodes[k];
-            for a in 0..3 {
-                node.min[a][lane] = n.min[a];
-                node.max[a][lane] = n.max[a];
-            }
-            node.meta[lane] = n.packed;
-            node.child[lane] = if n.is_leaf() {
-                n.first
-            } else {
-                let slot = wide.len();
-                wide.push(empty_wide());
-                work.push((k, slot, d + 1));
-                node.meta[lane] = INNER << KIND_SHIFT;
-                slot as u32
-            };
+        _ => {
+            kids[0] = src;
+            1
         }
-        wide[dst] = node;
+    };
+    while len < WIDTH {
+        let open = kids[..len]
+            .iter()
+            .enumerate()
+            .filter(|(_, k)| !nodes[**k].is_leaf())
+            .max_by(|a, b| area(&nodes[*a.1]).total_cmp(&area(&nodes[*b.1])))
+            .map(|(i, _)| i);
+        let Some(i) = open else { break };
+        let NodeKind::Inner { left, .. } = nodes[kids[i]].kind() else { unreachable!() };
+        kids.copy_within(i + 1..len, i + 2);
+        kids[i] = left as usize;
+        kids[i + 1] = left as usize + 1;
+        len += 1;
     }
-    (wide, depth)
+    let mut node = empty_wide();
+    for (lane, &k) in kids[..len].iter().enumerate() {
+        let n = &nodes[k];
+        for a in 0..3 {
+            node.min[a][lane] = n.min[a];
+            node.max[a][lane] = n.max[a];
+        }
+        node.meta[lane] = n.packed;
+        node.child[lane] = if n.is_leaf() {
+            n.first
+        } else {
+            node.meta[lane] = INNER << KIND_SHIFT;
+            slot(k) as u32
+        };
+    }
+    node
 }
 
 fn empty_wide() -> WideNode {
@@ -622,6 +955,155 @@ fn empty_wide() -> WideNode {
 #[cfg(test)]
 mod tests {
     use super::BvhQuality::{self, *};
+    use super::{Aabb, Flattened, Node, NodeKind, Vec3};
+
+    /// `n` small boxes scattered by a fixed linear congruential sequence over a unit cube.
+    fn scattered(n: usize) -> Vec<Aabb> {
+        let mut state = 0x2545_f491_4f6c_dd1du64;
+        let mut next = move || {
+            state = state.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
+            (state >> 40) as f32 / (1u64 << 24) as f32
+        };
+        (0..n)
+            .map(|_| {
+                let lo = Vec3::new(next(), next(), next());
+                Aabb::new(lo.into(), (lo + Vec3::splat(0.01 * next())).into())
+            })
+            .collect()
+    }
+
+    /// Every node reached once, each child's box inside its parent's, each primitive in exactly
+    /// one leaf whose box holds its box.
+    fn check(flat: &Flattened, boxes: &[Aabb], n_tri: usize) {
+        let contains =
+            |outer: &Node, b: &Aabb| (0..3).all(|a| outer.min[a] <= b.min[a] && b.max[a] <= outer.max[a]);
+        let node_box = |n: &Node| Aabb::new(Vec3::from(n.min).into(), Vec3::from(n.max).into());
+        let mut reached = vec![false; flat.nodes.len()];
+        let mut placed = vec![false; boxes.len()];
+        let mut stack = vec![0usize];
+        while let Some(i) = stack.pop() {
+            assert!(!std::mem::replace(&mut reached[i], true), "node {i} reached twice");
+            let node = &flat.nodes[i];
+            match node.kind() {
+                NodeKind::Inner { left, .. } => {
+                    for c in [left as usize, left as usize + 1] {
+                        assert!(contains(node, &node_box(&flat.nodes[c])), "node {i}: child {c} outside");
+                        stack.push(c);
+                    }
+                }
+                kind => {
+                    let (first, count, spheres) = match kind {
+                        NodeKind::Triangles { first, count } => (first, count, false),
+                        NodeKind::Spheres { first, count } => (first, count, true),
+                        k => panic!("node {i}: {k:?}"),
+                    };
+                    for k in first..first + count {
+                        let p = if spheres {
+                            flat.sphere_order[k as usize] as usize + n_tri
+                        } else {
+                            flat.triangle_order[k as usize] as usize
+                        };
+                        assert!(!std::mem::replace(&mut placed[p], true), "primitive {p} placed twice");
+                        assert!(contains(node, &boxes[p]), "leaf {i}: primitive {p} outside");
+                    }
+                }
+            }
+        }
+        assert!(placed.iter().all(|&p| p), "every primitive placed");
+        assert!(reached.iter().all(|&r| r), "every node reachable");
+    }
+
+    #[test]
+    fn parts_follow_the_primitive_count() {
+        use super::{MAX_PARTS, PART_SIZE, part_count};
+        assert_eq!(part_count(1), 1);
+        assert_eq!(part_count(2 * PART_SIZE - 1), 1);
+        assert_eq!(part_count(2 * PART_SIZE), 2);
+        assert_eq!(part_count(100_000), 4);
+        assert_eq!(part_count(1_000_000), MAX_PARTS);
+    }
+
+    #[test]
+    fn a_partitioned_build_places_every_primitive_once_whatever_the_threads() {
+        // 70,000 primitives: four parts; the last 5,000 are spheres.
+        let boxes = scattered(70_000);
+        let n_tri = 65_000;
+        let bound = |i: usize| boxes[i];
+        let one = super::build(boxes.len(), &bound, n_tri, &[], VeryFast, 1);
+        check(&one, &boxes, n_tri);
+        let two = super::build(boxes.len(), &bound, n_tri, &[], VeryFast, 2);
+        assert_eq!(one.nodes, two.nodes);
+        assert_eq!((one.triangle_order, one.sphere_order), (two.triangle_order, two.sphere_order));
+        // Leaves split by object when asked.
+        let objects: Vec<u32> = (0..boxes.len() as u32).map(|i| i % 3).collect();
+        let split = super::build(boxes.len(), &bound, n_tri, &objects, Fast, 2);
+        check(&split, &boxes, n_tri);
+        for n in split.nodes.iter().filter(|n| n.is_leaf()) {
+            let NodeKind::Triangles { first, count } = n.kind() else { continue };
+            let objs = (first..first + count).map(|k| objects[split.triangle_order[k as usize] as usize]);
+            assert!(objs.clone().all(|o| o == n.object()), "a leaf of one object");
+        }
+    }
+
+    #[test]
+    fn parts_cost_the_tree_little() {
+        // The same boxes in one piece and in 4 parts: the parts' tree within 10 % of the SAH cost
+        // (7.5 % above here; 10 % below on copies-beast, 6 % above on bumpy-1m).
+        let boxes = scattered(70_000);
+        let bound = |i: usize| boxes[i];
+        let one = super::build_in_parts(boxes.len(), &bound, boxes.len(), &[], VeryFast, 2, 1);
+        let parts = super::build(boxes.len(), &bound, boxes.len(), &[], VeryFast, 2);
+        check(&one, &boxes, boxes.len());
+        assert!(parts.nodes.len() != one.nodes.len() || parts.nodes != one.nodes, "a different tree");
+        let (a, b) = (super::sah_cost(&one.nodes), super::sah_cost(&parts.nodes));
+        assert!(b < a * 1.10, "SAH cost {b} in parts against {a} in one piece");
+    }
+
+    #[test]
+    fn the_wide_tree_on_threads_has_the_lanes_of_the_serial_one() {
+        let boxes = scattered(70_000);
+        let flat = super::build(boxes.len(), &|i| boxes[i], boxes.len(), &[], VeryFast, 2);
+        let (serial, serial_depth) = super::widen(&flat.nodes);
+        let (threaded, threaded_depth) = super::widen_on(&flat.nodes, 2);
+        assert_eq!((serial.len(), serial_depth), (threaded.len(), threaded_depth));
+        assert!(serial.len() > 4 * super::WIDEN_SUBTREES, "big enough to be shared out");
+        // Walked from the root in lane order, the two trees are the same.
+        let mut stack = vec![(0usize, 0usize)];
+        let mut walked = 0;
+        while let Some((a, b)) = stack.pop() {
+            walked += 1;
+            let (x, y) = (&serial[a], &threaded[b]);
+            assert_eq!((x.min, x.max, x.meta), (y.min, y.max, y.meta), "wide nodes {a} and {b}");
+            for lane in 0..super::WIDTH {
+                if x.valid() & (1 << lane) == 0 {
+                    continue;
+                }
+                if x.is_inner(lane) {
+                    stack.push((x.child[lane] as usize, y.child[lane] as usize));
+                } else {
+                    assert_eq!(x.child[lane], y.child[lane], "leaf lane {lane} of {a}");
+                }
+            }
+        }
+        assert_eq!(walked, serial.len());
+    }
+
+    #[test]
+    fn coincident_centroids_stay_in_one_part() {
+        // 40,000 boxes: half one box repeated, half scattered; the repeated ones cannot be split
+        // apart by centroid, and the build still places every primitive.
+        let mut boxes = scattered(20_000);
+        boxes
+            .extend(std::iter::repeat_n(Aabb::new(Vec3::splat(0.5).into(), Vec3::splat(0.6).into()), 20_000));
+        let bound = |i: usize| boxes[i];
+        let flat = super::build(boxes.len(), &bound, boxes.len(), &[], VeryFast, 2);
+        check(&flat, &boxes, boxes.len());
+        let same = vec![boxes[30_000]; 40_000];
+        let (parts, _) = super::partition(&same, 2);
+        assert_eq!(parts.len(), 1);
+        let flat = super::build(same.len(), &|i| same[i], same.len(), &[], VeryFast, 2);
+        check(&flat, &same, same.len());
+    }
 
     #[test]
     fn auto_follows_the_rays_per_primitive() {

@@ -650,7 +650,8 @@ fn build_tree(
     let quality = options.bvh_quality.resolve(rays, count);
     let bvh_start = Instant::now();
     let flat = bvh::build(count, &bound, n_tri, &leaf_objects, quality, options.threads);
-    let (wide, wide_depth) = if options.skip_wide_tree { (Vec::new(), 0) } else { bvh::widen(&flat.nodes) };
+    let (wide, wide_depth) =
+        if options.skip_wide_tree { (Vec::new(), 0) } else { bvh::widen_on(&flat.nodes, options.threads) };
     Tree { flat, wide, wide_depth, quality, build_time: bvh_start.elapsed() }
 }
 
