@@ -201,14 +201,8 @@ fn build_in_parts(
     }
     let mut params = quality.params();
     params.pre_split = false;
-    // obvhs builds on the rayon pool it runs in: one of `threads` workers for this build. When
-    // no thread can be started, the calling thread is the pool's one worker.
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(threads)
-        .thread_name(|i| format!("rt-build-{i}"))
-        .build()
-        .or_else(|_| rayon::ThreadPoolBuilder::new().num_threads(1).use_current_thread().build())
-        .ok();
+    // obvhs builds on the rayon pool it runs in: one of `threads` workers for this build.
+    let pool = pool(threads);
     install(pool.as_ref(), || {
         let bounds: Vec<Aabb> = (0..count).into_par_iter().map(bound).collect();
         let (parts, top) = partition(&bounds, parts);
@@ -437,8 +431,20 @@ fn join(mut parts: Vec<Flattened>, top: &Top) -> Flattened {
     out
 }
 
+/// A rayon pool of `threads` workers (0: one per core) for the compile's parallel stages. When
+/// no thread can be started, the calling thread is the pool's one worker; `None` if even that
+/// fails (then [`install`] runs on the calling thread).
+pub(crate) fn pool(threads: usize) -> Option<rayon::ThreadPool> {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .thread_name(|i| format!("rt-build-{i}"))
+        .build()
+        .or_else(|_| rayon::ThreadPoolBuilder::new().num_threads(1).use_current_thread().build())
+        .ok()
+}
+
 /// Runs `f` on `pool`, or on the calling thread without one.
-fn install<R: Send>(pool: Option<&rayon::ThreadPool>, f: impl FnOnce() -> R + Send) -> R {
+pub(crate) fn install<R: Send>(pool: Option<&rayon::ThreadPool>, f: impl FnOnce() -> R + Send) -> R {
     match pool {
         Some(pool) => pool.install(f),
         None => f(),

@@ -434,6 +434,9 @@ impl Placement {
     }
 }
 
+/// Triangles per task when [`render_origin`] boxes them.
+const ORIGIN_CHUNK: usize = 1 << 14;
+
 /// The world position of render space's origin. `E` is the largest extent of the box around the
 /// geometry, the lights' positions and the eye, `G = 2^⌈log₂ E⌉`. A scene whose box lies within
 /// `2G` of the world origin on every axis (every course scene) keeps the origin 0: its world
@@ -442,21 +445,46 @@ impl Placement {
 /// scene keeps the precision of its size wherever it sits (pbrt-v4 renders in camera-world space
 /// for the same reason), and a move by a multiple of `G` moves the origin by exactly as much.
 pub fn render_origin(desc: &SceneDesc, eye: DVec3) -> DVec3 {
-    // Object-space boxes per transform, then their corners in world space, in f64.
+    use rayon::prelude::*;
+    // Object-space boxes per transform, then their corners in world space, in f64. Runs of
+    // triangles under one transform, and each mesh, are boxed on the workers (a box is the same
+    // in any order: min and max are exact).
     let mut boxes = vec![(Vec3::INFINITY, Vec3::NEG_INFINITY); desc.transforms.len()];
     let mut add = |k: u32, lo: Vec3, hi: Vec3| {
         let b = &mut boxes[k as usize];
         *b = (b.0.min(lo), b.1.max(hi));
     };
-    for t in &desc.triangles {
-        for v in desc.triangle_vertices(t) {
-            add(t.transform, v, v);
-        }
+    let runs: Vec<(u32, Vec3, Vec3)> = desc
+        .triangles
+        .par_chunks(ORIGIN_CHUNK)
+        .flat_map_iter(|chunk| {
+            let mut runs: Vec<(u32, Vec3, Vec3)> = Vec::new();
+            for t in chunk {
+                let [a, b, c] = desc.triangle_vertices(t);
+                let (lo, hi) = (a.min(b).min(c), a.max(b).max(c));
+                match runs.last_mut() {
+                    Some(run) if run.0 == t.transform => *run = (run.0, run.1.min(lo), run.2.max(hi)),
+                    _ => runs.push((t.transform, lo, hi)),
+                }
+            }
+            runs
+        })
+        .collect();
+    for (k, lo, hi) in runs {
+        add(k, lo, hi);
     }
+    let mesh_boxes: Vec<(Vec3, Vec3)> = desc
+        .meshes
+        .par_iter()
+        .map(|m| {
+            m.positions
+                .iter()
+                .fold((Vec3::INFINITY, Vec3::NEG_INFINITY), |(lo, hi), &v| (lo.min(v), hi.max(v)))
+        })
+        .collect();
     for m in &desc.models {
-        for &v in &desc.meshes[m.mesh as usize].positions {
-            add(m.transform, v, v);
-        }
+        let (lo, hi) = mesh_boxes[m.mesh as usize];
+        add(m.transform, lo, hi);
     }
     for s in &desc.spheres {
         add(s.transform, s.center - Vec3::splat(s.radius), s.center + Vec3::splat(s.radius));
@@ -501,6 +529,14 @@ pub fn render_origin(desc: &SceneDesc, eye: DVec3) -> DVec3 {
 /// which kernels run.
 pub fn compile(desc: &SceneDesc, options: &CompileOptions) -> CompiledScene {
     let start = Instant::now();
+    // The stages before and after the build run on `threads` workers too (the build makes its
+    // own pool: `bvh::build`).
+    let pool = bvh::pool(options.threads);
+    bvh::install(pool.as_ref(), || compile_on_workers(desc, options, start))
+}
+
+/// [`compile`] on the current rayon pool's workers.
+fn compile_on_workers(desc: &SceneDesc, options: &CompileOptions, start: Instant) -> CompiledScene {
     let settings = options.settings;
     let (origin, camera) = camera_and_origin(desc, &settings);
     let world = WorldTriangles::new(desc, origin);
@@ -681,7 +717,7 @@ impl LeafArrays {
         let smooth = desc.triangles.iter().any(|t| t.smooth)
             || desc.models.iter().any(|m| desc.meshes[m.mesh as usize].normals.is_some());
         let textured = !desc.models.is_empty();
-        let triangles = TriangleSoa::with_capacity(n_tri, settings.intersection);
+        let triangles = TriangleSoa::with_capacity(0, settings.intersection);
         let material = Vec::with_capacity(n_tri + desc.spheres.len());
         let mut leaves = LeafArrays {
             triangles,
@@ -702,54 +738,64 @@ impl LeafArrays {
     }
 
     /// The triangles of `order` (indices into `world`): vertices, material, source line, and the
-    /// vertex normals and texture coordinates the scene uses.
+    /// vertex normals and texture coordinates the scene uses. Each array is filled on the
+    /// workers, in place and in order.
     fn push_triangles(&mut self, desc: &SceneDesc, world: &WorldTriangles, order: &[u32]) {
+        use rayon::prelude::*;
         let normal_from_object: Vec<Mat3> =
             desc.transforms.iter().map(|m| DMat3::from_mat4(*m).inverse().transpose().as_mat3()).collect();
-        for &i in order {
-            let i = i as usize;
-            let p = world.vertices(i);
-            self.triangles.push(p);
-            let face = || [(p[1] - p[0]).cross(p[2] - p[0]).normalize_or_zero(); 3];
-            match world.model_of(i) {
-                None => {
-                    let t = &desc.triangles[i];
-                    self.material.push(t.material);
-                    self.line.push(t.line);
-                    if let Some(n) = self.vertex_normals.as_mut() {
+        self.triangles =
+            TriangleSoa::from_fn(order.len(), self.triangles.mode, |k| world.vertices(order[k] as usize));
+        // (material, line) of each triangle.
+        let source = |i: u32| match world.model_of(i as usize) {
+            None => (desc.triangles[i as usize].material, desc.triangles[i as usize].line),
+            Some((k, _)) => (desc.models[k].material, desc.models[k].line),
+        };
+        self.material.par_extend(order.par_iter().map(|&i| source(i).0));
+        self.line.par_extend(order.par_iter().map(|&i| source(i).1));
+        if let Some(n) = self.vertex_normals.as_mut() {
+            n.par_extend(order.par_iter().map(|&i| {
+                let i = i as usize;
+                let face = || {
+                    let p = world.vertices(i);
+                    [(p[1] - p[0]).cross(p[2] - p[0]).normalize_or_zero(); 3]
+                };
+                match world.model_of(i) {
+                    None => {
+                        let t = &desc.triangles[i];
                         let nm = &normal_from_object[t.transform as usize];
-                        n.push(match desc.triangle_normals(t) {
+                        match desc.triangle_normals(t) {
                             Some(vn) => vn.map(|v| (*nm * v).normalize_or_zero()),
                             None => face(),
-                        });
+                        }
                     }
-                    if let Some(tx) = self.texturing.as_mut() {
-                        tx.texture.push(NO_TEXTURE);
-                        tx.uv.push([Vec2::ZERO; 3]);
+                    Some((k, j)) => {
+                        let model = &desc.models[k];
+                        let mesh = &desc.meshes[model.mesh as usize];
+                        let nm = &normal_from_object[model.transform as usize];
+                        match &mesh.normals {
+                            Some(vn) => mesh.triangles[j].map(|v| (*nm * vn[v as usize]).normalize_or_zero()),
+                            None => face(),
+                        }
                     }
                 }
+            }));
+        }
+        if let Some(tx) = self.texturing.as_mut() {
+            let texturing = |i: u32| match world.model_of(i as usize) {
+                None => (NO_TEXTURE, [Vec2::ZERO; 3]),
                 Some((k, j)) => {
                     let model = &desc.models[k];
                     let mesh = &desc.meshes[model.mesh as usize];
-                    let corners = mesh.triangles[j];
-                    self.material.push(model.material);
-                    self.line.push(model.line);
-                    if let Some(n) = self.vertex_normals.as_mut() {
-                        let nm = &normal_from_object[model.transform as usize];
-                        n.push(match &mesh.normals {
-                            Some(vn) => corners.map(|v| (*nm * vn[v as usize]).normalize_or_zero()),
-                            None => face(),
-                        });
-                    }
-                    if let Some(tx) = self.texturing.as_mut() {
-                        tx.texture.push(model.texture);
-                        tx.uv.push(match &mesh.uvs {
-                            Some(uv) => corners.map(|v| uv[v as usize]),
-                            None => [Vec2::ZERO; 3],
-                        });
-                    }
+                    let uv = match &mesh.uvs {
+                        Some(uv) => mesh.triangles[j].map(|v| uv[v as usize]),
+                        None => [Vec2::ZERO; 3],
+                    };
+                    (model.texture, uv)
                 }
-            }
+            };
+            tx.texture.par_extend(order.par_iter().map(|&i| texturing(i).0));
+            tx.uv.par_extend(order.par_iter().map(|&i| texturing(i).1));
         }
     }
 

@@ -51,6 +51,31 @@ impl TriangleSoa {
         TriangleSoa { blocks: Vec::with_capacity(n.div_ceil(BLOCK)), len: 0, mode }
     }
 
+    /// The `n` triangles `vertices(0..n)`, in that order, tested by `mode`; the blocks are
+    /// filled on the current rayon pool's workers.
+    pub fn from_fn(
+        n: usize,
+        mode: Intersection,
+        vertices: impl Fn(usize) -> [Vec3; 3] + Sync,
+    ) -> TriangleSoa {
+        use rayon::prelude::*;
+        let blocks = (0..n.div_ceil(BLOCK))
+            .into_par_iter()
+            .map(|b| {
+                let mut block = TriangleBlock::default();
+                for lane in 0..BLOCK.min(n - b * BLOCK) {
+                    for (vertex, p) in vertices(b * BLOCK + lane).iter().enumerate() {
+                        for axis in 0..3 {
+                            block.rows[3 * vertex + axis][lane] = p[axis];
+                        }
+                    }
+                }
+                block
+            })
+            .collect();
+        TriangleSoa { blocks, len: n, mode }
+    }
+
     pub fn len(&self) -> usize {
         self.len
     }
