@@ -10,6 +10,7 @@ use glam::Vec3;
 use obvhs::BvhBuildParams;
 use obvhs::aabb::Aabb;
 use obvhs::bvh2::Bvh2;
+use std::collections::VecDeque;
 
 /// A BVH node: bounds and either two children or one primitive range.
 ///
@@ -832,21 +833,10 @@ pub fn widen_on(nodes: &[Node], threads: usize) -> (Vec<WideNode>, usize) {
         return widen(nodes);
     }
     let mut wide = vec![empty_wide()];
-    // (binary node, wide slot, depth of the slot), breadth first.
-    let mut work = std::collections::VecDeque::from([(0usize, 0usize, 1usize)]);
-    let mut depth = 1;
-    while work.len() < WIDEN_SUBTREES {
-        let Some((src, dst, d)) = work.pop_front() else { break };
-        depth = depth.max(d);
-        let node = wide_node(nodes, src, &mut |k| {
-            wide.push(empty_wide());
-            work.push_back((k, wide.len() - 1, d + 1));
-            wide.len() - 1
-        });
-        wide[dst] = node;
-    }
+    let mut work = VecDeque::from([(0usize, 0usize, 1usize)]);
+    let mut depth = grow(nodes, &mut wide, &mut work, Order::BreadthFirst, WIDEN_SUBTREES);
     let work: Vec<(usize, usize, usize)> = work.into();
-    let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().ok();
+    let pool = pool(threads);
     let subtrees = || -> Vec<(Vec<WideNode>, usize)> {
         work.par_iter()
             .map(|&(src, _, d)| {
@@ -884,19 +874,43 @@ const WIDEN_SUBTREES: usize = 64;
 /// depth.
 fn widen_from(nodes: &[Node], root: usize) -> (Vec<WideNode>, usize) {
     let mut wide = vec![empty_wide()];
-    // (binary node, wide slot, depth of the slot)
-    let mut work = vec![(root, 0usize, 1usize)];
+    let depth = grow(nodes, &mut wide, &mut VecDeque::from([(root, 0, 1)]), Order::DepthFirst, usize::MAX);
+    (wide, depth)
+}
+
+/// Which end of the work queue [`grow`] takes the next node from.
+#[derive(Clone, Copy)]
+enum Order {
+    DepthFirst,
+    BreadthFirst,
+}
+
+/// Makes wide nodes from `work` (binary node, wide slot, depth of the slot) in `order`, each
+/// inner child given a new slot at the end of `wide` and queued, until `work` is empty or holds
+/// `until` items. Returns the deepest slot made.
+fn grow(
+    nodes: &[Node],
+    wide: &mut Vec<WideNode>,
+    work: &mut VecDeque<(usize, usize, usize)>,
+    order: Order,
+    until: usize,
+) -> usize {
     let mut depth = 1;
-    while let Some((src, dst, d)) = work.pop() {
+    while work.len() < until {
+        let next = match order {
+            Order::DepthFirst => work.pop_back(),
+            Order::BreadthFirst => work.pop_front(),
+        };
+        let Some((src, dst, d)) = next else { break };
         depth = depth.max(d);
         let node = wide_node(nodes, src, &mut |k| {
             wide.push(empty_wide());
-            work.push((k, wide.len() - 1, d + 1));
+            work.push_back((k, wide.len() - 1, d + 1));
             wide.len() - 1
         });
         wide[dst] = node;
     }
-    (wide, depth)
+    depth
 }
 
 /// The wide node over binary node `src`: its children, then the inner child of largest surface
