@@ -1109,6 +1109,32 @@ mod tests {
     }
 
     #[test]
+    fn parts_of_extreme_coordinates_place_every_primitive_once() {
+        // Boxes near f32::MAX (the doubled centroid `min + max` overflows to infinity), boxes of
+        // subnormal size near 0 and ordinary ones, 40,000 in all: two parts or more are asked
+        // for, and the splits may find no finite cost; the build must still place every
+        // primitive once, inside its leaf's box.
+        let unit = scattered(40_000);
+        let boxes: Vec<Aabb> = unit
+            .iter()
+            .enumerate()
+            .map(|(i, b)| {
+                let scale = match i % 3 {
+                    0 => f32::MAX / 2.0,
+                    1 => 1e-40,
+                    _ => 1.0,
+                };
+                Aabb::new((Vec3::from(b.min) * scale).into(), (Vec3::from(b.max) * scale).into())
+            })
+            .collect();
+        assert!(boxes.iter().any(|b| (b.min[0] + b.max[0]).is_infinite()), "some centroids overflow");
+        for threads in [1, 2] {
+            let flat = super::build(boxes.len(), &|i| boxes[i], boxes.len(), &[], VeryFast, threads);
+            check(&flat, &boxes, boxes.len());
+        }
+    }
+
+    #[test]
     fn coincident_centroids_stay_in_one_part() {
         // 40,000 boxes: half one box repeated, half scattered; the repeated ones cannot be split
         // apart by centroid, and the build still places every primitive.
