@@ -47,6 +47,18 @@ value_enum!(
 );
 
 value_enum!(
+    /// `--instancing`: which `model` lines share their mesh's tree.
+    InstancingArg => rt::compile::Instancing {
+        /// Every `model` line flattened into render-space triangles (one-level tree).
+        Off,
+        /// Meshes placed by two or more `model` lines are built once and instanced.
+        Auto,
+        /// Every `model` line is an instance of its mesh.
+        On,
+    }
+);
+
+value_enum!(
     /// `--intersection`: the ray–triangle test.
     IntersectionArg => rt::compile::Intersection {
         /// Woop, Benthin and Wald (JCGT 2013): no ray passes between triangles that share an edge.
@@ -196,6 +208,11 @@ pub struct TraceArgs {
     /// miss (scenes of 2 to 64 objects; see docs/architecture.md for what it gains).
     #[arg(long)]
     pub object_culling: bool,
+    /// Build each `model` mesh once and place it as instances (a two-level tree): less memory
+    /// and build time for meshes used many times, slower tracing; the image is the same
+    /// (docs/performance.md, "Instancing"). Object culling applies to flattened scenes only.
+    #[arg(long, value_enum, default_value_t = InstancingArg::from(rt::compile::Instancing::default()))]
+    pub instancing: InstancingArg,
     /// Ray–triangle test: watertight (Woop, Benthin and Wald 2013) or Möller–Trumbore.
     #[arg(long, value_enum, default_value_t = IntersectionArg::from(rt::compile::Intersection::default()))]
     pub intersection: IntersectionArg,
@@ -393,6 +410,7 @@ impl From<&RenderArgs> for rt::render::RenderOptions {
             compile: rt::compile::CompileOptions {
                 bvh_quality: args.trace.bvh.into(),
                 object_culling: args.trace.object_culling,
+                instancing: args.trace.instancing.into(),
                 settings: rt::compile::Settings {
                     intersection: args.trace.intersection.into(),
                     area_samples: args.area_samples,
@@ -434,6 +452,7 @@ impl From<&BenchArgs> for rt::bench::BenchOptions {
             repeats: args.repeats,
             bvh: args.trace.bvh.into(),
             object_culling: args.trace.object_culling,
+            instancing: args.trace.instancing.into(),
             intersection: args.trace.intersection.into(),
             embree: args.embree,
             dump: args.dump.clone(),

@@ -582,6 +582,7 @@ impl Settings {
             "expected_rays": self.expected_rays,
             "intersection": kebab(o.compile.settings.intersection),
             "object_culling": o.compile.object_culling,
+            "instancing": kebab(o.compile.instancing),
             "spp": o.compile.settings.spp.max(1),
             "area_samples": self.area_samples,
             "area_sampling": kebab(o.compile.settings.area_sampling),

@@ -197,7 +197,7 @@ fn stats_json_carries_build_machine_scene_and_settings() {
         v["settings"],
         serde_json::json!({
             "threads": 1, "engine": "packet", "bvh": "auto", "bvh_preset": "medium",
-            "expected_rays": 16 * 12 * 2 * 2, "intersection": "watertight",
+            "expected_rays": 16 * 12 * 2 * 2, "intersection": "watertight", "instancing": "off",
             "packing": { "primary": "group", "shadow": "group", "reflection": "group" },
             "object_culling": false, "spp": 2, "area_samples": 16, "area_sampling": "fixed", "max_depth": 5,
             "resolution": { "scale": 2.0 }, "tile_size": 16,

@@ -389,7 +389,7 @@ fn a_known_model_loads_with_its_triangles_and_bounds() {
     assert!(scene.features.textures && scene.features.vertex_normals);
     let (mut lo, mut hi) = (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY));
     for i in 0..scene.triangle_count() {
-        if scene.line[i] == 6 {
+        if scene.line_of(i) == 6 {
             for v in scene.triangles.vertices(i) {
                 lo = lo.min(v);
                 hi = hi.max(v);

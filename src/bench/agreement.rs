@@ -50,7 +50,7 @@ pub fn share_edge(scene: &CompiledScene, a: u32, b: u32) -> bool {
     if a >= n || b >= n {
         return false;
     }
-    let (va, vb) = (scene.triangles.vertices(a as usize), scene.triangles.vertices(b as usize));
+    let (va, vb) = (scene.triangle_vertices(a as usize), scene.triangle_vertices(b as usize));
     let extent = va.iter().chain(&vb).map(|v| v.abs().max_element()).fold(0.0f32, f32::max);
     let close = |p: glam::Vec3, q: glam::Vec3| (p - q).abs().max_element() <= 1e-6 * extent.max(1e-30);
     va.iter().filter(|p| vb.iter().any(|q| close(**p, *q))).count() >= 2

@@ -28,7 +28,7 @@ impl EmbreeInput {
         let mut indices = Vec::with_capacity(scene.triangle_count());
         for i in 0..scene.triangle_count() {
             let base = positions.len() as u32;
-            positions.extend_from_slice(&scene.triangles.vertices(i));
+            positions.extend_from_slice(&scene.triangle_vertices(i));
             indices.push([base, base + 1, base + 2]);
         }
         let bounds = (0..scene.sphere_count())

@@ -34,6 +34,8 @@ pub struct BenchOptions {
     pub bvh: BvhQuality,
     /// Compile with object culling (see [`crate::compile::CompileOptions::object_culling`]).
     pub object_culling: bool,
+    /// Which `model` lines are instanced ([`crate::compile::CompileOptions::instancing`]).
+    pub instancing: crate::compile::Instancing,
     /// The ray–triangle test.
     pub intersection: crate::compile::Intersection,
     /// Also trace through Embree (only with the `embree` feature).
@@ -177,6 +179,7 @@ fn compile_for_bench(desc: &crate::scene::SceneDesc, options: &BenchOptions) -> 
             skip_wide_tree: false,
             threads: options.threads.max(1),
             expected_rays: None,
+            instancing: options.instancing,
         },
     )
 }

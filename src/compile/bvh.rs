@@ -24,7 +24,8 @@ pub struct Node {
     pub min: [f32; 3],
     pub first: u32,
     pub max: [f32; 3],
-    /// Bits 30–31: kind (0 inner, 1 triangle leaf, 2 sphere leaf); bits 0–29: axis or count.
+    /// Bits 30–31: kind (0 inner, 1 triangle leaf, 2 sphere leaf, 3 instance leaf); bits 0–29:
+    /// axis or count (an instance leaf holds one instance, count 1).
     pub packed: u32,
 }
 
@@ -34,6 +35,9 @@ const KIND_SHIFT: u32 = 30;
 const INNER: u32 = 0;
 const TRIANGLES: u32 = 1;
 const SPHERES: u32 = 2;
+/// A leaf that names one instance of a shared mesh ([`super::instance`]); count 1, so that its
+/// packed bits never equal [`EMPTY_LANE`].
+const INSTANCE: u32 = 3;
 const LOW_BITS: u32 = (1 << KIND_SHIFT) - 1;
 /// Leaves: bits 0–7 count the primitives, bits 8–29 name their object.
 const COUNT_BITS: u32 = 8;
@@ -44,9 +48,22 @@ pub const NO_OBJECT: u32 = LOW_BITS >> COUNT_BITS;
 /// What a node holds.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum NodeKind {
-    Inner { left: u32, axis: u32 },
-    Triangles { first: u32, count: u32 },
-    Spheres { first: u32, count: u32 },
+    Inner {
+        left: u32,
+        axis: u32,
+    },
+    Triangles {
+        first: u32,
+        count: u32,
+    },
+    Spheres {
+        first: u32,
+        count: u32,
+    },
+    /// Instance `index` of [`super::instance::Instances::list`].
+    Instance {
+        index: u32,
+    },
 }
 
 impl Node {
@@ -56,8 +73,22 @@ impl Node {
         match self.packed >> KIND_SHIFT {
             INNER => NodeKind::Inner { left: self.first, axis: low },
             TRIANGLES => NodeKind::Triangles { first: self.first, count: low & COUNT_MASK },
-            _ => NodeKind::Spheres { first: self.first, count: low & COUNT_MASK },
+            SPHERES => NodeKind::Spheres { first: self.first, count: low & COUNT_MASK },
+            _ => NodeKind::Instance { index: self.first },
         }
+    }
+
+    /// Makes this leaf a leaf of instance `index` (its box kept).
+    pub(crate) fn set_instance(&mut self, index: u32) {
+        debug_assert!(self.is_leaf());
+        self.first = index;
+        self.packed = (INSTANCE << KIND_SHIFT) | (self.packed & (LOW_BITS & !COUNT_MASK)) | 1;
+    }
+
+    /// Moves the primitive range of a triangle or sphere leaf to start at `first`.
+    pub(crate) fn set_first(&mut self, first: u32) {
+        debug_assert!(self.is_leaf());
+        self.first = first;
     }
 
     /// The object every primitive of this leaf belongs to, or [`NO_OBJECT`] when its index does
@@ -790,7 +821,8 @@ impl WideNode {
         match meta >> KIND_SHIFT {
             INNER => NodeKind::Inner { left: child, axis: 0 },
             TRIANGLES => NodeKind::Triangles { first: child, count },
-            _ => NodeKind::Spheres { first: child, count },
+            SPHERES => NodeKind::Spheres { first: child, count },
+            _ => NodeKind::Instance { index: child },
         }
     }
 

@@ -11,18 +11,21 @@
 
 pub mod bvh;
 pub mod camera;
+pub mod instance;
 pub mod settings;
 pub mod soa;
 mod validate;
 
 pub use bvh::{BvhQuality, EMPTY_LANE, Node, NodeKind, WideNode};
 pub use camera::Camera;
+pub use instance::{Instances, Instancing};
 pub use settings::{AreaSampling, Settings};
 pub use soa::{Intersection, SphereSoa, TriangleSoa};
 
 use crate::scene::{CameraDesc, DEFAULT_AREA_SAMPLES, LightDesc, Material, Optics, SceneDesc};
 use crate::texture::Texture;
 use glam::{Affine3A, DAffine3, DMat3, DMat4, DVec3, Mat3, Vec2, Vec3};
+use instance::{Instance, Mesh, Placement};
 use obvhs::aabb::Aabb;
 use std::time::{Duration, Instant};
 
@@ -96,7 +99,12 @@ impl Texturing {
 /// by who reads them.
 pub struct CompiledScene {
     // What the traversal reads (trace/): the primitive arrays and the trees over them.
+    /// The flattened triangles (render space): primitive ids `0..triangles.len()`.
     pub triangles: TriangleSoa,
+    /// The instanced triangles (`model` meshes stored once): primitive ids
+    /// `instances.range`, after the flattened triangles. Empty unless compiled with
+    /// [`CompileOptions::instancing`].
+    pub instances: Instances,
     pub spheres: SphereSoa,
     /// The binary BVH: the scalar oracle traverses it, and the wide tree is collapsed from it.
     pub nodes: Vec<Node>,
@@ -127,11 +135,15 @@ pub struct CompiledScene {
     pub height: u32,
     pub max_depth: u32,
     pub camera: Camera,
-    /// Material of each triangle, then of each sphere (by [`PrimId`]).
-    pub material: Vec<u32>,
+    /// Material of each flattened triangle, then of each sphere (by [`PrimId`], skipping the
+    /// instanced triangles, whose material is their instance's): read through
+    /// [`CompiledScene::material_of`].
+    pub flat_material: Vec<u32>,
     pub materials: Vec<Material>,
-    /// World-space vertex normals of each triangle, only for scenes that use `trinormal`
-    /// (a triangle declared with `tri` gets its face normal three times).
+    /// World-space vertex normals of each flattened triangle, only for scenes that use
+    /// `trinormal` or meshes with normals (a triangle declared with `tri` gets its face normal
+    /// three times); read through [`CompiledScene::vertex_normals_of`], which makes those of
+    /// instanced triangles.
     pub vertex_normals: Option<Vec<[Vec3; 3]>>,
     /// `world_from_unit` of each sphere, `p = C + R·L⁻¹·u` (the inverse of the intersection map
     /// `u = L·(p − C)/R` of [`SphereSoa`]), for shading.
@@ -139,7 +151,8 @@ pub struct CompiledScene {
     pub lights: Vec<Light>,
     /// Extension: optics of each material (by material index), only if some is translucent.
     pub optics: Option<Vec<Optics>>,
-    /// Extension: textures of model triangles, only if the scene has models.
+    /// Extension: textures of model triangles, only if the scene has models (by [`PrimId`] of
+    /// the flattened triangles; read through [`CompiledScene::texel`]).
     pub texturing: Option<Texturing>,
     /// Shadow samples per area light and shading point: [`Settings::area_samples`], else the
     /// scene's `areasamples`, else [`DEFAULT_AREA_SAMPLES`].
@@ -156,8 +169,9 @@ pub struct CompiledScene {
     pub settings: Settings,
 
     // Statistics and messages (the summary line, --stats-json, the ray-cap warning).
-    /// Source line of each primitive (by [`PrimId`]), for messages.
-    pub line: Vec<u32>,
+    /// Source line of each flattened triangle, then of each sphere, for messages: read through
+    /// [`CompiledScene::line_of`].
+    pub flat_line: Vec<u32>,
     /// The preset the BVH was built with (never [`BvhQuality::Auto`]: the one it picked).
     pub bvh_quality: BvhQuality,
     /// Time of the whole compile, and of the BVH build (obvhs and flattening) within it.
@@ -166,8 +180,120 @@ pub struct CompiledScene {
 }
 
 impl CompiledScene {
+    /// Triangles, flattened and instanced: primitive ids `0..triangle_count()`.
     pub fn triangle_count(&self) -> usize {
-        self.triangles.len()
+        self.triangles.len() + self.instances.triangle_count()
+    }
+
+    /// The render-space vertices of triangle `prim` (flattened or instanced): the one way to
+    /// read a triangle back (shading, the bench, Embree and the oracle's brute force use it).
+    #[inline]
+    pub fn triangle_vertices(&self, prim: usize) -> [Vec3; 3] {
+        if prim < self.triangles.len() {
+            self.triangles.vertices(prim)
+        } else {
+            let (inst, j) = self.instances.locate(prim);
+            self.instances.vertices(inst, j)
+        }
+    }
+
+    /// Index into [`CompiledScene::flat_material`] and [`CompiledScene::flat_line`] of a
+    /// primitive that is not instanced.
+    #[inline]
+    fn flat_index(&self, prim: usize) -> usize {
+        if prim < self.triangles.len() { prim } else { prim - self.instances.triangle_count() }
+    }
+
+    /// The material of primitive `prim`.
+    #[inline]
+    pub fn material_of(&self, prim: usize) -> u32 {
+        if self.instances.contains(prim) {
+            self.instances.locate(prim).0.material
+        } else {
+            self.flat_material[self.flat_index(prim)]
+        }
+    }
+
+    /// Whether primitive `a` comes before `b` when both are hit at the same `t`: the tie rule of
+    /// closest hits. It depends on the primitives alone, not on the tree or on how they are
+    /// numbered, so every tree over a scene (any preset, instanced or flattened) gives the same
+    /// hit: triangles before spheres; then the earlier source line (one per `tri` or `sphere`,
+    /// one per `model`); two triangles of one line by their render-space vertices (the bits of
+    /// `v0, v1, v2`, in order); the primitive id only between triangles equal in all of these.
+    /// Never true against [`NO_HIT`]. Called only on exact ties, which are rare.
+    #[cold]
+    #[inline(never)]
+    pub fn wins_tie(&self, a: PrimId, b: PrimId) -> bool {
+        if a == NO_HIT || b == NO_HIT {
+            return false;
+        }
+        let n_tri = self.triangle_count();
+        let (ta, tb) = ((a as usize) < n_tri, (b as usize) < n_tri);
+        if ta != tb {
+            return ta;
+        }
+        let (la, lb) = (self.line_of(a as usize), self.line_of(b as usize));
+        if la != lb {
+            return la < lb;
+        }
+        if ta {
+            let key = |p: PrimId| self.triangle_vertices(p as usize).map(|v| v.to_array().map(f32::to_bits));
+            let (ka, kb) = (key(a), key(b));
+            if ka != kb {
+                return ka < kb;
+            }
+        }
+        a < b
+    }
+
+    /// The source line of primitive `prim`.
+    pub fn line_of(&self, prim: usize) -> u32 {
+        if self.instances.contains(prim) {
+            self.instances.locate(prim).0.line
+        } else {
+            self.flat_line[self.flat_index(prim)]
+        }
+    }
+
+    /// The render-space vertex normals of triangle `prim`, if the scene has vertex normals
+    /// ([`Features::vertex_normals`]); for an instanced triangle, made as the flattened compile
+    /// makes them (the mesh's normals by the instance's `normal_from_object`, normalized, or the
+    /// face normal of a mesh without normals).
+    #[inline]
+    pub fn vertex_normals_of(&self, prim: usize) -> Option<[Vec3; 3]> {
+        let normals = self.vertex_normals.as_ref()?;
+        if prim < self.triangles.len() {
+            return Some(normals[prim]);
+        }
+        let (inst, j) = self.instances.locate(prim);
+        Some(match &self.instances.meshes[inst.mesh as usize].normals {
+            Some(n) => n[j].map(|v| (inst.normal_from_object * v).normalize_or_zero()),
+            None => {
+                let p = self.instances.vertices(inst, j);
+                [(p[1] - p[0]).cross(p[2] - p[0]).normalize_or_zero(); 3]
+            }
+        })
+    }
+
+    /// The texel colour at barycentrics (u, v) of triangle `prim`, if it is textured.
+    #[inline]
+    pub fn texel(&self, prim: usize, u: f32, v: f32) -> Option<Vec3> {
+        let tx = self.texturing.as_ref()?;
+        if prim < self.triangles.len() {
+            return tx.texel(prim, u, v);
+        }
+        if !self.instances.contains(prim) {
+            return None;
+        }
+        let (inst, j) = self.instances.locate(prim);
+        if inst.texture == NO_TEXTURE {
+            return None;
+        }
+        let [a, b, c] = match &self.instances.meshes[inst.mesh as usize].uv {
+            Some(uv) => uv[j],
+            None => [Vec2::ZERO; 3],
+        };
+        Some(tx.textures[inst.texture as usize].sample((1.0 - u - v) * a + u * b + v * c))
     }
 
     pub fn sphere_count(&self) -> usize {
@@ -199,6 +325,7 @@ impl CompiledScene {
         self.nodes.len() * size_of::<Node>()
             + self.wide.len() * size_of::<WideNode>()
             + self.triangles.bytes()
+            + self.instances.bytes()
             + self.spheres.bytes()
     }
 }
@@ -220,6 +347,9 @@ pub struct CompileOptions {
     /// The rays the render will trace, which [`BvhQuality::Auto`] picks the preset from; `None`:
     /// [`expected_rays`] of the scene's whole image from its camera.
     pub expected_rays: Option<u64>,
+    /// Which `model` lines are compiled as instances of a shared mesh ([`instance`]); the
+    /// reference engine ([`Settings::reference`]) always flattens them.
+    pub instancing: Instancing,
 }
 
 /// Shadow samples per area light: the setting, else the scene's `areasamples`, else
@@ -311,39 +441,40 @@ struct WorldTriangles<'a> {
     /// How each transform places a point: the same result as `render_from_object` in `f64`
     /// rounded once, by the cheapest exact means.
     placement: Vec<Placement>,
-    /// World-space positions of each model's mesh.
+    /// The models that are flattened (indices into the scene's models), in order.
+    flat_models: Vec<usize>,
+    /// World-space positions of each flattened model's mesh.
     model_positions: Vec<Vec<Vec3>>,
-    /// Index of each model's first triangle, then the number of triangles.
+    /// Index of each flattened model's first triangle, then the number of triangles.
     model_start: Vec<usize>,
 }
 
 impl<'a> WorldTriangles<'a> {
-    fn new(desc: &'a SceneDesc, origin: DVec3) -> Self {
-        let render_from_object: Vec<DAffine3> = desc
-            .transforms
-            .iter()
-            .map(|m| DAffine3::from_mat4(DMat4::from_translation(-origin) * *m))
-            .collect();
+    /// The scene's own triangles and those of the models that `instanced` does not mark.
+    fn new(desc: &'a SceneDesc, render_from_object: Vec<DAffine3>, instanced: &[bool]) -> Self {
         let placement = render_from_object.iter().map(Placement::of).collect();
+        let flat_models: Vec<usize> = (0..desc.models.len()).filter(|&k| !instanced[k]).collect();
         let mut world = WorldTriangles {
             desc,
             render_from_object,
             placement,
+            flat_models,
             model_positions: Vec::new(),
             model_start: Vec::new(),
         };
-        world.model_positions = desc
-            .models
+        world.model_positions = world
+            .flat_models
             .iter()
-            .map(|model| {
+            .map(|&k| {
+                let model = &desc.models[k];
                 let positions = &desc.meshes[model.mesh as usize].positions;
                 positions.iter().map(|&p| world.place(model.transform, p)).collect()
             })
             .collect();
         let mut model_start = vec![desc.triangles.len()];
-        for model in &desc.models {
+        for &k in &world.flat_models {
             let last = *model_start.last().expect("starts with the scene's own triangles");
-            model_start.push(last + desc.meshes[model.mesh as usize].triangles.len());
+            model_start.push(last + desc.meshes[desc.models[k].mesh as usize].triangles.len());
         }
         world.model_start = model_start;
         world
@@ -352,39 +483,42 @@ impl<'a> WorldTriangles<'a> {
     /// Object-space point `p` under transform `k`, in render space, rounded once from `f64`.
     #[inline]
     fn place(&self, k: u32, p: Vec3) -> Vec3 {
-        match &self.placement[k as usize] {
-            Placement::Identity => p,
-            Placement::Translate(t) => p + *t,
-            Placement::General(m) => m.transform_point3(p.as_dvec3()).as_vec3(),
-        }
+        self.placement[k as usize].place(p)
     }
 
     fn len(&self) -> usize {
         *self.model_start.last().expect("never empty")
     }
 
-    /// The model and the mesh triangle of triangle `i`, if it is a model's.
+    /// The model (index into the scene's models) and the mesh triangle of triangle `i`, if it
+    /// is a model's.
     #[inline]
     fn model_of(&self, i: usize) -> Option<(usize, usize)> {
+        self.flat_model_of(i).map(|(f, j)| (self.flat_models[f], j))
+    }
+
+    /// The index into `flat_models` and the mesh triangle of triangle `i`, if it is a model's.
+    #[inline]
+    fn flat_model_of(&self, i: usize) -> Option<(usize, usize)> {
         if i < self.model_start[0] {
             return None;
         }
-        let k = self.model_start.partition_point(|&s| s <= i) - 1;
-        Some((k, i - self.model_start[k]))
+        let f = self.model_start.partition_point(|&s| s <= i) - 1;
+        Some((f, i - self.model_start[f]))
     }
 
     /// The vertices of triangle `i` in render space (world − origin).
     #[inline]
     fn vertices(&self, i: usize) -> [Vec3; 3] {
         let desc = self.desc;
-        match self.model_of(i) {
+        match self.flat_model_of(i) {
             None => {
                 let t = &desc.triangles[i];
                 desc.triangle_vertices(t).map(|p| self.place(t.transform, p))
             }
-            Some((k, j)) => {
-                let mesh = &desc.meshes[desc.models[k].mesh as usize];
-                mesh.triangles[j].map(|v| self.model_positions[k][v as usize])
+            Some((f, j)) => {
+                let mesh = &desc.meshes[desc.models[self.flat_models[f]].mesh as usize];
+                mesh.triangles[j].map(|v| self.model_positions[f][v as usize])
             }
         }
     }
@@ -406,31 +540,6 @@ impl<'a> WorldTriangles<'a> {
         };
         let m = &self.render_from_object[k as usize];
         p.map(|p| m.transform_point3(p.as_dvec3()))
-    }
-}
-
-/// How a transform maps an object-space `f32` point into render space, exactly as the `f64`
-/// product rounded once.
-enum Placement {
-    Identity,
-    /// A translation by an `f32` vector: `p + t` in `f32` is correctly rounded, as `f64` would be.
-    Translate(Vec3),
-    General(DAffine3),
-}
-
-impl Placement {
-    fn of(affine: &DAffine3) -> Placement {
-        let affine = *affine;
-        let t = affine.translation;
-        if affine.matrix3 != DMat3::IDENTITY {
-            Placement::General(affine)
-        } else if t == DVec3::ZERO {
-            Placement::Identity
-        } else if t.as_vec3().as_dvec3() == t {
-            Placement::Translate(t.as_vec3())
-        } else {
-            Placement::General(affine)
-        }
     }
 }
 
@@ -539,12 +648,31 @@ pub fn compile(desc: &SceneDesc, options: &CompileOptions) -> CompiledScene {
 fn compile_on_workers(desc: &SceneDesc, options: &CompileOptions, start: Instant) -> CompiledScene {
     let settings = options.settings;
     let (origin, camera) = camera_and_origin(desc, &settings);
-    let world = WorldTriangles::new(desc, origin);
+    let render_from_object: Vec<DAffine3> =
+        desc.transforms.iter().map(|m| DAffine3::from_mat4(DMat4::from_translation(-origin) * *m)).collect();
+    let rays = options.expected_rays.unwrap_or_else(|| {
+        expected_rays(desc, &options.settings, u64::from(desc.width) * u64::from(desc.height))
+    });
+    let quality = options.bvh_quality.resolve(rays, desc.primitive_count());
+    // The meshes that are instanced are built first: the top tree holds their instances' boxes.
+    let bvh_start = Instant::now();
+    let mut instanced = instance::choose(desc, options.instancing, settings.reference, &render_from_object);
+    let (meshes, placed) = if instanced.contains(&true) {
+        instance::build(desc, &mut instanced, &render_from_object, quality, options.threads)
+    } else {
+        (Vec::new(), Vec::new())
+    };
+    let mesh_build_time = bvh_start.elapsed();
+    let world = WorldTriangles::new(desc, render_from_object, &instanced);
     let world_spheres = WorldSpheres::new(desc, &world);
     // Leaves are split by object only when culling uses it: the split costs nodes (a leaf per
-    // sphere in scene5) and buys nothing otherwise.
-    let object_culling = options.object_culling && (2..=64).contains(&desc.objects.len());
-    let tree = build_tree(desc, options, &world, &world_spheres, object_culling);
+    // sphere in scene5) and buys nothing otherwise. Instanced scenes do not cull by object.
+    let object_culling =
+        options.object_culling && placed.is_empty() && (2..=64).contains(&desc.objects.len());
+    let instance_boxes: Vec<Aabb> = placed.iter().map(|p| p.1).collect();
+    let mut tree = build_tree(options, &world, &world_spheres, &instance_boxes, object_culling, quality);
+    tree.build_time += mesh_build_time;
+    let instances = number_instances(meshes, placed, world.len());
     let leaves = LeafArrays::gather(desc, &world, &world_spheres, &tree.flat, &settings);
     let reference = settings.reference.then(|| reference_geometry(&world, &tree.flat.triangle_order));
     let objects = if object_culling {
@@ -553,7 +681,7 @@ fn compile_on_workers(desc: &SceneDesc, options: &CompileOptions, start: Instant
         Vec::new()
     };
     let lights = lights(desc, origin);
-    let features = features(desc, &leaves, &lights);
+    let features = features(desc, &leaves, !instances.is_empty(), &lights);
     let optics = features.translucency.then(|| desc.optics.clone());
     let split_gain = split_gain(&features, &desc.materials, optics.as_deref());
     let bvh_depth = bvh::depth(&tree.flat.nodes);
@@ -564,8 +692,9 @@ fn compile_on_workers(desc: &SceneDesc, options: &CompileOptions, start: Instant
         max_depth: desc.max_depth,
         camera,
         triangles: leaves.triangles,
+        instances,
         spheres: leaves.spheres,
-        material: leaves.material,
+        flat_material: leaves.material,
         materials: desc.materials.clone(),
         vertex_normals: leaves.vertex_normals,
         sphere_world_from_unit: leaves.sphere_world_from_unit,
@@ -583,7 +712,7 @@ fn compile_on_workers(desc: &SceneDesc, options: &CompileOptions, start: Instant
         reference,
         bvh_depth,
         features,
-        line: leaves.line,
+        flat_line: leaves.line,
         bvh_quality: tree.quality,
         compile_time: start.elapsed(),
         bvh_build_time: tree.build_time,
@@ -636,8 +765,10 @@ impl WorldSpheres {
 /// The object of primitive `i` in input order (the triangles of `world`, then the spheres).
 fn object_of(desc: &SceneDesc, world: &WorldTriangles, i: usize) -> u32 {
     let n_tri = world.len();
+    if i >= n_tri {
+        return desc.spheres[i - n_tri].object;
+    }
     match world.model_of(i) {
-        _ if i >= n_tri => desc.spheres[i - n_tri].object,
         None => desc.triangles[i].object,
         Some((k, _)) => desc.models[k].object,
     }
@@ -661,34 +792,89 @@ fn reference_geometry(world: &WorldTriangles, order: &[u32]) -> soa::ReferenceGe
 /// Builds the tree over the bounds of every triangle, then every sphere, with the preset that
 /// [`BvhQuality::resolve`] picks for the rays the render will trace. With `object_culling`,
 /// leaves hold one object each.
+///
+/// With instances (their boxes `instances`), the tree is built over the flattened triangles,
+/// then the instances, then the spheres; each instance gets a leaf of its own (by giving it an
+/// object of its own), which [`split_instances`] turns into an instance leaf.
 fn build_tree(
-    desc: &SceneDesc,
     options: &CompileOptions,
     world: &WorldTriangles,
     spheres: &WorldSpheres,
+    instances: &[Aabb],
     object_culling: bool,
+    quality: BvhQuality,
 ) -> Tree {
-    let n_tri = world.len();
+    let desc = world.desc;
+    let n_flat = world.len();
+    let n_tri = n_flat + instances.len();
     let count = n_tri + spheres.bounds.len();
     let bound = |i: usize| {
-        if i < n_tri {
+        if i < n_flat {
             Aabb::from_points(&world.vertices(i).map(Into::into))
+        } else if i < n_tri {
+            instances[i - n_flat]
         } else {
             spheres.bounds[i - n_tri]
         }
     };
-    let leaf_objects: Vec<u32> =
-        if object_culling { (0..count).map(|i| object_of(desc, world, i)).collect() } else { Vec::new() };
-
-    let rays = options.expected_rays.unwrap_or_else(|| {
-        expected_rays(desc, &options.settings, u64::from(desc.width) * u64::from(desc.height))
-    });
-    let quality = options.bvh_quality.resolve(rays, count);
+    let leaf_objects: Vec<u32> = if object_culling {
+        (0..count).map(|i| object_of(desc, world, i)).collect()
+    } else if !instances.is_empty() {
+        (0..count).map(|i| if (n_flat..n_tri).contains(&i) { (i - n_flat + 1) as u32 } else { 0 }).collect()
+    } else {
+        Vec::new()
+    };
     let bvh_start = Instant::now();
-    let flat = bvh::build(count, &bound, n_tri, &leaf_objects, quality, options.threads);
+    let mut flat = bvh::build(count, &bound, n_tri, &leaf_objects, quality, options.threads);
+    if !instances.is_empty() {
+        split_instances(&mut flat, n_flat);
+    }
     let (wide, wide_depth) =
         if options.skip_wide_tree { (Vec::new(), 0) } else { bvh::widen_on(&flat.nodes, options.threads) };
     Tree { flat, wide, wide_depth, quality, build_time: bvh_start.elapsed() }
+}
+
+/// Turns the triangle leaves of a tree built over `n_flat` triangles followed by instances (one
+/// per leaf) into instance leaves, and renumbers the triangle leaves and the triangle order over
+/// the flattened triangles alone.
+fn split_instances(flat: &mut bvh::Flattened, n_flat: usize) {
+    let order = std::mem::take(&mut flat.triangle_order);
+    // Position of each leaf-order entry among the flattened triangles alone.
+    let mut position = Vec::with_capacity(order.len());
+    for &i in &order {
+        position.push(flat.triangle_order.len() as u32);
+        if (i as usize) < n_flat {
+            flat.triangle_order.push(i);
+        }
+    }
+    for node in &mut flat.nodes {
+        if let NodeKind::Triangles { first, count } = node.kind() {
+            if count == 0 {
+                continue;
+            }
+            let i = order[first as usize] as usize;
+            if i < n_flat {
+                node.set_first(position[first as usize]);
+            } else {
+                assert_eq!(count, 1, "an instance has a leaf of its own");
+                node.set_instance((i - n_flat) as u32);
+            }
+        }
+    }
+}
+
+/// The instances with their primitive ids, numbered after the `n_flat` flattened triangles.
+fn number_instances(meshes: Vec<Mesh>, placed: Vec<(Instance, Aabb)>, n_flat: usize) -> Instances {
+    let mut next = n_flat as u32;
+    let list: Vec<Instance> = placed
+        .into_iter()
+        .map(|(mut inst, _)| {
+            inst.first = next;
+            next += meshes[inst.mesh as usize].triangles.len() as u32;
+            inst
+        })
+        .collect();
+    Instances { meshes, list, range: n_flat as u32..next }
 }
 
 /// Every per-primitive array, in BVH leaf order: the intersection data the kernels read and the
@@ -873,10 +1059,10 @@ fn split_gain(features: &Features, materials: &[Material], optics: Option<&[Opti
         .fold(1.0, f32::max)
 }
 
-fn features(desc: &SceneDesc, leaves: &LeafArrays, lights: &[Light]) -> Features {
+fn features(desc: &SceneDesc, leaves: &LeafArrays, instances: bool, lights: &[Light]) -> Features {
     let lit = desc.materials.iter().any(|m| m.diffuse != Vec3::ZERO || m.specular != Vec3::ZERO);
     Features {
-        triangles: !leaves.triangles.is_empty(),
+        triangles: !leaves.triangles.is_empty() || instances,
         spheres: !leaves.spheres.is_empty(),
         shadows: !lights.is_empty() && lit,
         reflection: desc.max_depth > 1 && desc.materials.iter().any(|m| m.specular != Vec3::ZERO),

@@ -166,6 +166,13 @@ impl<'a> Coverage<'a> {
         let any = self.triangles.len() + self.spheres.len() > 0;
         let (first, count, claimed, triangles) = match kind {
             NodeKind::Triangles { first, count } => (first, count, &mut self.triangles, true),
+            NodeKind::Instance { index } => {
+                let Some(inst) = self.scene.instances.list.get(index as usize) else {
+                    return Err(format!("{}: instance {index} of {}", at(), self.scene.instances.list.len()));
+                };
+                let count = self.scene.instances.meshes[inst.mesh as usize].triangles.len() as u32;
+                (inst.first, count, &mut self.triangles, true)
+            }
             NodeKind::Spheres { first, count } => (first, count, &mut self.spheres, false),
             NodeKind::Inner { .. } => unreachable!("leaf() takes leaves"),
         };
@@ -178,7 +185,7 @@ impl<'a> Coverage<'a> {
                 return Err(format!("{}: primitive {p} is in two leaves", at()));
             }
             let outside = |v: &Vec3| v.cmplt(lo).any() || v.cmpgt(hi).any();
-            if triangles && self.scene.triangles.vertices(p).iter().any(outside) {
+            if triangles && self.scene.triangle_vertices(p).iter().any(outside) {
                 return Err(format!("{}: triangle {p} is not inside its box", at()));
             }
         }

@@ -87,17 +87,14 @@ impl Surface {
         debug_assert!(hit.prim != NO_HIT);
         let prim = hit.prim as usize;
         let (p, p_err, ng, n) = if prim < scene.triangle_count() {
-            let [v0, v1, v2] = scene.triangles.vertices(prim);
+            let [v0, v1, v2] = scene.triangle_vertices(prim);
             let (e1, e2) = (v1 - v0, v2 - v0);
             let (u, v) = (hit.u, hit.v);
             let p = v0 + u * e1 + v * e2;
             let p_err = gamma(7) * (v0.abs() + (u * e1).abs() + (v * e2).abs());
             let ng = e1.cross(e2).normalize_or_zero();
-            let n = match &scene.vertex_normals {
-                Some(normals) => {
-                    let [n0, n1, n2] = normals[prim];
-                    ((1.0 - u - v) * n0 + u * n1 + v * n2).normalize_or(ng)
-                }
+            let n = match scene.vertex_normals_of(prim) {
+                Some([n0, n1, n2]) => ((1.0 - u - v) * n0 + u * n1 + v * n2).normalize_or(ng),
                 None => ng,
             };
             (p, p_err, ng, n)
@@ -119,7 +116,7 @@ impl Surface {
         // first, then both to the side the ray came from.
         let ng = if ng.dot(n) < 0.0 { -ng } else { ng };
         let flip = if ng.dot(ray.dir) > 0.0 { -1.0 } else { 1.0 };
-        Surface { p, p_err, ng: ng * flip, n: n * flip, material: scene.material[prim] }
+        Surface { p, p_err, ng: ng * flip, n: n * flip, material: scene.material_of(prim) }
     }
 
     /// A ray origin for leaving the surface in direction `w`: `p` pushed along the geometric
@@ -467,10 +464,7 @@ fn shade_hits(
         }
         let surface = Surface::at(scene, ray, hit);
         let m = &scene.materials[surface.material as usize];
-        let texel = match &scene.texturing {
-            Some(tx) => tx.texel(hit.prim as usize, hit.u, hit.v),
-            None => None,
-        };
+        let texel = scene.texel(hit.prim as usize, hit.u, hit.v);
         let (ambient, diffuse) = match texel {
             Some(k) => (m.ambient * k, m.diffuse * k),
             None => (m.ambient, m.diffuse),

@@ -17,6 +17,7 @@
 //!
 //! [`Ray`] lives below the stages (`util::ray`), since the camera and the shader make rays too.
 
+pub mod instance;
 pub mod packet;
 pub mod reference;
 pub mod scalar;
@@ -28,7 +29,7 @@ pub mod wide;
 
 pub use crate::util::ray::Ray;
 
-use crate::compile::{NO_HIT, PrimId};
+use crate::compile::{CompiledScene, NO_HIT, PrimId};
 
 /// The closest hit of a ray: the smallest `(t, prim)` pair, so that ties between primitives at the
 /// same distance resolve the same way whatever the traversal order. Four 32-bit fields in this
@@ -55,9 +56,11 @@ impl Hit {
         self.prim != NO_HIT
     }
 
-    /// Whether a candidate at `t` on `prim` beats this hit.
+    /// Whether a candidate at `t` on `prim` beats this hit: a smaller `t`, or the same `t` and
+    /// `prim` first by the scene's tie rule ([`CompiledScene::wins_tie`]), which does not depend
+    /// on the tree or on how primitives are numbered.
     #[inline(always)]
-    pub fn beaten_by(&self, t: f32, prim: PrimId) -> bool {
-        t < self.t || (t == self.t && (prim as i32) < (self.prim as i32))
+    pub fn beaten_by(&self, t: f32, prim: PrimId, scene: &CompiledScene) -> bool {
+        t < self.t || (t == self.t && scene.wins_tie(prim, self.prim))
     }
 }

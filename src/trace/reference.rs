@@ -17,7 +17,8 @@
 //! ([`super::stream::Engine::Reference`]): its secondary rays are still made in `f32` from these
 //! hits, so an image measures the error of the `f32` intersection tests and geometry, not of the
 //! shading. It needs a scene compiled with
-//! [`Settings::reference`](crate::compile::Settings::reference).
+//! [`Settings::reference`](crate::compile::Settings::reference), which compiles every `model`
+//! flattened (no instance leaves: [`crate::compile::instance`]).
 
 use super::{Hit, Ray};
 use crate::compile::soa::{ReferenceGeometry, SphereExact};
@@ -25,6 +26,9 @@ use crate::compile::{CompiledScene, NO_HIT, Node, NodeKind, PrimId};
 use crate::trace::sphere::NEAR;
 use crate::util::float::gamma_f64 as gamma;
 use glam::DVec3;
+
+/// Why the reference engine meets no instance leaf.
+const FLATTENED: &str = "a scene compiled for the reference engine has no instances";
 
 /// A ray in `f64`: points `origin + t·dir` for `t_min < t < t_max`.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -143,6 +147,7 @@ pub fn intersect_f64(scene: &CompiledScene, ray: &DRay) -> DHit {
                     }
                 }
             }
+            NodeKind::Instance { .. } => unreachable!("{FLATTENED}"),
             NodeKind::Spheres { first, count } => {
                 let base = scene.triangle_count() as u32;
                 for i in first..first + count {
@@ -183,6 +188,7 @@ pub fn occluded_f64(scene: &CompiledScene, ray: &DRay) -> bool {
                     return true;
                 }
             }
+            NodeKind::Instance { .. } => unreachable!("{FLATTENED}"),
             NodeKind::Spheres { first, count } => {
                 for i in first..first + count {
                     let (e, identity) = sphere_of(scene, i as usize);

@@ -3,6 +3,7 @@
 //! [`intersect`] and [`occluded`] traverse the BVH one ray at a time, nearer child first;
 //! [`intersect_brute`] and [`occluded_brute`] test every primitive and are the oracle of the BVH.
 
+use super::instance;
 use super::sphere::{self, Sph};
 use super::triangle::{self, Tri};
 use super::{Hit, Ray};
@@ -67,18 +68,19 @@ pub fn intersect(scene: &CompiledScene, ray: &Ray) -> Hit {
                 for i in first..first + count {
                     let tri = Tri::load(&scene.triangles, i as usize);
                     if let Some((t, u, v)) = triangle::intersect1(&tri, o, d, ray.t_min, ray.t_max) {
-                        if hit.beaten_by(t, i) {
+                        if hit.beaten_by(t, i, scene) {
                             hit = Hit { t, prim: i, u, v };
                         }
                     }
                 }
             }
+            NodeKind::Instance { index } => instance::intersect(scene, index, ray, &mut hit),
             NodeKind::Spheres { first, count } => {
                 let base = scene.triangle_count() as u32;
                 for i in first..first + count {
                     let s = Sph::load(&scene.spheres, i as usize);
                     if let Some(t) = sphere::intersect1(&s, o, d, ray.t_min, ray.t_max) {
-                        if hit.beaten_by(t, base + i) {
+                        if hit.beaten_by(t, base + i, scene) {
                             hit = Hit { t, prim: base + i, u: 0.0, v: 0.0 };
                         }
                     }
@@ -135,9 +137,20 @@ pub fn occluded(scene: &CompiledScene, ray: &Ray) -> bool {
                     }
                 }
             }
+            NodeKind::Instance { index } => {
+                if instance::occluded(scene, index, ray) {
+                    return true;
+                }
+            }
         }
     }
     false
+}
+
+/// Triangle `i` (flattened or instanced) through the scene's accessor.
+fn brute_tri(scene: &CompiledScene, i: usize) -> Tri {
+    let [v0, v1, v2] = scene.triangle_vertices(i).map(|v| v.to_array());
+    Tri { mode: scene.triangles.mode, v0, v1, v2 }
 }
 
 /// Closest hit by testing every primitive: the oracle of [`intersect`].
@@ -148,9 +161,9 @@ pub fn intersect_brute(scene: &CompiledScene, ray: &Ray) -> Hit {
     }
     let (o, d) = (ray.origin.to_array(), ray.dir.to_array());
     for i in 0..scene.triangle_count() {
-        let tri = Tri::load(&scene.triangles, i);
+        let tri = brute_tri(scene, i);
         if let Some((t, u, v)) = triangle::intersect1(&tri, o, d, ray.t_min, ray.t_max) {
-            if hit.beaten_by(t, i as u32) {
+            if hit.beaten_by(t, i as u32, scene) {
                 hit = Hit { t, prim: i as u32, u, v };
             }
         }
@@ -160,7 +173,7 @@ pub fn intersect_brute(scene: &CompiledScene, ray: &Ray) -> Hit {
         let s = Sph::load(&scene.spheres, i);
         if let Some(t) = sphere::intersect1(&s, o, d, ray.t_min, ray.t_max) {
             let prim = (base + i) as u32;
-            if hit.beaten_by(t, prim) {
+            if hit.beaten_by(t, prim, scene) {
                 hit = Hit { t, prim, u: 0.0, v: 0.0 };
             }
         }
@@ -175,7 +188,7 @@ pub fn occluded_brute(scene: &CompiledScene, ray: &Ray) -> bool {
     }
     let (o, d) = (ray.origin.to_array(), ray.dir.to_array());
     (0..scene.triangle_count())
-        .any(|i| triangle::intersect1(&Tri::load(&scene.triangles, i), o, d, ray.t_min, ray.t_max).is_some())
+        .any(|i| triangle::intersect1(&brute_tri(scene, i), o, d, ray.t_min, ray.t_max).is_some())
         || (0..scene.sphere_count())
             .any(|i| sphere::intersect1(&Sph::load(&scene.spheres, i), o, d, ray.t_min, ray.t_max).is_some())
 }

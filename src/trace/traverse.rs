@@ -12,6 +12,7 @@
 //! with [`super::scalar`] bit for bit; only the order of visits differs, and [`super::Hit::beaten_by`]
 //! makes the closest hit independent of that order.
 
+use super::instance;
 use super::packet::{Hit8, Ray8};
 use super::sphere::{self, Sph};
 use super::triangle::{self, Leaf};
@@ -277,10 +278,15 @@ pub fn occluded8(scene: &CompiledScene, ray: &Ray8) -> u32 {
     blocked[0]
 }
 
-/// Keeps the candidates that beat the current hits: smaller `t`, or equal `t` and smaller id.
+/// Keeps the candidates that beat the current hits: smaller `t`, or equal `t` and first by the
+/// tie rule ([`CompiledScene::wins_tie`], lane by lane: ties are rare).
 #[inline(always)]
-fn accept(hit: &mut Hit8, candidate: M8, t: F8, prim: I8, u: F8, v: F8) {
-    let better = simd::lt(t, hit.t) | (simd::eq(t, hit.t) & simd::lt_i(prim, hit.prim));
+fn accept(scene: &CompiledScene, hit: &mut Hit8, candidate: M8, t: F8, prim: I8, u: F8, v: F8) {
+    let mut better = simd::lt(t, hit.t);
+    let tie = bits(candidate & simd::eq(t, hit.t));
+    if tie != 0 {
+        better |= ties_won(scene, tie, prim, hit.prim);
+    }
     let take = candidate & better;
     if bits(take) == 0 {
         return;
@@ -289,6 +295,22 @@ fn accept(hit: &mut Hit8, candidate: M8, t: F8, prim: I8, u: F8, v: F8) {
     hit.prim = simd::select_i(take, prim, hit.prim);
     hit.u = simd::select(take, u, hit.u);
     hit.v = simd::select(take, v, hit.v);
+}
+
+/// The lanes of `tie` where `prim` wins the tie against `current` ([`CompiledScene::wins_tie`]).
+#[cold]
+#[inline(never)]
+fn ties_won(scene: &CompiledScene, mut tie: u32, prim: I8, current: I8) -> M8 {
+    let (prim, current) = (prim.to_array(), current.to_array());
+    let mut won = 0;
+    while tie != 0 {
+        let l = tie.trailing_zeros() as usize;
+        tie &= tie - 1;
+        if scene.wins_tie(prim[l] as u32, current[l] as u32) {
+            won |= 1 << l;
+        }
+    }
+    mask_from_bits(won)
 }
 
 /// Closest hits of a group of packets (up to [`MAX_GROUP`]) traversed together: each stack entry
@@ -361,9 +383,25 @@ fn intersect_group_body(scene: &CompiledScene, rays: &[Ray8], hits: &mut [Hit8])
                         m &= m - 1;
                         let lanes = lanes_of[p];
                         triangle::intersect8(&leaf, &rays[p], lanes, |i, h, t, u, v| {
-                            accept(&mut hits[p], h, t, I8::splat(i as i32), u, v);
+                            accept(scene, &mut hits[p], h, t, I8::splat(i as i32), u, v);
                             lanes
                         });
+                    }
+                }
+                NodeKind::Instance { index } => {
+                    // Lane by lane through the instance's own tree (the scalar path).
+                    let mut m = entered;
+                    while m != 0 {
+                        let p = m.trailing_zeros() as usize;
+                        m &= m - 1;
+                        let mut lanes = lanes_of[p];
+                        while lanes != 0 {
+                            let l = lanes.trailing_zeros() as usize;
+                            lanes &= lanes - 1;
+                            let mut hit = hits[p].lane(l);
+                            instance::intersect(scene, index, &rays[p].lane(l), &mut hit);
+                            hits[p].set_lane(l, hit);
+                        }
                     }
                 }
                 NodeKind::Spheres { first: s0, count } => {
@@ -375,7 +413,15 @@ fn intersect_group_body(scene: &CompiledScene, rays: &[Ray8], hits: &mut [Hit8])
                         for i in s0..s0 + count {
                             let s = Sph::load(&scene.spheres, i as usize);
                             let (h, t) = sphere::intersect8(&s, &ray.origin, &ray.dir, ray.t_min, ray.t_max);
-                            accept(&mut hits[p], h & lm, t, I8::splat(base + i as i32), F8::ZERO, F8::ZERO);
+                            accept(
+                                scene,
+                                &mut hits[p],
+                                h & lm,
+                                t,
+                                I8::splat(base + i as i32),
+                                F8::ZERO,
+                                F8::ZERO,
+                            );
                         }
                     }
                 }
@@ -471,6 +517,7 @@ fn occluded_group_body(scene: &CompiledScene, rays: &[Ray8], blocked: &mut [u32]
 enum LeafPrims<'a> {
     Triangles(Leaf<'a>),
     Spheres(std::ops::Range<usize>),
+    Instance(u32),
 }
 
 impl<'a> LeafPrims<'a> {
@@ -482,6 +529,7 @@ impl<'a> LeafPrims<'a> {
                 LeafPrims::Triangles(Leaf::new(&scene.triangles, range(first, count)))
             }
             NodeKind::Spheres { first, count } => LeafPrims::Spheres(range(first, count)),
+            NodeKind::Instance { index } => LeafPrims::Instance(index),
             NodeKind::Inner { .. } => unreachable!("leaves only"),
         }
     }
@@ -507,6 +555,16 @@ fn occlude_leaf(scene: &CompiledScene, prims: &LeafPrims, ray: &Ray8, lanes: u32
                 blocked |= bits(h & m);
                 if blocked == lanes {
                     break;
+                }
+            }
+        }
+        LeafPrims::Instance(index) => {
+            let mut m = lanes;
+            while m != 0 {
+                let l = m.trailing_zeros() as usize;
+                m &= m - 1;
+                if instance::occluded(scene, *index, &ray.lane(l)) {
+                    blocked |= 1 << l;
                 }
             }
         }

@@ -160,7 +160,7 @@ pub(crate) fn intersect_from(scene: &CompiledScene, start: u32, ray: &Ray, mut h
                         let lane = lanes.trailing_zeros() as usize;
                         lanes &= lanes - 1;
                         let prim = (base + lane) as u32;
-                        if hit.beaten_by(t[lane], prim) {
+                        if hit.beaten_by(t[lane], prim, scene) {
                             hit = Hit { t: t[lane], prim, u: u[lane], v: v[lane] };
                         }
                     }
@@ -171,12 +171,13 @@ pub(crate) fn intersect_from(scene: &CompiledScene, start: u32, ray: &Ray, mut h
                 for i in first..first + count {
                     let s = Sph::load(&scene.spheres, i as usize);
                     if let Some(t) = sphere::intersect1(&s, o, d, ray.t_min, ray.t_max) {
-                        if hit.beaten_by(t, base + i) {
+                        if hit.beaten_by(t, base + i, scene) {
                             hit = Hit { t, prim: base + i, u: 0.0, v: 0.0 };
                         }
                     }
                 }
             }
+            NodeKind::Instance { index } => super::instance::intersect(scene, index, ray, &mut hit),
             NodeKind::Inner { .. } => unreachable!("leaves only"),
         }
         *t_max = hit.t;
@@ -206,6 +207,7 @@ pub fn occluded1(scene: &CompiledScene, ray: &Ray) -> bool {
                 sphere::intersect1(&s, ray.origin.to_array(), ray.dir.to_array(), ray.t_min, ray.t_max)
                     .is_some()
             }),
+            NodeKind::Instance { index } => super::instance::occluded(scene, index, ray),
             NodeKind::Inner { .. } => unreachable!("leaves only"),
         };
         !blocked

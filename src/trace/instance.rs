@@ -1,0 +1,144 @@
+//! One ray through one instance leaf ([`crate::compile::instance`]): the ray is mapped into the
+//! instance's object space for culling only, the mesh's tree is traversed nearer child first
+//! with its boxes widened by the ray's pad, and each triangle of a leaf is placed in render
+//! space and tested against the render-space ray with the kernels of the flattened scene, so the
+//! hit is the one the flattened scene gives. Every engine (the scalar oracle, single rays of the
+//! 4-wide tree, and each lane of a packet) calls these two functions at an instance leaf.
+
+use super::triangle::{self, Tri};
+use super::{Hit, Ray};
+use crate::compile::instance::ObjectRay;
+use crate::compile::{CompiledScene, Node, NodeKind};
+use crate::simd::{max1, min1};
+use crate::util::float::BOX_FAR_SCALE;
+
+/// The entry distance of the object-space ray into the node's box widened by `ray.pad`, if it
+/// enters within `[t_min, t_max]`.
+#[inline(always)]
+fn slab_padded(node: &Node, ray: &ObjectRay, t_min: f32, t_max: f32) -> Option<f32> {
+    let mut near = t_min;
+    let mut far = t_max;
+    for a in 0..3 {
+        let t0 = (node.min[a] - ray.pad - ray.o[a]) * ray.inv[a];
+        let t1 = (node.max[a] + ray.pad - ray.o[a]) * ray.inv[a];
+        near = max1(min1(t0, t1), near);
+        far = min1(max1(t0, t1), far);
+    }
+    (near <= far * BOX_FAR_SCALE).then_some(near)
+}
+
+/// Visits the leaves of instance `index`'s mesh that `ray` may hit before `*t_max`, nearer child
+/// first; `leaf(first, count, t_max)` tests mesh triangles `first..first + count` and returns
+/// false to stop. `ray` must be valid.
+#[inline(always)]
+fn traverse(
+    scene: &CompiledScene,
+    index: u32,
+    ray: &Ray,
+    t_max: &mut f32,
+    mut leaf: impl FnMut(usize, usize, &mut f32) -> bool,
+) {
+    let inst = &scene.instances.list[index as usize];
+    let mesh = &scene.instances.meshes[inst.mesh as usize];
+    let oray = inst.object_ray(ray.origin.to_array(), ray.dir.to_array());
+    let nodes = &mesh.nodes;
+    if slab_padded(&nodes[0], &oray, ray.t_min, *t_max).is_none() {
+        return;
+    }
+    let mut stack: [(u32, f32); 64] = [(0, 0.0); 64];
+    let mut heap: Vec<(u32, f32)> = Vec::new();
+    let deep = mesh.depth >= stack.len();
+    if deep {
+        heap.resize(mesh.depth + 1, (0, 0.0));
+    }
+    let stack: &mut [(u32, f32)] = if deep { &mut heap } else { &mut stack };
+    let mut sp = 0;
+    let mut current = 0u32;
+    loop {
+        match nodes[current as usize].kind() {
+            NodeKind::Inner { left, .. } => {
+                let near_l = slab_padded(&nodes[left as usize], &oray, ray.t_min, *t_max);
+                let near_r = slab_padded(&nodes[left as usize + 1], &oray, ray.t_min, *t_max);
+                match (near_l, near_r) {
+                    (Some(tl), Some(tr)) => {
+                        let (first, second, t_second) =
+                            if tr < tl { (left + 1, left, tl) } else { (left, left + 1, tr) };
+                        stack[sp] = (second, t_second);
+                        sp += 1;
+                        current = first;
+                        continue;
+                    }
+                    (Some(_), None) => {
+                        current = left;
+                        continue;
+                    }
+                    (None, Some(_)) => {
+                        current = left + 1;
+                        continue;
+                    }
+                    (None, None) => {}
+                }
+            }
+            NodeKind::Triangles { first, count } => {
+                if !leaf(first as usize, count as usize, t_max) {
+                    return;
+                }
+            }
+            kind => unreachable!("a mesh's tree holds triangles only, not {kind:?}"),
+        }
+        // Next node from the stack whose box the ray enters before the current hit.
+        loop {
+            if sp == 0 {
+                return;
+            }
+            sp -= 1;
+            let (next, near) = stack[sp];
+            if near <= *t_max * BOX_FAR_SCALE {
+                current = next;
+                break;
+            }
+        }
+    }
+}
+
+/// The placed triangle `j` of instance `index`'s mesh, as the kernels read it.
+#[inline(always)]
+fn placed(scene: &CompiledScene, index: u32, j: usize) -> Tri {
+    let inst = &scene.instances.list[index as usize];
+    let [v0, v1, v2] = scene.instances.vertices(inst, j).map(|v| v.to_array());
+    Tri { mode: scene.triangles.mode, v0, v1, v2 }
+}
+
+/// The closest of `hit` and the hits of `ray` on instance `index` (boxes culled beyond `hit.t`).
+/// `ray` must be valid.
+pub fn intersect(scene: &CompiledScene, index: u32, ray: &Ray, hit: &mut Hit) {
+    let first = scene.instances.list[index as usize].first;
+    let (o, d) = (ray.origin.to_array(), ray.dir.to_array());
+    let mut t_max = hit.t;
+    traverse(scene, index, ray, &mut t_max, |start, count, t_max| {
+        for j in start..start + count {
+            let tri = placed(scene, index, j);
+            if let Some((t, u, v)) = triangle::intersect1(&tri, o, d, ray.t_min, ray.t_max) {
+                let prim = first + j as u32;
+                if hit.beaten_by(t, prim, scene) {
+                    *hit = Hit { t, prim, u, v };
+                }
+            }
+        }
+        *t_max = hit.t;
+        true
+    });
+}
+
+/// Whether `ray` hits instance `index` within `(t_min, t_max)`. `ray` must be valid.
+pub fn occluded(scene: &CompiledScene, index: u32, ray: &Ray) -> bool {
+    let (o, d) = (ray.origin.to_array(), ray.dir.to_array());
+    let mut t_max = ray.t_max;
+    let mut blocked = false;
+    traverse(scene, index, ray, &mut t_max, |start, count, _| {
+        blocked = (start..start + count)
+            .any(|j| triangle::intersect1(&placed(scene, index, j), o, d, ray.t_min, ray.t_max).is_some());
+        !blocked
+    });
+    blocked
+}
