@@ -2,12 +2,16 @@
 //! instance's object space for culling only, the mesh's tree is traversed nearer child first
 //! with its boxes widened by the ray's pad, and each triangle of a leaf is placed in render
 //! space and tested against the render-space ray with the kernels of the flattened scene, so the
-//! hit is the one the flattened scene gives. Every engine (the scalar oracle, single rays of the
-//! 4-wide tree, and each lane of a packet) calls these two functions at an instance leaf.
+//! hit is the one the flattened scene gives. The scalar oracle calls [`intersect`] and
+//! [`occluded`], which test one placed triangle at a time as the oracle does; single rays of the
+//! 4-wide tree and each lane of a packet call [`intersect_wide`] and [`occluded_wide`], which
+//! place a leaf's triangles into one block of eight and run the 8-wide kernel of the flattened
+//! leaves (the same answer per lane, bit for bit).
 
-use super::triangle::{self, Tri};
+use super::triangle::{self, Ray1x8, Tri, intersect_block8};
 use super::{Hit, Ray};
-use crate::compile::instance::ObjectRay;
+use crate::compile::instance::{Instance, ObjectRay};
+use crate::compile::soa::{BLOCK, TriangleBlock};
 use crate::compile::{CompiledScene, Node, NodeKind};
 use crate::simd::{max1, min1};
 use crate::util::float::BOX_FAR_SCALE;
@@ -138,6 +142,77 @@ pub fn occluded(scene: &CompiledScene, index: u32, ray: &Ray) -> bool {
     traverse(scene, index, ray, &mut t_max, |start, count, _| {
         blocked = (start..start + count)
             .any(|j| triangle::intersect1(&placed(scene, index, j), o, d, ray.t_min, ray.t_max).is_some());
+        !blocked
+    });
+    blocked
+}
+
+/// Mesh triangles `start..end` (at most [`BLOCK`]) of `inst` placed in render space, as one block
+/// for the 8-wide kernel; the lanes past `end - start` are zero (and masked off by the caller).
+#[inline(always)]
+fn placed_block(scene: &CompiledScene, inst: &Instance, start: usize, end: usize) -> TriangleBlock {
+    debug_assert!(end - start <= BLOCK);
+    let mut block = TriangleBlock::default();
+    for (lane, j) in (start..end).enumerate() {
+        for (v, p) in scene.instances.vertices(inst, j).iter().enumerate() {
+            for (axis, x) in p.to_array().into_iter().enumerate() {
+                block.rows[3 * v + axis][lane] = x;
+            }
+        }
+    }
+    block
+}
+
+/// The blocks of the placed triangles of mesh leaf `start..start + count`, with their first mesh
+/// triangle and lane mask.
+#[inline(always)]
+fn placed_blocks(
+    scene: &CompiledScene,
+    inst: &Instance,
+    start: usize,
+    count: usize,
+) -> impl Iterator<Item = (usize, TriangleBlock, u32)> {
+    let end = start + count;
+    (start..end).step_by(BLOCK).map(move |s| {
+        let e = (s + BLOCK).min(end);
+        (s, placed_block(scene, inst, s, e), (1u32 << (e - s)) - 1)
+    })
+}
+
+/// [`intersect`] with the 8-wide kernel: the same hit, bit for bit.
+pub fn intersect_wide(scene: &CompiledScene, index: u32, ray: &Ray, hit: &mut Hit) {
+    let inst = &scene.instances.list[index as usize];
+    let r8 =
+        Ray1x8::new(scene.triangles.mode, ray.origin.to_array(), ray.dir.to_array(), ray.t_min, ray.t_max);
+    let mut t_max = hit.t;
+    traverse(scene, index, ray, &mut t_max, |start, count, t_max| {
+        for (s, block, lanes) in placed_blocks(scene, inst, start, count) {
+            let (mut lanes, t, u, v) = intersect_block8(&block, lanes, &r8);
+            let (t, u, v) = (t.to_array(), u.to_array(), v.to_array());
+            while lanes != 0 {
+                let lane = lanes.trailing_zeros() as usize;
+                lanes &= lanes - 1;
+                let prim = inst.first + (s + lane) as u32;
+                if hit.beaten_by(t[lane], prim, scene) {
+                    *hit = Hit { t: t[lane], prim, u: u[lane], v: v[lane] };
+                }
+            }
+        }
+        *t_max = hit.t;
+        true
+    });
+}
+
+/// [`occluded`] with the 8-wide kernel.
+pub fn occluded_wide(scene: &CompiledScene, index: u32, ray: &Ray) -> bool {
+    let inst = &scene.instances.list[index as usize];
+    let r8 =
+        Ray1x8::new(scene.triangles.mode, ray.origin.to_array(), ray.dir.to_array(), ray.t_min, ray.t_max);
+    let mut t_max = ray.t_max;
+    let mut blocked = false;
+    traverse(scene, index, ray, &mut t_max, |start, count, _| {
+        blocked = placed_blocks(scene, inst, start, count)
+            .any(|(_, block, lanes)| intersect_block8(&block, lanes, &r8).0 != 0);
         !blocked
     });
     blocked

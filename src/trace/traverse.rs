@@ -399,7 +399,7 @@ fn intersect_group_body(scene: &CompiledScene, rays: &[Ray8], hits: &mut [Hit8])
                             let l = lanes.trailing_zeros() as usize;
                             lanes &= lanes - 1;
                             let mut hit = hits[p].lane(l);
-                            instance::intersect(scene, index, &rays[p].lane(l), &mut hit);
+                            instance::intersect_wide(scene, index, &rays[p].lane(l), &mut hit);
                             hits[p].set_lane(l, hit);
                         }
                     }
@@ -563,7 +563,7 @@ fn occlude_leaf(scene: &CompiledScene, prims: &LeafPrims, ray: &Ray8, lanes: u32
             while m != 0 {
                 let l = m.trailing_zeros() as usize;
                 m &= m - 1;
-                if instance::occluded(scene, *index, &ray.lane(l)) {
+                if instance::occluded_wide(scene, *index, &ray.lane(l)) {
                     blocked |= 1 << l;
                 }
             }

@@ -177,7 +177,7 @@ pub(crate) fn intersect_from(scene: &CompiledScene, start: u32, ray: &Ray, mut h
                     }
                 }
             }
-            NodeKind::Instance { index } => super::instance::intersect(scene, index, ray, &mut hit),
+            NodeKind::Instance { index } => super::instance::intersect_wide(scene, index, ray, &mut hit),
             NodeKind::Inner { .. } => unreachable!("leaves only"),
         }
         *t_max = hit.t;
@@ -207,7 +207,7 @@ pub fn occluded1(scene: &CompiledScene, ray: &Ray) -> bool {
                 sphere::intersect1(&s, ray.origin.to_array(), ray.dir.to_array(), ray.t_min, ray.t_max)
                     .is_some()
             }),
-            NodeKind::Instance { index } => super::instance::occluded(scene, index, ray),
+            NodeKind::Instance { index } => super::instance::occluded_wide(scene, index, ray),
             NodeKind::Inner { .. } => unreachable!("leaves only"),
         };
         !blocked
