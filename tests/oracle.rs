@@ -442,3 +442,52 @@ fn the_f64_reference_agrees_with_the_f32_oracle() {
         assert!(worst_t < 1e-5, "{name}: relative t difference {worst_t:e}");
     }
 }
+
+/// The instanced scenes of tests/instancing.rs (chess and a synthetic scene of rotated, scaled,
+/// nested placements), compiled with every `model` line an instance.
+fn instanced_scenes(dir: &TempDir) -> Vec<(&'static str, rt::compile::CompiledScene)> {
+    use rt::compile::{CompileOptions, Instancing};
+    let on = CompileOptions { instancing: Instancing::On, ..CompileOptions::default() };
+    let (chess, chess_path) = small_chess(64);
+    vec![
+        ("chess (instanced)", compile_text_at(&chess, &chess_path, &on)),
+        ("synthetic (instanced)", compile_file(&instanced_scene(dir, "a.test", 1.0, [0.0; 3], 32), &on)),
+        ("far (instanced)", compile_file(&instanced_scene(dir, "b.test", 50.0, [3e5, 0.0, -1e4], 32), &on)),
+    ]
+}
+
+#[test]
+fn every_engine_equals_the_scalar_oracle_on_instanced_scenes() {
+    use rt::trace::wide;
+    let dir = TempDir::new("oracle-instanced");
+    for (name, scene) in instanced_scenes(&dir) {
+        assert!(!scene.instances.is_empty(), "{name}");
+        let random = random_rays(&scene, 2000, 29);
+        // The BVH against brute force over the placed triangles.
+        for (i, ray) in random.iter().enumerate().step_by(if scene.triangle_count() > 10_000 { 8 } else { 1 })
+        {
+            assert_eq!(
+                scalar::intersect(&scene, ray),
+                scalar::intersect_brute(&scene, ray),
+                "{name}: ray {i}"
+            );
+            assert_eq!(scalar::occluded(&scene, ray), scalar::occluded_brute(&scene, ray), "{name}: ray {i}");
+        }
+        // Single rays through the 4-wide tree (the unpacked path and the hybrid's last lanes).
+        for (i, ray) in random.iter().enumerate() {
+            assert_eq!(wide::intersect1(&scene, ray), scalar::intersect(&scene, ray), "{name}: ray {i}");
+            assert_eq!(wide::occluded1(&scene, ray), scalar::occluded(&scene, ray), "{name}: ray {i}");
+        }
+        // Packets alone and in groups, coherent (every primary ray) and incoherent, on every ISA.
+        let (mut primary, mut pixels) = (Vec::new(), Vec::new());
+        let tile = rt::util::rect::PixelRect { x0: 0, y0: 0, x1: scene.width, y1: scene.height };
+        rt::compile::camera::primary_rays(&scene.camera, &tile, &mut primary, &mut pixels);
+        check_packets(&scene, &random, name);
+        check_packets(&scene, &primary, name);
+        check_groups(&scene, &primary, name);
+        check_groups(&scene, &random, name);
+        for len in [1, 7, 9, 65] {
+            check_groups(&scene, &random[..len], name);
+        }
+    }
+}

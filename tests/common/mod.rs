@@ -211,3 +211,105 @@ impl Drop for TempDir {
         let _ = std::fs::remove_dir_all(&self.0);
     }
 }
+
+/// A bumpy sphere of `2·n·(n/2)` triangles as OBJ text, with a normal and a texture coordinate
+/// at every vertex: a small curved mesh whose triangles share edges and vertices.
+pub fn bumpy_obj(n: usize) -> String {
+    let rows = n / 2;
+    let mut s = String::new();
+    for i in 0..=rows {
+        for j in 0..=n {
+            let (th, ph) =
+                (std::f32::consts::PI * i as f32 / rows as f32, std::f32::consts::TAU * j as f32 / n as f32);
+            let r = 1.0 + 0.1 * (3.0 * ph).sin() * (2.0 * th).sin();
+            let p = glam::Vec3::new(th.sin() * ph.cos(), th.sin() * ph.sin(), th.cos());
+            s += &format!(
+                "v {} {} {}\nvn {} {} {}\nvt {} {}\n",
+                r * p.x,
+                r * p.y,
+                r * p.z,
+                p.x,
+                p.y,
+                p.z,
+                j as f32 / n as f32,
+                i as f32 / rows as f32
+            );
+        }
+    }
+    let at = |i: usize, j: usize| i * (n + 1) + j + 1;
+    for i in 0..rows {
+        for j in 0..n {
+            let (a, b, c, d) = (at(i, j), at(i, j + 1), at(i + 1, j + 1), at(i + 1, j));
+            s += &format!("f {a}/{a}/{a} {b}/{b}/{b} {c}/{c}/{c}\nf {a}/{a}/{a} {c}/{c}/{c} {d}/{d}/{d}\n");
+        }
+    }
+    s
+}
+
+/// A scene of `model` lines for instancing tests, in `dir`: a bumpy mesh (normals, texture
+/// coordinates) placed eight times under rotations, non-uniform scales, nested transforms and
+/// one bare translation; a mesh without normals (a tetrahedron, face normals) placed twice;
+/// two coplanar overlapping quads (exact ties); a `tri` floor and a sphere. Everything is
+/// scaled by `s` and moved by `offset` (camera included), to test huge and tiny coordinates.
+/// Lit by a point and an area light, with reflection.
+pub fn instanced_scene(dir: &TempDir, name: &str, s: f64, offset: [f64; 3], size: u32) -> PathBuf {
+    dir.write("bumpy.obj", bumpy_obj(12));
+    dir.write("tetra.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 3 2\nf 1 2 4\nf 1 4 3\nf 2 3 4\n");
+    dir.write("quad.obj", "v -1 -1 0\nv 1 -1 0\nv 1 1 0\nv -1 1 0\nf 1 2 3 4\n");
+    dir.write("tex.ppm", "P3\n2 2\n255\n255 0 0  0 255 0\n0 0 255  255 255 255\n");
+    let [ox, oy, oz] = offset;
+    let eye = [ox + 0.5 * s, oy - 9.0 * s, oz + 5.0 * s];
+    let text = format!(
+        "size {size} {size}\nmaxdepth 3\ncamera {} {} {} {ox} {oy} {oz} 0 0 1 45\n\
+         point {} {} {} 1 1 1\narea {} {} {} {} 0.5 0.5 0.5\n\
+         translate {ox} {oy} {oz}\nscale {s} {s} {s}\n\
+         ambient .1 .1 .1\ndiffuse .6 .6 .6\nspecular .3 .3 .3\nshininess 20\n\
+         vertex -6 -6 -1\nvertex 6 -6 -1\nvertex 6 6 -1\nvertex -6 6 -1\ntri 0 1 2\ntri 0 2 3\n\
+         sphere 3 3 0 .7\n\
+         model tex.ppm bumpy.obj\n\
+         pushTransform\ntranslate 2.5 0 0\nrotate 1 1 0 30\nscale 1 .5 1.5\nmodel tex.ppm bumpy.obj\npopTransform\n\
+         pushTransform\ntranslate -2.5 0 0\nrotate 0 0 1 77\npushTransform\ntranslate 0 1.5 .3\nscale .4 .4 .4\nmodel tex.ppm bumpy.obj\npopTransform\nmodel tex.ppm bumpy.obj\npopTransform\n\
+         pushTransform\ntranslate 0 2.5 0\nrotate 1 0 0 90\nscale 1e-3 1e-3 1e-3\nscale 700 700 700\nmodel tex.ppm bumpy.obj\npopTransform\n\
+         pushTransform\ntranslate 0.125 -2.5 0.25\nmodel tex.ppm bumpy.obj\npopTransform\n\
+         pushTransform\ntranslate -3 -3 0\nrotate .3 .2 .9 123\nscale 2 .1 .7\nmodel tex.ppm bumpy.obj\npopTransform\n\
+         pushTransform\ntranslate 3 -2 -.5\nrotate 0 1 0 180\nmodel tex.ppm bumpy.obj\npopTransform\n\
+         pushTransform\ntranslate -1 -4 -1\nrotate 1 2 3 40\nscale 1.5 1.5 1.5\nmodel tex.ppm tetra.obj\npopTransform\n\
+         pushTransform\ntranslate 1 -4.5 -1\nscale -1 1 1\nmodel tex.ppm tetra.obj\npopTransform\n\
+         pushTransform\ntranslate 0 -1 -.5\nrotate 1 0 0 90\nmodel tex.ppm quad.obj\npopTransform\n\
+         pushTransform\ntranslate .5 -1 -.5\nrotate 1 0 0 90\nscale .75 .75 1\nmodel tex.ppm quad.obj\npopTransform\n",
+        eye[0],
+        eye[1],
+        eye[2],
+        ox + 4.0 * s,
+        oy - 4.0 * s,
+        oz + 6.0 * s,
+        ox - 3.0 * s,
+        oy - 2.0 * s,
+        oz + 7.0 * s,
+        s,
+    );
+    dir.write(name, text)
+}
+
+/// scenes/chess.test at `size`×`3size/4` pixels with 4 area samples, as a file beside its assets.
+pub fn small_chess(size: u32) -> (String, PathBuf) {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/chess.test");
+    let text = std::fs::read_to_string(&path).expect("scenes/chess.test");
+    let text = text
+        .replace("size 640 480", &format!("size {size} {}", size * 3 / 4))
+        .replace("areasamples 16", "areasamples 4");
+    assert!(text.contains(&format!("size {size}")), "chess's size line moved");
+    (text, path)
+}
+
+/// Compiles a scene file with `options`.
+pub fn compile_file(path: &Path, options: &CompileOptions) -> CompiledScene {
+    let desc = rt::scene::parse_file(path, &Limits::default()).unwrap_or_else(|e| panic!("{e}"));
+    compile(&desc, options)
+}
+
+/// Compiles scene text as if it were the file `path` (models and textures beside it).
+pub fn compile_text_at(text: &str, path: &Path, options: &CompileOptions) -> CompiledScene {
+    let desc = parse_str(text, path, &Limits::default()).unwrap_or_else(|e| panic!("{e}"));
+    compile(&desc, options)
+}
