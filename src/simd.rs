@@ -102,6 +102,7 @@ impl V3x8 {
         V3x8 { x: F8::splat(v[0]), y: F8::splat(v[1]), z: F8::splat(v[2]) }
     }
 
+    #[allow(clippy::should_implement_trait)] // a plain method, beside the other lane-wise helpers
     #[inline(always)]
     pub fn sub(self, o: Self) -> Self {
         V3x8 { x: self.x - o.x, y: self.y - o.y, z: self.z - o.z }

@@ -31,8 +31,8 @@ fn scene(size: &str, output: &str) -> String {
 #[test]
 fn several_scenes_render_in_turn_one_line_each() {
     let dir = TempDir::new("several");
-    dir.write("a.test", &scene("8 6", "a.png"));
-    dir.write("b.test", &scene("10 4", "b.ppm"));
+    dir.write("a.test", scene("8 6", "a.png"));
+    dir.write("b.test", scene("10 4", "b.ppm"));
     let o = rt_in(dir.path(), &["--threads", "2", "a.test", "b.test"]);
     assert_eq!(o.status.code(), Some(0), "{}", err(&o));
     let text = out(&o);
@@ -46,9 +46,9 @@ fn several_scenes_render_in_turn_one_line_each() {
 #[test]
 fn a_bad_scene_among_several_is_reported_and_the_others_rendered() {
     let dir = TempDir::new("bad-among");
-    dir.write("a.test", &scene("8 6", "a.png"));
+    dir.write("a.test", scene("8 6", "a.png"));
     dir.write("bad.test", "size 8 6\nsphere 0 0 0 1\n");
-    dir.write("c.test", &scene("8 6", "c.png"));
+    dir.write("c.test", scene("8 6", "c.png"));
     let o = rt_in(dir.path(), &["-q", "a.test", "bad.test", "c.test"]);
     assert_eq!(o.status.code(), Some(2), "bad input: status 2");
     assert_eq!(
@@ -62,8 +62,8 @@ fn a_bad_scene_among_several_is_reported_and_the_others_rendered() {
 #[test]
 fn one_output_name_for_several_scenes_is_a_usage_error() {
     let dir = TempDir::new("one-o");
-    dir.write("a.test", &scene("8 6", "a.png"));
-    dir.write("b.test", &scene("8 6", "b.png"));
+    dir.write("a.test", scene("8 6", "a.png"));
+    dir.write("b.test", scene("8 6", "b.png"));
     let o = rt_in(dir.path(), &["-o", "x.png", "a.test", "b.test"]);
     assert_eq!(o.status.code(), Some(2));
     assert!(
@@ -75,8 +75,8 @@ fn one_output_name_for_several_scenes_is_a_usage_error() {
 #[test]
 fn size_renders_what_the_scene_would_at_that_size() {
     let dir = TempDir::new("size");
-    dir.write("full.test", &scene("40 30", "full.png"));
-    dir.write("small.test", &scene("16 12", "small.png"));
+    dir.write("full.test", scene("40 30", "full.png"));
+    dir.write("small.test", scene("16 12", "small.png"));
     let o = rt_in(dir.path(), &["--size", "16", "12", "-o", "preview.png", "full.test"]);
     assert_eq!(o.status.code(), Some(0), "{}", err(&o));
     assert!(out(&o).starts_with("preview.png: 16x12, "), "{}", out(&o));
@@ -93,7 +93,7 @@ fn size_renders_what_the_scene_would_at_that_size() {
 #[test]
 fn scaled_tiles_merge_into_the_scaled_image() {
     let dir = TempDir::new("scale-merge");
-    dir.write("s.test", &scene("40 30", "s.png"));
+    dir.write("s.test", scene("40 30", "s.png"));
     for args in [
         &["-q", "--scale", "0.5", "-o", "whole.png", "s.test"][..],
         &["-q", "--scale", "0.5", "--tile", "1/2", "s.test"][..],
@@ -117,7 +117,7 @@ fn scaled_tiles_merge_into_the_scaled_image() {
 #[test]
 fn bad_previews_are_refused() {
     let dir = TempDir::new("bad-scale");
-    dir.write("s.test", &scene("40 30", "s.png"));
+    dir.write("s.test", scene("40 30", "s.png"));
     let o = rt_in(dir.path(), &["--scale", "0", "s.test"]);
     assert_eq!(o.status.code(), Some(2));
     assert!(err(&o).contains("expected a factor above 0, such as 0.25, found `0`"), "{}", err(&o));
@@ -163,7 +163,7 @@ fn version_names_the_commit_and_the_features() {
 #[test]
 fn stats_json_carries_build_machine_scene_and_settings() {
     let dir = TempDir::new("stats");
-    dir.write("a.test", &scene("8 6", "a.png"));
+    dir.write("a.test", scene("8 6", "a.png"));
     let o = rt_in(
         dir.path(),
         &[
@@ -244,7 +244,7 @@ fn triangles_scene(n: usize) -> String {
 #[test]
 fn bvh_auto_picks_the_preset_from_the_ray_bound_per_primitive() {
     let dir = TempDir::new("auto");
-    dir.write("t.test", &triangles_scene(5000));
+    dir.write("t.test", triangles_scene(5000));
     let picked = |args: &[&str]| {
         let mut all = vec!["--stats-json", "-", "-q", "--threads", "1"];
         all.extend_from_slice(args);
@@ -273,7 +273,7 @@ fn bvh_auto_picks_the_preset_from_the_ray_bound_per_primitive() {
     // A preset asked for is built whatever the work.
     assert_eq!(picked(&["--bvh", "slow"]), ("slow".to_string(), "slow".to_string(), 32_000));
     // Below 4096 primitives the build is cheap whatever the preset: medium.
-    dir.write("t.test", &triangles_scene(4000));
+    dir.write("t.test", triangles_scene(4000));
     assert_eq!(picked(&["--size", "40", "40"]), auto("medium", 3_200));
 }
 
@@ -419,7 +419,7 @@ fn every_example_in_help_and_readme_runs() {
 #[test]
 fn zero_counts_are_refused() {
     let dir = TempDir::new("zero");
-    dir.write("s.test", &scene("8 6", "s.png"));
+    dir.write("s.test", scene("8 6", "s.png"));
     for (args, flag) in [
         (&["bench", "--mesh", "0"][..], "--mesh <TRIANGLES>"),
         (&["bench", "--repeats", "0", "s.test"][..], "--repeats <REPEATS>"),
@@ -445,7 +445,7 @@ fn zero_counts_are_refused() {
 #[test]
 fn bench_table_names_its_rays_and_drops_empty_columns() {
     let dir = TempDir::new("bench-table");
-    dir.write("s.test", &scene("16 12", "s.png"));
+    dir.write("s.test", scene("16 12", "s.png"));
     let o = rt_in(dir.path(), &["bench", "--repeats", "1", "--threads", "1", "s.test"]);
     assert_eq!(o.status.code(), Some(0), "{}", err(&o));
     let table = out(&o);
@@ -475,7 +475,7 @@ fn bench_table_names_its_rays_and_drops_empty_columns() {
 #[test]
 fn bench_embree_without_the_feature_is_refused() {
     let dir = TempDir::new("no-embree");
-    dir.write("s.test", &scene("8 6", "s.png"));
+    dir.write("s.test", scene("8 6", "s.png"));
     let o = rt_in(dir.path(), &["bench", "--embree", "--repeats", "1", "s.test"]);
     assert_eq!(o.status.code(), Some(2));
     assert_eq!(err(&o), "rt: --embree needs a build with `--features embree`\n");

@@ -354,6 +354,7 @@ fn bvh_invariants_hold_and_validate_notices_broken_ones() {
     let inner_at = scene.wide.iter().position(|w| (0..4).any(|l| valid(w, l) && w.is_inner(l)));
     let inner_at = inner_at.expect("a wide inner node");
     let inner_lane = (0..4).find(|&l| scene.wide[inner_at].is_inner(l)).expect("an inner lane");
+    #[allow(clippy::type_complexity)] // a table of labelled breakages, read once
     let breakages: [(&str, &dyn Fn(&mut rt::compile::CompiledScene)); 7] = [
         ("not inside", &|s| {
             // Collapse the box to its centre plane: the centroid order of its parent still holds.
@@ -410,7 +411,7 @@ fn the_f64_reference_agrees_with_the_f32_oracle() {
         let geometry = scene.reference.as_ref().expect("compiled with the reference");
         assert_eq!(geometry.triangles.len(), scene.triangle_count(), "{name}");
         for (i, tri) in geometry.triangles.iter().enumerate() {
-            let rounded = tri.map(|v| glam::DVec3::from(v).as_vec3());
+            let rounded = tri.map(|v| v.as_vec3());
             assert_eq!(rounded, scene.triangles.vertices(i), "{name}: triangle {i}");
         }
         let n = if scene.primitive_count() > 10_000 { 1000 } else { 4000 };

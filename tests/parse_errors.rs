@@ -343,7 +343,7 @@ fn camera_far_away_is_fine() {
     let scene = good("camera 0 0 1e18 0 0 0 0 1 0 45");
     assert_eq!(scene.camera.eye, Vec3::new(0.0, 0.0, 1e18));
     // Farther, the single-precision frame of the renderer would be zero (a black image): refused.
-    let e = errors(&format!("size 8 6\ncamera 0 0 1e30 0 0 0 0 1 0 45\n"));
+    let e = errors("size 8 6\ncamera 0 0 1e30 0 0 0 0 1 0 45\n");
     assert!(e[0].1.contains("are too close to give a view direction in single precision"), "{e:?}");
 }
 

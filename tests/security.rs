@@ -31,7 +31,7 @@ const HEADER: &str = "size 8 6\ncamera 0 0 5 0 0 0 0 1 0 45\nsphere 0 0 0 1\n";
 fn absolute_output_is_refused_with_file_and_line() {
     let dir = TempDir::new("abs");
     let target = dir.path().join("elsewhere.png");
-    dir.write("scenes/s.test", &format!("{HEADER}output {}\n", target.display()));
+    dir.write("scenes/s.test", format!("{HEADER}output {}\n", target.display()));
     let o = rt(dir.path(), &["scenes/s.test"]);
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     let e = stderr(&o);
@@ -44,7 +44,7 @@ fn absolute_output_is_refused_with_file_and_line() {
 fn output_climbing_out_with_dotdot_is_refused() {
     let dir = TempDir::new("dotdot");
     for name in ["../x.png", "a/../../x.png", "./../x.png", "..", "sub/.."] {
-        dir.write("scenes/s.test", &format!("{HEADER}output {name}\n"));
+        dir.write("scenes/s.test", format!("{HEADER}output {name}\n"));
         let o = rt(dir.path(), &["scenes/s.test"]);
         assert_eq!(o.status.code(), Some(2), "{name}: {}", stderr(&o));
         assert!(stderr(&o).contains("scenes/s.test:4: output: "), "{name}: {}", stderr(&o));
@@ -59,7 +59,7 @@ fn output_through_a_symbolic_link_out_of_the_folder_is_refused() {
     let outside = TempDir::new("symlink-target");
     std::fs::create_dir_all(dir.path().join("scenes")).unwrap();
     std::os::unix::fs::symlink(outside.path(), dir.path().join("scenes/link")).unwrap();
-    dir.write("scenes/s.test", &format!("{HEADER}output link/x.png\n"));
+    dir.write("scenes/s.test", format!("{HEADER}output link/x.png\n"));
     let o = rt(dir.path(), &["scenes/s.test"]);
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(
@@ -80,11 +80,11 @@ fn symbolic_links_are_refused_at_every_component_of_a_scene_output() {
     std::os::unix::fs::symlink("deep", dir.path().join("scenes/real/hop")).unwrap();
     std::os::unix::fs::symlink("../elsewhere.png", dir.path().join("scenes/real/x.png")).unwrap();
     for (output, link) in [("inner/y.png", "inner"), ("real/hop/y.png", "real/hop")] {
-        dir.write("scenes/t.test", &format!("{HEADER}output {output}\n"));
+        dir.write("scenes/t.test", format!("{HEADER}output {output}\n"));
         let o = limited::refused(dir.path(), &["scenes/t.test"], 20, "goes through the symbolic link");
         assert!(o.contains(&format!("`{output}` goes through the symbolic link `{link}`")), "{o}");
     }
-    dir.write("scenes/t.test", &format!("{HEADER}output real/x.png\n"));
+    dir.write("scenes/t.test", format!("{HEADER}output real/x.png\n"));
     limited::refused(dir.path(), &["scenes/t.test"], 20, "`real/x.png` is the symbolic link `x.png`");
     assert!(!dir.path().join("scenes/elsewhere.png").exists());
     assert!(std::fs::symlink_metadata(dir.path().join("scenes/real/x.png")).unwrap().is_symlink());
@@ -137,11 +137,11 @@ fn a_folder_swapped_for_a_link_during_the_render_cannot_lead_the_write_out() {
 #[test]
 fn no_command_writes_over_its_own_input() {
     let dir = TempDir::new("inputs");
-    let text = format!("{HEADER}");
+    let text = HEADER.to_string();
     dir.write("scene.png", &text);
     limited::refused(dir.path(), &["scene.png"], 20, "scene.png: would overwrite the scene file");
     assert_eq!(std::fs::read_to_string(dir.path().join("scene.png")).unwrap(), text);
-    dir.write("s.test", &format!("{HEADER}output s.png\n"));
+    dir.write("s.test", format!("{HEADER}output s.png\n"));
     limited::refused(
         dir.path(),
         &["--stats-json", "s.test", "s.test"],
@@ -195,7 +195,7 @@ fn no_command_writes_over_its_own_input() {
 #[test]
 fn the_heatmap_is_written_through_a_temporary() {
     let dir = TempDir::new("heatmap");
-    dir.write("s.test", &format!("{HEADER}output s.png\n"));
+    dir.write("s.test", format!("{HEADER}output s.png\n"));
     let o = limited::rt_limited(dir.path(), &["-q", "s.test"], 20);
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
     let o = limited::rt_limited(dir.path(), &["diff", "--heatmap", "map.png", "s.png", "s.png"], 20);
@@ -219,7 +219,7 @@ fn the_heatmap_is_written_through_a_temporary() {
 #[test]
 fn stale_temporaries_of_dead_processes_are_removed() {
     let dir = TempDir::new("stale");
-    dir.write("s.test", &format!("{HEADER}output s.png\n"));
+    dir.write("s.test", format!("{HEADER}output s.png\n"));
     // Above any pid the kernel hands out (pid_max is at most 2^22).
     let dead = ".s.png.rt-9999999.tmp";
     let live = format!(".s.png.rt-{}.tmp", std::process::id());
@@ -267,7 +267,7 @@ fn diff_merge_and_textures_refuse_fifos_without_blocking() {
 fn output_inside_the_folder_is_fine_even_through_dotdot() {
     let dir = TempDir::new("inside");
     std::fs::create_dir_all(dir.path().join("scenes/out")).unwrap();
-    dir.write("scenes/s.test", &format!("{HEADER}output out/../out/x.png\n"));
+    dir.write("scenes/s.test", format!("{HEADER}output out/../out/x.png\n"));
     let o = rt(dir.path(), &["-q", "scenes/s.test"]);
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
     assert!(dir.path().join("scenes/out/x.png").exists());
@@ -276,7 +276,7 @@ fn output_inside_the_folder_is_fine_even_through_dotdot() {
 #[test]
 fn dash_o_may_write_anywhere() {
     let dir = TempDir::new("dasho");
-    dir.write("scenes/s.test", &format!("{HEADER}output /nonexistent/x.png\n"));
+    dir.write("scenes/s.test", format!("{HEADER}output /nonexistent/x.png\n"));
     let o = rt(dir.path(), &["-q", "-o", "../outside.png", "scenes/s.test"]);
     // `-o` is relative to the working folder, as command-line paths are.
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
@@ -326,7 +326,7 @@ fn a_directory_is_not_read_as_a_scene_mesh_or_texture() {
         "{}",
         stderr(&o)
     );
-    dir.write("scenes/m.test", &format!("{HEADER}model adir.ppm adir.obj\n"));
+    dir.write("scenes/m.test", format!("{HEADER}model adir.ppm adir.obj\n"));
     let o = rt(dir.path(), &["scenes/m.test"]);
     assert_eq!(o.status.code(), Some(2));
     let e = stderr(&o);
@@ -342,7 +342,7 @@ fn fifos_and_devices_are_refused_without_blocking() {
     let made = Command::new("mkfifo").arg(&fifo).status().expect("mkfifo");
     assert!(made.success());
     std::fs::write(dir.path().join("tex.ppm"), ppm()).unwrap();
-    dir.write("m.test", &format!("{HEADER}model tex.ppm pipe.obj\n"));
+    dir.write("m.test", format!("{HEADER}model tex.ppm pipe.obj\n"));
     let o = rt_bounded(dir.path(), &["m.test"]);
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("is a FIFO (named pipe), not a regular file"), "{}", stderr(&o));
@@ -351,7 +351,7 @@ fn fifos_and_devices_are_refused_without_blocking() {
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("is a FIFO"), "{}", stderr(&o));
     // A device as mesh and as texture (an endless /dev/zero would never finish reading).
-    dir.write("d.test", &format!("{HEADER}model /dev/zero /dev/zero\n"));
+    dir.write("d.test", format!("{HEADER}model /dev/zero /dev/zero\n"));
     let o = rt_bounded(dir.path(), &["d.test"]);
     assert_eq!(o.status.code(), Some(2));
     let e = stderr(&o);

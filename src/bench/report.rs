@@ -93,6 +93,7 @@ impl Report {
         }
         let _ = writeln!(s, "  {FIRST_BOUNCE}");
         // The ratio columns to Embree, only those measured (none without --embree).
+        #[allow(clippy::type_complexity)] // a table of labelled accessors, read once
         let ratios: [(&str, fn(&Measurement) -> Option<f64>); 4] = [
             ("vs e8", |m| m.embree8_ratio),
             ("vs e16", |m| m.embree16_ratio),
@@ -201,6 +202,7 @@ struct JsonLine<'a> {
 /// `embree-8` is Embree's 8-wide path with the faster of its two context flags; likewise
 /// `embree-16` and the other mode's `embree-default-8` (or `embree-robust-8`) and `-16`.
 pub(crate) fn add_embree_summaries(measured: &mut Vec<Measurement>) {
+    #[allow(clippy::type_complexity)] // a table of labelled accessors, read once
     let summaries: [(&str, &'static str, fn(&mut Measurement) -> &mut Option<f64>); 6] = [
         ("embree-8-", "embree-8", |m| &mut m.embree8_ratio),
         ("embree-16-", "embree-16", |m| &mut m.embree16_ratio),

@@ -33,7 +33,7 @@ fn main() -> std::io::Result<()> {
     dome(64, 32).write(&dir.join("sky.obj"))?;
     write_image(&dir.join("board.ppm"), 288, 288, board_texture)?;
     write_image(&dir.join("ivory.png"), 256, 256, |x, y| marble(x, y, Vec3::new(0.93, 0.88, 0.78)))?;
-    write_image(&dir.join("ebony.png"), 256, 256, |x, y| ebony(x, y))?;
+    write_image(&dir.join("ebony.png"), 256, 256, ebony)?;
     write_image(&dir.join("checker.png"), 512, 512, |x, y| checker(x, y, 10))?;
     write_image(&dir.join("wood.png"), 256, 256, |x, y| wood(x, y, Vec3::new(0.55, 0.33, 0.17)))?;
     write_image(&dir.join("sky.png"), 512, 256, sky)?;
@@ -176,6 +176,7 @@ fn revolve(profile: &[Vec2], segments: u32) -> Mesh {
             mesh.vertex(pos, normal, Vec2::new(j as f32 / segments as f32, v));
         }
     }
+    #[allow(clippy::needless_range_loop)] // joined and pv indexed together
     for k in 0..pv.len() - 1 {
         if !joined[k] {
             continue;

@@ -40,6 +40,7 @@ impl Ray8 {
         // The lanes that `Ray::is_valid` accepts: finite origin and direction (x − x is 0 only
         // for finite x), a non-zero direction, and t_min < t_max (false when either is NaN).
         let zero = F8::ZERO;
+        #[allow(clippy::eq_op)] // x - x is 0 only for finite x
         let finite = |v: F8| simd::eq(v - v, zero);
         let valid = finite(origin.x)
             & finite(origin.y)

@@ -277,6 +277,7 @@ fn sphere(e: &SphereExact, identity: bool, o: DVec3, d: DVec3, t_min: f64, t_max
     } else {
         (c, rr - l.dot(l))
     };
+    #[allow(clippy::neg_cmp_op_on_partial_ord)] // also true for a NaN discriminant
     if !(disc >= 0.0) {
         return None;
     }

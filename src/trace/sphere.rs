@@ -89,6 +89,7 @@ pub fn intersect1(s: &Sph, o: [f32; 3], d: [f32; 3], t_min: f32, t_max: f32) -> 
     let q = b + (a * disc).sqrt().copysign(b);
     let (t0, t1) = (c / q, q / a);
     let (near, far) = (min1(t0, t1), max1(t0, t1));
+    #[allow(clippy::neg_cmp_op_on_partial_ord)] // also true for a NaN discriminant
     if !(disc >= 0.0) {
         return None;
     }

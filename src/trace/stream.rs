@@ -71,6 +71,7 @@ impl<'a> Tracer<'a> {
     pub fn new(scene: &'a CompiledScene, engine: Engine) -> Self {
         let root = &scene.nodes[0];
         let mut scale = [0.0; 3];
+        #[allow(clippy::needless_range_loop)] // two arrays indexed by axis
         for a in 0..3 {
             let extent = root.max[a] - root.min[a];
             scale[a] = if extent > 0.0 && extent.is_finite() { 1023.0 / extent } else { 0.0 };
@@ -194,6 +195,7 @@ impl<'a> Tracer<'a> {
             let octant =
                 (r.dir.x < 0.0) as u64 | ((r.dir.y < 0.0) as u64) << 1 | ((r.dir.z < 0.0) as u64) << 2;
             let mut cell = [0u32; 3];
+            #[allow(clippy::needless_range_loop)] // three arrays indexed by axis
             for a in 0..3 {
                 let q = (r.origin[a] - self.bounds_min[a]) * self.bounds_scale[a];
                 cell[a] = q.clamp(0.0, 1023.0) as u32;
