@@ -282,14 +282,16 @@ pub fn occluded8(scene: &CompiledScene, ray: &Ray8) -> u32 {
 /// tie rule ([`CompiledScene::wins_tie`], lane by lane: ties are rare).
 #[inline(always)]
 fn accept(scene: &CompiledScene, hit: &mut Hit8, candidate: M8, t: F8, prim: I8, u: F8, v: F8) {
-    let mut better = simd::lt(t, hit.t);
-    let tie = bits(candidate & simd::eq(t, hit.t));
-    if tie != 0 {
-        better |= ties_won(scene, tie, prim, hit.prim);
-    }
-    let take = candidate & better;
-    if bits(take) == 0 {
+    // One mask test for the common case, every candidate behind its lane's hit.
+    let near = candidate & simd::le(t, hit.t);
+    let near_bits = bits(near);
+    if near_bits == 0 {
         return;
+    }
+    let mut take = near & simd::lt(t, hit.t);
+    let tie = near_bits & !bits(take);
+    if tie != 0 {
+        take |= ties_won(scene, tie, prim, hit.prim);
     }
     hit.t = simd::select(take, t, hit.t);
     hit.prim = simd::select_i(take, prim, hit.prim);
