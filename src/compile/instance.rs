@@ -21,8 +21,8 @@
 //!   at the hit with the instance's `normal_from_object`, as the flattened compile makes it.
 
 use super::PrimId;
-use super::bvh::{self, BvhQuality, Node};
-use super::soa::TriangleSoa;
+use super::bvh::{self, BvhQuality, Node, WideNode};
+use super::soa::{BLOCK, TriangleSoa};
 use crate::scene::{ModelDesc, SceneDesc};
 use glam::{DAffine3, DMat3, DVec3, Mat3, Vec2, Vec3};
 use obvhs::aabb::Aabb;
@@ -76,6 +76,29 @@ impl Placement {
             Placement::General(m) => m.transform_point3(p.as_dvec3()).as_vec3(),
         }
     }
+
+    /// Eight object-space points, as rows `[x, y, z]` of eight lanes, placed as [`Placement::place`]
+    /// places each: the same operations in the same order, so the same bits.
+    #[inline(always)]
+    pub fn place8(&self, p: &[[f32; BLOCK]; 3]) -> [[f32; BLOCK]; 3] {
+        match self {
+            Placement::Identity => *p,
+            Placement::Translate(t) => {
+                let t = t.to_array();
+                std::array::from_fn(|a| std::array::from_fn(|l| p[a][l] + t[a]))
+            }
+            Placement::General(m) => {
+                // `transform_point3`: ((x·c0 + y·c1) + z·c2) + t on each axis, rounded once.
+                let [c0, c1, c2] =
+                    [m.matrix3.x_axis, m.matrix3.y_axis, m.matrix3.z_axis].map(|c| c.to_array());
+                let t = m.translation.to_array();
+                let [x, y, z] = p.map(|row| row.map(f64::from));
+                std::array::from_fn(|a| {
+                    std::array::from_fn(|l| (x[l] * c0[a] + y[l] * c1[a] + z[l] * c2[a] + t[a]) as f32)
+                })
+            }
+        }
+    }
 }
 
 /// A mesh stored once: its triangles in object space and its own tree over them.
@@ -83,10 +106,14 @@ pub struct Mesh {
     /// Object-space vertices, in the leaf order of `nodes` (`mode` unused: the kernels test the
     /// placed vertices).
     pub triangles: TriangleSoa,
-    /// The binary tree over `triangles` (object space).
+    /// The binary tree over `triangles` (object space): the scalar oracle's.
     pub nodes: Vec<Node>,
     /// Depth of `nodes`.
     pub depth: usize,
+    /// The 4-wide tree collapsed from `nodes` ([`bvh::widen`]): single rays and packet lanes.
+    pub wide: Vec<WideNode>,
+    /// Depth of `wide`.
+    pub wide_depth: usize,
     /// Object-space vertex normals of each triangle (leaf order), if the mesh has them.
     pub normals: Option<Vec<[Vec3; 3]>>,
     /// Texture coordinates of each triangle (leaf order), if the mesh has them.
@@ -195,7 +222,12 @@ impl Instances {
 
     /// Bytes of what the traversal reads: every mesh's tree and vertices, and the instances.
     pub fn bytes(&self) -> usize {
-        self.meshes.iter().map(|m| m.nodes.len() * size_of::<Node>() + m.triangles.bytes()).sum::<usize>()
+        self.meshes
+            .iter()
+            .map(|m| {
+                m.nodes.len() * size_of::<Node>() + m.wide.len() * size_of::<WideNode>() + m.triangles.bytes()
+            })
+            .sum::<usize>()
             + self.list.len() * size_of::<Instance>()
     }
 }
@@ -296,7 +328,8 @@ fn build_mesh(mesh: &crate::model::Mesh, quality: BvhQuality, threads: usize) ->
     let uv = mesh.uvs.as_deref().map(|uv| per_corner(mesh, &flat.triangle_order, uv));
     let magnitude = mesh.positions.iter().fold(0.0f32, |m, p| m.max(p.abs().max_element()));
     let depth = bvh::depth(&flat.nodes);
-    Mesh { triangles, nodes: flat.nodes, depth, normals, uv, magnitude }
+    let (wide, wide_depth) = bvh::widen(&flat.nodes);
+    Mesh { triangles, nodes: flat.nodes, depth, wide, wide_depth, normals, uv, magnitude }
 }
 
 /// The instance of `mesh` that `model` places by `a` (`render_from_object`), and its

@@ -3,12 +3,14 @@
 //! with its boxes widened by the ray's pad, and each triangle of a leaf is placed in render
 //! space and tested against the render-space ray with the kernels of the flattened scene, so the
 //! hit is the one the flattened scene gives. The scalar oracle calls [`intersect`] and
-//! [`occluded`], which test one placed triangle at a time as the oracle does; single rays of the
-//! 4-wide tree and each lane of a packet call [`intersect_wide`] and [`occluded_wide`], which
-//! place a leaf's triangles into one block of eight and run the 8-wide kernel of the flattened
-//! leaves (the same answer per lane, bit for bit).
+//! [`occluded`], which walk the mesh's binary tree and test one placed triangle at a time as the
+//! oracle does; single rays of the 4-wide tree and each lane of a packet call [`intersect_wide`]
+//! and [`occluded_wide`], which walk the mesh's 4-wide tree with the flattened scene's
+//! single-ray traversal ([`super::wide`]), place a leaf's triangles into one block of eight and
+//! run the 8-wide kernel of the flattened leaves (the same answer per lane, bit for bit).
 
 use super::triangle::{self, Ray1x8, Tri, intersect_block8};
+use super::wide::{self, WideRay};
 use super::{Hit, Ray};
 use crate::compile::instance::{Instance, ObjectRay};
 use crate::compile::soa::{BLOCK, TriangleBlock};
@@ -148,17 +150,24 @@ pub fn occluded(scene: &CompiledScene, index: u32, ray: &Ray) -> bool {
 }
 
 /// Mesh triangles `start..end` (at most [`BLOCK`]) of `inst` placed in render space, as one block
-/// for the 8-wide kernel; the lanes past `end - start` are zero (and masked off by the caller).
+/// for the 8-wide kernel, each vertex placed as [`CompiledScene::triangle_vertices`] places it;
+/// the lanes past `end - start` hold placed zeros (and are masked off by the caller).
 #[inline(always)]
 fn placed_block(scene: &CompiledScene, inst: &Instance, start: usize, end: usize) -> TriangleBlock {
     debug_assert!(end - start <= BLOCK);
-    let mut block = TriangleBlock::default();
+    let blocks = scene.instances.meshes[inst.mesh as usize].triangles.blocks();
+    // The leaf's object-space rows, lane by lane (a leaf need not start on a block).
+    let mut rows = [[0.0f32; BLOCK]; 9];
     for (lane, j) in (start..end).enumerate() {
-        for (v, p) in scene.instances.vertices(inst, j).iter().enumerate() {
-            for (axis, x) in p.to_array().into_iter().enumerate() {
-                block.rows[3 * v + axis][lane] = x;
-            }
+        let from = &blocks[j / BLOCK].rows;
+        for (row, src) in rows.iter_mut().zip(from) {
+            row[lane] = src[j % BLOCK];
         }
+    }
+    let mut block = TriangleBlock::default();
+    for v in 0..3 {
+        let corner = [rows[3 * v], rows[3 * v + 1], rows[3 * v + 2]];
+        block.rows[3 * v..3 * v + 3].copy_from_slice(&inst.placement.place8(&corner));
     }
     block
 }
@@ -179,13 +188,17 @@ fn placed_blocks(
     })
 }
 
-/// [`intersect`] with the 8-wide kernel: the same hit, bit for bit.
+/// [`intersect`] through the mesh's 4-wide tree with the 8-wide kernel: the same hit, bit for
+/// bit.
 pub fn intersect_wide(scene: &CompiledScene, index: u32, ray: &Ray, hit: &mut Hit) {
     let inst = &scene.instances.list[index as usize];
+    let mesh = &scene.instances.meshes[inst.mesh as usize];
     let r8 =
         Ray1x8::new(scene.triangles.mode, ray.origin.to_array(), ray.dir.to_array(), ray.t_min, ray.t_max);
+    let wray = WideRay::padded(&inst.object_ray(ray.origin.to_array(), ray.dir.to_array()), ray.t_min);
     let mut t_max = hit.t;
-    traverse(scene, index, ray, &mut t_max, |start, count, t_max| {
+    wide::traverse(&mesh.wide, mesh.wide_depth, 0, &wray, &mut t_max, |kind, t_max| {
+        let (start, count) = mesh_leaf(kind);
         for (s, block, lanes) in placed_blocks(scene, inst, start, count) {
             let (mut lanes, t, u, v) = intersect_block8(&block, lanes, &r8);
             let (t, u, v) = (t.to_array(), u.to_array(), v.to_array());
@@ -203,17 +216,29 @@ pub fn intersect_wide(scene: &CompiledScene, index: u32, ray: &Ray, hit: &mut Hi
     });
 }
 
-/// [`occluded`] with the 8-wide kernel.
+/// [`occluded`] through the mesh's 4-wide tree with the 8-wide kernel.
 pub fn occluded_wide(scene: &CompiledScene, index: u32, ray: &Ray) -> bool {
     let inst = &scene.instances.list[index as usize];
+    let mesh = &scene.instances.meshes[inst.mesh as usize];
     let r8 =
         Ray1x8::new(scene.triangles.mode, ray.origin.to_array(), ray.dir.to_array(), ray.t_min, ray.t_max);
+    let wray = WideRay::padded(&inst.object_ray(ray.origin.to_array(), ray.dir.to_array()), ray.t_min);
     let mut t_max = ray.t_max;
     let mut blocked = false;
-    traverse(scene, index, ray, &mut t_max, |start, count, _| {
+    wide::traverse(&mesh.wide, mesh.wide_depth, 0, &wray, &mut t_max, |kind, _| {
+        let (start, count) = mesh_leaf(kind);
         blocked = placed_blocks(scene, inst, start, count)
             .any(|(_, block, lanes)| intersect_block8(&block, lanes, &r8).0 != 0);
         !blocked
     });
     blocked
+}
+
+/// The mesh triangles of a leaf of a mesh's tree.
+#[inline(always)]
+fn mesh_leaf(kind: NodeKind) -> (usize, usize) {
+    match kind {
+        NodeKind::Triangles { first, count } => (first as usize, count as usize),
+        kind => unreachable!("a mesh's tree holds triangles only, not {kind:?}"),
+    }
 }

@@ -14,24 +14,37 @@ use super::traverse::with_stack;
 use super::triangle::{Ray1x8, intersect_block8, leaf_blocks};
 use super::{Hit, Ray};
 use crate::compile::bvh::WIDTH;
+use crate::compile::instance::ObjectRay;
 use crate::compile::{CompiledScene, NodeKind, WideNode};
 use crate::simd::{self, F4, safe_recip1};
 use crate::util::float::BOX_FAR_SCALE;
 
-/// The ray, splatted once.
-struct WideRay {
-    o: [F4; 3],
+/// The ray, splatted once. A box's lower planes are reached at `(min - o_min) · inv` and its
+/// upper planes at `(max - o_max) · inv`: both origins are the ray's, or, for a mesh's
+/// object-space tree, the object-space origin moved by the culling pad so that every box is
+/// widened by it on every side.
+pub(crate) struct WideRay {
+    o_min: [F4; 3],
+    o_max: [F4; 3],
     inv: [F4; 3],
     t_min: F4,
 }
 
 impl WideRay {
-    fn new(ray: &Ray) -> WideRay {
-        let inv = ray.dir.to_array().map(safe_recip1);
+    pub(crate) fn new(ray: &Ray) -> WideRay {
+        let o = ray.origin.to_array().map(F4::splat);
+        let inv = ray.dir.to_array().map(|d| F4::splat(safe_recip1(d)));
+        WideRay { o_min: o, o_max: o, inv, t_min: F4::splat(ray.t_min) }
+    }
+
+    /// An object-space ray ([`ObjectRay`]) against boxes widened by its pad on every side, from
+    /// `t_min` on (the parameter is the render-space ray's: the map is affine).
+    pub(crate) fn padded(ray: &ObjectRay, t_min: f32) -> WideRay {
         WideRay {
-            o: [F4::splat(ray.origin.x), F4::splat(ray.origin.y), F4::splat(ray.origin.z)],
-            inv: [F4::splat(inv[0]), F4::splat(inv[1]), F4::splat(inv[2])],
-            t_min: F4::splat(ray.t_min),
+            o_min: ray.o.map(|o| F4::splat(o + ray.pad)),
+            o_max: ray.o.map(|o| F4::splat(o - ray.pad)),
+            inv: ray.inv.map(F4::splat),
+            t_min: F4::splat(t_min),
         }
     }
 
@@ -41,8 +54,8 @@ impl WideRay {
         let mut near = self.t_min;
         let mut far = F4::splat(t_max);
         for a in 0..3 {
-            let t0 = (F4::new(node.min[a]) - self.o[a]) * self.inv[a];
-            let t1 = (F4::new(node.max[a]) - self.o[a]) * self.inv[a];
+            let t0 = (F4::new(node.min[a]) - self.o_min[a]) * self.inv[a];
+            let t1 = (F4::new(node.max[a]) - self.o_max[a]) * self.inv[a];
             near = simd::max4(simd::min4(t0, t1), near);
             far = simd::min4(simd::max4(t0, t1), far);
         }
@@ -50,19 +63,19 @@ impl WideRay {
     }
 }
 
-/// Visits leaves nearest first; `leaf` returns false to stop.
+/// Visits the leaves of `wide` (a tree of depth `depth`) below node `start` nearest first;
+/// `leaf` returns false to stop.
 #[inline(always)]
-fn traverse(
-    scene: &CompiledScene,
+pub(crate) fn traverse(
+    wide: &[WideNode],
+    depth: usize,
     start: u32,
-    ray: &Ray,
+    wray: &WideRay,
     t_max: &mut f32,
     mut leaf_fn: impl FnMut(NodeKind, &mut f32) -> bool,
 ) {
-    let wray = WideRay::new(ray);
-    let wide = &scene.wide;
     // Each level pushes at most three entries more than it pops, and the root one.
-    with_stack((WIDTH - 1) * scene.wide_depth + 1, |stack: &mut [(u32, u32, f32)]| {
+    with_stack((WIDTH - 1) * depth + 1, |stack: &mut [(u32, u32, f32)]| {
         let mut sp = 0;
         let mut current = start;
         loop {
@@ -149,7 +162,8 @@ pub(crate) fn intersect_from(scene: &CompiledScene, start: u32, ray: &Ray, mut h
     let r8 =
         Ray1x8::new(scene.triangles.mode, ray.origin.to_array(), ray.dir.to_array(), ray.t_min, ray.t_max);
     let mut t_max = hit.t;
-    traverse(scene, start, ray, &mut t_max, |kind, t_max| {
+    let wray = WideRay::new(ray);
+    traverse(&scene.wide, scene.wide_depth, start, &wray, &mut t_max, |kind, t_max| {
         match kind {
             NodeKind::Triangles { first, count } => {
                 let leaf = first as usize..(first + count) as usize;
@@ -195,7 +209,8 @@ pub fn occluded1(scene: &CompiledScene, ray: &Ray) -> bool {
     let r8 =
         Ray1x8::new(scene.triangles.mode, ray.origin.to_array(), ray.dir.to_array(), ray.t_min, ray.t_max);
     let mut t_max = ray.t_max;
-    traverse(scene, 0, ray, &mut t_max, |kind, _| {
+    let wray = WideRay::new(ray);
+    traverse(&scene.wide, scene.wide_depth, 0, &wray, &mut t_max, |kind, _| {
         blocked = match kind {
             NodeKind::Triangles { first, count } => {
                 let leaf = first as usize..(first + count) as usize;
