@@ -205,12 +205,13 @@ pub struct TraceArgs {
     #[arg(long, value_enum, default_value_t = BvhArg::from(rt::compile::BvhQuality::default()))]
     pub bvh: BvhArg,
     /// Test packets against each object's bounding sphere and skip the leaves of objects they
-    /// miss (scenes of 2 to 64 objects; see docs/architecture.md for what it gains).
+    /// miss (flattened scenes of 2 to 64 objects), and with --instancing each ray against an
+    /// instance's bounding sphere before its mesh (docs/performance.md for what they gain).
     #[arg(long)]
     pub object_culling: bool,
     /// Build each `model` mesh once and place it as instances (a two-level tree): less memory
     /// and build time for meshes used many times, slower tracing; the image is the same
-    /// (docs/performance.md, "Instancing"). Object culling applies to flattened scenes only.
+    /// (docs/performance.md, "Instancing").
     #[arg(long, value_enum, default_value_t = InstancingArg::from(rt::compile::Instancing::default()))]
     pub instancing: InstancingArg,
     /// Ray–triangle test: watertight (Woop, Benthin and Wald 2013) or Möller–Trumbore.

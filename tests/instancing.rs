@@ -241,3 +241,59 @@ fn instancing_shares_meshes_and_keeps_the_accessors() {
         scene.validate().expect("a valid two-level tree");
     }
 }
+
+/// `--object-culling` on an instanced scene: a ray that misses an instance's bounding sphere
+/// hits none of its placed triangles (brute force over them), on the adversarial rays at every
+/// scale, and the engines that use the cull (single rays of the 4-wide tree, packets) still give
+/// the scalar oracle's hits and images.
+#[test]
+fn instance_spheres_cull_only_rays_that_miss_every_placed_triangle() {
+    use rt::trace::triangle::{self, Tri};
+    let dir = TempDir::new("inst-spheres");
+    for (name, path, text) in scenes(&dir) {
+        let mode = Intersection::Watertight;
+        let plain = compile_scene(&path, &text, &options(Instancing::On, mode));
+        let culled = compile_scene(
+            &path,
+            &text,
+            &CompileOptions { object_culling: true, ..options(Instancing::On, mode) },
+        );
+        assert!(culled.instances.culling && !plain.instances.culling);
+        let rays = adversarial_rays(&culled, 400, 29);
+        let (mut missed, mut tested) = (0usize, 0usize);
+        for (i, ray) in rays.iter().enumerate() {
+            let (o, d) = (ray.origin.to_array(), ray.dir.to_array());
+            for inst in &culled.instances.list {
+                tested += 1;
+                if !inst.sphere_missed(o, d, ray.t_min, ray.t_max) {
+                    continue;
+                }
+                missed += 1;
+                let count = culled.instances.meshes[inst.mesh as usize].triangles.len() as u32;
+                for prim in inst.first..inst.first + count {
+                    let [v0, v1, v2] = culled.triangle_vertices(prim as usize).map(|v| v.to_array());
+                    let tri = Tri { mode: culled.triangles.mode, v0, v1, v2 };
+                    assert!(
+                        triangle::intersect1(&tri, o, d, ray.t_min, ray.t_max).is_none(),
+                        "{name}: ray {i} {ray:?} misses the sphere of the instance at {} but hits {prim}",
+                        inst.first
+                    );
+                }
+            }
+            let oracle = scalar::intersect(&culled, ray);
+            assert_eq!(rt::trace::wide::intersect1(&culled, ray), oracle, "{name}: ray {i}");
+            assert_eq!(
+                rt::trace::wide::occluded1(&culled, ray),
+                scalar::occluded(&culled, ray),
+                "{name}: ray {i}"
+            );
+        }
+        // The test culls: a good share of (ray, instance) pairs miss the sphere.
+        assert!(missed * 10 > tested, "{name}: only {missed} of {tested} tests culled");
+        assert_eq!(
+            rgb8(&culled, Engine::Packet, Packing::Group),
+            rgb8(&plain, Engine::Packet, Packing::Group),
+            "{name}: the image with instance culling"
+        );
+    }
+}

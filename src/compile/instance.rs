@@ -120,6 +120,9 @@ pub struct Mesh {
     pub uv: Option<Vec<[Vec2; 3]>>,
     /// The largest magnitude of any object-space vertex coordinate.
     pub magnitude: f32,
+    /// A sphere around every vertex, in object space: the centre of the root box and the largest
+    /// distance of a vertex from it (`f64`, rounded up).
+    pub sphere: (DVec3, f64),
 }
 
 /// One placement of a mesh.
@@ -143,6 +146,9 @@ pub struct Instance {
     pub line: u32,
     /// Index into the scene's textures, or [`super::NO_TEXTURE`].
     pub texture: u32,
+    /// A render-space sphere around every placed vertex (centre, radius): the object-level cull
+    /// test of `--object-culling` ([`Instance::sphere_missed`]).
+    pub sphere: (DVec3, f64),
 }
 
 /// A render-space ray mapped into an instance's object space, for culling only.
@@ -177,6 +183,26 @@ impl Instance {
         let pad = PAD_ULPS * (od.abs().max_element() + self.pad_base + self.inverse_norm * o_abs);
         ObjectRay { o: od.to_array(), inv: dd.to_array().map(crate::simd::safe_recip1), pad }
     }
+
+    /// Whether the ray `o + t·d`, `t` in `[t_min, t_max]`, surely misses the instance's bounding
+    /// sphere (then it misses every placed triangle). Computed in `f64`, with the sphere widened
+    /// by a relative 10⁻⁶ so that the rounding of this test never culls a hit.
+    #[inline]
+    pub fn sphere_missed(&self, o: [f32; 3], d: [f32; 3], t_min: f32, t_max: f32) -> bool {
+        let (c, r) = self.sphere;
+        let r = r * (1.0 + 1e-6);
+        let (o, d) = (DVec3::from(o.map(f64::from)), DVec3::from(d.map(f64::from)));
+        let dd = d.length_squared();
+        let oc = c - o;
+        let tc = oc.dot(d) / dd;
+        let miss2 = (oc - tc * d).length_squared() - r * r;
+        if miss2 > 0.0 {
+            return true;
+        }
+        // The chord's half length in t, widened as the radius is.
+        let h = (-miss2 / dd).sqrt() * (1.0 + 1e-6) + 1e-6 * tc.abs();
+        tc + h < f64::from(t_min) || tc - h > f64::from(t_max)
+    }
 }
 
 /// Every instance of a scene and the meshes they place; empty when nothing is instanced.
@@ -188,6 +214,9 @@ pub struct Instances {
     /// The primitive ids of every instanced triangle: `range.start` is the number of flattened
     /// triangles.
     pub range: std::ops::Range<u32>,
+    /// Whether a ray's test of an instance starts with its bounding sphere
+    /// ([`Instance::sphere_missed`]): `--object-culling` on an instanced scene.
+    pub culling: bool,
 }
 
 impl Instances {
@@ -329,7 +358,11 @@ fn build_mesh(mesh: &crate::model::Mesh, quality: BvhQuality, threads: usize) ->
     let magnitude = mesh.positions.iter().fold(0.0f32, |m, p| m.max(p.abs().max_element()));
     let depth = bvh::depth(&flat.nodes);
     let (wide, wide_depth) = bvh::widen(&flat.nodes);
-    Mesh { triangles, nodes: flat.nodes, depth, wide, wide_depth, normals, uv, magnitude }
+    let root = &flat.nodes[0];
+    let centre = (DVec3::from(root.min.map(f64::from)) + DVec3::from(root.max.map(f64::from))) * 0.5;
+    let radius = mesh.positions.iter().map(|p| p.as_dvec3().distance(centre)).fold(0.0f64, f64::max);
+    let sphere = (centre, radius * (1.0 + 1e-12));
+    Mesh { triangles, nodes: flat.nodes, depth, wide, wide_depth, normals, uv, magnitude, sphere }
 }
 
 /// The instance of `mesh` that `model` places by `a` (`render_from_object`), and its
@@ -364,6 +397,13 @@ fn instance(
     }
     let normal_from_object =
         DMat3::from_mat4(desc.transforms[model.transform as usize]).inverse().transpose().as_mat3();
+    // The mesh's sphere placed: its centre mapped, its radius scaled by the Frobenius norm of
+    // the linear part (at least the largest stretch), plus the rounding of each placed vertex to
+    // `f32` (at most `u·|x|` per coordinate, here twice that on the largest one, w).
+    let (centre, radius) = mesh.sphere;
+    let m = &a.matrix3;
+    let stretch = (m.x_axis.length_squared() + m.y_axis.length_squared() + m.z_axis.length_squared()).sqrt();
+    let sphere = (a.transform_point3(centre), radius * stretch + 2.0 * 3f64.sqrt() * slack);
     let inst = Instance {
         mesh: index,
         first: 0,
@@ -375,6 +415,8 @@ fn instance(
         material: model.material,
         line: model.line,
         texture: model.texture,
+        sphere,
     };
-    Some((inst, Aabb::new(Vec3::from(lo).into(), Vec3::from(hi).into())))
+    let finite = sphere.0.is_finite() && sphere.1.is_finite();
+    finite.then(|| (inst, Aabb::new(Vec3::from(lo).into(), Vec3::from(hi).into())))
 }

@@ -672,7 +672,8 @@ fn compile_on_workers(desc: &SceneDesc, options: &CompileOptions, start: Instant
     let instance_boxes: Vec<Aabb> = placed.iter().map(|p| p.1).collect();
     let mut tree = build_tree(options, &world, &world_spheres, &instance_boxes, object_culling, quality);
     tree.build_time += mesh_build_time;
-    let instances = number_instances(meshes, placed, world.len());
+    let mut instances = number_instances(meshes, placed, world.len());
+    instances.culling = options.object_culling && !instances.is_empty();
     let leaves = LeafArrays::gather(desc, &world, &world_spheres, &tree.flat, &settings);
     let reference = settings.reference.then(|| reference_geometry(&world, &tree.flat.triangle_order));
     let objects = if object_culling {
@@ -874,7 +875,7 @@ fn number_instances(meshes: Vec<Mesh>, placed: Vec<(Instance, Aabb)>, n_flat: us
             inst
         })
         .collect();
-    Instances { meshes, list, range: n_flat as u32..next }
+    Instances { meshes, list, range: n_flat as u32..next, culling: false }
 }
 
 /// Every per-primitive array, in BVH leaf order: the intersection data the kernels read and the

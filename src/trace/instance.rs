@@ -192,6 +192,11 @@ fn placed_blocks(
 /// bit.
 pub fn intersect_wide(scene: &CompiledScene, index: u32, ray: &Ray, hit: &mut Hit) {
     let inst = &scene.instances.list[index as usize];
+    if scene.instances.culling
+        && inst.sphere_missed(ray.origin.to_array(), ray.dir.to_array(), ray.t_min, hit.t)
+    {
+        return;
+    }
     let mesh = &scene.instances.meshes[inst.mesh as usize];
     let r8 =
         Ray1x8::new(scene.triangles.mode, ray.origin.to_array(), ray.dir.to_array(), ray.t_min, ray.t_max);
@@ -219,6 +224,11 @@ pub fn intersect_wide(scene: &CompiledScene, index: u32, ray: &Ray, hit: &mut Hi
 /// [`occluded`] through the mesh's 4-wide tree with the 8-wide kernel.
 pub fn occluded_wide(scene: &CompiledScene, index: u32, ray: &Ray) -> bool {
     let inst = &scene.instances.list[index as usize];
+    if scene.instances.culling
+        && inst.sphere_missed(ray.origin.to_array(), ray.dir.to_array(), ray.t_min, ray.t_max)
+    {
+        return false;
+    }
     let mesh = &scene.instances.meshes[inst.mesh as usize];
     let r8 =
         Ray1x8::new(scene.triangles.mode, ray.origin.to_array(), ray.dir.to_array(), ray.t_min, ray.t_max);
