@@ -11,7 +11,7 @@
 
 use super::triangle::{self, Ray1x8, Tri, intersect_block8};
 use super::wide::{self, WideRay};
-use super::{Hit, Ray};
+use super::{Hit, Ray, scalar};
 use crate::compile::instance::{Instance, ObjectRay};
 use crate::compile::soa::{BLOCK, TriangleBlock};
 use crate::compile::{CompiledScene, Node, NodeKind};
@@ -34,8 +34,9 @@ fn slab_padded(node: &Node, ray: &ObjectRay, t_min: f32, t_max: f32) -> Option<f
 }
 
 /// Visits the leaves of instance `index`'s mesh that `ray` may hit before `*t_max`, nearer child
-/// first; `leaf(first, count, t_max)` tests mesh triangles `first..first + count` and returns
-/// false to stop. `ray` must be valid.
+/// first through its binary tree (the scalar oracle's walk, [`scalar::walk`]); `leaf(first,
+/// count, t_max)` tests mesh triangles `first..first + count` and returns false to stop. `ray`
+/// must be valid.
 #[inline(always)]
 fn traverse(
     scene: &CompiledScene,
@@ -47,64 +48,11 @@ fn traverse(
     let inst = &scene.instances.list[index as usize];
     let mesh = &scene.instances.meshes[inst.mesh as usize];
     let oray = inst.object_ray(ray.origin.to_array(), ray.dir.to_array());
-    let nodes = &mesh.nodes;
-    if slab_padded(&nodes[0], &oray, ray.t_min, *t_max).is_none() {
-        return;
-    }
-    let mut stack: [(u32, f32); 64] = [(0, 0.0); 64];
-    let mut heap: Vec<(u32, f32)> = Vec::new();
-    let deep = mesh.depth >= stack.len();
-    if deep {
-        heap.resize(mesh.depth + 1, (0, 0.0));
-    }
-    let stack: &mut [(u32, f32)] = if deep { &mut heap } else { &mut stack };
-    let mut sp = 0;
-    let mut current = 0u32;
-    loop {
-        match nodes[current as usize].kind() {
-            NodeKind::Inner { left, .. } => {
-                let near_l = slab_padded(&nodes[left as usize], &oray, ray.t_min, *t_max);
-                let near_r = slab_padded(&nodes[left as usize + 1], &oray, ray.t_min, *t_max);
-                match (near_l, near_r) {
-                    (Some(tl), Some(tr)) => {
-                        let (first, second, t_second) =
-                            if tr < tl { (left + 1, left, tl) } else { (left, left + 1, tr) };
-                        stack[sp] = (second, t_second);
-                        sp += 1;
-                        current = first;
-                        continue;
-                    }
-                    (Some(_), None) => {
-                        current = left;
-                        continue;
-                    }
-                    (None, Some(_)) => {
-                        current = left + 1;
-                        continue;
-                    }
-                    (None, None) => {}
-                }
-            }
-            NodeKind::Triangles { first, count } => {
-                if !leaf(first as usize, count as usize, t_max) {
-                    return;
-                }
-            }
-            kind => unreachable!("a mesh's tree holds triangles only, not {kind:?}"),
-        }
-        // Next node from the stack whose box the ray enters before the current hit.
-        loop {
-            if sp == 0 {
-                return;
-            }
-            sp -= 1;
-            let (next, near) = stack[sp];
-            if near <= *t_max * BOX_FAR_SCALE {
-                current = next;
-                break;
-            }
-        }
-    }
+    let enter = |node: &Node, t_max: f32| slab_padded(node, &oray, ray.t_min, t_max);
+    scalar::walk(&mesh.nodes, mesh.depth, t_max, enter, |kind, t_max| {
+        let (first, count) = mesh_leaf(kind);
+        leaf(first, count, t_max)
+    });
 }
 
 /// The placed triangle `j` of instance `index`'s mesh, as the kernels read it.

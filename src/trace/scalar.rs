@@ -5,6 +5,7 @@
 
 use super::instance;
 use super::sphere::{self, Sph};
+use super::traverse::with_stack;
 use super::triangle::{self, Tri};
 use super::{Hit, Ray};
 use crate::compile::{CompiledScene, Node, NodeKind};
@@ -25,6 +26,72 @@ pub fn slab1(node: &Node, o: [f32; 3], inv: [f32; 3], t_min: f32, t_max: f32) ->
     (near <= far * BOX_FAR_SCALE).then_some(near)
 }
 
+/// Walks a binary tree nearer child first. `enter(node, t_max)` is the entry distance of the ray
+/// into a node's box if it enters before `t_max`; `leaf(kind, t_max)` tests a leaf, lowers
+/// `t_max` to its closest hit, and returns false to stop. The root's box is tested first; a
+/// child set aside is visited only if its entry distance is still within `t_max`. `depth` is the
+/// tree's depth (the stack holds one entry per level).
+#[inline(always)]
+pub(crate) fn walk(
+    nodes: &[Node],
+    depth: usize,
+    t_max: &mut f32,
+    enter: impl Fn(&Node, f32) -> Option<f32>,
+    mut leaf: impl FnMut(NodeKind, &mut f32) -> bool,
+) {
+    if enter(&nodes[0], *t_max).is_none() {
+        return;
+    }
+    with_stack(depth, |stack: &mut [(u32, f32)]| {
+        let mut sp = 0;
+        let mut current = 0u32;
+        loop {
+            match nodes[current as usize].kind() {
+                NodeKind::Inner { left, .. } => {
+                    let near_l = enter(&nodes[left as usize], *t_max);
+                    let near_r = enter(&nodes[left as usize + 1], *t_max);
+                    match (near_l, near_r) {
+                        (Some(tl), Some(tr)) => {
+                            let (first, second, t_second) =
+                                if tr < tl { (left + 1, left, tl) } else { (left, left + 1, tr) };
+                            stack[sp] = (second, t_second);
+                            sp += 1;
+                            current = first;
+                            continue;
+                        }
+                        (Some(_), None) => {
+                            current = left;
+                            continue;
+                        }
+                        (None, Some(_)) => {
+                            current = left + 1;
+                            continue;
+                        }
+                        (None, None) => {}
+                    }
+                }
+                kind => {
+                    if !leaf(kind, t_max) {
+                        return;
+                    }
+                }
+            }
+            // Next node from the stack whose box the ray enters before the current hit.
+            loop {
+                if sp == 0 {
+                    return;
+                }
+                sp -= 1;
+                let (next, near) = stack[sp];
+                if near <= *t_max * BOX_FAR_SCALE {
+                    current = next;
+                    break;
+                }
+            }
+        }
+    })
+}
+
 /// Closest hit of one ray.
 pub fn intersect(scene: &CompiledScene, ray: &Ray) -> Hit {
     let mut hit = Hit::miss(ray.t_max);
@@ -34,36 +101,10 @@ pub fn intersect(scene: &CompiledScene, ray: &Ray) -> Hit {
     let o = ray.origin.to_array();
     let d = ray.dir.to_array();
     let inv = d.map(safe_recip1);
-    let nodes = &scene.nodes;
-    if slab1(&nodes[0], o, inv, ray.t_min, hit.t).is_none() {
-        return hit;
-    }
-    let mut stack: Vec<(u32, f32)> = Vec::with_capacity(scene.bvh_depth + 1);
-    let mut current = 0u32;
-    loop {
-        match nodes[current as usize].kind() {
-            NodeKind::Inner { left, .. } => {
-                let near_l = slab1(&nodes[left as usize], o, inv, ray.t_min, hit.t);
-                let near_r = slab1(&nodes[left as usize + 1], o, inv, ray.t_min, hit.t);
-                match (near_l, near_r) {
-                    (Some(tl), Some(tr)) => {
-                        let (first, second, t_second) =
-                            if tr < tl { (left + 1, left, tl) } else { (left, left + 1, tr) };
-                        stack.push((second, t_second));
-                        current = first;
-                        continue;
-                    }
-                    (Some(_), None) => {
-                        current = left;
-                        continue;
-                    }
-                    (None, Some(_)) => {
-                        current = left + 1;
-                        continue;
-                    }
-                    (None, None) => {}
-                }
-            }
+    let mut t_max = hit.t;
+    let enter = |node: &Node, t_max: f32| slab1(node, o, inv, ray.t_min, t_max);
+    walk(&scene.nodes, scene.bvh_depth, &mut t_max, enter, |kind, t_max| {
+        match kind {
             NodeKind::Triangles { first, count } => {
                 for i in first..first + count {
                     let tri = Tri::load(&scene.triangles, i as usize);
@@ -86,18 +127,12 @@ pub fn intersect(scene: &CompiledScene, ray: &Ray) -> Hit {
                     }
                 }
             }
+            NodeKind::Inner { .. } => unreachable!("leaves only"),
         }
-        // Next node from the stack whose box the ray enters before the current hit.
-        loop {
-            let Some((next, near)) = stack.pop() else {
-                return hit;
-            };
-            if near <= hit.t * BOX_FAR_SCALE {
-                current = next;
-                break;
-            }
-        }
-    }
+        *t_max = hit.t;
+        true
+    });
+    hit
 }
 
 /// Whether anything lies on the ray within `(t_min, t_max)`.
