@@ -31,8 +31,9 @@ pub use crate::util::ray::Ray;
 
 use crate::compile::{CompiledScene, NO_HIT, PrimId};
 
-/// The closest hit of a ray: the smallest `(t, prim)` pair, so that ties between primitives at the
-/// same distance resolve the same way whatever the traversal order. Four 32-bit fields in this
+/// The closest hit of a ray: the smallest `t`, ties between primitives at the same distance
+/// resolved by [`CompiledScene::wins_tie`], the same way whatever the traversal order and the
+/// tree. Four 32-bit fields in this
 /// order (`repr(C)`), so that a packet's hits store as rows.
 #[derive(Clone, Copy, Debug, PartialEq)]
 #[repr(C)]

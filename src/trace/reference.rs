@@ -50,7 +50,8 @@ impl From<&Ray> for DRay {
     }
 }
 
-/// The closest hit in `f64`; ties resolve to the smaller primitive, as [`Hit`] does.
+/// The closest hit in `f64`; exact ties resolve by the scene's tie rule, as [`Hit`] does
+/// ([`CompiledScene::wins_tie`]).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct DHit {
     pub t: f64,
@@ -65,8 +66,8 @@ impl DHit {
         self.prim != NO_HIT
     }
 
-    fn beaten_by(&self, t: f64, prim: PrimId) -> bool {
-        t < self.t || (t == self.t && (prim as i32) < (self.prim as i32))
+    fn beaten_by(&self, t: f64, prim: PrimId, scene: &CompiledScene) -> bool {
+        t < self.t || (t == self.t && scene.wins_tie(prim, self.prim))
     }
 
     /// Rounded to the renderer's hit.
@@ -141,7 +142,7 @@ pub fn intersect_f64(scene: &CompiledScene, ray: &DRay) -> DHit {
                 for i in first..first + count {
                     let tri = &geometry.triangles[i as usize];
                     if let Some((t, u, v)) = triangle(tri, o, d, ray.t_min, ray.t_max) {
-                        if hit.beaten_by(t, i) {
+                        if hit.beaten_by(t, i, scene) {
                             hit = DHit { t, prim: i, u, v };
                         }
                     }
@@ -153,7 +154,7 @@ pub fn intersect_f64(scene: &CompiledScene, ray: &DRay) -> DHit {
                 for i in first..first + count {
                     let (e, identity) = sphere_of(scene, i as usize);
                     if let Some(t) = sphere(e, identity, o, d, ray.t_min, ray.t_max) {
-                        if hit.beaten_by(t, base + i) {
+                        if hit.beaten_by(t, base + i, scene) {
                             hit = DHit { t, prim: base + i, u: 0.0, v: 0.0 };
                         }
                     }
