@@ -672,8 +672,7 @@ fn compile_on_workers(desc: &SceneDesc, options: &CompileOptions, start: Instant
     let instance_boxes: Vec<Aabb> = placed.iter().map(|p| p.1).collect();
     let mut tree = build_tree(options, &world, &world_spheres, &instance_boxes, object_culling, quality);
     tree.build_time += mesh_build_time;
-    let mut instances = number_instances(meshes, placed, world.len());
-    instances.culling = options.object_culling && !instances.is_empty();
+    let instances = number_instances(meshes, placed, world.len(), options.object_culling);
     let leaves = LeafArrays::gather(desc, &world, &world_spheres, &tree.flat, &settings);
     let reference = settings.reference.then(|| reference_geometry(&world, &tree.flat.triangle_order));
     let objects = if object_culling {
@@ -864,8 +863,14 @@ fn split_instances(flat: &mut bvh::Flattened, n_flat: usize) {
     }
 }
 
-/// The instances with their primitive ids, numbered after the `n_flat` flattened triangles.
-fn number_instances(meshes: Vec<Mesh>, placed: Vec<(Instance, Aabb)>, n_flat: usize) -> Instances {
+/// The instances with their primitive ids, numbered after the `n_flat` flattened triangles;
+/// `culling` (`--object-culling`) turns on their sphere test when there are any.
+fn number_instances(
+    meshes: Vec<Mesh>,
+    placed: Vec<(Instance, Aabb)>,
+    n_flat: usize,
+    culling: bool,
+) -> Instances {
     let mut next = n_flat as u32;
     let list: Vec<Instance> = placed
         .into_iter()
@@ -875,7 +880,8 @@ fn number_instances(meshes: Vec<Mesh>, placed: Vec<(Instance, Aabb)>, n_flat: us
             inst
         })
         .collect();
-    Instances { meshes, list, range: n_flat as u32..next, culling: false }
+    let culling = culling && !list.is_empty();
+    Instances { meshes, list, range: n_flat as u32..next, culling }
 }
 
 /// Every per-primitive array, in BVH leaf order: the intersection data the kernels read and the
