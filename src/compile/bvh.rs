@@ -463,10 +463,19 @@ fn join(mut parts: Vec<Flattened>, top: &Top) -> Flattened {
     out
 }
 
-/// A rayon pool of `threads` workers (0: one per core) for the compile's parallel stages. When
-/// no thread can be started, the calling thread is the pool's one worker; `None` if even that
-/// fails (then [`install`] runs on the calling thread).
+/// A rayon pool of `threads` workers for the compile's parallel stages, at most one per core (0:
+/// one per core): the compile only computes, so more workers than cores would only cost their
+/// stacks (256 of them took `rt --threads 256` to within 2 % of a 2 GiB address-space limit,
+/// tests/reliability.rs). The tree never depends on the count. `None` when the caller already
+/// runs on a pool of that size (the build inside the compile's stages): [`install`] then runs
+/// on it. When no thread can be started, the calling thread is the pool's one worker; `None`
+/// if even that fails (then [`install`] runs on the calling thread).
 pub(crate) fn pool(threads: usize) -> Option<rayon::ThreadPool> {
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let threads = if threads == 0 { cores } else { threads.min(cores) };
+    if rayon::current_thread_index().is_some() && rayon::current_num_threads() == threads {
+        return None;
+    }
     rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .thread_name(|i| format!("rt-build-{i}"))
@@ -1063,6 +1072,21 @@ mod tests {
         }
         assert!(placed.iter().all(|&p| p), "every primitive placed");
         assert!(reached.iter().all(|&r| r), "every node reachable");
+    }
+
+    #[test]
+    fn compile_pools_have_at_most_a_worker_per_core_and_are_not_nested() {
+        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+        let outer = super::pool(10_000).expect("a pool");
+        assert_eq!(outer.current_num_threads(), cores);
+        // Inside it, a stage asking for as many (or more) workers runs on it instead of a new pool.
+        outer.install(|| {
+            assert!(super::pool(10_000).is_none());
+            assert!(super::pool(cores).is_none());
+        });
+        if cores > 1 {
+            outer.install(|| assert_eq!(super::pool(1).map(|p| p.current_num_threads()), Some(1)));
+        }
     }
 
     #[test]
