@@ -638,8 +638,8 @@ pub fn render_origin(desc: &SceneDesc, eye: DVec3) -> DVec3 {
 /// which kernels run.
 pub fn compile(desc: &SceneDesc, options: &CompileOptions) -> CompiledScene {
     let start = Instant::now();
-    // The stages before and after the build run on `threads` workers too (the build makes its
-    // own pool: `bvh::build`).
+    // Every stage runs on this pool, the build and the widen included (`bvh::pool` hands them
+    // no pool of their own when they are already on one of their size).
     let pool = bvh::pool(options.threads);
     bvh::install(pool.as_ref(), || compile_on_workers(desc, options, start))
 }
