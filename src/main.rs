@@ -50,7 +50,7 @@ fn check_cpu() -> Result<(), String> {
 }
 
 fn main() -> ExitCode {
-    rt::util::memory::return_large_blocks();
+    rt::util::memory::configure_allocator();
     if let Err(message) = check_cpu() {
         let _ = writeln!(std::io::stderr(), "rt: {message}");
         return ExitCode::FAILURE;

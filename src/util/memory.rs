@@ -16,22 +16,37 @@ pub fn default_budget() -> u64 {
 }
 
 /// Blocks of at least this many bytes get a mapping of their own, returned to the system when
-/// they are freed (see [`return_large_blocks`]).
+/// they are freed (see [`configure_allocator`]).
 pub const OWN_MAPPING_BYTES: usize = 4 << 20;
 
-/// Makes the allocator map every block of [`OWN_MAPPING_BYTES`] or more on its own, so that a
-/// stage's big arrays go back to the system when it frees them; glibc only (elsewhere nothing).
-/// By default glibc raises that threshold to the size of each mapped block freed (up to 32 MiB),
-/// so once the reader has freed its scanned chunks the compile's arrays of that size come from
-/// the heap, which keeps what is freed: peak RSS 290 → 274 MB on copies-beast and 321 → 282 MB
-/// on bumpy-1m (`/usr/bin/time -f %M rt --threads 2 -q SCENE`). Call it once, at start-up.
-pub fn return_large_blocks() {
+/// Sets two of the allocator's parameters; glibc only (elsewhere nothing). Call it once, at
+/// start-up.
+///
+/// - Every block of [`OWN_MAPPING_BYTES`] or more is mapped on its own, so that a stage's big
+///   arrays go back to the system when it frees them. By default glibc raises that threshold to
+///   the size of each mapped block freed (up to 32 MiB), so once the reader has freed its scanned
+///   chunks the compile's arrays of that size come from the heap, which keeps what is freed:
+///   peak RSS 290 → 274 MB on copies-beast and 321 → 282 MB on bumpy-1m (`/usr/bin/time -f %M
+///   rt --threads 2 -q SCENE`).
+/// - At most [`ARENAS_PER_CORE`] malloc arenas per core. glibc's default, 8 per core, reserves
+///   64 MiB of address space for each arena a thread opens, so `--threads 256` on 2 cores took
+///   16 of them (1 GiB) beside its 256 stacks (512 MiB), and on a machine of many cores far more.
+pub fn configure_allocator() {
     #[cfg(all(target_os = "linux", target_env = "gnu"))]
-    // SAFETY: mallopt only sets one of the allocator's parameters; any value is valid.
-    unsafe {
-        libc::mallopt(libc::M_MMAP_THRESHOLD, OWN_MAPPING_BYTES as libc::c_int);
+    {
+        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+        let arenas = (ARENAS_PER_CORE * cores).min(libc::c_int::MAX as usize) as libc::c_int;
+        // SAFETY: mallopt only sets one of the allocator's parameters; any value is valid.
+        unsafe {
+            libc::mallopt(libc::M_MMAP_THRESHOLD, OWN_MAPPING_BYTES as libc::c_int);
+            libc::mallopt(libc::M_ARENA_MAX, arenas);
+        }
     }
 }
+
+/// malloc arenas per core (see [`configure_allocator`]): one for the worker a default run puts
+/// on each core and one for the threads beside the workers (the main thread, the reader's).
+pub const ARENAS_PER_CORE: usize = 2;
 
 /// Parses a size as a person writes it: a whole number of bytes, or with a binary suffix `K`,
 /// `M`, `G`, `T` (optionally followed by `iB` or `B`; case ignored): `512M`, `4GiB`, `1.5G`.

@@ -16,12 +16,17 @@ pub const ADDRESS_SPACE: u64 = 2 << 30;
 
 /// Limits the address space of the command's process to [`ADDRESS_SPACE`].
 pub fn limit_memory(command: &mut Command) -> &mut Command {
+    limit_address_space(command, ADDRESS_SPACE)
+}
+
+/// Limits the address space of the command's process to `bytes`.
+pub fn limit_address_space(command: &mut Command, bytes: u64) -> &mut Command {
     use std::os::unix::process::CommandExt;
     // SAFETY: the closure runs in the forked child before exec and only calls setrlimit, which is
     // async-signal-safe; it touches no memory of the parent.
     unsafe {
-        command.pre_exec(|| {
-            let limit = libc::rlimit { rlim_cur: ADDRESS_SPACE, rlim_max: ADDRESS_SPACE };
+        command.pre_exec(move || {
+            let limit = libc::rlimit { rlim_cur: bytes, rlim_max: bytes };
             if libc::setrlimit(libc::RLIMIT_AS, &limit) != 0 {
                 return Err(std::io::Error::last_os_error());
             }
