@@ -392,8 +392,7 @@ pub struct BenchArgs {
 impl TraceArgs {
     /// `--threads`, else one per core; from 1 to [`rt::render::MAX_THREADS`].
     pub fn threads(&self) -> usize {
-        let cores = || std::thread::available_parallelism().map_or(1, |n| n.get());
-        self.threads.unwrap_or_else(cores).clamp(1, rt::render::MAX_THREADS)
+        self.threads.unwrap_or_else(rt::util::pool::cores).clamp(1, rt::render::MAX_THREADS)
     }
 }
 

@@ -141,7 +141,7 @@ impl Part {
 impl Default for RenderOptions {
     fn default() -> Self {
         RenderOptions {
-            threads: std::thread::available_parallelism().map_or(1, |n| n.get()),
+            threads: crate::util::pool::cores(),
             engine: Engine::Packet,
             packings: Packings::default(),
             tile_size: 16,
@@ -610,7 +610,7 @@ pub fn build_json() -> serde_json::Value {
         "features": build::features(),
         "isa": { "compiled": build::compiled_isa(), "cpu": build::cpu_isa() },
         "cpu_model": build::cpu_model(),
-        "cores": std::thread::available_parallelism().map_or(1, |n| n.get()),
+        "cores": crate::util::pool::cores(),
     })
 }
 

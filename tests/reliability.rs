@@ -773,7 +773,7 @@ fn threads_are_clamped_and_a_failed_spawn_is_an_error() {
     // 256 workers fit in far less address space: their stacks (2 MiB each), two malloc arenas
     // per core (64 MiB each) and the rest. Nested compile pools and glibc's 8 arenas per core
     // took 1.5 GiB on 2 cores (and 2 GiB at times, failing the run above).
-    let cores = std::thread::available_parallelism().map_or(1, |n| n.get()) as u64;
+    let cores = rt::util::pool::cores() as u64;
     let mut command = Command::new(RT);
     command.args(["-q", "--threads", "256", "s.test"]).current_dir(dir.path()).stdin(Stdio::null());
     limited::limit_address_space(&mut command, (1 << 30) + (128 << 20) * cores);

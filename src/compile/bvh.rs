@@ -471,7 +471,7 @@ fn join(mut parts: Vec<Flattened>, top: &Top) -> Flattened {
 /// on it. When no thread can be started, the calling thread is the pool's one worker; `None`
 /// if even that fails (then [`install`] runs on the calling thread).
 pub(crate) fn pool(threads: usize) -> Option<rayon::ThreadPool> {
-    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let cores = crate::util::pool::cores();
     let threads = if threads == 0 { cores } else { threads.min(cores) };
     if rayon::current_thread_index().is_some() && rayon::current_num_threads() == threads {
         return None;
@@ -1076,7 +1076,7 @@ mod tests {
 
     #[test]
     fn compile_pools_have_at_most_a_worker_per_core_and_are_not_nested() {
-        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+        let cores = crate::util::pool::cores();
         let outer = super::pool(10_000).expect("a pool");
         assert_eq!(outer.current_num_threads(), cores);
         // Inside it, a stage asking for as many (or more) workers runs on it instead of a new pool.

@@ -88,7 +88,7 @@ pub const BYTES_PER_VERTEX: u64 = 24;
 /// Reads and parses a scene file (a regular file only: see [`crate::util::fs::open_regular`]) on
 /// one thread per core.
 pub fn parse_file(path: &Path, limits: &Limits) -> std::result::Result<SceneDesc, SceneErrors> {
-    parse_file_with(path, limits, default_threads())
+    parse_file_with(path, limits, crate::util::pool::cores())
 }
 
 /// [`parse_file`] on `threads` threads (the result is the same for any number).
@@ -107,7 +107,7 @@ pub fn parse_bytes(
     path: &Path,
     limits: &Limits,
 ) -> std::result::Result<SceneDesc, SceneErrors> {
-    parse_bytes_with(bytes, path, limits, default_threads())
+    parse_bytes_with(bytes, path, limits, crate::util::pool::cores())
 }
 
 /// [`parse_bytes`] on `threads` threads (the result is the same for any number).
@@ -131,7 +131,7 @@ pub fn parse_bytes_with(
 /// Parses scene text on one thread per core; `path` names it in errors and anchors relative
 /// paths.
 pub fn parse_str(text: &str, path: &Path, limits: &Limits) -> std::result::Result<SceneDesc, SceneErrors> {
-    parse_str_with(text, path, limits, default_threads())
+    parse_str_with(text, path, limits, crate::util::pool::cores())
 }
 
 /// [`parse_str`] on `threads` threads. Text under a megabyte is read on one.
@@ -220,10 +220,6 @@ fn parse_then<R: Send>(
         None => side.take().expect("side ran on no thread")(),
     };
     (desc, out)
-}
-
-fn default_threads() -> usize {
-    std::thread::available_parallelism().map_or(1, |n| n.get())
 }
 
 /// The matrix stack entry: the matrix and, once a primitive needed it, its index in the scene's

@@ -34,7 +34,7 @@ pub const OWN_MAPPING_BYTES: usize = 4 << 20;
 pub fn configure_allocator() {
     #[cfg(all(target_os = "linux", target_env = "gnu"))]
     {
-        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+        let cores = super::pool::cores();
         let arenas = (ARENAS_PER_CORE * cores).min(libc::c_int::MAX as usize) as libc::c_int;
         // SAFETY: mallopt only sets one of the allocator's parameters; any value is valid.
         unsafe {

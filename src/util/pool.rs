@@ -11,6 +11,12 @@ use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 /// The most workers a pool runs; more are clamped to this.
 pub const MAX_THREADS: usize = 256;
 
+/// The cores this process may run on (`std::thread::available_parallelism`), or 1 when the
+/// system does not say: the default worker count.
+pub fn cores() -> usize {
+    std::thread::available_parallelism().map_or(1, |n| n.get())
+}
+
 /// Runs jobs `0..jobs` on `threads` pinned workers (at least one, at most one per job and
 /// [`MAX_THREADS`]). Each worker makes its state with `init(worker index)`, which never leaves its
 /// thread, and runs `job(&mut state, job index)` until no job is left or `job` returns `None` (the
