@@ -774,10 +774,12 @@ fn threads_are_clamped_and_a_failed_spawn_is_an_error() {
     // per core (64 MiB each) and the rest. Nested compile pools and glibc's 8 arenas per core
     // took 1.5 GiB on 2 cores (and 2 GiB at times, failing the run above).
     let cores = rt::util::pool::cores() as u64;
-    let mut command = Command::new(RT);
-    command.args(["-q", "--threads", "256", "s.test"]).current_dir(dir.path()).stdin(Stdio::null());
-    limited::limit_address_space(&mut command, (1 << 30) + (128 << 20) * cores);
-    let o = command.output().unwrap();
+    let o = limited::rt_within(
+        dir.path(),
+        &["-q", "--threads", "256", "s.test"],
+        60,
+        (1 << 30) + (128 << 20) * cores,
+    );
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
     // As a user that may run one process (thread) only, no worker can be started.
     if rustix::process::geteuid().as_raw() != 0 {

@@ -14,11 +14,6 @@ pub const RT: &str = env!("CARGO_BIN_EXE_rt");
 /// The address-space limit of a hostile run.
 pub const ADDRESS_SPACE: u64 = 2 << 30;
 
-/// Limits the address space of the command's process to [`ADDRESS_SPACE`].
-pub fn limit_memory(command: &mut Command) -> &mut Command {
-    limit_address_space(command, ADDRESS_SPACE)
-}
-
 /// Limits the address space of the command's process to `bytes`.
 pub fn limit_address_space(command: &mut Command, bytes: u64) -> &mut Command {
     use std::os::unix::process::CommandExt;
@@ -38,9 +33,14 @@ pub fn limit_address_space(command: &mut Command, bytes: u64) -> &mut Command {
 /// Runs `rt args` in `dir` under the memory limit, killed after `seconds`; panics on a timeout
 /// or a crash, else returns what it printed.
 pub fn rt_limited(dir: &Path, args: &[&str], seconds: u64) -> Output {
+    rt_within(dir, args, seconds, ADDRESS_SPACE)
+}
+
+/// [`rt_limited`] with an address space of `bytes`.
+pub fn rt_within(dir: &Path, args: &[&str], seconds: u64, bytes: u64) -> Output {
     let mut command = Command::new(RT);
     command.args(args).current_dir(dir).stdin(Stdio::null()).stdout(Stdio::piped()).stderr(Stdio::piped());
-    limit_memory(&mut command);
+    limit_address_space(&mut command, bytes);
     let mut child = command.spawn().unwrap();
     let start = Instant::now();
     while child.try_wait().unwrap().is_none() {
