@@ -465,8 +465,8 @@ fn join(mut parts: Vec<Flattened>, top: &Top) -> Flattened {
 
 /// A rayon pool of `threads` workers for the compile's parallel stages, at most one per core (0:
 /// one per core): the compile only computes, so more workers than cores would only cost their
-/// stacks (256 of them took `rt --threads 256` to within 2 % of a 2 GiB address-space limit,
-/// tests/reliability.rs). The tree never depends on the count. `None` when the caller already
+/// stacks (with nested pools of 256 each, `rt --threads 256` came within 2 % of a 2 GiB
+/// address-space limit, tests/reliability.rs). The tree never depends on the count. `None` when the caller already
 /// runs on a pool of that size (the build inside the compile's stages): [`install`] then runs
 /// on it. When no thread can be started, the calling thread is the pool's one worker; `None`
 /// if even that fails (then [`install`] runs on the calling thread).
