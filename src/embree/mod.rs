@@ -537,15 +537,16 @@ impl<'a> Scene<'a> {
     }
 
     /// A new Embree-owned buffer of `items` elements of three 4-byte `T`s (stride 12) in
-    /// `geometry`, as a slice to fill before the geometry is committed.
-    fn new_buffer<T>(
+    /// `geometry`, as a slice to fill before the geometry is committed (borrowed from the guard,
+    /// which owns the geometry and so the buffer).
+    fn new_buffer<'g, T>(
         &self,
-        geometry: &GeometryGuard,
+        geometry: &'g mut GeometryGuard,
         kind: c_int,
         format: c_int,
         items: usize,
         operation: &'static str,
-    ) -> Result<&mut [T], EmbreeError> {
+    ) -> Result<&'g mut [T], EmbreeError> {
         const { assert!(size_of::<T>() == 4) };
         // SAFETY: live, uncommitted geometry; `format` has three 4-byte components, so stride 12
         // and `items` items. Embree allocates (and pads for its 16-byte vector loads) a buffer it
@@ -571,9 +572,9 @@ impl<'a> Scene<'a> {
         indices: &[[u32; 3]],
         quality: Quality,
     ) -> Result<(), EmbreeError> {
-        let geometry = self.new_geometry(ffi::RTC_GEOMETRY_TYPE_TRIANGLE, quality)?;
+        let mut geometry = self.new_geometry(ffi::RTC_GEOMETRY_TYPE_TRIANGLE, quality)?;
         let vertices = self.new_buffer::<f32>(
-            &geometry,
+            &mut geometry,
             ffi::RTC_BUFFER_TYPE_VERTEX,
             ffi::RTC_FORMAT_FLOAT3,
             positions.len(),
@@ -583,7 +584,7 @@ impl<'a> Scene<'a> {
             dst.copy_from_slice(&p.to_array());
         }
         let index_slots = self.new_buffer::<u32>(
-            &geometry,
+            &mut geometry,
             ffi::RTC_BUFFER_TYPE_INDEX,
             ffi::RTC_FORMAT_UINT3,
             indices.len(),
