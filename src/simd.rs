@@ -61,7 +61,9 @@ impl Isa {
 
 /// Defines `$name` as `$body` compiled twice, for [`Isa::V3`] and with AVX-512 enabled, with an
 /// extra first argument `isa: Isa` that picks one. `$body` must be `#[inline(always)]` so that
-/// the whole kernel is compiled for each.
+/// the whole kernel is compiled for each, and so must everything it calls on its hot path,
+/// closures included (`#[inline(always)]` on the closure): a function left out of line is
+/// compiled once, for x86-64-v3, and shared by both copies.
 #[macro_export]
 macro_rules! per_isa {
     ($(#[$meta:meta])* $vis:vis fn $name:ident($($arg:ident: $ty:ty),*) $(-> $ret:ty)? => $body:path) => {

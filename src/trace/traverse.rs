@@ -188,6 +188,37 @@ fn common_origin(rays: &[Ray8]) -> Option<[f32; 3]> {
     same.then_some(o)
 }
 
+/// Binds `$stack` to a traversal stack of `$depth` entries of `$t` in the caller's frame: sized
+/// tiers, so that shallow trees do not pay for clearing a deep stack, and the heap beyond 256.
+/// A macro, unlike [`with_stack`], so that a group traversal's loop stays in the body that
+/// `per_isa!` compiles once per ISA: passed to `with_stack` as a closure, the loop was compiled
+/// once, as a function of its own for x86-64-v3, and both copies called it, so the AVX-512 copy
+/// ran none of its loop with AVX-512. Kept in the body, the x86-64-v3 loop also runs 3.8–6.3% fewer
+/// instructions (callgrind, docs/performance.md).
+macro_rules! stack_in_frame {
+    ($stack:ident: [$t:ty; $depth:expr]) => {
+        let (mut tier32, mut tier64, mut tier256, mut heap): ([$t; 32], [$t; 64], [$t; 256], Vec<$t>);
+        let $stack: &mut [$t] = match $depth + 2 {
+            0..=32 => {
+                tier32 = [<$t>::default(); 32];
+                &mut tier32
+            }
+            33..=64 => {
+                tier64 = [<$t>::default(); 64];
+                &mut tier64
+            }
+            65..=256 => {
+                tier256 = [<$t>::default(); 256];
+                &mut tier256
+            }
+            n => {
+                heap = vec![<$t>::default(); n];
+                &mut heap
+            }
+        };
+    };
+}
+
 /// Runs `f` with a traversal stack deep enough for the scene's BVH.
 #[inline(always)]
 pub(crate) fn with_stack<T: Copy + Default, R>(depth: usize, f: impl FnOnce(&mut [T]) -> R) -> R {
@@ -349,87 +380,92 @@ fn intersect_group_body(scene: &CompiledScene, rays: &[Ray8], hits: &mut [Hit8])
     let mut lanes_of = [0u32; MAX_GROUP];
     let frame = Frame::of(rays);
     let wide = &scene.wide;
-    with_stack(stack_depth(scene), |stack: &mut [(u64, u32, u8)]| {
-        let mut sp = 0;
-        push_children(wide, 0, all, rays, stack, &mut sp);
-        while sp > 0 {
-            sp -= 1;
-            let (mask, parent, lane) = stack[sp];
-            let node = &wide[parent as usize];
-            let lane = lane as usize;
-            let bounds = Bounds::of(node, lane);
-            let planes = frame.planes(&bounds);
-            let entered =
-                enter_node(&bounds, &planes, mask, rays, &mut lanes_of, |p| (rays[p].active, hits[p].t));
-            if entered == 0 {
-                continue;
+    stack_in_frame!(stack: [(u64, u32, u8); stack_depth(scene)]);
+    let mut sp = 0;
+    push_children(wide, 0, all, rays, stack, &mut sp);
+    while sp > 0 {
+        sp -= 1;
+        let (mask, parent, lane) = stack[sp];
+        let node = &wide[parent as usize];
+        let lane = lane as usize;
+        let bounds = Bounds::of(node, lane);
+        let planes = frame.planes(&bounds);
+        let entered =
+            enter_node(&bounds, &planes, mask, rays, &mut lanes_of, |p| (rays[p].active, hits[p].t));
+        if entered == 0 {
+            continue;
+        }
+        match node.kind(lane) {
+            NodeKind::Inner { left, .. } if entered & (entered - 1) == 0 && few(&lanes_of, entered) => {
+                // One packet with few lanes left: each finishes the subtree alone.
+                let p = entered.trailing_zeros() as usize;
+                let mut m = lanes_of[p];
+                while m != 0 {
+                    let l = m.trailing_zeros() as usize;
+                    m &= m - 1;
+                    let hit = wide::intersect_from(scene, left, &rays[p].lane(l), hits[p].lane(l));
+                    hits[p].set_lane(l, hit);
+                }
             }
-            match node.kind(lane) {
-                NodeKind::Inner { left, .. } if entered & (entered - 1) == 0 && few(&lanes_of, entered) => {
-                    // One packet with few lanes left: each finishes the subtree alone.
-                    let p = entered.trailing_zeros() as usize;
-                    let mut m = lanes_of[p];
-                    while m != 0 {
-                        let l = m.trailing_zeros() as usize;
-                        m &= m - 1;
-                        let hit = wide::intersect_from(scene, left, &rays[p].lane(l), hits[p].lane(l));
+            NodeKind::Inner { left, .. } => push_children(wide, left, entered, rays, stack, &mut sp),
+            NodeKind::Triangles { first: tri0, count } => {
+                let leaf = Leaf::new(&scene.triangles, tri0 as usize..(tri0 + count) as usize);
+                let mut m = entered & in_object(scene, &objects, node.object(lane));
+                while m != 0 {
+                    let p = m.trailing_zeros() as usize;
+                    m &= m - 1;
+                    let lanes = lanes_of[p];
+                    triangle::intersect8(
+                        &leaf,
+                        &rays[p],
+                        lanes,
+                        #[inline(always)]
+                        |i, h, t, u, v| {
+                            accept(scene, &mut hits[p], h, t, I8::splat(i as i32), u, v);
+                            lanes
+                        },
+                    );
+                }
+            }
+            NodeKind::Instance { index } => {
+                // Lane by lane through the instance's own tree (the scalar path).
+                let mut m = entered;
+                while m != 0 {
+                    let p = m.trailing_zeros() as usize;
+                    m &= m - 1;
+                    let mut lanes = lanes_of[p];
+                    while lanes != 0 {
+                        let l = lanes.trailing_zeros() as usize;
+                        lanes &= lanes - 1;
+                        let mut hit = hits[p].lane(l);
+                        instance::intersect_wide(scene, index, &rays[p].lane(l), &mut hit);
                         hits[p].set_lane(l, hit);
                     }
                 }
-                NodeKind::Inner { left, .. } => push_children(wide, left, entered, rays, stack, &mut sp),
-                NodeKind::Triangles { first: tri0, count } => {
-                    let leaf = Leaf::new(&scene.triangles, tri0 as usize..(tri0 + count) as usize);
-                    let mut m = entered & in_object(scene, &objects, node.object(lane));
-                    while m != 0 {
-                        let p = m.trailing_zeros() as usize;
-                        m &= m - 1;
-                        let lanes = lanes_of[p];
-                        triangle::intersect8(&leaf, &rays[p], lanes, |i, h, t, u, v| {
-                            accept(scene, &mut hits[p], h, t, I8::splat(i as i32), u, v);
-                            lanes
-                        });
-                    }
-                }
-                NodeKind::Instance { index } => {
-                    // Lane by lane through the instance's own tree (the scalar path).
-                    let mut m = entered;
-                    while m != 0 {
-                        let p = m.trailing_zeros() as usize;
-                        m &= m - 1;
-                        let mut lanes = lanes_of[p];
-                        while lanes != 0 {
-                            let l = lanes.trailing_zeros() as usize;
-                            lanes &= lanes - 1;
-                            let mut hit = hits[p].lane(l);
-                            instance::intersect_wide(scene, index, &rays[p].lane(l), &mut hit);
-                            hits[p].set_lane(l, hit);
-                        }
-                    }
-                }
-                NodeKind::Spheres { first: s0, count } => {
-                    let mut m = entered & in_object(scene, &objects, node.object(lane));
-                    while m != 0 {
-                        let p = m.trailing_zeros() as usize;
-                        m &= m - 1;
-                        let (ray, lm) = (&rays[p], mask_from_bits(lanes_of[p]));
-                        for i in s0..s0 + count {
-                            let s = Sph::load(&scene.spheres, i as usize);
-                            let (h, t) = sphere::intersect8(&s, &ray.origin, &ray.dir, ray.t_min, ray.t_max);
-                            accept(
-                                scene,
-                                &mut hits[p],
-                                h & lm,
-                                t,
-                                I8::splat(base + i as i32),
-                                F8::ZERO,
-                                F8::ZERO,
-                            );
-                        }
+            }
+            NodeKind::Spheres { first: s0, count } => {
+                let mut m = entered & in_object(scene, &objects, node.object(lane));
+                while m != 0 {
+                    let p = m.trailing_zeros() as usize;
+                    m &= m - 1;
+                    let (ray, lm) = (&rays[p], mask_from_bits(lanes_of[p]));
+                    for i in s0..s0 + count {
+                        let s = Sph::load(&scene.spheres, i as usize);
+                        let (h, t) = sphere::intersect8(&s, &ray.origin, &ray.dir, ray.t_min, ray.t_max);
+                        accept(
+                            scene,
+                            &mut hits[p],
+                            h & lm,
+                            t,
+                            I8::splat(base + i as i32),
+                            F8::ZERO,
+                            F8::ZERO,
+                        );
                     }
                 }
             }
         }
-    });
+    }
 }
 
 /// The packets (as a mask) whose segments come near `object`, the object of a leaf
@@ -474,45 +510,44 @@ fn occluded_group_body(scene: &CompiledScene, rays: &[Ray8], blocked: &mut [u32]
     let mut lanes_of = [0u32; MAX_GROUP];
     let frame = Frame::of(rays);
     let wide = &scene.wide;
-    with_stack(stack_depth(scene), |stack: &mut [(u64, u32, u8)]| {
-        let mut sp = 0;
-        push_children(wide, 0, live, rays, stack, &mut sp);
-        while sp > 0 {
-            sp -= 1;
-            let (mask, parent, lane) = stack[sp];
-            let mask = mask & live;
-            if mask == 0 {
-                continue;
-            }
-            let node = &wide[parent as usize];
-            let lane = lane as usize;
-            let bounds = Bounds::of(node, lane);
-            let planes = frame.planes(&bounds);
-            let open = |p: usize| (rays[p].active & !blocked[p], rays[p].t_max);
-            let entered = enter_node(&bounds, &planes, mask, rays, &mut lanes_of, open);
-            if entered == 0 {
-                continue;
-            }
-            match node.kind(lane) {
-                NodeKind::Inner { left, .. } => push_children(wide, left, entered, rays, stack, &mut sp),
-                kind => {
-                    let prims = LeafPrims::of(scene, kind);
-                    let mut m = entered & in_object(scene, &objects, node.object(lane));
-                    while m != 0 {
-                        let p = m.trailing_zeros() as usize;
-                        m &= m - 1;
-                        blocked[p] |= occlude_leaf(scene, &prims, &rays[p], lanes_of[p]);
-                        if blocked[p] == rays[p].active {
-                            live &= !(1 << p);
-                        }
+    stack_in_frame!(stack: [(u64, u32, u8); stack_depth(scene)]);
+    let mut sp = 0;
+    push_children(wide, 0, live, rays, stack, &mut sp);
+    while sp > 0 {
+        sp -= 1;
+        let (mask, parent, lane) = stack[sp];
+        let mask = mask & live;
+        if mask == 0 {
+            continue;
+        }
+        let node = &wide[parent as usize];
+        let lane = lane as usize;
+        let bounds = Bounds::of(node, lane);
+        let planes = frame.planes(&bounds);
+        let open = |p: usize| (rays[p].active & !blocked[p], rays[p].t_max);
+        let entered = enter_node(&bounds, &planes, mask, rays, &mut lanes_of, open);
+        if entered == 0 {
+            continue;
+        }
+        match node.kind(lane) {
+            NodeKind::Inner { left, .. } => push_children(wide, left, entered, rays, stack, &mut sp),
+            kind => {
+                let prims = LeafPrims::of(scene, kind);
+                let mut m = entered & in_object(scene, &objects, node.object(lane));
+                while m != 0 {
+                    let p = m.trailing_zeros() as usize;
+                    m &= m - 1;
+                    blocked[p] |= occlude_leaf(scene, &prims, &rays[p], lanes_of[p]);
+                    if blocked[p] == rays[p].active {
+                        live &= !(1 << p);
                     }
-                    if live == 0 {
-                        return;
-                    }
+                }
+                if live == 0 {
+                    return;
                 }
             }
         }
-    });
+    }
 }
 
 /// A leaf's primitives, prepared once for every packet that enters it.
@@ -544,10 +579,16 @@ fn occlude_leaf(scene: &CompiledScene, prims: &LeafPrims, ray: &Ray8, lanes: u32
     match prims {
         LeafPrims::Triangles(leaf) => {
             // Lanes already blocked are not tested again.
-            triangle::intersect8(leaf, ray, lanes, |_, h, _, _, _| {
-                blocked |= bits(h);
-                lanes & !blocked
-            });
+            triangle::intersect8(
+                leaf,
+                ray,
+                lanes,
+                #[inline(always)]
+                |_, h, _, _, _| {
+                    blocked |= bits(h);
+                    lanes & !blocked
+                },
+            );
         }
         LeafPrims::Spheres(range) => {
             let m = mask_from_bits(lanes);

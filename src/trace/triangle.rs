@@ -118,18 +118,30 @@ pub fn intersect8(leaf: &Leaf, ray: &Ray8, active: u32, on_hit: impl FnMut(usize
             let sh = &ray.shear;
             let (zx, zy) = sh.masks();
             let o = permute(zx, zy, &ray.origin);
-            leaf8(leaf, active, on_hit, |j, active| {
-                let tri = leaf.tri(j);
-                let vertex = |v: [f32; 3]| sh.shear(o, permute(zx, zy, &V3x8::splat(v)));
-                let (a, b, c) = (vertex(tri.v0), vertex(tri.v1), vertex(tri.v2));
-                watertight_tail8(active, a, b, c, sh.s, ray.t_min, ray.t_max)
-            })
+            leaf8(
+                leaf,
+                active,
+                on_hit,
+                #[inline(always)]
+                |j, active| {
+                    let tri = leaf.tri(j);
+                    let vertex = |v: [f32; 3]| sh.shear(o, permute(zx, zy, &V3x8::splat(v)));
+                    let (a, b, c) = (vertex(tri.v0), vertex(tri.v1), vertex(tri.v2));
+                    watertight_tail8(active, a, b, c, sh.s, ray.t_min, ray.t_max)
+                },
+            )
         }
-        (Intersection::MollerTrumbore, _) => leaf8(leaf, active, on_hit, |j, active| {
-            let tri = leaf.tri(j);
-            let (hit, t, u, v) = moller_trumbore8(&tri, &ray.origin, &ray.dir, ray.t_min, ray.t_max);
-            (hit & mask_from_bits(active), t, u, v)
-        }),
+        (Intersection::MollerTrumbore, _) => leaf8(
+            leaf,
+            active,
+            on_hit,
+            #[inline(always)]
+            |j, active| {
+                let tri = leaf.tri(j);
+                let (hit, t, u, v) = moller_trumbore8(&tri, &ray.origin, &ray.dir, ray.t_min, ray.t_max);
+                (hit & mask_from_bits(active), t, u, v)
+            },
+        ),
     }
 }
 
@@ -145,18 +157,26 @@ fn watertight_leaf8<const KZ: usize>(
     let (kx, ky) = ((KZ + 1) % 3, (KZ + 2) % 3);
     let o = [ray.origin.x, ray.origin.y, ray.origin.z];
     let o = [o[kx], o[ky], o[KZ]];
-    leaf8(leaf, active, on_hit, |j, active| {
-        let (rows, lane) = leaf.rows(j);
-        let vertex = |v: usize| {
-            let r = &rows[3 * v..3 * v + 3];
-            sh.shear(o, [r[kx][lane], r[ky][lane], r[KZ][lane]].map(F8::splat))
-        };
-        let (a, b, c) = (vertex(0), vertex(1), vertex(2));
-        watertight_tail8(active, a, b, c, sh.s, ray.t_min, ray.t_max)
-    })
+    leaf8(
+        leaf,
+        active,
+        on_hit,
+        #[inline(always)]
+        |j, active| {
+            let (rows, lane) = leaf.rows(j);
+            let vertex = |v: usize| {
+                let r = &rows[3 * v..3 * v + 3];
+                sh.shear(o, [r[kx][lane], r[ky][lane], r[KZ][lane]].map(F8::splat))
+            };
+            let (a, b, c) = (vertex(0), vertex(1), vertex(2));
+            watertight_tail8(active, a, b, c, sh.s, ray.t_min, ray.t_max)
+        },
+    )
 }
 
-/// The loop over a leaf: `test(j, active)` gives the hits of triangle `j` among `active`.
+/// The loop over a leaf: `test(j, active)` gives the hits of triangle `j` among `active`. The
+/// callers' `test` closures are `#[inline(always)]`: left out of line, a closure is one function
+/// that both ISA copies of a traversal call, compiled for x86-64-v3 (`per_isa!`).
 #[inline(always)]
 fn leaf8(
     leaf: &Leaf,
