@@ -219,16 +219,11 @@ macro_rules! stack_in_frame {
     };
 }
 
-/// Runs `f` with a traversal stack deep enough for the scene's BVH.
+/// Runs `f` with a traversal stack of `depth` entries ([`stack_in_frame!`]'s tiers).
 #[inline(always)]
 pub(crate) fn with_stack<T: Copy + Default, R>(depth: usize, f: impl FnOnce(&mut [T]) -> R) -> R {
-    // Sized tiers, so that shallow trees do not pay for clearing a deep stack.
-    match depth + 2 {
-        0..=32 => f(&mut [T::default(); 32]),
-        33..=64 => f(&mut [T::default(); 64]),
-        65..=256 => f(&mut [T::default(); 256]),
-        n => f(&mut vec![T::default(); n]),
-    }
+    stack_in_frame!(stack: [T; depth]);
+    f(stack)
 }
 
 /// Pushes the children of wide node `index` for the packets of `mask`, farthest first by the
