@@ -615,12 +615,12 @@ fn build_bvh2(boxes: Vec<Aabb>, params: BvhBuildParams) -> Bvh2 {
     use obvhs::ploc::{PlocBuilder, PlocSearchDistance};
     use rayon::prelude::*;
     let n = boxes.len();
-    // The union is exact in any order, so it is the total box obvhs would compute.
+    // The union is exact in any order, so it is the box obvhs would compute itself.
     let total = boxes.par_iter().fold(Aabb::empty, |t, b| t.union(b)).reduce(Aabb::empty, |a, b| a.union(&b));
-    // obvhs scales each axis of its Morton grid to the box it is given, so over a flat or long
-    // box (a part of a closed surface, a row of copies) the grid's cells stretch with the box
-    // and PLOC's neighbours in curve order lie farther apart in space. A cube on the box keeps
-    // the cells cubes (SAH cost at very-fast: bumpy-1m 61.56 -> 57.49, docs/performance.md).
+    // But obvhs scales each axis of its Morton grid to the box it is given, so over a flat or
+    // long box (a part of a closed surface, a row of copies) the grid's cells stretch with the
+    // box and PLOC's neighbours in curve order lie farther apart in space. A cube on the box
+    // keeps the cells cubes (SAH cost at very-fast: bumpy-1m 61.56 -> 57.49, docs/performance.md).
     let edge = total.diagonal().max_element();
     let total = Aabb::new(total.min, total.min + glam::Vec3A::splat(edge));
     // Zeroed allocations, as obvhs makes them: pages the build never writes are never touched.
