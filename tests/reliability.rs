@@ -770,9 +770,9 @@ fn threads_are_clamped_and_a_failed_spawn_is_an_error() {
     .unwrap();
     let o = limited::rt_limited(dir.path(), &["-q", "--threads", "100000", "s.test"], 60);
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
-    // 256 workers fit in far less address space: their stacks (2 MiB each), two malloc arenas
-    // per core (64 MiB each) and the rest. Nested compile pools and glibc's 8 arenas per core
-    // took 1.5 GiB on 2 cores (and 2 GiB at times, failing the run above).
+    // 256 workers fit in far less address space: their stacks (2 MiB each), the one malloc
+    // arena and the rest. Nested compile pools and glibc's 8 arenas per core (64 MiB each) took
+    // 1.5 GiB on 2 cores (and 2 GiB at times, failing the run above).
     let cores = rt::util::pool::cores() as u64;
     let o = limited::rt_within(
         dir.path(),

@@ -16,37 +16,43 @@ pub fn default_budget() -> u64 {
 }
 
 /// Blocks of at least this many bytes get a mapping of their own, returned to the system when
-/// they are freed (see [`configure_allocator`]).
-pub const OWN_MAPPING_BYTES: usize = 4 << 20;
+/// they are freed (see [`configure_allocator`]): a million-triangle scene's text and its
+/// primitives' boxes, not the arrays of a stage that the next stage's arrays can reuse.
+pub const OWN_MAPPING_BYTES: usize = 32 << 20;
 
-/// Sets two of the allocator's parameters; glibc only (elsewhere nothing). Call it once, at
-/// start-up.
+/// Free memory at the top of the heap beyond which it is returned to the system (see
+/// [`configure_allocator`]).
+pub const TRIM_BYTES: usize = 64 << 20;
+
+/// Sets three of the allocator's parameters; glibc only (elsewhere nothing). Call it once, at
+/// start-up, before any thread is started.
 ///
-/// - Every block of [`OWN_MAPPING_BYTES`] or more is mapped on its own, so that a stage's big
-///   arrays go back to the system when it frees them. By default glibc raises that threshold to
-///   the size of each mapped block freed (up to 32 MiB), so once the reader has freed its scanned
-///   chunks the compile's arrays of that size come from the heap, which keeps what is freed:
-///   peak RSS 290 → 274 MB on copies-beast and 321 → 282 MB on bumpy-1m (`/usr/bin/time -f %M
-///   rt --threads 2 -q SCENE`).
-/// - At most [`ARENAS_PER_CORE`] malloc arenas per core. glibc's default, 8 per core, reserves
-///   64 MiB of address space for each arena a thread opens, so `--threads 256` on 2 cores took
-///   16 of them (1 GiB) beside its 256 stacks (512 MiB), and on a machine of many cores far more.
+/// Every page the system maps anew costs about 1 µs when first touched (measured on the 2-core
+/// KVM guests rt is developed on: 1.0–1.6 µs per 4 KiB page, 7–8 µs with transparent huge
+/// pages), so a run should reuse the pages one stage frees for the next stage's arrays rather
+/// than return them and fault in new ones. docs/performance.md, "Memory reuse", has the figures.
+///
+/// - One malloc arena for every thread. The compile's stages allocate on the rayon workers; with
+///   an arena per thread (glibc's default allows 8 per core), a block freed in one arena serves
+///   no allocation from another, so the heap holds more: bumpy-1m peaked at 238 MiB with four
+///   arenas against 173–191 MiB with one, both with no blocks mapped on their own. Each arena
+///   also reserved 64 MiB of address space. The hot loops do not allocate (each worker keeps
+///   its buffers from tile to tile), so the one lock is not contended.
+/// - Blocks of [`OWN_MAPPING_BYTES`] or more are mapped on their own and go back to the system
+///   when freed. glibc's default raises that threshold to the size of each mapped block freed
+///   (up to 32 MiB); a fixed one keeps the run's behaviour independent of the order of frees.
+/// - The heap is trimmed only when [`TRIM_BYTES`] are free at its top.
 pub fn configure_allocator() {
     #[cfg(all(target_os = "linux", target_env = "gnu"))]
     {
-        let cores = super::pool::cores();
-        let arenas = (ARENAS_PER_CORE * cores).min(libc::c_int::MAX as usize) as libc::c_int;
         // SAFETY: mallopt only sets one of the allocator's parameters; any value is valid.
         unsafe {
+            libc::mallopt(libc::M_ARENA_MAX, 1);
             libc::mallopt(libc::M_MMAP_THRESHOLD, OWN_MAPPING_BYTES as libc::c_int);
-            libc::mallopt(libc::M_ARENA_MAX, arenas);
+            libc::mallopt(libc::M_TRIM_THRESHOLD, TRIM_BYTES as libc::c_int);
         }
     }
 }
-
-/// malloc arenas per core (see [`configure_allocator`]): one for the worker a default run puts
-/// on each core and one for the threads beside the workers (the main thread, the reader's).
-pub const ARENAS_PER_CORE: usize = 2;
 
 /// Parses a size as a person writes it: a whole number of bytes, or with a binary suffix `K`,
 /// `M`, `G`, `T` (optionally followed by `iB` or `B`; case ignored): `512M`, `4GiB`, `1.5G`.
