@@ -5,7 +5,7 @@ use crate::image_io::{self, ImageIoError};
 use crate::scene::{CameraDesc, Limits, SceneDesc, SceneErrors};
 use crate::shade::{PixelSample, RayCounts, TileScratch, shade_tile, shadow_rays_per_point};
 use crate::trace::stream::{Engine, Packings, Tracer};
-use crate::util::fs::{ConfineError, OutputDir, OverInput, human_bytes, read_regular};
+use crate::util::fs::{ConfineError, OutputDir, OverInput, human_bytes, read_regular_on};
 use crate::util::pool::run_pinned;
 use crate::util::rect::{PixelRect, tiles};
 use glam::Vec3;
@@ -815,7 +815,7 @@ pub fn render_file(
     let start = Instant::now();
     let limits = Limits::for_memory(options.max_memory.unwrap_or_else(crate::util::memory::default_budget));
     // The scene is read once (and hashed, for partial images, from the same bytes).
-    let bytes = read_regular(scene_path)
+    let bytes = read_regular_on(scene_path, options.threads)
         .map_err(|source| SceneErrors::Io { path: scene_path.to_path_buf(), source })?;
     let mut desc = crate::scene::parse_bytes_with(&bytes, scene_path, &limits, options.threads)?;
     drop(bytes);

@@ -472,6 +472,32 @@ fn files_over_the_size_limit_are_refused_before_reading() {
     assert!(e.to_string().contains("rt reads files of at most 1.0 GiB"), "{e}");
 }
 
+/// A file of `SHARED_READ_BYTES` or more is read in slices on several threads: the bytes are the
+/// file's for any count of threads and for lengths that do not divide evenly; a smaller file
+/// and one thread take the plain read.
+#[test]
+fn big_files_read_in_slices_are_read_whole() {
+    use rt::util::fs::{SHARED_READ_BYTES, read_regular_on};
+    let dir = TempDir::new("slices");
+    let mut state = 0x9e37_79b9_7f4a_7c15u64;
+    for len in [SHARED_READ_BYTES - 1, SHARED_READ_BYTES, SHARED_READ_BYTES + 65_537] {
+        let bytes: Vec<u8> = (0..len)
+            .map(|_| {
+                state ^= state << 13;
+                state ^= state >> 7;
+                state ^= state << 17;
+                state as u8
+            })
+            .collect();
+        let path = dir.path().join(format!("f{len}.test"));
+        std::fs::write(&path, &bytes).unwrap();
+        for threads in [1, 2, 3] {
+            let read = read_regular_on(&path, threads).unwrap();
+            assert!(read == bytes, "{len} bytes on {threads} threads");
+        }
+    }
+}
+
 /// The progress bar appears on a terminal (a pseudo-terminal made by `script`) and not with
 /// --quiet.
 #[cfg(target_os = "linux")]

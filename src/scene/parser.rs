@@ -18,7 +18,7 @@ use super::{
 };
 use crate::model::Mesh;
 use crate::texture::Texture;
-use crate::util::fs::{human_bytes, read_regular};
+use crate::util::fs::{human_bytes, read_regular, read_regular_on};
 use glam::{DMat4, DVec3, Vec3};
 use std::collections::HashMap;
 use std::num::IntErrorKind;
@@ -97,7 +97,8 @@ pub fn parse_file_with(
     limits: &Limits,
     threads: usize,
 ) -> std::result::Result<SceneDesc, SceneErrors> {
-    let bytes = read_regular(path).map_err(|source| SceneErrors::Io { path: path.to_path_buf(), source })?;
+    let bytes =
+        read_regular_on(path, threads).map_err(|source| SceneErrors::Io { path: path.to_path_buf(), source })?;
     parse_bytes_with(&bytes, path, limits, threads)
 }
 

@@ -62,8 +62,15 @@ pub const MAX_FILE_BYTES: u64 = 1 << 30;
 /// Reads a whole regular file (see [`open_regular`]) of at most [`MAX_FILE_BYTES`], refusing a
 /// larger one before reading it.
 pub fn read_regular(path: &Path) -> std::io::Result<Vec<u8>> {
-    use std::io::Read;
-    let file = open_regular(path)?;
+    read_regular_on(path, 1)
+}
+
+/// [`read_regular`] with a file of [`SHARED_READ_BYTES`] or more read in `threads` slices at
+/// once (positioned reads, one thread each, at most one per core), so that the first touches of the buffer's new
+/// pages, which cost as much as the copy, are shared out: 42 MiB took 18–21 ms on one thread.
+pub fn read_regular_on(path: &Path, threads: usize) -> std::io::Result<Vec<u8>> {
+    use std::io::{Read, Seek};
+    let mut file = open_regular(path)?;
     let too_large = |len: u64| {
         std::io::Error::new(
             std::io::ErrorKind::FileTooLarge,
@@ -78,13 +85,54 @@ pub fn read_regular(path: &Path) -> std::io::Result<Vec<u8>> {
     if len > MAX_FILE_BYTES {
         return Err(too_large(len));
     }
-    let mut bytes = Vec::with_capacity(len as usize);
-    // Bounded even if the file grows while it is read.
-    file.take(MAX_FILE_BYTES + 1).read_to_end(&mut bytes)?;
+    let threads = threads.min(super::pool::cores());
+    let mut bytes = if threads > 1 && len >= SHARED_READ_BYTES {
+        let mut bytes = vec![0u8; len as usize];
+        read_slices(&file, &mut bytes, threads)?;
+        file.seek(std::io::SeekFrom::Start(len))?;
+        bytes
+    } else {
+        Vec::with_capacity(len as usize)
+    };
+    // The rest (all of it, or what the file grew by since its length was taken), bounded even
+    // if the file keeps growing while it is read.
+    let read = bytes.len() as u64;
+    file.take(MAX_FILE_BYTES + 1 - read).read_to_end(&mut bytes)?;
     if bytes.len() as u64 > MAX_FILE_BYTES {
         return Err(too_large(bytes.len() as u64));
     }
     Ok(bytes)
+}
+
+/// Files from this size on are read on several threads by [`read_regular_on`] (scene7's 3.7 MB:
+/// 1.66–1.73 → 1.24–1.36 ms on two threads).
+pub const SHARED_READ_BYTES: u64 = 1 << 20;
+
+/// Fills `bytes` from the start of `file`, one slice per thread; an error if the file ends first
+/// (it shrank while it was read).
+fn read_slices(file: &std::fs::File, bytes: &mut [u8], threads: usize) -> std::io::Result<()> {
+    use std::os::unix::fs::FileExt;
+    let slice = bytes.len().div_ceil(threads).next_multiple_of(1 << 16);
+    let read = |(i, part): (usize, &mut [u8])| {
+        file.read_exact_at(part, (i * slice) as u64).map_err(|e| match e.kind() {
+            std::io::ErrorKind::UnexpectedEof => {
+                std::io::Error::new(std::io::ErrorKind::UnexpectedEof, "became shorter while it was read")
+            }
+            _ => e,
+        })
+    };
+    let mut parts = bytes.chunks_mut(slice).enumerate();
+    let first = parts.next();
+    std::thread::scope(|scope| {
+        let others: Vec<_> = parts.map(|p| scope.spawn(move || read(p))).collect();
+        let mut result = first.map_or(Ok(()), read);
+        for handle in others {
+            // A thread that cannot be joined panicked: pass the panic on.
+            let r = handle.join().unwrap_or_else(|p| std::panic::resume_unwind(p));
+            result = result.and(r);
+        }
+        result
+    })
 }
 
 /// Byte counts as a person reads them: `1.5 GiB` (binary units; whole bytes below 1 KiB). Takes
