@@ -193,8 +193,9 @@ pub struct Flattened {
 /// in exactly one leaf. The build runs on `threads` threads (0: one per core).
 ///
 /// A scene of many primitives is built in parts ([`part_count`]): binned-SAH splits of the
-/// primitives' centroids cut it into groups of about equal size ([`partition`]), obvhs builds
-/// each group single-handed, one group per thread at a time, each is flattened on its thread,
+/// primitives' centroids cut it into groups ([`partition`]; their sizes follow the splits:
+/// scene7's four hold 16.6k to 34.7k triangles), obvhs builds each group single-handed, the
+/// largest left next on whichever worker is free ([`largest_first`]), each is flattened on its thread,
 /// and [`join`] puts the parts under the tree of the splits. obvhs's PLOC is mostly serial
 /// (its merge pass is), so this is what makes the build scale with the threads; its top levels
 /// are SAH splits instead of PLOC's clusters (docs/performance.md compares the trees). The
@@ -238,23 +239,49 @@ fn build_in_parts(
     install(pool.as_ref(), || {
         let bounds: Vec<Aabb> = (0..count).into_par_iter().map(bound).collect();
         let (parts, top) = partition(&bounds, parts);
-        let flats: Vec<Flattened> = parts
-            .into_par_iter()
-            .map(|prims| {
-                let part_bounds: Vec<Aabb> = prims.iter().map(|&p| bounds[p as usize]).collect();
-                // Large groups of primitives with one centroid are built over as one box each
-                // (no split parts them: a part holds a whole group).
-                let mut units = Units::coincident(&part_bounds);
-                let boxes = match units.as_mut() {
-                    Some(units) => std::mem::take(&mut units.bounds),
-                    None => part_bounds,
-                };
-                let bvh2 = build_bvh2(boxes, params);
-                flatten(&bvh2, units.as_ref(), &prims, &bounds, objects, n_tri)
-            })
-            .collect();
+        let flats: Vec<Flattened> = largest_first(&parts, Vec::len, |prims| {
+            let part_bounds: Vec<Aabb> = prims.iter().map(|&p| bounds[p as usize]).collect();
+            // Large groups of primitives with one centroid are built over as one box each
+            // (no split parts them: a part holds a whole group).
+            let mut units = Units::coincident(&part_bounds);
+            let boxes = match units.as_mut() {
+                Some(units) => std::mem::take(&mut units.bounds),
+                None => part_bounds,
+            };
+            let bvh2 = build_bvh2(boxes, params);
+            flatten(&bvh2, units.as_ref(), prims, &bounds, objects, n_tri)
+        });
         join(flats, &top)
     })
+}
+
+/// `f` of every item, on the workers of the current rayon pool, each worker taking the largest
+/// item left (by `size`); the results in the items' order. The parts of a build differ in size
+/// (scene7's four: 16.6k to 34.7k triangles), and rayon's halving gave one worker the largest
+/// two: 14.2 against 10.6 ms of building on two threads.
+fn largest_first<T: Sync, R: Send>(
+    items: &[T],
+    size: impl Fn(&T) -> usize,
+    f: impl Fn(&T) -> R + Sync,
+) -> Vec<R> {
+    use rayon::prelude::*;
+    use std::sync::atomic::{AtomicUsize, Ordering};
+    let mut order: Vec<usize> = (0..items.len()).collect();
+    order.sort_by_key(|&i| std::cmp::Reverse(size(&items[i])));
+    let next = AtomicUsize::new(0);
+    let workers = rayon::current_num_threads().min(items.len());
+    let mut done: Vec<(usize, R)> = (0..workers)
+        .into_par_iter()
+        .flat_map_iter(|_| {
+            let mut mine = Vec::new();
+            while let Some(&i) = order.get(next.fetch_add(1, Ordering::Relaxed)) {
+                mine.push((i, f(&items[i])));
+            }
+            mine
+        })
+        .collect();
+    done.sort_by_key(|&(i, _)| i);
+    done.into_iter().map(|(_, r)| r).collect()
 }
 
 /// How many parts [`build`] splits `count` primitives into: the largest power of two with at

@@ -97,8 +97,8 @@ pub fn parse_file_with(
     limits: &Limits,
     threads: usize,
 ) -> std::result::Result<SceneDesc, SceneErrors> {
-    let bytes =
-        read_regular_on(path, threads).map_err(|source| SceneErrors::Io { path: path.to_path_buf(), source })?;
+    let bytes = read_regular_on(path, threads)
+        .map_err(|source| SceneErrors::Io { path: path.to_path_buf(), source })?;
     parse_bytes_with(&bytes, path, limits, threads)
 }
 
