@@ -146,7 +146,12 @@ enum Mutation {
 }
 
 fn mutation() -> impl Strategy<Value = Mutation> {
-    let word = proptest::sample::select(WORDS).prop_map(str::to_string);
+    mutation_with(WORDS)
+}
+
+/// A [`Mutation`] whose new tokens come from `words`.
+fn mutation_with(words: &'static [&'static str]) -> impl Strategy<Value = Mutation> {
+    let word = proptest::sample::select(words).prop_map(str::to_string);
     prop_oneof![
         any::<usize>().prop_map(Mutation::DeleteLine),
         (any::<usize>(), any::<usize>()).prop_map(|(a, b)| Mutation::DuplicateLine(a, b)),
@@ -218,6 +223,94 @@ proptest! {
         mutations in proptest::collection::vec(mutation(), 1..8),
     ) {
         exercise(&mutate(&small_scene(scene), &mutations));
+    }
+}
+
+/// Words of the OBJ format and indices and numbers that stress its reader.
+const OBJ_WORDS: &[&str] = &[
+    "v",
+    "vt",
+    "vn",
+    "f",
+    "o",
+    "g",
+    "s",
+    "usemtl",
+    "mtllib",
+    "x.mtl",
+    "0",
+    "1",
+    "2",
+    "3",
+    "-1",
+    "-4",
+    "99999999",
+    "-99999999",
+    "4294967296",
+    "nan",
+    "inf",
+    "-inf",
+    "1e39",
+    "1e-45",
+    "1/1",
+    "1//1",
+    "1/1/1",
+    "-1/-1/-1",
+    "0/0/0",
+    "/",
+    "//",
+    "#",
+    "\u{feff}",
+];
+
+/// The small meshes and the textures of `scenes/assets`.
+fn asset(name: &str) -> Vec<u8> {
+    std::fs::read(Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/assets").join(name)).unwrap()
+}
+
+/// Loads a mutated mesh; one that loads is placed by `model` in a small scene and rendered.
+fn exercise_mesh(text: &str) {
+    let Ok(mesh) = rt::model::Mesh::parse(text.as_bytes(), Path::new("m.obj"), 1 << 12) else { return };
+    drop(mesh);
+    let dir = TempDir::new("mesh");
+    std::fs::write(dir.path().join("m.obj"), text).unwrap();
+    std::fs::write(dir.path().join("t.ppm"), b"P6 1 1 255 \x80\x80\x80").unwrap();
+    let scene = "size 9 7\ncamera 0 2 6 0 0 0 0 1 0 45\npoint 2 4 4 1 1 1\nmaxdepth 2\n\
+                 specular .3 .3 .3\nmodel t.ppm m.obj\n";
+    std::fs::write(dir.path().join("s.test"), scene).unwrap();
+    let desc = rt::scene::parse_file(&dir.path().join("s.test"), &small_limits()).expect("the mesh loaded");
+    let scene = compile(&desc, &CompileOptions::default());
+    let _ = render(&scene, &RenderOptions { threads: 1, ..RenderOptions::default() }, None, None);
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 256, failure_persistence: None, ..ProptestConfig::default() })]
+
+    #[test]
+    fn mutated_meshes_never_panic(
+        mesh in proptest::sample::select(&["board.obj", "box.obj", "floor.obj"][..]),
+        mutations in proptest::collection::vec(mutation_with(OBJ_WORDS), 1..8),
+    ) {
+        exercise_mesh(&mutate(&String::from_utf8(asset(mesh)).unwrap(), &mutations));
+    }
+
+    /// Bytes replaced (header bytes among them) and files cut short: the texture loads or is
+    /// refused, never a panic.
+    #[test]
+    fn mutated_textures_never_panic(
+        texture in proptest::sample::select(&["checker.png", "board.ppm"][..]),
+        edits in proptest::collection::vec((any::<usize>(), any::<u8>(), any::<bool>()), 1..8),
+        cut in proptest::option::of(any::<usize>()),
+    ) {
+        let mut bytes = asset(texture);
+        for (at, byte, in_header) in edits {
+            let at = if in_header { at % 64 } else { at } % bytes.len();
+            bytes[at] = byte;
+        }
+        if let Some(cut) = cut {
+            bytes.truncate(cut % bytes.len());
+        }
+        let _ = rt::texture::Texture::decode(&bytes, Path::new(texture), 1 << 28);
     }
 }
 
