@@ -270,6 +270,20 @@ fn packet_groups_equal_scalar() {
     }
 }
 
+/// A scene big enough that the group traversals prefetch the children they push
+/// (`traverse::PREFETCH_FROM_BYTES`): the same answers as the scalar path, on every ISA.
+#[test]
+fn packet_groups_that_prefetch_equal_scalar() {
+    let scene = compile_text(&rt::bench::rays::generated_mesh(300_000));
+    assert!(scene.trace_bytes() >= traverse::PREFETCH_FROM_BYTES, "{} bytes", scene.trace_bytes());
+    let (mut rays, mut pixels) = (Vec::new(), Vec::new());
+    let (cx, cy) = (scene.width / 2, scene.height / 2);
+    let tile = rt::util::rect::PixelRect { x0: cx - 32, y0: cy - 24, x1: cx + 32, y1: cy + 24 };
+    rt::compile::camera::primary_rays(&scene.camera, &tile, &mut rays, &mut pixels);
+    check_groups(&scene, &rays, "generated mesh, primary");
+    check_groups(&scene, &random_rays(&scene, 3000, 29), "generated mesh, random");
+}
+
 #[test]
 fn object_culling_changes_no_answer() {
     use rt::compile::{CompileOptions, compile};

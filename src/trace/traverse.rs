@@ -18,6 +18,7 @@ use super::sphere::{self, Sph};
 use super::triangle::{self, Leaf};
 use super::wide;
 use crate::compile::bvh::WIDTH;
+use crate::compile::soa::BLOCK;
 use crate::compile::{CompiledScene, NodeKind, WideNode};
 use crate::simd::{self, F4, F8, I8, Isa, M8, V3x8, bits, mask_from_bits};
 use crate::util::float::BOX_FAR_SCALE;
@@ -228,16 +229,21 @@ pub(crate) fn with_stack<T: Copy + Default, R>(depth: usize, f: impl FnOnce(&mut
 
 /// Pushes the children of wide node `index` for the packets of `mask`, farthest first by the
 /// direction of the first active lane of the first packet: along that direction, the child whose
-/// box centre projects further is popped later.
+/// box centre projects further is popped later. With `prefetch` ([`prefetches`]), what each
+/// child holds is prefetched: an inner child's node (two cache lines), a triangle leaf's first
+/// block (five). The group tests the child's box for each of its packets before it reads
+/// either, which is time for the lines to arrive.
 #[inline(always)]
 fn push_children(
-    wide: &[WideNode],
+    scene: &CompiledScene,
     index: u32,
     mask: u64,
     rays: &[Ray8],
     stack: &mut [(u64, u32, u8)],
     sp: &mut usize,
+    prefetch: bool,
 ) {
+    let wide = &scene.wide;
     let node = &wide[index as usize];
     let mut valid = node.valid();
     let r = &rays[mask.trailing_zeros() as usize];
@@ -262,8 +268,39 @@ fn push_children(
     for &c in &order[..n] {
         stack[*sp] = (mask, index, c);
         *sp += 1;
+        if !prefetch {
+            continue;
+        }
+        match node.kind(c as usize) {
+            NodeKind::Inner { left, .. } => {
+                let child = &wide[left as usize];
+                simd::prefetch(&child.min);
+                simd::prefetch(&child.child);
+            }
+            NodeKind::Triangles { first, .. } => {
+                if let Some(block) = scene.triangles.blocks().get(first as usize / BLOCK) {
+                    for row in block.rows.iter().step_by(2) {
+                        simd::prefetch(row);
+                    }
+                }
+            }
+            _ => {}
+        }
     }
 }
+
+/// Whether [`push_children`] prefetches: when the nodes and triangles the traversal reads
+/// ([`CompiledScene::trace_bytes`]) are at least [`PREFETCH_FROM_BYTES`].
+#[inline(always)]
+fn prefetches(scene: &CompiledScene) -> bool {
+    scene.trace_bytes() >= PREFETCH_FROM_BYTES
+}
+
+/// Trace data from which the group traversals prefetch children. `rt bench` on one thread,
+/// alternated with and without: 10^5-triangle scenes (6.5 MB: scene7, `--mesh 100000`) ran 0–12%
+/// slower with the prefetches, a 3·10^5 mesh (20 MB) 1–22% faster, million-triangle scenes
+/// (65 MB) up to 23% faster on primary rays (docs/performance.md, "Prefetched children").
+pub const PREFETCH_FROM_BYTES: usize = 16 << 20;
 
 /// Lanes at or below which a lone packet leaves the closest-hit group traversal and finishes its
 /// lanes one by one through the same tree ([`super::wide`]): the hybrid of Benthin, Wald, Woop, Ernst and
@@ -377,7 +414,8 @@ fn intersect_group_body(scene: &CompiledScene, rays: &[Ray8], hits: &mut [Hit8])
     let wide = &scene.wide;
     stack_in_frame!(stack: [(u64, u32, u8); stack_depth(scene)]);
     let mut sp = 0;
-    push_children(wide, 0, all, rays, stack, &mut sp);
+    let prefetch = prefetches(scene);
+    push_children(scene, 0, all, rays, stack, &mut sp, prefetch);
     while sp > 0 {
         sp -= 1;
         let (mask, parent, lane) = stack[sp];
@@ -402,7 +440,9 @@ fn intersect_group_body(scene: &CompiledScene, rays: &[Ray8], hits: &mut [Hit8])
                     hits[p].set_lane(l, hit);
                 }
             }
-            NodeKind::Inner { left, .. } => push_children(wide, left, entered, rays, stack, &mut sp),
+            NodeKind::Inner { left, .. } => {
+                push_children(scene, left, entered, rays, stack, &mut sp, prefetch)
+            }
             NodeKind::Triangles { first: tri0, count } => {
                 let leaf = Leaf::new(&scene.triangles, tri0 as usize..(tri0 + count) as usize);
                 let mut m = entered & in_object(scene, &objects, node.object(lane));
@@ -507,7 +547,8 @@ fn occluded_group_body(scene: &CompiledScene, rays: &[Ray8], blocked: &mut [u32]
     let wide = &scene.wide;
     stack_in_frame!(stack: [(u64, u32, u8); stack_depth(scene)]);
     let mut sp = 0;
-    push_children(wide, 0, live, rays, stack, &mut sp);
+    let prefetch = prefetches(scene);
+    push_children(scene, 0, live, rays, stack, &mut sp, prefetch);
     while sp > 0 {
         sp -= 1;
         let (mask, parent, lane) = stack[sp];
@@ -525,7 +566,9 @@ fn occluded_group_body(scene: &CompiledScene, rays: &[Ray8], blocked: &mut [u32]
             continue;
         }
         match node.kind(lane) {
-            NodeKind::Inner { left, .. } => push_children(wide, left, entered, rays, stack, &mut sp),
+            NodeKind::Inner { left, .. } => {
+                push_children(scene, left, entered, rays, stack, &mut sp, prefetch)
+            }
             kind => {
                 let prims = LeafPrims::of(scene, kind);
                 let mut m = entered & in_object(scene, &objects, node.object(lane));
