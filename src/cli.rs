@@ -96,7 +96,7 @@ value_enum!(
 value_enum!(
     /// `--*-packing`: how the packet engine packs a stream.
     PackingArg => rt::trace::stream::Packing {
-        /// Packets of eight consecutive rays, 32 packets traversed together.
+        /// Packets of eight consecutive rays, 64 packets traversed together.
         Group,
         /// The stream sorted by direction octant and origin, then packed in eights.
         Sorted,

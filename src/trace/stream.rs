@@ -33,7 +33,7 @@ pub enum Engine {
 /// How the packet engine packs a stream (ignored by the scalar engine).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Packing {
-    /// Packets of eight consecutive rays, 32 packets traversed together.
+    /// Packets of eight consecutive rays, 64 packets traversed together.
     Group,
     /// The stream sorted by direction octant and origin, then packed in eights.
     Sorted,
@@ -43,8 +43,12 @@ pub enum Packing {
     Unpacked,
 }
 
-/// Packets per group: a 16×16 tile.
-pub const GROUP: usize = 32;
+/// Packets per group: two 16×16 tiles' worth of primary rays, and as many shadow or mirror rays
+/// as a tile's stream holds up to 512. With the prefetches of the group traversal, 64 traced
+/// copies-beast's and copies-ogre's shadow rays 5–14% faster than 32 in five alternated rounds,
+/// and the rest within the noise (docs/performance.md, "Groups of 64 packets"); the masks of
+/// [`super::traverse`] hold at most 64 ([`super::traverse::MAX_GROUP`]).
+pub const GROUP: usize = 64;
 
 /// Per-thread buffers reused across streams.
 #[derive(Default)]
