@@ -905,28 +905,35 @@ fn threads_are_clamped_and_a_failed_spawn_is_an_error() {
         eprintln!("not root: cannot take another user's process limit; skipping the spawn failure");
         return;
     }
-    let mut command = Command::new(RT);
-    command
-        .args(["-q", "-o", "/dev/null.png", "--threads", "2", "s.test"])
-        .current_dir(dir.path())
-        .stdin(Stdio::null());
-    use std::os::unix::process::CommandExt;
-    // SAFETY: only setrlimit, setgid and setuid run between fork and exec.
-    unsafe {
-        command.pre_exec(|| {
-            let limit = libc::rlimit { rlim_cur: 1, rlim_max: 1 };
-            if libc::setrlimit(libc::RLIMIT_NPROC, &limit) != 0
-                || libc::setgid(65534) != 0
-                || libc::setuid(65534) != 0
-            {
-                return Err(std::io::Error::last_os_error());
-            }
-            Ok(())
-        });
+    // And a scene of over 1 MiB, which is read in slices on several threads: a helper that
+    // cannot be started leaves its slices to the reading thread, the scanner's chunks likewise.
+    let big =
+        std::fs::read_to_string(dir.path().join("s.test")).unwrap() + &"# padding line\n".repeat(80_000);
+    std::fs::write(dir.path().join("big.test"), big).unwrap();
+    for scene in ["s.test", "big.test"] {
+        let mut command = Command::new(RT);
+        command
+            .args(["-q", "-o", "/dev/null.png", "--threads", "2", scene])
+            .current_dir(dir.path())
+            .stdin(Stdio::null());
+        use std::os::unix::process::CommandExt;
+        // SAFETY: only setrlimit, setgid and setuid run between fork and exec.
+        unsafe {
+            command.pre_exec(|| {
+                let limit = libc::rlimit { rlim_cur: 1, rlim_max: 1 };
+                if libc::setrlimit(libc::RLIMIT_NPROC, &limit) != 0
+                    || libc::setgid(65534) != 0
+                    || libc::setuid(65534) != 0
+                {
+                    return Err(std::io::Error::last_os_error());
+                }
+                Ok(())
+            });
+        }
+        let o = command.output().unwrap();
+        assert_eq!(o.status.code(), Some(1), "{scene}: {}", stderr(&o));
+        assert!(stderr(&o).contains("rt: cannot start 2 render threads"), "{scene}: {}", stderr(&o));
     }
-    let o = command.output().unwrap();
-    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
-    assert!(stderr(&o).contains("rt: cannot start 2 render threads"), "{}", stderr(&o));
 }
 
 // ---- round two (issue 13): messages ----

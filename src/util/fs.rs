@@ -108,8 +108,9 @@ pub fn read_regular_on(path: &Path, threads: usize) -> std::io::Result<Vec<u8>> 
 /// 1.66–1.73 → 1.24–1.36 ms on two threads).
 pub const SHARED_READ_BYTES: u64 = 1 << 20;
 
-/// Fills `bytes` from the start of `file`, one slice per thread; an error if the file ends first
-/// (it shrank while it was read).
+/// Fills `bytes` from the start of `file` in slices, on this thread and up to `threads - 1`
+/// helpers, each taking the next slice left; an error if the file ends first (it shrank while it
+/// was read). A helper that cannot be started leaves its share to the others.
 fn read_slices(file: &std::fs::File, bytes: &mut [u8], threads: usize) -> std::io::Result<()> {
     use std::os::unix::fs::FileExt;
     let slice = bytes.len().div_ceil(threads).next_multiple_of(1 << 16);
@@ -121,15 +122,26 @@ fn read_slices(file: &std::fs::File, bytes: &mut [u8], threads: usize) -> std::i
             _ => e,
         })
     };
-    let mut parts = bytes.chunks_mut(slice).enumerate();
-    let first = parts.next();
+    let left = std::sync::Mutex::new(bytes.chunks_mut(slice).enumerate().collect::<Vec<_>>());
+    let work = || -> std::io::Result<()> {
+        loop {
+            let next = left.lock().unwrap_or_else(std::sync::PoisonError::into_inner).pop();
+            match next {
+                Some(part) => read(part)?,
+                None => return Ok(()),
+            }
+        }
+    };
     std::thread::scope(|scope| {
-        let others: Vec<_> = parts.map(|p| scope.spawn(move || read(p))).collect();
-        let mut result = first.map_or(Ok(()), read);
-        for handle in others {
-            // A thread that cannot be joined panicked: pass the panic on.
-            let r = handle.join().unwrap_or_else(|p| std::panic::resume_unwind(p));
-            result = result.and(r);
+        let helpers: Vec<_> = (1..threads)
+            .filter_map(|_| {
+                std::thread::Builder::new().name("rt-read".to_string()).spawn_scoped(scope, work).ok()
+            })
+            .collect();
+        let mut result = work();
+        for helper in helpers {
+            // A helper that cannot be joined panicked: pass the panic on.
+            result = result.and(helper.join().unwrap_or_else(|p| std::panic::resume_unwind(p)));
         }
         result
     })
