@@ -270,8 +270,9 @@ fn asset(name: &str) -> Vec<u8> {
 
 /// Loads a mutated mesh; one that loads is placed by `model` in a small scene and rendered.
 fn exercise_mesh(text: &str) {
-    let Ok(mesh) = rt::model::Mesh::parse(text.as_bytes(), Path::new("m.obj"), 1 << 12) else { return };
-    drop(mesh);
+    if rt::model::Mesh::parse(text.as_bytes(), Path::new("m.obj"), 1 << 12).is_err() {
+        return;
+    }
     let dir = TempDir::new("mesh");
     std::fs::write(dir.path().join("m.obj"), text).unwrap();
     std::fs::write(dir.path().join("t.ppm"), b"P6 1 1 255 \x80\x80\x80").unwrap();
