@@ -935,6 +935,34 @@ fn threads_are_clamped_and_a_failed_spawn_is_an_error() {
         assert_eq!(o.status.code(), Some(1), "{scene}: {}", stderr(&o));
         assert!(stderr(&o).contains("rt: cannot start 2 render threads"), "{scene}: {}", stderr(&o));
     }
+    // The bench's workers wait for each other at the clock's start line: when the second cannot
+    // be started (a limit of two: this thread and the first worker), the first must not wait
+    // for it forever.
+    for processes in [1, 2] {
+        let mut command = Command::new(RT);
+        command.args(["bench", "--threads", "2", "--repeats", "1", "s.test"]).current_dir(dir.path());
+        use std::os::unix::process::CommandExt;
+        // SAFETY: only setrlimit, setgid and setuid run between fork and exec.
+        unsafe {
+            command.pre_exec(move || {
+                let limit = libc::rlimit { rlim_cur: processes, rlim_max: processes };
+                if libc::setrlimit(libc::RLIMIT_NPROC, &limit) != 0
+                    || libc::setgid(65534) != 0
+                    || libc::setuid(65534) != 0
+                {
+                    return Err(std::io::Error::last_os_error());
+                }
+                Ok(())
+            });
+        }
+        let o = limited::output_within(command, 60);
+        assert_eq!(o.status.code(), Some(1), "limit {processes}: {}", stderr(&o));
+        assert!(
+            stderr(&o).contains("rt: cannot start a benchmark thread"),
+            "limit {processes}: {}",
+            stderr(&o)
+        );
+    }
 }
 
 // ---- round two (issue 13): messages ----

@@ -7,8 +7,8 @@ use crate::compile::CompiledScene;
 use crate::simd::Isa;
 use crate::trace::Ray;
 use crate::trace::stream::{Engine, Packing, Packings, Tracer};
-use crate::util::pool::run_pinned;
-use std::time::{Duration, Instant};
+use crate::util::pool::run_pinned_timed;
+use std::time::Duration;
 
 /// The engines a benchmark can run.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -151,7 +151,8 @@ impl TileTracer for RtTracer<'_> {
     }
 }
 
-/// Times `tracer` over every tile of `set` on `threads` pinned threads; returns the wall time and,
+/// Times `tracer` over every tile of `set` on `threads` pinned threads; returns the time from all
+/// workers ready to the last tile traced ([`run_pinned_timed`]) and,
 /// when `keep`, the answers in tile order; fails only when a thread cannot be started.
 pub fn run_once(
     tracer: &dyn TileTracer,
@@ -159,8 +160,7 @@ pub fn run_once(
     threads: usize,
     keep: bool,
 ) -> std::io::Result<(Duration, Vec<Vec<Answer>>)> {
-    let start = Instant::now();
-    let answers = run_pinned(
+    let (time, answers) = run_pinned_timed(
         threads,
         set.tiles.len(),
         |_| tracer.worker(),
@@ -175,7 +175,6 @@ pub fn run_once(
             }
         },
     )?;
-    let time = start.elapsed();
     let answers = if keep {
         answers.into_iter().map(|a| a.expect("every tile is traced")).collect()
     } else {
@@ -184,7 +183,7 @@ pub fn run_once(
     Ok((time, answers))
 }
 
-/// The wall times of `repeats` runs of every engine over `set` (answers not kept), the engines
+/// The times of `repeats` runs of every engine over `set` (answers not kept), the engines
 /// alternating within each repeat so that drift on a shared machine affects all alike; by
 /// engine, then repeat.
 pub fn time_engines(

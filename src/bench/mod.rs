@@ -6,7 +6,8 @@
 //! every scene has incoherent rays to measure). They are kept per tile, as the renderer's streams
 //! are. Worker threads are pinned and take tiles from a shared counter; each measurement is
 //! repeated and the engines alternate between repeats, so drift on a shared machine affects all
-//! alike. Throughput is rays over wall-clock time of the whole set.
+//! alike. Throughput is rays over the time from every worker ready (its thread started, its
+//! tracer made) to the last tile traced (`util::pool::run_pinned_timed`).
 
 pub mod agreement;
 #[cfg(feature = "embree")]

@@ -1,12 +1,15 @@
 //! The one worker pool: threads pinned to cores that take jobs from a shared counter.
 //!
 //! Renders and benchmarks both split their work into many small jobs (tiles) of uneven cost, so
-//! each worker takes the next job index when it is done with one (dynamic load balancing with a
-//! single atomic counter), and every worker is pinned to its own core (round robin when there are
-//! more workers than cores) so that its caches stay warm. Each worker keeps its own state (a
-//! tracer, scratch buffers) from job to job.
+//! each worker takes the next run of consecutive jobs when it is done with one (dynamic load
+//! balancing with a single atomic counter; the runs shrink towards the end, see `next_run`),
+//! and every worker is pinned to its own core (round robin when there are more workers than
+//! cores) so that its caches stay warm. Each worker keeps its own state (a tracer, scratch
+//! buffers) from job to job. [`run_pinned_timed`] is the benchmarks' form: it times the jobs
+//! alone.
 
-use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
+use std::time::Instant;
 
 /// The most workers a pool runs; more are clamped to this.
 pub const MAX_THREADS: usize = 256;
@@ -29,28 +32,162 @@ where
     I: Fn(usize) -> S + Sync,
     J: Fn(&mut S, usize) -> Option<R> + Sync,
 {
-    let threads = threads.clamp(1, jobs.clamp(1, MAX_THREADS));
+    run(threads, jobs, init, job, None)
+}
+
+/// [`run_pinned`] timed as a benchmark times: the clock starts once every worker has made its
+/// state and stops when the last job ends, so thread start-up, `init` and the join are outside
+/// the time. The workers wait for each other spinning rather than asleep: on a machine whose idle
+/// cores sleep (a virtual machine's halted vCPUs), waking one takes from 0.05 to over 1 ms, which
+/// would be timed as the first jobs' work.
+pub fn run_pinned_timed<S, R, I, J>(
+    threads: usize,
+    jobs: usize,
+    init: I,
+    job: J,
+) -> std::io::Result<(std::time::Duration, Vec<Option<R>>)>
+where
+    R: Send,
+    I: Fn(usize) -> S + Sync,
+    J: Fn(&mut S, usize) -> Option<R> + Sync,
+{
+    let clock = Clock::new(worker_count(threads, jobs));
+    let results = run(threads, jobs, init, job, Some(&clock))?;
+    Ok((clock.elapsed(), results))
+}
+
+fn worker_count(threads: usize, jobs: usize) -> usize {
+    threads.clamp(1, jobs.clamp(1, MAX_THREADS))
+}
+
+/// The start line and finish of [`run_pinned_timed`]: nanoseconds since `base`.
+struct Clock {
+    base: Instant,
+    workers: usize,
+    ready: AtomicUsize,
+    start: AtomicU64,
+    end: AtomicU64,
+}
+
+impl Clock {
+    fn new(workers: usize) -> Clock {
+        Clock {
+            base: Instant::now(),
+            workers,
+            ready: AtomicUsize::new(0),
+            start: AtomicU64::new(0),
+            end: AtomicU64::new(0),
+        }
+    }
+
+    fn now(&self) -> u64 {
+        u64::try_from(self.base.elapsed().as_nanos()).unwrap_or(u64::MAX)
+    }
+
+    /// Called by each worker once its state is made: the last to arrive starts the clock, the
+    /// others spin until it does (or a thread failed to start, and no more will come).
+    fn arrive(&self, failed: &AtomicBool) {
+        if self.ready.fetch_add(1, Ordering::AcqRel) + 1 == self.workers {
+            self.start.store(self.now(), Ordering::Release);
+            return;
+        }
+        let mut spins = 0u32;
+        while self.ready.load(Ordering::Acquire) < self.workers && !failed.load(Ordering::Relaxed) {
+            spins = spins.wrapping_add(1);
+            // More workers than cores: let the ones not yet running have the core.
+            if spins % 1024 == 0 {
+                std::thread::yield_now();
+            } else {
+                std::hint::spin_loop();
+            }
+        }
+    }
+
+    /// Called by each worker when it has no job left.
+    fn finish(&self) {
+        self.end.fetch_max(self.now(), Ordering::AcqRel);
+    }
+
+    fn elapsed(&self) -> std::time::Duration {
+        let (start, end) = (self.start.load(Ordering::Acquire), self.end.load(Ordering::Acquire));
+        std::time::Duration::from_nanos(end.saturating_sub(start))
+    }
+}
+
+/// Runs of consecutive jobs are at most this long.
+pub const MAX_RUN: usize = 16;
+
+/// The next run of consecutive jobs from the shared counter `next`, or `None` when all are
+/// taken: a quarter of each worker's share of what is left, from one job to [`MAX_RUN`]
+/// (guided self-scheduling, Polychronopoulos and Kuck 1987, with a cap). Neighbouring tiles
+/// read the same nodes and triangles, so a worker that takes them in runs finds more of them in
+/// its own cache than one that takes every other tile; the runs shrink to single jobs at the
+/// end so that the workers still finish together, and the cap bounds what one run can hold of
+/// an image whose cost gathers in a few tiles.
+fn next_run(next: &AtomicUsize, jobs: usize, workers: usize) -> Option<std::ops::Range<usize>> {
+    let mut first = next.load(Ordering::Relaxed);
+    loop {
+        if first >= jobs {
+            return None;
+        }
+        let len = ((jobs - first) / (4 * workers)).clamp(1, MAX_RUN);
+        match next.compare_exchange_weak(first, first + len, Ordering::Relaxed, Ordering::Relaxed) {
+            Ok(_) => return Some(first..first + len),
+            Err(now) => first = now,
+        }
+    }
+}
+
+/// Sets its flag if dropped while its thread unwinds.
+struct StopOnPanic<'a>(&'a AtomicBool);
+
+impl Drop for StopOnPanic<'_> {
+    fn drop(&mut self) {
+        if std::thread::panicking() {
+            self.0.store(true, Ordering::Relaxed);
+        }
+    }
+}
+
+fn run<S, R, I, J>(
+    threads: usize,
+    jobs: usize,
+    init: I,
+    job: J,
+    clock: Option<&Clock>,
+) -> std::io::Result<Vec<Option<R>>>
+where
+    R: Send,
+    I: Fn(usize) -> S + Sync,
+    J: Fn(&mut S, usize) -> Option<R> + Sync,
+{
+    let threads = worker_count(threads, jobs);
     let next = AtomicUsize::new(0);
     let failed = AtomicBool::new(false);
     let cores = core_affinity::get_core_ids().unwrap_or_default();
     let worker = |index: usize| {
+        // A worker that panics stops the others (the panic is raised again at the join), and
+        // lets none wait for it at the clock's start line.
+        let _stop_on_panic = StopOnPanic(&failed);
         if let Some(&core) = cores.get(index % cores.len().max(1)) {
             core_affinity::set_for_current(core);
         }
         let mut state = init(index);
+        if let Some(clock) = clock {
+            clock.arrive(&failed);
+        }
         let mut done = Vec::new();
-        loop {
-            if failed.load(Ordering::Relaxed) {
-                break;
+        'runs: while !failed.load(Ordering::Relaxed) {
+            let Some(run) = next_run(&next, jobs, threads) else { break };
+            for j in run {
+                match job(&mut state, j) {
+                    Some(r) => done.push((j, r)),
+                    None => break 'runs,
+                }
             }
-            let j = next.fetch_add(1, Ordering::Relaxed);
-            if j >= jobs {
-                break;
-            }
-            match job(&mut state, j) {
-                Some(r) => done.push((j, r)),
-                None => break,
-            }
+        }
+        if let Some(clock) = clock {
+            clock.finish();
         }
         done
     };
@@ -96,6 +233,38 @@ mod tests {
         let results = run_pinned(3, 100, init, |_, j| Some(j * j)).unwrap();
         assert_eq!(workers.into_inner(), 3);
         assert_eq!(results, (0..100).map(|j| Some(j * j)).collect::<Vec<_>>());
+    }
+
+    #[test]
+    fn runs_cover_every_job_once_and_shrink_to_single_jobs() {
+        let next = std::sync::atomic::AtomicUsize::new(0);
+        let runs: Vec<_> = std::iter::from_fn(|| super::next_run(&next, 1000, 2)).collect();
+        assert_eq!(runs[0], 0..super::MAX_RUN, "a quarter of a worker's share, capped");
+        assert!(runs.windows(2).all(|w| w[0].end == w[1].start && w[0].len() >= w[1].len()));
+        assert_eq!(runs.last().unwrap().end, 1000);
+        assert!(runs.iter().rev().take(8).all(|r| r.len() == 1), "{runs:?}");
+        let next = std::sync::atomic::AtomicUsize::new(0);
+        let runs: Vec<_> = std::iter::from_fn(|| super::next_run(&next, 40, 2)).collect();
+        assert_eq!(runs[0], 0..5);
+    }
+
+    #[test]
+    fn the_timed_pool_leaves_start_up_out_of_the_time() {
+        let pause = std::time::Duration::from_millis(300);
+        let (time, results) = super::run_pinned_timed(
+            2,
+            4,
+            |_| std::thread::sleep(pause),
+            |_, j| {
+                std::thread::sleep(std::time::Duration::from_millis(5));
+                Some(j)
+            },
+        )
+        .unwrap();
+        assert_eq!(results, (0..4).map(Some).collect::<Vec<_>>());
+        // Four jobs of 5 ms on two workers (or on one, if the other was late to start).
+        assert!(time >= std::time::Duration::from_millis(10), "{time:?}");
+        assert!(time < pause, "the workers' 300 ms start-up was timed: {time:?}");
     }
 
     #[test]

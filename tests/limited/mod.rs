@@ -39,15 +39,22 @@ pub fn rt_limited(dir: &Path, args: &[&str], seconds: u64) -> Output {
 /// [`rt_limited`] with an address space of `bytes`.
 pub fn rt_within(dir: &Path, args: &[&str], seconds: u64, bytes: u64) -> Output {
     let mut command = Command::new(RT);
-    command.args(args).current_dir(dir).stdin(Stdio::null()).stdout(Stdio::piped()).stderr(Stdio::piped());
+    command.args(args).current_dir(dir);
     limit_address_space(&mut command, bytes);
+    output_within(command, seconds)
+}
+
+/// Runs `command` (stdin closed, output captured), killed after `seconds`; panics on a timeout
+/// or a crash, else returns what it printed.
+pub fn output_within(mut command: Command, seconds: u64) -> Output {
+    command.stdin(Stdio::null()).stdout(Stdio::piped()).stderr(Stdio::piped());
     let mut child = command.spawn().unwrap();
     let start = Instant::now();
     while child.try_wait().unwrap().is_none() {
         if start.elapsed() > Duration::from_secs(seconds) {
             let _ = child.kill();
             let o = child.wait_with_output().unwrap();
-            panic!("rt {args:?} ran over {seconds} s; stderr: {}", String::from_utf8_lossy(&o.stderr));
+            panic!("{command:?} ran over {seconds} s; stderr: {}", String::from_utf8_lossy(&o.stderr));
         }
         std::thread::sleep(Duration::from_millis(10));
     }
@@ -55,7 +62,7 @@ pub fn rt_within(dir: &Path, args: &[&str], seconds: u64, bytes: u64) -> Output 
     let code = o.status.code();
     assert!(
         code.is_some() && code != Some(101) && code != Some(134),
-        "rt {args:?} crashed ({:?}); stderr: {}",
+        "{command:?} crashed ({:?}); stderr: {}",
         o.status,
         String::from_utf8_lossy(&o.stderr)
     );
