@@ -51,3 +51,13 @@ for (scene, threads, kind) in sorted(rows, key=lambda k: (k[0], k[1], order[k[2]
     name = os.path.basename(scene)
     print(f"| {name} | {threads} | {kind} | {rt:.2f} | " + " | ".join(f"{x:.2f}" for x in p) + " | "
           + " | ".join(f"{x / rt:.2f}" for x in p) + " |")
+
+# Runs with --scaling: rt-packet on N threads against one thread, timed in the same repeats.
+scaled = [(k, e["rt-packet"]) for k, e in rows.items() if "scaling" in e.get("rt-packet", {})]
+if scaled:
+    print()
+    print("| scene | threads | kind | rt-packet | on 1 thread | N / 1 (best) | N / 1 (median) |")
+    print("| --- | --- | --- | ---: | ---: | ---: | ---: |")
+    for (scene, threads, kind), p in sorted(scaled, key=lambda x: (x[0][0], x[0][1], order[x[0][2]])):
+        print(f"| {os.path.basename(scene)} | {threads} | {kind} | {p['mrays_per_s']:.2f} "
+              f"| {p['one_thread_mrays_per_s']:.2f} | {p['scaling']:.2f} | {p['median_scaling']:.2f} |")

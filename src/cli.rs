@@ -378,6 +378,10 @@ pub struct BenchArgs {
     /// Timed repeats of each measurement, 1 or more (best and median are reported).
     #[arg(long, default_value_t = 5, value_parser = parse_at_least_one)]
     pub repeats: usize,
+    /// Also time every engine on one thread, alternating with --threads in each repeat, and
+    /// report the speed-up (the "vs 1T" column; `scaling` in JSON).
+    #[arg(long)]
+    pub scaling: bool,
     /// Also trace the rays through Embree (needs the `embree` feature).
     #[arg(long)]
     pub embree: bool,
@@ -454,6 +458,7 @@ impl From<&BenchArgs> for rt::bench::BenchOptions {
             object_culling: args.trace.object_culling,
             instancing: args.trace.instancing.into(),
             intersection: args.trace.intersection.into(),
+            scaling: args.scaling,
             embree: args.embree,
             dump: args.dump.clone(),
             max_memory: args.trace.max_memory,

@@ -470,6 +470,41 @@ fn bench_table_names_its_rays_and_drops_empty_columns() {
     }
 }
 
+/// `--scaling` times every engine on one thread too, in the same repeats: a "vs 1T" column and
+/// JSON fields whose ratio is the speed-up; nothing of it without the flag or on one thread.
+#[test]
+fn bench_scaling_reports_the_speed_up_over_one_thread() {
+    let dir = TempDir::new("bench-scaling");
+    dir.write("s.test", scene("16 12", "s.png"));
+    let json = |args: &[&str]| -> Vec<serde_json::Value> {
+        let o = rt_in(dir.path(), args);
+        assert_eq!(o.status.code(), Some(0), "{}", err(&o));
+        out(&o).lines().map(|l| serde_json::from_str(l).unwrap()).collect()
+    };
+    let lines = json(&["bench", "--json", "--repeats", "2", "--threads", "2", "--scaling", "s.test"]);
+    assert!(!lines.is_empty());
+    for l in &lines {
+        let (n, one) = (l["mrays_per_s"].as_f64().unwrap(), l["one_thread_mrays_per_s"].as_f64().unwrap());
+        assert!(n > 0.0 && one > 0.0, "{l}");
+        assert!((l["scaling"].as_f64().unwrap() - n / one).abs() < 1e-12 * (n / one), "{l}");
+        assert_eq!(l["threads"], 2, "{l}");
+    }
+    for args in [
+        &["bench", "--json", "--repeats", "1", "--threads", "2", "s.test"][..],
+        &["bench", "--json", "--repeats", "1", "--threads", "1", "--scaling", "s.test"],
+    ] {
+        for l in json(args) {
+            assert!(l.get("scaling").is_none() && l.get("one_thread_mrays_per_s").is_none(), "{args:?}: {l}");
+        }
+    }
+    let o = rt_in(dir.path(), &["bench", "--repeats", "1", "--threads", "2", "--scaling", "s.test"]);
+    let table = out(&o);
+    let header = table.lines().find(|l| l.starts_with("kind")).expect("a header line");
+    assert!(header.contains(" vs 1T "), "{header}");
+    let row = table.lines().find(|l| l.starts_with("primary ")).expect("a primary row");
+    assert_eq!(row.split_whitespace().count(), 8, "{row}");
+}
+
 /// `rt bench --embree` in a build without Embree is a usage error (status 2) that says how to build.
 #[cfg(not(feature = "embree"))]
 #[test]

@@ -183,19 +183,21 @@ pub fn run_once(
     Ok((time, answers))
 }
 
-/// The times of `repeats` runs of every engine over `set` (answers not kept), the engines
-/// alternating within each repeat so that drift on a shared machine affects all alike; by
-/// engine, then repeat.
+/// The times of `repeats` runs of every engine over `set` on each of `thread_counts` (answers
+/// not kept), the engines and thread counts alternating within each repeat so that drift on a
+/// shared machine affects all alike; by engine, then thread count, then repeat.
 pub fn time_engines(
     engines: &Engines<'_>,
     set: &RaySet,
-    threads: usize,
+    thread_counts: &[usize],
     repeats: usize,
-) -> std::io::Result<Vec<Vec<Duration>>> {
-    let mut times = vec![Vec::with_capacity(repeats); engines.len()];
+) -> std::io::Result<Vec<Vec<Vec<Duration>>>> {
+    let mut times = vec![vec![Vec::with_capacity(repeats); thread_counts.len()]; engines.len()];
     for _ in 0..repeats {
         for (i, (_, tracer)) in engines.iter().enumerate() {
-            times[i].push(run_once(tracer.as_ref(), set, threads, false)?.0);
+            for (k, &threads) in thread_counts.iter().enumerate() {
+                times[i][k].push(run_once(tracer.as_ref(), set, threads, false)?.0);
+            }
         }
     }
     Ok(times)

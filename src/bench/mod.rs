@@ -39,6 +39,9 @@ pub struct BenchOptions {
     pub instancing: crate::compile::Instancing,
     /// The ray–triangle test.
     pub intersection: crate::compile::Intersection,
+    /// Also time every engine on one thread, alternating with `threads` in each repeat, and
+    /// report the ratio ([`Measurement::one_thread`]); nothing more when `threads` is 1.
+    pub scaling: bool,
     /// Also trace through Embree (only with the `embree` feature).
     pub embree: bool,
     /// Write every ray on which an engine disagrees with the reference to this file.
@@ -142,7 +145,8 @@ fn run_desc(
             continue;
         }
         let dump = dump.as_mut().map(|d| d as &mut dyn std::io::Write);
-        lines.extend(measure(&engines, set, &scene, threads, options.repeats, dump)?);
+        let thread_counts: &[usize] = if options.scaling && threads > 1 { &[threads, 1] } else { &[threads] };
+        lines.extend(measure(&engines, set, &scene, thread_counts, options.repeats, dump)?);
     }
     Ok(Report {
         scene: label.to_string(),
@@ -193,26 +197,29 @@ fn create_dump(options: &BenchOptions) -> Result<Option<std::io::BufWriter<std::
     Ok(Some(std::io::BufWriter::new(file)))
 }
 
-/// One report line per engine on one ray set: agreement with the reference first, then the timed
-/// repeats, then the Embree summary lines and rt's ratios against them.
+/// One report line per engine on one ray set: agreement with the reference first (on the first
+/// of `thread_counts`), then the timed repeats on each thread count, then the Embree summary
+/// lines and rt's ratios against them.
 fn measure(
     engines: &Engines<'_>,
     set: &RaySet,
     scene: &CompiledScene,
-    threads: usize,
+    thread_counts: &[usize],
     repeats: usize,
     dump: Option<&mut dyn std::io::Write>,
 ) -> Result<Vec<Measurement>, BenchError> {
     let rays = set.len();
+    let threads = thread_counts[0];
     let agreement =
         agreement::against_reference(engines, set, scene, threads, dump).map_err(BenchError::Spawn)?;
-    let times = time_engines(engines, set, threads, repeats).map_err(BenchError::Spawn)?;
+    let times = time_engines(engines, set, thread_counts, repeats).map_err(BenchError::Spawn)?;
     let mut measured: Vec<Measurement> = engines
         .iter()
         .zip(times)
         .zip(agreement)
-        .map(|(((e, _), t), (agreement, strict_agreement))| {
-            let (best, median) = best_median(rays, t);
+        .map(|(((e, _), mut t), (agreement, strict_agreement))| {
+            let one_thread = t.get_mut(1).map(|one| best_median(rays, std::mem::take(one)));
+            let (best, median) = best_median(rays, std::mem::take(&mut t[0]));
             Measurement {
                 engine: e.name(set.kind),
                 kind: set.kind,
@@ -220,6 +227,7 @@ fn measure(
                 threads,
                 best,
                 median,
+                one_thread,
                 agreement: Some(agreement),
                 strict_agreement: Some(strict_agreement),
                 embree8_ratio: None,

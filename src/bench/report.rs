@@ -14,6 +14,8 @@ pub struct Measurement {
     pub threads: usize,
     pub best: f64,
     pub median: f64,
+    /// Best and median Mrays/s on one thread, timed in the same repeats (`--scaling`).
+    pub one_thread: Option<(f64, f64)>,
     /// Fraction of rays agreeing with the reference engine (Embree's single-ray path when
     /// measured, else rt's scalar path), counting shared-edge ties as agreement.
     pub agreement: Option<f64>,
@@ -27,6 +29,13 @@ pub struct Measurement {
     /// when rt is watertight, `embree-robust-*` when not), when measured.
     pub other8_ratio: Option<f64>,
     pub other16_ratio: Option<f64>,
+}
+
+impl Measurement {
+    /// Speed-up over one thread, best over best and median over median (`--scaling`).
+    pub fn scaling(&self) -> Option<(f64, f64)> {
+        self.one_thread.map(|(best, median)| (self.best / best, self.median / median))
+    }
 }
 
 /// A whole benchmark report.
@@ -100,8 +109,11 @@ impl Report {
             ("vs o8", |m| m.other8_ratio),
             ("vs o16", |m| m.other16_ratio),
         ];
-        let ratios: Vec<_> =
+        let mut ratios: Vec<_> =
             ratios.into_iter().filter(|(_, r)| self.lines.iter().any(|m| r(m).is_some())).collect();
+        if self.lines.iter().any(|m| m.one_thread.is_some()) {
+            ratios.push(("vs 1T", |m| m.scaling().map(|(best, _)| best)));
+        }
         let _ = write!(
             s,
             "{:<11} {:>8}  {:<28} {:>10} {:>10} {:>9}",
@@ -157,6 +169,10 @@ impl Report {
                 embree16_ratio: m.embree16_ratio,
                 other8_ratio: m.other8_ratio,
                 other16_ratio: m.other16_ratio,
+                one_thread_mrays_per_s: m.one_thread.map(|(best, _)| best),
+                one_thread_median_mrays_per_s: m.one_thread.map(|(_, median)| median),
+                scaling: m.scaling().map(|(best, _)| best),
+                median_scaling: m.scaling().map(|(_, median)| median),
                 agreement: m.agreement,
                 strict_agreement: m.strict_agreement,
             };
@@ -192,6 +208,16 @@ struct JsonLine<'a> {
     other8_ratio: Option<f64>,
     #[serde(skip_serializing_if = "Option::is_none")]
     other16_ratio: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    one_thread_mrays_per_s: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    one_thread_median_mrays_per_s: Option<f64>,
+    /// Best on `threads` over best on one thread (`--scaling`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    scaling: Option<f64>,
+    /// Median over median.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    median_scaling: Option<f64>,
     #[serde(skip_serializing_if = "Option::is_none")]
     agreement: Option<f64>,
     #[serde(skip_serializing_if = "Option::is_none")]
