@@ -50,9 +50,22 @@ pub fn to_u8(c: f32) -> u8 {
     (c.clamp(0.0, 1.0) * 255.0) as u8
 }
 
-/// Linear RGB pixels to interleaved 8-bit RGB.
+/// Linear RGB pixels to interleaved 8-bit RGB, each channel as [`to_u8`].
 pub fn to_rgb8(pixels: &[Vec3]) -> Vec<u8> {
-    pixels.iter().flat_map(|p| [to_u8(p.x), to_u8(p.y), to_u8(p.z)]).collect()
+    let mut rgb = Vec::with_capacity(3 * pixels.len());
+    // Eight pixels are three rows of eight channels.
+    for eight in pixels.chunks(8) {
+        let mut channels = [0.0f32; 24];
+        for (c, p) in channels.chunks_exact_mut(3).zip(eight) {
+            c.copy_from_slice(&p.to_array());
+        }
+        let mut bytes = [0u8; 24];
+        for (b, c) in bytes.chunks_exact_mut(8).zip(channels.chunks_exact(8)) {
+            b.copy_from_slice(&crate::simd::to_u8_lanes(c.try_into().expect("eight channels")));
+        }
+        rgb.extend_from_slice(&bytes[..3 * eight.len()]);
+    }
+    rgb
 }
 
 /// The image formats rt writes.
@@ -398,4 +411,47 @@ pub fn read_rgb8(path: &Path) -> Result<(u32, u32, Vec<u8>), ImageIoError> {
         .map_err(|source| ImageIoError::Read { path: path.to_path_buf(), source })?
         .to_rgb8();
     Ok((img.width(), img.height(), img.into_raw()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{to_rgb8, to_u8};
+    use glam::Vec3;
+
+    /// The eight-lane conversion gives every channel what the scalar one does: NaN, infinities,
+    /// values outside [0, 1], and each step of 1/255 with its neighbouring floats; for pixel
+    /// counts that are not multiples of eight too.
+    #[test]
+    fn pixels_to_8_bits_as_channel_by_channel() {
+        let mut values = vec![
+            f32::NAN,
+            -f32::NAN,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+            f32::MAX,
+            f32::MIN,
+            -1.0,
+            -0.0,
+            0.0,
+            1e-40,
+            1.0 - f32::EPSILON,
+            1.0,
+            1.0 + f32::EPSILON,
+            2.0,
+        ];
+        for k in 0..=255u32 {
+            let step = k as f32 / 255.0;
+            values.extend([
+                step,
+                f32::from_bits(step.to_bits() + 1),
+                f32::from_bits(step.to_bits().max(1) - 1),
+            ]);
+        }
+        let pixels: Vec<Vec3> =
+            values.chunks(3).map(|c| Vec3::new(c[0], c[c.len() / 2], c[c.len() - 1])).collect();
+        for n in [0, 1, 7, 8, 9, 13, pixels.len()] {
+            let expected: Vec<u8> = pixels[..n].iter().flat_map(|p| p.to_array().map(to_u8)).collect();
+            assert_eq!(to_rgb8(&pixels[..n]), expected, "{n} pixels");
+        }
+    }
 }

@@ -170,6 +170,15 @@ pub fn max(a: F8, b: F8) -> F8 {
     a.fast_max(b)
 }
 
+/// Eight colour channels to 8 bits, each as [`crate::image_io::to_u8`] does it: clamped to
+/// [0, 1] (NaN to 0), times 255, truncated.
+#[inline]
+pub fn to_u8_lanes(c: [f32; 8]) -> [u8; 8] {
+    // `max` puts 0 for NaN (its second operand wins); the clamped value times 255 fits an i32.
+    let unit = min(max(F8::from(c), F8::ZERO), F8::ONE);
+    (unit * F8::splat(255.0)).trunc_int().to_array().map(|v| v as u8)
+}
+
 #[inline(always)]
 pub fn lt(a: F8, b: F8) -> M8 {
     a.simd_lt(b)
