@@ -817,7 +817,10 @@ pub fn render_file(
     // The scene is read once (and hashed, for partial images, from the same bytes).
     let bytes = read_regular_on(scene_path, options.threads)
         .map_err(|source| SceneErrors::Io { path: scene_path.to_path_buf(), source })?;
-    let mut desc = crate::scene::parse_bytes_with(&bytes, scene_path, &limits, options.threads)?;
+    // Only a partial image carries the input files' digests.
+    let digests = options.part.is_some();
+    let mut desc =
+        crate::scene::parse_bytes_digesting(&bytes, scene_path, &limits, options.threads, digests)?;
     drop(bytes);
     let full_output = checked_output_path(&desc, override_output)?;
     let cameras = chosen_cameras(&desc, options.camera)?;

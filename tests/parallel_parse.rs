@@ -247,3 +247,25 @@ fn a_big_scene_renders_the_same_image_read_on_one_or_four_threads() {
     assert!(a.iter().any(|&c| c > 0), "the mesh is in view");
     assert!(a == b, "the images differ");
 }
+
+/// A parse without digests (a render that writes no partial image) reads the same description;
+/// every input file is still listed with its size, with an empty digest instead of 16 hex digits.
+#[test]
+fn digests_are_taken_only_when_asked_for() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/table.test");
+    let bytes = std::fs::read(&path).unwrap();
+    let limits = Limits::default();
+    for threads in [1, 2] {
+        let with = rt::scene::parse_bytes_digesting(&bytes, &path, &limits, threads, true).unwrap();
+        let mut without = rt::scene::parse_bytes_digesting(&bytes, &path, &limits, threads, false).unwrap();
+        assert!(with.inputs.len() >= 3, "the scene, its meshes and textures: {:?}", with.inputs);
+        assert_eq!(with.inputs[0].bytes, bytes.len() as u64);
+        for (w, o) in with.inputs.iter().zip(&without.inputs) {
+            assert_eq!((&w.name, w.bytes), (&o.name, o.bytes));
+            assert!(w.digest.len() == 16 && w.digest.bytes().all(|b| b.is_ascii_hexdigit()), "{w:?}");
+            assert!(o.digest.is_empty(), "{o:?}");
+        }
+        without.inputs = with.inputs.clone();
+        assert_eq!(format!("{with:?}"), format!("{without:?}"));
+    }
+}

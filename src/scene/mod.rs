@@ -13,8 +13,8 @@ pub use error::{
     MAX_ECHO_CHARS, MAX_ERRORS, SceneError, SceneErrorKind, SceneErrors, Span, echo, echo_controls,
 };
 pub use parser::{
-    BYTES_PER_PRIMITIVE, Chunks, Limits, check_camera, parse_bytes, parse_bytes_with, parse_chunked,
-    parse_file, parse_file_with, parse_str, parse_str_with,
+    BYTES_PER_PRIMITIVE, Chunks, Limits, check_camera, parse_bytes, parse_bytes_digesting, parse_bytes_with,
+    parse_chunked, parse_file, parse_file_with, parse_str, parse_str_with,
 };
 
 use crate::model::Mesh;
@@ -225,7 +225,8 @@ pub struct InputFile {
     /// The name as the scene gives it (relative to the scene's folder), or the scene file's name.
     pub name: String,
     pub bytes: u64,
-    /// The digest as 16 hexadecimal digits.
+    /// The digest as 16 hexadecimal digits; empty when the parse took none
+    /// ([`parse_bytes_digesting`]).
     pub digest: String,
 }
 
@@ -233,6 +234,11 @@ impl InputFile {
     pub fn new(name: &str, bytes: &[u8]) -> InputFile {
         let digest = format!("{:016x}", crate::util::hash::digest(bytes));
         InputFile { name: name.to_string(), bytes: bytes.len() as u64, digest }
+    }
+
+    /// A file of `bytes` bytes read without a digest (the digest is empty).
+    pub fn undigested(name: &str, bytes: usize) -> InputFile {
+        InputFile { name: name.to_string(), bytes: bytes as u64, digest: String::new() }
     }
 }
 

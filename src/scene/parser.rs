@@ -118,12 +118,33 @@ pub fn parse_bytes_with(
     limits: &Limits,
     threads: usize,
 ) -> std::result::Result<SceneDesc, SceneErrors> {
+    parse_bytes_digesting(bytes, path, limits, threads, true)
+}
+
+/// [`parse_bytes_with`], taking the digests of the files read only when `digests` is set;
+/// without them [`SceneDesc::inputs`] still names every file and its size, with an empty
+/// digest. A render needs the digests only for a partial image (`--tile`, `--crop`), and they
+/// cost a pass over every byte read: 0.44 ms for scene7's 3.7 MB.
+pub fn parse_bytes_digesting(
+    bytes: &[u8],
+    path: &Path,
+    limits: &Limits,
+    threads: usize,
+    digests: bool,
+) -> std::result::Result<SceneDesc, SceneErrors> {
     let text = super::encoding::decode(bytes, path)?;
     let name =
         path.file_name().map_or_else(|| path.display().to_string(), |n| n.to_string_lossy().into_owned());
-    // The file's digest is taken beside the serial half of the read, on a core it leaves idle.
-    let (desc, input) =
-        parse_then(&text, path, limits, chunks_for(&text, threads), || InputFile::new(&name, bytes));
+    let chunks = chunks_for(&text, threads);
+    let (desc, input) = if digests {
+        // The file's digest is taken beside the serial half of the read, on a core it leaves idle.
+        let (desc, input) =
+            parse_then(&text, path, limits, chunks, true, Some(|| InputFile::new(&name, bytes)));
+        (desc, input.expect("the digest was taken"))
+    } else {
+        let no_side: Option<fn()> = None;
+        (parse_then(&text, path, limits, chunks, false, no_side).0, InputFile::undigested(&name, bytes.len()))
+    };
     let mut desc = desc?;
     desc.inputs.insert(0, input);
     Ok(desc)
@@ -168,33 +189,36 @@ pub fn parse_chunked(
     limits: &Limits,
     chunks: Chunks,
 ) -> std::result::Result<SceneDesc, SceneErrors> {
-    parse_then(text, path, limits, chunks, || ()).0
+    let no_side: Option<fn()> = None;
+    parse_then(text, path, limits, chunks, true, no_side).0
 }
 
-/// [`parse_chunked`], running `side` on a thread of its own while the serial half applies the
-/// lines (on the calling thread when the text is read in one chunk).
+/// [`parse_chunked`] (meshes and textures digested when `digests` is set), running `side`, if
+/// any, on a thread of its own while the serial half applies the lines (on the calling thread
+/// when the text is read in one chunk).
 fn parse_then<R: Send>(
     text: &str,
     path: &Path,
     limits: &Limits,
     chunks: Chunks,
-    side: impl FnOnce() -> R + Send,
-) -> (std::result::Result<SceneDesc, SceneErrors>, R) {
+    digests: bool,
+    side: Option<impl FnOnce() -> R + Send>,
+) -> (std::result::Result<SceneDesc, SceneErrors>, Option<R>) {
     // A byte order mark, as some Windows editors write, is not part of the first command.
     let text = text.strip_prefix('\u{feff}').unwrap_or(text);
     if text.len() > u32::MAX as usize {
         // Files are capped at 1 GiB before they get here; a string this long has no line numbers
         // that fit either.
-        let mut parser = Parser::new(path, *limits);
+        let mut parser = Parser::new(path, *limits, digests);
         parser.error(0, "", SceneErrorKind::Invalid("scene text over 4 GiB".to_string()));
-        return (parser.finish(), side());
+        return (parser.finish(), side.map(|f| f()));
     }
     let scanned = match chunks {
         Chunks::Serial => scan::scan_serial(text),
         Chunks::Parallel(n) => scan::scan(text, n),
     };
     let apply = move || {
-        let mut parser = Parser::new(path, *limits);
+        let mut parser = Parser::new(path, *limits, digests);
         parser.reserve(&scanned);
         let mut first_line = 1u32;
         for chunk in scanned {
@@ -204,8 +228,9 @@ fn parse_then<R: Send>(
         }
         parser.finish()
     };
+    let Some(side) = side else { return (apply(), None) };
     if !matches!(chunks, Chunks::Parallel(n) if n > 1) {
-        return (apply(), side());
+        return (apply(), Some(side()));
     }
     let (mut side, mut out) = (Some(side), None);
     let desc = std::thread::scope(|s| {
@@ -220,7 +245,7 @@ fn parse_then<R: Send>(
         Some(out) => out,
         None => side.take().expect("side ran on no thread")(),
     };
-    (desc, out)
+    (desc, Some(out))
 }
 
 /// The matrix stack entry: the matrix and, once a primitive needed it, its index in the scene's
@@ -234,6 +259,8 @@ struct StackEntry {
 struct Parser {
     path: std::path::PathBuf,
     limits: Limits,
+    /// Whether meshes and textures are digested as they load ([`InputFile`]).
+    digests: bool,
     errors: Vec<SceneError>,
     size: Option<(u32, u32)>,
     /// A `size` line was seen, good or bad (a bad one is reported on its line, not as missing).
@@ -294,10 +321,11 @@ enum Family {
 }
 
 impl Parser {
-    fn new(path: &Path, limits: Limits) -> Self {
+    fn new(path: &Path, limits: Limits, digests: bool) -> Self {
         Parser {
             path: path.to_path_buf(),
             limits,
+            digests,
             errors: Vec::new(),
             size: None,
             size_seen: false,
@@ -857,6 +885,11 @@ impl Parser {
     }
 
     /// A path in the scene relative to the scene file's folder.
+    /// The record of a loaded file, digested when the parse takes digests.
+    fn input(&self, name: &str, bytes: &[u8]) -> InputFile {
+        if self.digests { InputFile::new(name, bytes) } else { InputFile::undigested(name, bytes.len()) }
+    }
+
     fn resolve(&self, name: &str) -> PathBuf {
         self.path.parent().unwrap_or(Path::new("")).join(name)
     }
@@ -876,7 +909,7 @@ impl Parser {
                     reason: e.to_string(),
                 })
                 .and_then(|bytes| {
-                    self.inputs.push(InputFile::new(texture, &bytes));
+                    self.inputs.push(self.input(texture, &bytes));
                     let room = self.limits.max_memory.saturating_sub(self.loaded_bytes + bytes.len() as u64);
                     Texture::decode(&bytes, &texture_path, room)
                 })
@@ -898,7 +931,7 @@ impl Parser {
                         reason: e.to_string(),
                     })
                     .and_then(|bytes| {
-                        self.inputs.push(InputFile::new(mesh, &bytes));
+                        self.inputs.push(self.input(mesh, &bytes));
                         let budget =
                             self.limits.max_memory.saturating_sub(self.loaded_bytes + bytes.len() as u64);
                         Mesh::parse_within(
