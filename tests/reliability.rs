@@ -913,25 +913,9 @@ fn threads_are_clamped_and_a_failed_spawn_is_an_error() {
     std::fs::write(dir.path().join("big.test"), big).unwrap();
     for scene in ["s.test", "big.test"] {
         let mut command = Command::new(RT);
-        command
-            .args(["-q", "-o", "/dev/null.png", "--threads", "2", scene])
-            .current_dir(dir.path())
-            .stdin(Stdio::null());
-        use std::os::unix::process::CommandExt;
-        // SAFETY: only setrlimit, setgid and setuid run between fork and exec.
-        unsafe {
-            command.pre_exec(|| {
-                let limit = libc::rlimit { rlim_cur: 1, rlim_max: 1 };
-                if libc::setrlimit(libc::RLIMIT_NPROC, &limit) != 0
-                    || libc::setgid(65534) != 0
-                    || libc::setuid(65534) != 0
-                {
-                    return Err(std::io::Error::last_os_error());
-                }
-                Ok(())
-            });
-        }
-        let o = command.output().unwrap();
+        command.args(["-q", "-o", "/dev/null.png", "--threads", "2", scene]).current_dir(dir.path());
+        limited::limit_processes(&mut command, 1);
+        let o = limited::output_within(command, 60);
         assert_eq!(o.status.code(), Some(1), "{scene}: {}", stderr(&o));
         assert!(stderr(&o).contains("rt: cannot start 2 render threads"), "{scene}: {}", stderr(&o));
     }
@@ -941,20 +925,7 @@ fn threads_are_clamped_and_a_failed_spawn_is_an_error() {
     for processes in [1, 2] {
         let mut command = Command::new(RT);
         command.args(["bench", "--threads", "2", "--repeats", "1", "s.test"]).current_dir(dir.path());
-        use std::os::unix::process::CommandExt;
-        // SAFETY: only setrlimit, setgid and setuid run between fork and exec.
-        unsafe {
-            command.pre_exec(move || {
-                let limit = libc::rlimit { rlim_cur: processes, rlim_max: processes };
-                if libc::setrlimit(libc::RLIMIT_NPROC, &limit) != 0
-                    || libc::setgid(65534) != 0
-                    || libc::setuid(65534) != 0
-                {
-                    return Err(std::io::Error::last_os_error());
-                }
-                Ok(())
-            });
-        }
+        limited::limit_processes(&mut command, processes);
         let o = limited::output_within(command, 60);
         assert_eq!(o.status.code(), Some(1), "limit {processes}: {}", stderr(&o));
         assert!(

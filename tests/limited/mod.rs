@@ -30,6 +30,26 @@ pub fn limit_address_space(command: &mut Command, bytes: u64) -> &mut Command {
     }
 }
 
+/// Runs the command as the user `nobody` (uid and gid 65534) allowed `processes` processes and
+/// threads in all, so that rt's threads past the first few cannot be started. Needs root.
+pub fn limit_processes(command: &mut Command, processes: u64) -> &mut Command {
+    use std::os::unix::process::CommandExt;
+    // SAFETY: only setrlimit, setgid and setuid run between fork and exec; they are
+    // async-signal-safe and touch no memory of the parent.
+    unsafe {
+        command.pre_exec(move || {
+            let limit = libc::rlimit { rlim_cur: processes, rlim_max: processes };
+            if libc::setrlimit(libc::RLIMIT_NPROC, &limit) != 0
+                || libc::setgid(65534) != 0
+                || libc::setuid(65534) != 0
+            {
+                return Err(std::io::Error::last_os_error());
+            }
+            Ok(())
+        })
+    }
+}
+
 /// Runs `rt args` in `dir` under the memory limit, killed after `seconds`; panics on a timeout
 /// or a crash, else returns what it printed.
 pub fn rt_limited(dir: &Path, args: &[&str], seconds: u64) -> Output {
