@@ -18,7 +18,7 @@
 //! - [`image_io`]: colours → files (PNG, PPM, EXR, PFM; partial images and their metadata).
 //! - [`render`]: the whole render (parse → compile → tiles → shade → image) and its summary.
 //! - Tools over renders: [`merge`] (partial images back into one), [`compare`] (`rt diff`'s
-//!   measures and gates), [`bench`] (the measurement harness: rays, engines, agreement, report,
+//!   measures and gates), [`bench`](mod@bench) (the measurement harness: rays, engines, agreement, report,
 //!   the Embree adapter) and `embree` (the safe wrapper over Embree 3, behind the `embree`
 //!   feature).
 

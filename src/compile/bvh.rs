@@ -192,11 +192,11 @@ pub struct Flattened {
 /// empty when leaves need not be split by object. Pre-splitting is not used: every primitive is
 /// in exactly one leaf. The build runs on `threads` threads (0: one per core).
 ///
-/// A scene of many primitives is built in parts ([`part_count`]): binned-SAH splits of the
-/// primitives' centroids cut it into groups ([`partition`]; their sizes follow the splits:
+/// A scene of many primitives is built in parts (`part_count`): binned-SAH splits of the
+/// primitives' centroids cut it into groups (`partition`; their sizes follow the splits:
 /// scene7's four hold 16.6k to 34.7k triangles), obvhs builds each group single-handed, the
-/// largest left next on whichever worker is free ([`largest_first`]), each is flattened on its thread,
-/// and [`join`] puts the parts under the tree of the splits. obvhs's PLOC is mostly serial
+/// largest left next on whichever worker is free (`largest_first`), each is flattened on its thread,
+/// and `join` puts the parts under the tree of the splits. obvhs's PLOC is mostly serial
 /// (its merge pass is), so this is what makes the build scale with the threads; its top levels
 /// are SAH splits instead of PLOC's clusters (docs/performance.md compares the trees). The
 /// parts depend on the primitive count only, never on `threads`: the same tree on any number
@@ -293,7 +293,7 @@ fn part_count(count: usize) -> usize {
     (1 << k.ilog2()).min(MAX_PARTS)
 }
 
-/// Fewest primitives per part of a partitioned build (see [`part_count`]).
+/// Fewest primitives per part of a partitioned build (see `part_count`).
 pub const PART_SIZE: usize = 1 << 14;
 /// Most parts of a partitioned build.
 pub const MAX_PARTS: usize = 8;
@@ -814,7 +814,7 @@ pub fn depth(nodes: &[Node]) -> usize {
 }
 
 /// [`depth`] on the rayon pool it is called in: the top levels one at a time until
-/// [`WIDEN_SUBTREES`] subtrees are left, then those in parallel (a walk of a million-triangle
+/// `WIDEN_SUBTREES` subtrees are left, then those in parallel (a walk of a million-triangle
 /// tree took 5–6 ms on one thread).
 pub fn depth_on_pool(nodes: &[Node]) -> usize {
     use rayon::prelude::*;
@@ -924,7 +924,7 @@ pub fn widen(nodes: &[Node]) -> (Vec<WideNode>, usize) {
 }
 
 /// [`widen`] on `threads` threads (0: one per core): the top wide nodes one at a time until
-/// [`WIDEN_SUBTREES`] subtrees are left, then those on the threads, each laid out as `widen`
+/// `WIDEN_SUBTREES` subtrees are left, then those on the threads, each laid out as `widen`
 /// lays out a tree and appended in order. The same lanes as `widen`'s; the nodes below the top
 /// come in another order.
 pub fn widen_on(nodes: &[Node], threads: usize) -> (Vec<WideNode>, usize) {

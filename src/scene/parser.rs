@@ -63,8 +63,8 @@ impl Default for Limits {
 
 impl Limits {
     /// The default limits, tightened so that no count can ask for more than `bytes` of memory:
-    /// pixels at [`BYTES_PER_PIXEL`], primitives and vertices at the bytes each takes from the
-    /// file to the compiled scene ([`BYTES_PER_PRIMITIVE`], [`BYTES_PER_VERTEX`]).
+    /// pixels at `BYTES_PER_PIXEL`, primitives and vertices at the bytes each takes from the
+    /// file to the compiled scene ([`BYTES_PER_PRIMITIVE`], `BYTES_PER_VERTEX`).
     pub fn for_memory(bytes: u64) -> Limits {
         let d = Limits::default();
         Limits {

@@ -175,7 +175,7 @@ fn columns(n: u32) -> u32 {
 }
 
 /// The sample of pattern `pattern` in cell `c` (row `c / m`, column `c mod m` of the coarse grid
-/// before its permutations, `m` = [`columns`]). The `n` cells hold the same `n` points as
+/// before its permutations, `m` = `columns`). The `n` cells hold the same `n` points as
 /// [`cmj`] over `0..n`, in another order.
 #[inline]
 pub fn cmj_cell(c: u32, n: u32, pattern: u32) -> [f32; 2] {

@@ -2,7 +2,7 @@
 //!
 //! - [`scalar`]: one ray at a time through the binary BVH, the oracle every faster path is tested
 //!   against, plus brute force over all primitives, the oracle of the oracle.
-//! - [`reference`]: the scalar path in `f64` on `f64` geometry, the reference that the error of
+//! - [`reference`](mod@reference): the scalar path in `f64` on `f64` geometry, the reference that the error of
 //!   `f32` itself is measured against (only for scenes compiled with it).
 //! - [`triangle`] and [`sphere`]: the leaf kernels, scalar and 8-wide, with the same arithmetic
 //!   (watertight and Möller–Trumbore triangles; spheres and ellipsoids as unit-sphere maps).

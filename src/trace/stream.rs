@@ -24,7 +24,7 @@ pub enum Engine {
     Scalar,
     /// Eight-ray packets.
     Packet,
-    /// One ray at a time in `f64` on `f64` geometry ([`reference`]): the measure of the `f32`
+    /// One ray at a time in `f64` on `f64` geometry ([`reference`](mod@reference)): the measure of the `f32`
     /// engines' own error, 1.3–2.7× the time of [`Engine::Scalar`] (docs/accuracy.md). Needs a
     /// scene compiled with [`Settings::reference`](crate::compile::Settings::reference).
     Reference,
