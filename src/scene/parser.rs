@@ -142,8 +142,7 @@ pub fn parse_bytes_digesting(
             parse_then(&text, path, limits, chunks, true, Some(|| InputFile::new(&name, bytes)));
         (desc, input.expect("the digest was taken"))
     } else {
-        let no_side: Option<fn()> = None;
-        (parse_then(&text, path, limits, chunks, false, no_side).0, InputFile::undigested(&name, bytes.len()))
+        (parse_alone(&text, path, limits, chunks, false), InputFile::undigested(&name, bytes.len()))
     };
     let mut desc = desc?;
     desc.inputs.insert(0, input);
@@ -189,8 +188,18 @@ pub fn parse_chunked(
     limits: &Limits,
     chunks: Chunks,
 ) -> std::result::Result<SceneDesc, SceneErrors> {
-    let no_side: Option<fn()> = None;
-    parse_then(text, path, limits, chunks, true, no_side).0
+    parse_alone(text, path, limits, chunks, true)
+}
+
+/// [`parse_then`] with nothing beside the serial half.
+fn parse_alone(
+    text: &str,
+    path: &Path,
+    limits: &Limits,
+    chunks: Chunks,
+    digests: bool,
+) -> std::result::Result<SceneDesc, SceneErrors> {
+    parse_then(text, path, limits, chunks, digests, None::<fn()>).0
 }
 
 /// [`parse_chunked`] (meshes and textures digested when `digests` is set), running `side`, if
@@ -884,12 +893,12 @@ impl Parser {
         })
     }
 
-    /// A path in the scene relative to the scene file's folder.
     /// The record of a loaded file, digested when the parse takes digests.
     fn input(&self, name: &str, bytes: &[u8]) -> InputFile {
         if self.digests { InputFile::new(name, bytes) } else { InputFile::undigested(name, bytes.len()) }
     }
 
+    /// A path in the scene relative to the scene file's folder.
     fn resolve(&self, name: &str) -> PathBuf {
         self.path.parent().unwrap_or(Path::new("")).join(name)
     }
