@@ -145,8 +145,7 @@ fn run_desc(
             continue;
         }
         let dump = dump.as_mut().map(|d| d as &mut dyn std::io::Write);
-        let thread_counts: &[usize] = if options.scaling && threads > 1 { &[threads, 1] } else { &[threads] };
-        lines.extend(measure(&engines, set, &scene, thread_counts, options.repeats, dump)?);
+        lines.extend(measure(&engines, set, &scene, threads, options.scaling, options.repeats, dump)?);
     }
     Ok(Report {
         scene: label.to_string(),
@@ -197,21 +196,23 @@ fn create_dump(options: &BenchOptions) -> Result<Option<std::io::BufWriter<std::
     Ok(Some(std::io::BufWriter::new(file)))
 }
 
-/// One report line per engine on one ray set: agreement with the reference first (on the first
-/// of `thread_counts`), then the timed repeats on each thread count, then the Embree summary
-/// lines and rt's ratios against them.
+/// One report line per engine on one ray set: agreement with the reference first (on `threads`),
+/// then the timed repeats (on `threads`, and with `scaling` on one thread too), then the Embree
+/// summary lines and rt's ratios against them.
 fn measure(
     engines: &Engines<'_>,
     set: &RaySet,
     scene: &CompiledScene,
-    thread_counts: &[usize],
+    threads: usize,
+    scaling: bool,
     repeats: usize,
     dump: Option<&mut dyn std::io::Write>,
 ) -> Result<Vec<Measurement>, BenchError> {
     let rays = set.len();
-    let threads = thread_counts[0];
     let agreement =
         agreement::against_reference(engines, set, scene, threads, dump).map_err(BenchError::Spawn)?;
+    // The times of each engine by thread count: `threads`, then one when scaling.
+    let thread_counts: &[usize] = if scaling && threads > 1 { &[threads, 1] } else { &[threads] };
     let times = time_engines(engines, set, thread_counts, repeats).map_err(BenchError::Spawn)?;
     let mut measured: Vec<Measurement> = engines
         .iter()
