@@ -28,9 +28,11 @@ pub const TRIM_BYTES: usize = 64 << 20;
 /// start-up, before any thread is started.
 ///
 /// Every page the system maps anew costs about 1 µs when first touched (measured on the 2-core
-/// KVM guests rt is developed on: 1.0–1.6 µs per 4 KiB page, 7–8 µs with transparent huge
-/// pages), so a run should reuse the pages one stage frees for the next stage's arrays rather
-/// than return them and fault in new ones. docs/performance.md, "Setup without new pages", has the figures.
+/// KVM guests rt is developed on: 1.0–1.6 µs per 4 KiB page), so a run should reuse the pages
+/// one stage frees for the next stage's arrays rather than return them and fault in new ones.
+/// docs/performance.md, "Setup without new pages", has the figures. (Transparent huge pages are
+/// not asked for: on these guests a run after a pause got them 25–45% slower, "Huge pages for
+/// the large blocks".)
 ///
 /// - One malloc arena for every thread. The compile's stages allocate on the rayon workers; with
 ///   an arena per thread (glibc's default allows 8 per core), a block freed in one arena serves
