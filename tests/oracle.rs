@@ -234,6 +234,16 @@ fn packet_groups_equal_scalar() {
         for len in [1, 7, 9, 63, 65, 255, 257] {
             check_groups(&scene, &random[..len], name);
         }
+        // One good lane per packet, in turn at each position (the others NaN): every leaf is
+        // then tested one ray at a time (`traverse::LEAF_LANES_ALONE`).
+        let lone: Vec<Ray> = random[..600]
+            .iter()
+            .enumerate()
+            .flat_map(|(i, r)| {
+                (0..8).map(move |l| if l == i % 8 { *r } else { Ray { dir: glam::Vec3::NAN, ..*r } })
+            })
+            .collect();
+        check_groups(&scene, &lone, name);
         // Groups whose rays share one origin (the traversal subtracts it once per node), with
         // incoherent and axis-parallel directions and NaN lanes that must not break the sharing.
         let origin = random[1].origin;

@@ -15,7 +15,7 @@
 use super::instance;
 use super::packet::{Hit8, Ray8};
 use super::sphere::{self, Sph};
-use super::triangle::{self, Leaf};
+use super::triangle::{self, Leaf, Ray1x8};
 use super::wide;
 use crate::compile::bvh::WIDTH;
 use crate::compile::soa::BLOCK;
@@ -310,6 +310,14 @@ pub const PREFETCH_FROM_BYTES: usize = 16 << 20;
 /// occlusion rays ran 0.6% more instructions with it and do not switch.
 pub const HYBRID_LANES: u32 = 2;
 
+/// Entering lanes at or below which a packet tests a triangle leaf one ray at a time, each ray
+/// against up to eight triangles in one test ([`wide::intersect_triangles`]), instead of
+/// triangle by triangle for all eight lanes. Callgrind, reflection rays in groups: copies-beast
+/// 249.4 → 230.4 M instructions (−7.6%), scene7 122.1 → 114.2 M (−6.5%), bumpy-1m 305.2 → 296.2
+/// M (−3.0%); shadow rays 0.9–2.8% fewer. At 2 lanes copies-beast ran the same and the others
+/// more (docs/performance.md).
+pub const LEAF_LANES_ALONE: u32 = 1;
+
 /// Whether the one packet of `entered` has at most [`HYBRID_LANES`] lanes in `lanes_of`.
 #[inline(always)]
 fn few(lanes_of: &[u32; MAX_GROUP], entered: u64) -> bool {
@@ -450,6 +458,18 @@ fn intersect_group_body(scene: &CompiledScene, rays: &[Ray8], hits: &mut [Hit8])
                     let p = m.trailing_zeros() as usize;
                     m &= m - 1;
                     let lanes = lanes_of[p];
+                    if lanes.count_ones() <= LEAF_LANES_ALONE {
+                        let mut m = lanes;
+                        while m != 0 {
+                            let l = m.trailing_zeros() as usize;
+                            m &= m - 1;
+                            let ray = Ray1x8::from_lane(scene.triangles.mode, &rays[p], l);
+                            let mut hit = hits[p].lane(l);
+                            wide::intersect_triangles(scene, tri0, count, &ray, &mut hit);
+                            hits[p].set_lane(l, hit);
+                        }
+                        continue;
+                    }
                     triangle::intersect8(
                         &leaf,
                         &rays[p],
@@ -615,6 +635,17 @@ impl<'a> LeafPrims<'a> {
 fn occlude_leaf(scene: &CompiledScene, prims: &LeafPrims, ray: &Ray8, lanes: u32) -> u32 {
     let mut blocked = 0;
     match prims {
+        LeafPrims::Triangles(leaf) if lanes.count_ones() <= LEAF_LANES_ALONE => {
+            let mut m = lanes;
+            while m != 0 {
+                let l = m.trailing_zeros() as usize;
+                m &= m - 1;
+                let one = Ray1x8::from_lane(scene.triangles.mode, ray, l);
+                if wide::occluded_triangles(scene, leaf.first as u32, leaf.len() as u32, &one) {
+                    blocked |= 1 << l;
+                }
+            }
+        }
         LeafPrims::Triangles(leaf) => {
             // Lanes already blocked are not tested again.
             triangle::intersect8(

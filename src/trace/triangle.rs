@@ -510,6 +510,29 @@ impl Ray1x8 {
         };
         Ray1x8 { mode, k, o, s, t_min: F8::splat(t_min), t_max: F8::splat(t_max) }
     }
+
+    /// Lane `lane` of a packet (an active one), with the lane's shear taken from the packet's:
+    /// [`Shear8`] computes each lane's axes and constants by the expressions of [`Shear::new`],
+    /// so the result equals [`Ray1x8::new`] of the lane's ray without its division.
+    #[inline(always)]
+    pub fn from_lane(mode: Intersection, ray: &Ray8, lane: usize) -> Ray1x8 {
+        let at = |v: F8| F8::splat(v.as_array()[lane]);
+        let o = [ray.origin.x, ray.origin.y, ray.origin.z];
+        let (k, o, s) = match mode {
+            Intersection::MollerTrumbore => ([0, 1, 2], o.map(at), [ray.dir.x, ray.dir.y, ray.dir.z].map(at)),
+            Intersection::Watertight => {
+                let sh = &ray.shear;
+                let kz = match (sh.zx >> lane & 1, sh.zy >> lane & 1) {
+                    (1, _) => 0,
+                    (_, 1) => 1,
+                    _ => 2,
+                };
+                let (kx, ky) = ((kz + 1) % 3, (kz + 2) % 3);
+                ([kx, ky, kz], [o[kx], o[ky], o[kz]].map(at), sh.s.map(at))
+            }
+        };
+        Ray1x8 { mode, k, o, s, t_min: at(ray.t_min), t_max: at(ray.t_max) }
+    }
 }
 
 /// The blocks that triangles `range` lie in: for each, the index of its lane 0, the block, and

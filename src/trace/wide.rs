@@ -165,21 +165,7 @@ pub(crate) fn intersect_from(scene: &CompiledScene, start: u32, ray: &Ray, mut h
     let wray = WideRay::new(ray);
     traverse(&scene.wide, scene.wide_depth, start, &wray, &mut t_max, |kind, t_max| {
         match kind {
-            NodeKind::Triangles { first, count } => {
-                let leaf = first as usize..(first + count) as usize;
-                for (base, block, lanes) in leaf_blocks(&scene.triangles, leaf) {
-                    let (mut lanes, t, u, v) = intersect_block8(block, lanes, &r8);
-                    let (t, u, v) = (t.to_array(), u.to_array(), v.to_array());
-                    while lanes != 0 {
-                        let lane = lanes.trailing_zeros() as usize;
-                        lanes &= lanes - 1;
-                        let prim = (base + lane) as u32;
-                        if hit.beaten_by(t[lane], prim, scene) {
-                            hit = Hit { t: t[lane], prim, u: u[lane], v: v[lane] };
-                        }
-                    }
-                }
-            }
+            NodeKind::Triangles { first, count } => intersect_triangles(scene, first, count, &r8, &mut hit),
             NodeKind::Spheres { first, count } => {
                 let (o, d) = (ray.origin.to_array(), ray.dir.to_array());
                 for i in first..first + count {
@@ -200,6 +186,38 @@ pub(crate) fn intersect_from(scene: &CompiledScene, start: u32, ray: &Ray, mut h
     hit
 }
 
+/// The closest of `hit` and the hits of `ray` on triangles `first..first + count` (a leaf),
+/// tested up to eight at a time.
+#[inline(always)]
+pub(crate) fn intersect_triangles(
+    scene: &CompiledScene,
+    first: u32,
+    count: u32,
+    ray: &Ray1x8,
+    hit: &mut Hit,
+) {
+    let leaf = first as usize..(first + count) as usize;
+    for (base, block, lanes) in leaf_blocks(&scene.triangles, leaf) {
+        let (mut lanes, t, u, v) = intersect_block8(block, lanes, ray);
+        let (t, u, v) = (t.to_array(), u.to_array(), v.to_array());
+        while lanes != 0 {
+            let lane = lanes.trailing_zeros() as usize;
+            lanes &= lanes - 1;
+            let prim = (base + lane) as u32;
+            if hit.beaten_by(t[lane], prim, scene) {
+                *hit = Hit { t: t[lane], prim, u: u[lane], v: v[lane] };
+            }
+        }
+    }
+}
+
+/// Whether `ray` hits any of triangles `first..first + count` (a leaf) within its interval.
+#[inline(always)]
+pub(crate) fn occluded_triangles(scene: &CompiledScene, first: u32, count: u32, ray: &Ray1x8) -> bool {
+    let leaf = first as usize..(first + count) as usize;
+    leaf_blocks(&scene.triangles, leaf).any(|(_, block, lanes)| intersect_block8(block, lanes, ray).0 != 0)
+}
+
 /// Whether anything lies on the ray within `(t_min, t_max)`, through the 4-wide BVH.
 pub fn occluded1(scene: &CompiledScene, ray: &Ray) -> bool {
     if !ray.is_valid() {
@@ -212,11 +230,7 @@ pub fn occluded1(scene: &CompiledScene, ray: &Ray) -> bool {
     let wray = WideRay::new(ray);
     traverse(&scene.wide, scene.wide_depth, 0, &wray, &mut t_max, |kind, _| {
         blocked = match kind {
-            NodeKind::Triangles { first, count } => {
-                let leaf = first as usize..(first + count) as usize;
-                leaf_blocks(&scene.triangles, leaf)
-                    .any(|(_, block, lanes)| intersect_block8(block, lanes, &r8).0 != 0)
-            }
+            NodeKind::Triangles { first, count } => occluded_triangles(scene, first, count, &r8),
             NodeKind::Spheres { first, count } => (first..first + count).any(|i| {
                 let s = Sph::load(&scene.spheres, i as usize);
                 sphere::intersect1(&s, ray.origin.to_array(), ray.dir.to_array(), ray.t_min, ray.t_max)
