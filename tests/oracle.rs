@@ -176,6 +176,48 @@ fn single_ray_wide_bvh_equals_scalar() {
     }
 }
 
+/// Rays walked in turn (`wide::intersect_interleaved`, every count up to `INTERLEAVE`), and the
+/// unpacked stream that uses it on a scene big enough to prefetch, against the scalar path.
+#[test]
+fn interleaved_single_rays_equal_scalar() {
+    use rt::trace::stream::{Engine, Packing, Tracer};
+    use rt::trace::wide::{self, INTERLEAVE};
+    for name in SCENES {
+        let scene = compile_text(&scene_text(name));
+        let rays: Vec<Ray> = random_rays(&scene, 1500, 41).into_iter().filter(Ray::is_valid).collect();
+        let mut stack = vec![(0, 0, 0.0); wide::interleaved_stack(&scene)];
+        let (mut hits, mut blocked) = ([rt::trace::Hit::miss(0.0); INTERLEAVE], [false; INTERLEAVE]);
+        let mut at = 0;
+        for n in (0..=INTERLEAVE).cycle().take(rays.len() / 4) {
+            let chunk = &rays[at..(at + n).min(rays.len())];
+            at += chunk.len();
+            wide::intersect_interleaved(&scene, chunk, &mut hits[..chunk.len()], &mut stack);
+            wide::occluded_interleaved(&scene, chunk, &mut blocked[..chunk.len()], &mut stack);
+            for ((ray, hit), b) in chunk.iter().zip(&hits).zip(blocked) {
+                assert_eq!(*hit, scalar::intersect(&scene, ray), "{name}: {n} walks, {ray:?}");
+                assert_eq!(b, scalar::occluded(&scene, ray), "{name}: {n} walks, occluded {ray:?}");
+            }
+        }
+    }
+    let scene = compile_text(&rt::bench::rays::generated_mesh(300_000));
+    assert!(traverse::prefetches(&scene));
+    let mut rays = random_rays(&scene, 2000, 43);
+    rays[5].dir = Vec3::NAN;
+    rays[6].t_max = -1.0;
+    let (mut hits, mut blocked) = (Vec::new(), Vec::new());
+    let mut tracer = Tracer::new(&scene, Engine::Packet);
+    tracer.intersect(&rays, Packing::Unpacked, &mut hits);
+    tracer.occluded(&rays, Packing::Unpacked, &mut blocked);
+    for (i, ray) in rays.iter().enumerate() {
+        if ray.is_valid() {
+            assert_eq!(hits[i], scalar::intersect(&scene, ray), "generated mesh: ray {i}");
+        } else {
+            assert!(!hits[i].is_hit(), "generated mesh: invalid ray {i} hit");
+        }
+        assert_eq!(blocked[i], scalar::occluded(&scene, ray), "generated mesh: occluded ray {i}");
+    }
+}
+
 /// The instruction sets of the packet kernels that this CPU runs: the portable path and, where
 /// the CPU has it, AVX-512.
 fn isas() -> Vec<Isa> {

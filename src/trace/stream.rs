@@ -39,7 +39,8 @@ pub enum Packing {
     Sorted,
     /// Packets of eight consecutive rays, each traversed alone.
     Plain,
-    /// No packets: each ray alone through the 4-wide BVH.
+    /// No packets: each ray alone through the 4-wide BVH; on scenes whose trace data the group
+    /// traversals prefetch, eight rays walked in turn ([`wide::intersect_interleaved`]).
     Unpacked,
 }
 
@@ -49,6 +50,24 @@ pub enum Packing {
 /// and the rest within the noise (docs/performance.md, "Groups of 64 packets"); the masks of
 /// [`super::traverse`] hold at most 64 ([`super::traverse::MAX_GROUP`]).
 pub const GROUP: usize = 64;
+
+/// A placeholder for unused slots of [`valid_rays`]' output.
+const NO_RAY: Ray = Ray { origin: glam::Vec3::ZERO, dir: glam::Vec3::X, t_min: 0.0, t_max: 1.0 };
+
+/// The valid rays of `chunk` (at most [`wide::INTERLEAVE`]) into `valid`, with their places in
+/// `chunk` in `place`; returns how many.
+fn valid_rays(
+    chunk: &[Ray],
+    valid: &mut [Ray; wide::INTERLEAVE],
+    place: &mut [usize; wide::INTERLEAVE],
+) -> usize {
+    let mut n = 0;
+    for (i, ray) in chunk.iter().enumerate().filter(|(_, r)| r.is_valid()) {
+        (valid[n], place[n]) = (*ray, i);
+        n += 1;
+    }
+    n
+}
 
 /// Per-thread buffers reused across streams.
 #[derive(Default)]
@@ -102,9 +121,25 @@ impl<'a> Tracer<'a> {
         hits.resize(rays.len(), Hit::miss(0.0));
         let scene = self.scene;
         match packing {
-            Packing::Unpacked => {
+            Packing::Unpacked if !traverse::prefetches(scene) => {
                 for (ray, out) in rays.iter().zip(hits.iter_mut()) {
                     *out = wide::intersect1(scene, ray);
+                }
+            }
+            Packing::Unpacked => {
+                // Scenes too big for the caches: rays walked in turn, each step prefetching.
+                let mut stack = vec![(0, 0, 0.0); wide::interleaved_stack(scene)];
+                let mut valid = [NO_RAY; wide::INTERLEAVE];
+                let (mut found, mut place) = ([Hit::miss(0.0); wide::INTERLEAVE], [0; wide::INTERLEAVE]);
+                for (chunk, out) in rays.chunks(wide::INTERLEAVE).zip(hits.chunks_mut(wide::INTERLEAVE)) {
+                    let n = valid_rays(chunk, &mut valid, &mut place);
+                    for (out, ray) in out.iter_mut().zip(chunk) {
+                        *out = Hit::miss(ray.t_max);
+                    }
+                    wide::intersect_interleaved(scene, &valid[..n], &mut found[..n], &mut stack);
+                    for (hit, &i) in found[..n].iter().zip(&place) {
+                        out[i] = *hit;
+                    }
                 }
             }
             Packing::Group => {
@@ -150,9 +185,22 @@ impl<'a> Tracer<'a> {
         blocked.resize(rays.len(), false);
         let scene = self.scene;
         match packing {
-            Packing::Unpacked => {
+            Packing::Unpacked if !traverse::prefetches(scene) => {
                 for (ray, out) in rays.iter().zip(blocked.iter_mut()) {
                     *out = wide::occluded1(scene, ray);
+                }
+            }
+            Packing::Unpacked => {
+                let mut stack = vec![(0, 0, 0.0); wide::interleaved_stack(scene)];
+                let mut valid = [NO_RAY; wide::INTERLEAVE];
+                let (mut found, mut place) = ([false; wide::INTERLEAVE], [0; wide::INTERLEAVE]);
+                for (chunk, out) in rays.chunks(wide::INTERLEAVE).zip(blocked.chunks_mut(wide::INTERLEAVE)) {
+                    let n = valid_rays(chunk, &mut valid, &mut place);
+                    out.fill(false);
+                    wide::occluded_interleaved(scene, &valid[..n], &mut found[..n], &mut stack);
+                    for (&b, &i) in found[..n].iter().zip(&place) {
+                        out[i] = b;
+                    }
                 }
             }
             Packing::Group => {

@@ -268,31 +268,37 @@ fn push_children(
     for &c in &order[..n] {
         stack[*sp] = (mask, index, c);
         *sp += 1;
-        if !prefetch {
-            continue;
+        if prefetch {
+            prefetch_child(scene, node.kind(c as usize));
         }
-        match node.kind(c as usize) {
-            NodeKind::Inner { left, .. } => {
-                let child = &wide[left as usize];
-                simd::prefetch(&child.min);
-                simd::prefetch(&child.child);
-            }
-            NodeKind::Triangles { first, .. } => {
-                if let Some(block) = scene.triangles.blocks().get(first as usize / BLOCK) {
-                    for row in block.rows.iter().step_by(2) {
-                        simd::prefetch(row);
-                    }
+    }
+}
+
+/// Prefetches what a child holds: an inner child's node (two cache lines), a triangle leaf's
+/// first block (five).
+#[inline(always)]
+pub(crate) fn prefetch_child(scene: &CompiledScene, kind: NodeKind) {
+    match kind {
+        NodeKind::Inner { left, .. } => {
+            let child = &scene.wide[left as usize];
+            simd::prefetch(&child.min);
+            simd::prefetch(&child.child);
+        }
+        NodeKind::Triangles { first, .. } => {
+            if let Some(block) = scene.triangles.blocks().get(first as usize / BLOCK) {
+                for row in block.rows.iter().step_by(2) {
+                    simd::prefetch(row);
                 }
             }
-            _ => {}
         }
+        _ => {}
     }
 }
 
 /// Whether [`push_children`] prefetches: when the nodes and triangles the traversal reads
 /// ([`CompiledScene::trace_bytes`]) are at least [`PREFETCH_FROM_BYTES`].
 #[inline(always)]
-fn prefetches(scene: &CompiledScene) -> bool {
+pub fn prefetches(scene: &CompiledScene) -> bool {
     scene.trace_bytes() >= PREFETCH_FROM_BYTES
 }
 

@@ -63,6 +63,81 @@ impl WideRay {
     }
 }
 
+/// Stack entries one ray's walk of a tree of depth `depth` needs: each level pushes at most
+/// three entries more than it pops, and the root one.
+#[inline(always)]
+fn walk_depth(depth: usize) -> usize {
+    (WIDTH - 1) * depth + 1
+}
+
+/// One ray's place in a walk of a wide tree, nearest child first: what it visits next
+/// (`pending`), and the children entered but not yet visited, farthest at the bottom, with their
+/// entry distances (culled when popped beyond a closer hit).
+pub(crate) struct Walk<'s> {
+    pub(crate) pending: Option<NodeKind>,
+    stack: &'s mut [(u32, u32, f32)],
+    sp: usize,
+}
+
+impl<'s> Walk<'s> {
+    /// A walk from wide node `start`, on a stack of at least [`walk_depth`] entries.
+    #[inline(always)]
+    pub(crate) fn new(start: u32, stack: &'s mut [(u32, u32, f32)]) -> Walk<'s> {
+        Walk { pending: Some(NodeKind::Inner { left: start, axis: 0 }), stack, sp: 0 }
+    }
+
+    /// Tests the children of `node` (the pending inner node): the nearest entered is visited
+    /// next, the others are stacked; none entered, the walk goes on from the stack.
+    #[inline(always)]
+    pub(crate) fn open(&mut self, node: &WideNode, wray: &WideRay, t_max: f32) {
+        let (near, mut hits) = wray.slab(node, t_max);
+        if hits == 0 {
+            return self.pop(t_max);
+        }
+        let near = near.to_array();
+        let lane = hits.trailing_zeros() as usize;
+        hits &= hits - 1;
+        if hits == 0 {
+            self.pending = Some(node.kind(lane));
+            return;
+        }
+        let mut order = [(0.0f32, 0u8); WIDTH];
+        order[0] = (near[lane], lane as u8);
+        let mut n = 1;
+        while hits != 0 {
+            let lane = hits.trailing_zeros() as usize;
+            hits &= hits - 1;
+            let mut i = n;
+            while i > 0 && order[i - 1].0 > near[lane] {
+                order[i] = order[i - 1];
+                i -= 1;
+            }
+            order[i] = (near[lane], lane as u8);
+            n += 1;
+        }
+        for &(near, lane) in order[1..n].iter().rev() {
+            let lane = lane as usize;
+            self.stack[self.sp] = (node.child[lane], node.meta[lane], near);
+            self.sp += 1;
+        }
+        self.pending = Some(node.kind(order[0].1 as usize));
+    }
+
+    /// Goes on from the stack: the nearest stacked child not beyond `t_max`, or the end.
+    #[inline(always)]
+    pub(crate) fn pop(&mut self, t_max: f32) {
+        self.pending = None;
+        while self.sp > 0 {
+            self.sp -= 1;
+            let (child, meta, near) = self.stack[self.sp];
+            if near <= t_max * BOX_FAR_SCALE {
+                self.pending = Some(WideNode::kind_of(child, meta));
+                return;
+            }
+        }
+    }
+}
+
 /// Visits the leaves of `wide` (a tree of depth `depth`) below node `start` nearest first;
 /// `leaf` returns false to stop.
 #[inline(always)]
@@ -74,72 +149,17 @@ pub(crate) fn traverse(
     t_max: &mut f32,
     mut leaf_fn: impl FnMut(NodeKind, &mut f32) -> bool,
 ) {
-    // Each level pushes at most three entries more than it pops, and the root one.
-    with_stack((WIDTH - 1) * depth + 1, |stack: &mut [(u32, u32, f32)]| {
-        let mut sp = 0;
-        let mut current = start;
+    with_stack(walk_depth(depth), |stack: &mut [(u32, u32, f32)]| {
+        let mut walk = Walk::new(start, stack);
         loop {
-            let node = &wide[current as usize];
-            let (near, mut hits) = wray.slab(node, *t_max);
-            // The nearest child entered is visited next; the others wait on the stack, farthest
-            // at the bottom, with their entry distances (culled when popped beyond a closer hit).
-            let mut next = None;
-            if hits != 0 {
-                let near = near.to_array();
-                let lane = hits.trailing_zeros() as usize;
-                hits &= hits - 1;
-                if hits == 0 {
-                    next = Some((node.child[lane], node.meta[lane]));
-                } else {
-                    let mut order = [(0.0f32, 0u8); WIDTH];
-                    order[0] = (near[lane], lane as u8);
-                    let mut n = 1;
-                    while hits != 0 {
-                        let lane = hits.trailing_zeros() as usize;
-                        hits &= hits - 1;
-                        let mut i = n;
-                        while i > 0 && order[i - 1].0 > near[lane] {
-                            order[i] = order[i - 1];
-                            i -= 1;
-                        }
-                        order[i] = (near[lane], lane as u8);
-                        n += 1;
+            match walk.pending {
+                None => return,
+                Some(NodeKind::Inner { left, .. }) => walk.open(&wide[left as usize], wray, *t_max),
+                Some(leaf) => {
+                    if !leaf_fn(leaf, t_max) {
+                        return;
                     }
-                    for &(near, lane) in order[1..n].iter().rev() {
-                        let lane = lane as usize;
-                        stack[sp] = (node.child[lane], node.meta[lane], near);
-                        sp += 1;
-                    }
-                    let lane = order[0].1 as usize;
-                    next = Some((node.child[lane], node.meta[lane]));
-                }
-            }
-            // Leaves on the way to the next inner node are intersected.
-            loop {
-                let (child, meta) = match next.take() {
-                    Some(entry) => entry,
-                    None => {
-                        if sp == 0 {
-                            return;
-                        }
-                        sp -= 1;
-                        let (child, meta, near) = stack[sp];
-                        if near > *t_max * BOX_FAR_SCALE {
-                            continue;
-                        }
-                        (child, meta)
-                    }
-                };
-                match WideNode::kind_of(child, meta) {
-                    NodeKind::Inner { left, .. } => {
-                        current = left;
-                        break;
-                    }
-                    leaf => {
-                        if !leaf_fn(leaf, t_max) {
-                            return;
-                        }
-                    }
+                    walk.pop(*t_max);
                 }
             }
         }
@@ -155,35 +175,141 @@ pub fn intersect1(scene: &CompiledScene, ray: &Ray) -> Hit {
 }
 
 /// The closest of `hit` and the hits of `ray` in the subtree of wide node `start` (boxes culled
-/// beyond `hit.t`). `ray` must be valid. Packet traversal finishes its last lanes here.
+/// beyond `hit.t`). `ray` must be valid.
 #[inline(always)]
 pub(crate) fn intersect_from(scene: &CompiledScene, start: u32, ray: &Ray, mut hit: Hit) -> Hit {
-    let base = scene.triangle_count() as u32;
-    let r8 =
-        Ray1x8::new(scene.triangles.mode, ray.origin.to_array(), ray.dir.to_array(), ray.t_min, ray.t_max);
+    let r8 = ray1x8(scene, ray);
     let mut t_max = hit.t;
     let wray = WideRay::new(ray);
     traverse(&scene.wide, scene.wide_depth, start, &wray, &mut t_max, |kind, t_max| {
-        match kind {
-            NodeKind::Triangles { first, count } => intersect_triangles(scene, first, count, &r8, &mut hit),
-            NodeKind::Spheres { first, count } => {
-                let (o, d) = (ray.origin.to_array(), ray.dir.to_array());
-                for i in first..first + count {
-                    let s = Sph::load(&scene.spheres, i as usize);
-                    if let Some(t) = sphere::intersect1(&s, o, d, ray.t_min, ray.t_max) {
-                        if hit.beaten_by(t, base + i, scene) {
-                            hit = Hit { t, prim: base + i, u: 0.0, v: 0.0 };
-                        }
-                    }
-                }
-            }
-            NodeKind::Instance { index } => super::instance::intersect_wide(scene, index, ray, &mut hit),
-            NodeKind::Inner { .. } => unreachable!("leaves only"),
-        }
+        intersect_leaf(scene, kind, ray, &r8, &mut hit);
         *t_max = hit.t;
         true
     });
     hit
+}
+
+/// The closest of `hit` and the hits of `ray` (`r8` made from it) in leaf `kind`.
+#[inline(always)]
+fn intersect_leaf(scene: &CompiledScene, kind: NodeKind, ray: &Ray, r8: &Ray1x8, hit: &mut Hit) {
+    match kind {
+        NodeKind::Triangles { first, count } => intersect_triangles(scene, first, count, r8, hit),
+        NodeKind::Spheres { first, count } => {
+            let base = scene.triangle_count() as u32;
+            let (o, d) = (ray.origin.to_array(), ray.dir.to_array());
+            for i in first..first + count {
+                let s = Sph::load(&scene.spheres, i as usize);
+                if let Some(t) = sphere::intersect1(&s, o, d, ray.t_min, ray.t_max) {
+                    if hit.beaten_by(t, base + i, scene) {
+                        *hit = Hit { t, prim: base + i, u: 0.0, v: 0.0 };
+                    }
+                }
+            }
+        }
+        NodeKind::Instance { index } => super::instance::intersect_wide(scene, index, ray, hit),
+        NodeKind::Inner { .. } => unreachable!("leaves only"),
+    }
+}
+
+/// Rays walked in turn by [`intersect_interleaved`] and [`occluded_interleaved`]. Against each
+/// ray walked alone, best / median of three rounds, copies-beast's and bumpy-1m's reflection
+/// rays ran 1.05–1.12× faster with 4 and 1.10–1.19× with 8 (docs/performance.md).
+pub const INTERLEAVE: usize = 8;
+
+/// Closest hits of up to [`INTERLEAVE`] valid rays: [`intersect1`] of each, the rays walked in
+/// turn ([`walk_interleaved`]). `stack` is scratch of at least [`interleaved_stack`] entries.
+pub fn intersect_interleaved(
+    scene: &CompiledScene,
+    rays: &[Ray],
+    hits: &mut [Hit],
+    stack: &mut [(u32, u32, f32)],
+) {
+    assert!(rays.len() <= INTERLEAVE && hits.len() == rays.len());
+    for (hit, r) in hits.iter_mut().zip(rays) {
+        *hit = Hit::miss(r.t_max);
+    }
+    walk_interleaved(scene, rays, stack, |i, kind, r8, t_max| {
+        intersect_leaf(scene, kind, &rays[i], r8, &mut hits[i]);
+        *t_max = hits[i].t;
+        true
+    });
+}
+
+/// Whether each of up to [`INTERLEAVE`] valid rays is blocked: [`occluded1`] of each, the rays
+/// walked in turn ([`walk_interleaved`]). `stack` as for [`intersect_interleaved`].
+pub fn occluded_interleaved(
+    scene: &CompiledScene,
+    rays: &[Ray],
+    blocked: &mut [bool],
+    stack: &mut [(u32, u32, f32)],
+) {
+    assert!(rays.len() <= INTERLEAVE && blocked.len() == rays.len());
+    blocked.fill(false);
+    walk_interleaved(scene, rays, stack, |i, kind, r8, _| {
+        blocked[i] = occluded_leaf(scene, kind, &rays[i], r8);
+        !blocked[i]
+    });
+}
+
+/// Walks up to [`INTERLEAVE`] valid rays through the scene's wide tree in turn, one node or leaf
+/// of each at a time, each step ending with a prefetch of what that ray visits next: while one
+/// ray's node is on its way from memory, the others work on theirs (group prefetching: Chen,
+/// Ailamaki, Gibbons and Mowry, "Improving Hash Join Performance through Prefetching", ICDE
+/// 2004). `leaf(i, kind, r8, t_max)` tests ray `i` (`r8` its terms for the leaf test) against a
+/// leaf, may lower its `t_max`, and returns false to end its walk. Each ray visits what it would alone ([`traverse`]), in the same order.
+#[inline(always)]
+fn walk_interleaved(
+    scene: &CompiledScene,
+    rays: &[Ray],
+    stack: &mut [(u32, u32, f32)],
+    mut leaf: impl FnMut(usize, NodeKind, &Ray1x8, &mut f32) -> bool,
+) {
+    let n = rays.len();
+    if n == 0 {
+        return;
+    }
+    let mut stacks = stack.chunks_mut(walk_depth(scene.wide_depth));
+    let mut walks: [Walk; INTERLEAVE] = std::array::from_fn(|i| {
+        let mut walk = Walk::new(0, stacks.next().expect("a stack per walk"));
+        if i >= n {
+            walk.pending = None;
+        }
+        walk
+    });
+    let wrays: [WideRay; INTERLEAVE] = std::array::from_fn(|i| WideRay::new(&rays[i.min(n - 1)]));
+    let r8: [Ray1x8; INTERLEAVE] = std::array::from_fn(|i| ray1x8(scene, &rays[i.min(n - 1)]));
+    let mut t_max: [f32; INTERLEAVE] = std::array::from_fn(|i| rays[i.min(n - 1)].t_max);
+    let mut live = (1u32 << n) - 1;
+    while live != 0 {
+        let mut m = live;
+        while m != 0 {
+            let i = m.trailing_zeros() as usize;
+            m &= m - 1;
+            let walk = &mut walks[i];
+            match walk.pending {
+                None => {}
+                Some(NodeKind::Inner { left, .. }) => {
+                    walk.open(&scene.wide[left as usize], &wrays[i], t_max[i])
+                }
+                Some(kind) => {
+                    if leaf(i, kind, &r8[i], &mut t_max[i]) {
+                        walk.pop(t_max[i]);
+                    } else {
+                        walk.pending = None;
+                    }
+                }
+            }
+            match walk.pending {
+                Some(next) => super::traverse::prefetch_child(scene, next),
+                None => live &= !(1 << i),
+            }
+        }
+    }
+}
+
+/// Stack entries [`intersect_interleaved`] needs for `scene`.
+pub fn interleaved_stack(scene: &CompiledScene) -> usize {
+    walk_depth(scene.wide_depth) * INTERLEAVE
 }
 
 /// The closest of `hit` and the hits of `ray` on triangles `first..first + count` (a leaf),
@@ -224,22 +350,32 @@ pub fn occluded1(scene: &CompiledScene, ray: &Ray) -> bool {
         return false;
     }
     let mut blocked = false;
-    let r8 =
-        Ray1x8::new(scene.triangles.mode, ray.origin.to_array(), ray.dir.to_array(), ray.t_min, ray.t_max);
+    let r8 = ray1x8(scene, ray);
     let mut t_max = ray.t_max;
     let wray = WideRay::new(ray);
     traverse(&scene.wide, scene.wide_depth, 0, &wray, &mut t_max, |kind, _| {
-        blocked = match kind {
-            NodeKind::Triangles { first, count } => occluded_triangles(scene, first, count, &r8),
-            NodeKind::Spheres { first, count } => (first..first + count).any(|i| {
-                let s = Sph::load(&scene.spheres, i as usize);
-                sphere::intersect1(&s, ray.origin.to_array(), ray.dir.to_array(), ray.t_min, ray.t_max)
-                    .is_some()
-            }),
-            NodeKind::Instance { index } => super::instance::occluded_wide(scene, index, ray),
-            NodeKind::Inner { .. } => unreachable!("leaves only"),
-        };
+        blocked = occluded_leaf(scene, kind, ray, &r8);
         !blocked
     });
     blocked
+}
+
+/// Whether leaf `kind` blocks `ray` (`r8` made from it) within its interval.
+#[inline(always)]
+fn occluded_leaf(scene: &CompiledScene, kind: NodeKind, ray: &Ray, r8: &Ray1x8) -> bool {
+    match kind {
+        NodeKind::Triangles { first, count } => occluded_triangles(scene, first, count, r8),
+        NodeKind::Spheres { first, count } => (first..first + count).any(|i| {
+            let s = Sph::load(&scene.spheres, i as usize);
+            sphere::intersect1(&s, ray.origin.to_array(), ray.dir.to_array(), ray.t_min, ray.t_max).is_some()
+        }),
+        NodeKind::Instance { index } => super::instance::occluded_wide(scene, index, ray),
+        NodeKind::Inner { .. } => unreachable!("leaves only"),
+    }
+}
+
+/// `ray`'s terms for the leaf test.
+#[inline(always)]
+fn ray1x8(scene: &CompiledScene, ray: &Ray) -> Ray1x8 {
+    Ray1x8::new(scene.triangles.mode, ray.origin.to_array(), ray.dir.to_array(), ray.t_min, ray.t_max)
 }
