@@ -102,7 +102,8 @@ value_enum!(
         Sorted,
         /// Packets of eight consecutive rays, each traversed alone.
         Plain,
-        /// No packets: each ray alone through the 4-wide BVH.
+        /// No packets: each ray alone through the 4-wide BVH (on big scenes, eight rays walked
+        /// in turn).
         #[value(alias = "single")]
         Unpacked,
     }
