@@ -122,8 +122,9 @@ impl<'a> Tracer<'a> {
         let scene = self.scene;
         match packing {
             Packing::Unpacked if !traverse::prefetches(scene) => {
+                let mut stack = vec![(0, 0, 0.0); wide::walk_stack(scene)];
                 for (ray, out) in rays.iter().zip(hits.iter_mut()) {
-                    *out = wide::intersect1(scene, ray);
+                    *out = wide::intersect1_on(scene, ray, &mut stack);
                 }
             }
             Packing::Unpacked => {
@@ -186,8 +187,9 @@ impl<'a> Tracer<'a> {
         let scene = self.scene;
         match packing {
             Packing::Unpacked if !traverse::prefetches(scene) => {
+                let mut stack = vec![(0, 0, 0.0); wide::walk_stack(scene)];
                 for (ray, out) in rays.iter().zip(blocked.iter_mut()) {
-                    *out = wide::occluded1(scene, ray);
+                    *out = wide::occluded1_on(scene, ray, &mut stack);
                 }
             }
             Packing::Unpacked => {

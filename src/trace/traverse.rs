@@ -429,6 +429,8 @@ fn intersect_group_body(scene: &CompiledScene, rays: &[Ray8], hits: &mut [Hit8])
     stack_in_frame!(stack: [(u64, u32, u8); stack_depth(scene)]);
     let mut sp = 0;
     let prefetch = prefetches(scene);
+    // The stack of the lanes that go on alone, made for the first of them.
+    let mut lone_stack = Vec::new();
     push_children(scene, 0, all, rays, stack, &mut sp, prefetch);
     while sp > 0 {
         sp -= 1;
@@ -450,7 +452,11 @@ fn intersect_group_body(scene: &CompiledScene, rays: &[Ray8], hits: &mut [Hit8])
                 while m != 0 {
                     let l = m.trailing_zeros() as usize;
                     m &= m - 1;
-                    let hit = wide::intersect_from(scene, left, &rays[p].lane(l), hits[p].lane(l));
+                    if lone_stack.is_empty() {
+                        lone_stack.resize(wide::walk_stack(scene), (0, 0, 0.0));
+                    }
+                    let hit =
+                        wide::intersect_from(scene, left, &rays[p].lane(l), hits[p].lane(l), &mut lone_stack);
                     hits[p].set_lane(l, hit);
                 }
             }

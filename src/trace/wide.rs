@@ -147,41 +147,72 @@ pub(crate) fn traverse(
     start: u32,
     wray: &WideRay,
     t_max: &mut f32,
-    mut leaf_fn: impl FnMut(NodeKind, &mut f32) -> bool,
+    leaf_fn: impl FnMut(NodeKind, &mut f32) -> bool,
 ) {
     with_stack(walk_depth(depth), |stack: &mut [(u32, u32, f32)]| {
-        let mut walk = Walk::new(start, stack);
-        loop {
-            match walk.pending {
-                None => return,
-                Some(NodeKind::Inner { left, .. }) => walk.open(&wide[left as usize], wray, *t_max),
-                Some(leaf) => {
-                    if !leaf_fn(leaf, t_max) {
-                        return;
-                    }
-                    walk.pop(*t_max);
+        traverse_on(wide, stack, start, wray, t_max, leaf_fn)
+    })
+}
+
+/// [`traverse`] on a stack of the caller's, of at least [`walk_stack`] entries.
+#[inline(always)]
+pub(crate) fn traverse_on(
+    wide: &[WideNode],
+    stack: &mut [(u32, u32, f32)],
+    start: u32,
+    wray: &WideRay,
+    t_max: &mut f32,
+    mut leaf_fn: impl FnMut(NodeKind, &mut f32) -> bool,
+) {
+    let mut walk = Walk::new(start, stack);
+    loop {
+        match walk.pending {
+            None => return,
+            Some(NodeKind::Inner { left, .. }) => walk.open(&wide[left as usize], wray, *t_max),
+            Some(leaf) => {
+                if !leaf_fn(leaf, t_max) {
+                    return;
                 }
+                walk.pop(*t_max);
             }
         }
-    })
+    }
+}
+
+/// Stack entries one ray's walk of the scene's wide tree needs.
+pub(crate) fn walk_stack(scene: &CompiledScene) -> usize {
+    walk_depth(scene.wide_depth)
 }
 
 /// Closest hit of one ray through the 4-wide BVH.
 pub fn intersect1(scene: &CompiledScene, ray: &Ray) -> Hit {
+    with_stack(walk_stack(scene), |stack| intersect1_on(scene, ray, stack))
+}
+
+/// [`intersect1`] on a stack of the caller's, of at least [`walk_stack`] entries.
+#[inline(always)]
+pub(crate) fn intersect1_on(scene: &CompiledScene, ray: &Ray, stack: &mut [(u32, u32, f32)]) -> Hit {
     if !ray.is_valid() {
         return Hit::miss(ray.t_max);
     }
-    intersect_from(scene, 0, ray, Hit::miss(ray.t_max))
+    intersect_from(scene, 0, ray, Hit::miss(ray.t_max), stack)
 }
 
 /// The closest of `hit` and the hits of `ray` in the subtree of wide node `start` (boxes culled
-/// beyond `hit.t`). `ray` must be valid.
+/// beyond `hit.t`), on a stack of the caller's of at least [`walk_stack`] entries. `ray` must be
+/// valid.
 #[inline(always)]
-pub(crate) fn intersect_from(scene: &CompiledScene, start: u32, ray: &Ray, mut hit: Hit) -> Hit {
+pub(crate) fn intersect_from(
+    scene: &CompiledScene,
+    start: u32,
+    ray: &Ray,
+    mut hit: Hit,
+    stack: &mut [(u32, u32, f32)],
+) -> Hit {
     let r8 = ray1x8(scene, ray);
     let mut t_max = hit.t;
     let wray = WideRay::new(ray);
-    traverse(&scene.wide, scene.wide_depth, start, &wray, &mut t_max, |kind, t_max| {
+    traverse_on(&scene.wide, stack, start, &wray, &mut t_max, |kind, t_max| {
         intersect_leaf(scene, kind, ray, &r8, &mut hit);
         *t_max = hit.t;
         true
@@ -346,6 +377,12 @@ pub(crate) fn occluded_triangles(scene: &CompiledScene, first: u32, count: u32, 
 
 /// Whether anything lies on the ray within `(t_min, t_max)`, through the 4-wide BVH.
 pub fn occluded1(scene: &CompiledScene, ray: &Ray) -> bool {
+    with_stack(walk_stack(scene), |stack| occluded1_on(scene, ray, stack))
+}
+
+/// [`occluded1`] on a stack of the caller's, of at least [`walk_stack`] entries.
+#[inline(always)]
+pub(crate) fn occluded1_on(scene: &CompiledScene, ray: &Ray, stack: &mut [(u32, u32, f32)]) -> bool {
     if !ray.is_valid() {
         return false;
     }
@@ -353,7 +390,7 @@ pub fn occluded1(scene: &CompiledScene, ray: &Ray) -> bool {
     let r8 = ray1x8(scene, ray);
     let mut t_max = ray.t_max;
     let wray = WideRay::new(ray);
-    traverse(&scene.wide, scene.wide_depth, 0, &wray, &mut t_max, |kind, _| {
+    traverse_on(&scene.wide, stack, 0, &wray, &mut t_max, |kind, _| {
         blocked = occluded_leaf(scene, kind, ray, &r8);
         !blocked
     });
