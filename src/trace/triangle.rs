@@ -395,18 +395,38 @@ const G2: f32 = gamma(2);
 const G3: f32 = gamma(3);
 const G5: f32 = gamma(5);
 
-/// The lanes where the edge functions need the `f64` fallback get it, through the scalar code.
+/// The lanes of `inside` whose edge functions are not all inside or all outside: some edge
+/// negative and some positive.
 #[inline(always)]
-fn edges8(valid: u32, [ax, ay, bx, by, cx, cy]: [F8; 6]) -> (F8, F8, F8) {
+fn straddling(u: F8, v: F8, w: F8, inside: u32) -> u32 {
+    let zero = F8::ZERO;
+    let mixed = (simd::lt(u, zero) | simd::lt(v, zero) | simd::lt(w, zero))
+        & (simd::gt(u, zero) | simd::gt(v, zero) | simd::gt(w, zero));
+    bits(mixed) & inside
+}
+
+/// The edge functions in `f32`, and the lanes of `valid` inside all three, with
+/// [`edges1`]'s `f64` fallback for the lanes that have an edge exactly zero. Only lanes inside by
+/// the `f32` signs need it: a nonzero `f32` edge has the exact sign (rounding is monotone, so
+/// `fl(a·b) − fl(c·d)` is zero or of the sign of `a·b − c·d`), so a lane with edges of both signs
+/// is outside whatever its zero edge becomes. Each lane's edges, where it is inside, are those
+/// of [`edges1`].
+#[inline(always)]
+fn edges8(valid: u32, [ax, ay, bx, by, cx, cy]: [F8; 6]) -> (F8, F8, F8, u32) {
     let u = cx * by - cy * bx;
     let v = ax * cy - ay * cx;
     let w = bx * ay - by * ax;
-    let zero = F8::ZERO;
-    let mut lanes = bits(simd::eq(u, zero) | simd::eq(v, zero) | simd::eq(w, zero)) & valid;
-    if lanes == 0 {
-        return (u, v, w);
+    let inside = valid & !straddling(u, v, w, valid);
+    if inside == 0 {
+        return (u, v, w, 0);
     }
-    edges8_fallback(&mut lanes, [ax, ay, bx, by, cx, cy], (u, v, w))
+    let zero = F8::ZERO;
+    let mut lanes = bits(simd::eq(u, zero) | simd::eq(v, zero) | simd::eq(w, zero)) & inside;
+    if lanes == 0 {
+        return (u, v, w, inside);
+    }
+    let (u, v, w) = edges8_fallback(&mut lanes, [ax, ay, bx, by, cx, cy], (u, v, w));
+    (u, v, w, inside & !straddling(u, v, w, inside))
 }
 
 #[inline(never)]
@@ -423,8 +443,9 @@ fn edges8_fallback(lanes: &mut u32, p: [F8; 6], (u, v, w): (F8, F8, F8)) -> (F8,
 }
 
 /// The watertight test after the shear, on sheared 2-D vertices and the `kz` components of the
-/// translated vertices: shared by both 8-wide kernels. Only lanes in `valid` can hit (and get the
-/// `f64` fallback); the error bound on `t` is computed only when one of them passes every other test.
+/// translated vertices: shared by both 8-wide kernels. Only lanes in `valid` can hit (and only
+/// those inside by the `f32` signs get the `f64` fallback, [`edges8`]); the error bound on `t` is
+/// computed only when one of them passes every other test.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 fn watertight_tail8(
@@ -436,12 +457,9 @@ fn watertight_tail8(
     t_min: F8,
     t_max: F8,
 ) -> (M8, F8, F8, F8) {
-    let (u, v, w) = edges8(valid, [ax, ay, bx, by, cx, cy]);
+    let (u, v, w, inside) = edges8(valid, [ax, ay, bx, by, cx, cy]);
     let zero = F8::ZERO;
-    let outside = (simd::lt(u, zero) | simd::lt(v, zero) | simd::lt(w, zero))
-        & (simd::gt(u, zero) | simd::gt(v, zero) | simd::gt(w, zero));
     // Most tests end here: no valid lane inside the edges.
-    let inside = bits(!outside) & valid;
     if inside == 0 {
         return (zero, zero, zero, zero);
     }
