@@ -295,7 +295,8 @@ pub(crate) fn prefetch_child(scene: &CompiledScene, kind: NodeKind) {
     }
 }
 
-/// Whether [`push_children`] prefetches: when the nodes and triangles the traversal reads
+/// Whether the group traversals prefetch what each child they push holds (`push_children`), and
+/// the unpacked packing walks rays in turn: when the nodes and triangles the traversal reads
 /// ([`CompiledScene::trace_bytes`]) are at least [`PREFETCH_FROM_BYTES`].
 #[inline(always)]
 pub fn prefetches(scene: &CompiledScene) -> bool {
@@ -317,7 +318,7 @@ pub const PREFETCH_FROM_BYTES: usize = 16 << 20;
 pub const HYBRID_LANES: u32 = 2;
 
 /// Entering lanes at or below which a packet tests a triangle leaf one ray at a time, each ray
-/// against up to eight triangles in one test ([`wide::intersect_triangles`]), instead of
+/// against up to eight triangles in one test (`wide::intersect_triangles`), instead of
 /// triangle by triangle for all eight lanes. Callgrind, reflection rays in groups: copies-beast
 /// 249.4 → 230.4 M instructions (−7.6%), scene7 122.1 → 114.2 M (−6.5%), bumpy-1m 305.2 → 296.2
 /// M (−3.0%); shadow rays 0.9–2.8% fewer. At 2 lanes copies-beast ran the same and the others

@@ -248,7 +248,9 @@ fn intersect_leaf(scene: &CompiledScene, kind: NodeKind, ray: &Ray, r8: &Ray1x8,
 pub const INTERLEAVE: usize = 8;
 
 /// Closest hits of up to [`INTERLEAVE`] valid rays: [`intersect1`] of each, the rays walked in
-/// turn ([`walk_interleaved`]). `stack` is scratch of at least [`interleaved_stack`] entries.
+/// turn, a node or leaf of each at a time, each step ending with a prefetch of what that ray
+/// visits next (`walk_interleaved`). `stack` is scratch of at least [`interleaved_stack`]
+/// entries.
 pub fn intersect_interleaved(
     scene: &CompiledScene,
     rays: &[Ray],
@@ -267,7 +269,7 @@ pub fn intersect_interleaved(
 }
 
 /// Whether each of up to [`INTERLEAVE`] valid rays is blocked: [`occluded1`] of each, the rays
-/// walked in turn ([`walk_interleaved`]). `stack` as for [`intersect_interleaved`].
+/// walked in turn as in [`intersect_interleaved`], with a `stack` as there.
 pub fn occluded_interleaved(
     scene: &CompiledScene,
     rays: &[Ray],
