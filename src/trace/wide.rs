@@ -289,7 +289,8 @@ pub fn occluded_interleaved(
 /// ray's node is on its way from memory, the others work on theirs (group prefetching: Chen,
 /// Ailamaki, Gibbons and Mowry, "Improving Hash Join Performance through Prefetching", ICDE
 /// 2004). `leaf(i, kind, r8, t_max)` tests ray `i` (`r8` its terms for the leaf test) against a
-/// leaf, may lower its `t_max`, and returns false to end its walk. Each ray visits what it would alone ([`traverse`]), in the same order.
+/// leaf, may lower its `t_max`, and returns false to end its walk. Each ray visits what it would
+/// alone ([`traverse`]), in the same order.
 #[inline(always)]
 fn walk_interleaved(
     scene: &CompiledScene,
