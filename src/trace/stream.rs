@@ -77,6 +77,8 @@ struct Scratch {
     packets: Vec<Ray8>,
     group_hits: Vec<Hit8>,
     group_blocked: Vec<u32>,
+    /// The single-ray walks' stacks of the unpacked packing.
+    walk_stack: Vec<(u32, u32, f32)>,
 }
 
 /// Traces streams on one scene with one engine.
@@ -122,14 +124,16 @@ impl<'a> Tracer<'a> {
         let scene = self.scene;
         match packing {
             Packing::Unpacked if !traverse::prefetches(scene) => {
-                let mut stack = vec![(0, 0, 0.0); wide::walk_stack(scene)];
+                let stack = &mut self.scratch.walk_stack;
+                stack.resize(stack.len().max(wide::walk_stack(scene)), (0, 0, 0.0));
                 for (ray, out) in rays.iter().zip(hits.iter_mut()) {
-                    *out = wide::intersect1_on(scene, ray, &mut stack);
+                    *out = wide::intersect1_on(scene, ray, stack);
                 }
             }
             Packing::Unpacked => {
                 // Scenes too big for the caches: rays walked in turn, each step prefetching.
-                let mut stack = vec![(0, 0, 0.0); wide::interleaved_stack(scene)];
+                let stack = &mut self.scratch.walk_stack;
+                stack.resize(stack.len().max(wide::interleaved_stack(scene)), (0, 0, 0.0));
                 let mut valid = [NO_RAY; wide::INTERLEAVE];
                 let (mut found, mut place) = ([Hit::miss(0.0); wide::INTERLEAVE], [0; wide::INTERLEAVE]);
                 for (chunk, out) in rays.chunks(wide::INTERLEAVE).zip(hits.chunks_mut(wide::INTERLEAVE)) {
@@ -137,7 +141,7 @@ impl<'a> Tracer<'a> {
                     for (out, ray) in out.iter_mut().zip(chunk) {
                         *out = Hit::miss(ray.t_max);
                     }
-                    wide::intersect_interleaved(scene, &valid[..n], &mut found[..n], &mut stack);
+                    wide::intersect_interleaved(scene, &valid[..n], &mut found[..n], stack);
                     for (hit, &i) in found[..n].iter().zip(&place) {
                         out[i] = *hit;
                     }
@@ -187,19 +191,21 @@ impl<'a> Tracer<'a> {
         let scene = self.scene;
         match packing {
             Packing::Unpacked if !traverse::prefetches(scene) => {
-                let mut stack = vec![(0, 0, 0.0); wide::walk_stack(scene)];
+                let stack = &mut self.scratch.walk_stack;
+                stack.resize(stack.len().max(wide::walk_stack(scene)), (0, 0, 0.0));
                 for (ray, out) in rays.iter().zip(blocked.iter_mut()) {
-                    *out = wide::occluded1_on(scene, ray, &mut stack);
+                    *out = wide::occluded1_on(scene, ray, stack);
                 }
             }
             Packing::Unpacked => {
-                let mut stack = vec![(0, 0, 0.0); wide::interleaved_stack(scene)];
+                let stack = &mut self.scratch.walk_stack;
+                stack.resize(stack.len().max(wide::interleaved_stack(scene)), (0, 0, 0.0));
                 let mut valid = [NO_RAY; wide::INTERLEAVE];
                 let (mut found, mut place) = ([false; wide::INTERLEAVE], [0; wide::INTERLEAVE]);
                 for (chunk, out) in rays.chunks(wide::INTERLEAVE).zip(blocked.chunks_mut(wide::INTERLEAVE)) {
                     let n = valid_rays(chunk, &mut valid, &mut place);
                     out.fill(false);
-                    wide::occluded_interleaved(scene, &valid[..n], &mut found[..n], &mut stack);
+                    wide::occluded_interleaved(scene, &valid[..n], &mut found[..n], stack);
                     for (&b, &i) in found[..n].iter().zip(&place) {
                         out[i] = b;
                     }

@@ -123,6 +123,30 @@ impl<'s> Walk<'s> {
         self.pending = Some(node.kind(order[0].1 as usize));
     }
 
+    /// Visits what is pending: an inner node is opened; a leaf goes to `leaf`, which may lower
+    /// `t_max` and returns false to end the walk. Returns whether anything is pending after.
+    #[inline(always)]
+    pub(crate) fn step(
+        &mut self,
+        wide: &[WideNode],
+        wray: &WideRay,
+        t_max: &mut f32,
+        leaf: impl FnOnce(NodeKind, &mut f32) -> bool,
+    ) -> bool {
+        match self.pending {
+            None => {}
+            Some(NodeKind::Inner { left, .. }) => self.open(&wide[left as usize], wray, *t_max),
+            Some(kind) => {
+                if leaf(kind, t_max) {
+                    self.pop(*t_max);
+                } else {
+                    self.pending = None;
+                }
+            }
+        }
+        self.pending.is_some()
+    }
+
     /// Goes on from the stack: the nearest stacked child not beyond `t_max`, or the end.
     #[inline(always)]
     pub(crate) fn pop(&mut self, t_max: f32) {
@@ -165,18 +189,7 @@ pub(crate) fn traverse_on(
     mut leaf_fn: impl FnMut(NodeKind, &mut f32) -> bool,
 ) {
     let mut walk = Walk::new(start, stack);
-    loop {
-        match walk.pending {
-            None => return,
-            Some(NodeKind::Inner { left, .. }) => walk.open(&wide[left as usize], wray, *t_max),
-            Some(leaf) => {
-                if !leaf_fn(leaf, t_max) {
-                    return;
-                }
-                walk.pop(*t_max);
-            }
-        }
-    }
+    while walk.step(wide, wray, t_max, &mut leaf_fn) {}
 }
 
 /// Stack entries one ray's walk of the scene's wide tree needs.
@@ -320,19 +333,7 @@ fn walk_interleaved(
             let i = m.trailing_zeros() as usize;
             m &= m - 1;
             let walk = &mut walks[i];
-            match walk.pending {
-                None => {}
-                Some(NodeKind::Inner { left, .. }) => {
-                    walk.open(&scene.wide[left as usize], &wrays[i], t_max[i])
-                }
-                Some(kind) => {
-                    if leaf(i, kind, &r8[i], &mut t_max[i]) {
-                        walk.pop(t_max[i]);
-                    } else {
-                        walk.pending = None;
-                    }
-                }
-            }
+            walk.step(&scene.wide, &wrays[i], &mut t_max[i], |kind, t| leaf(i, kind, &r8[i], t));
             match walk.pending {
                 Some(next) => super::traverse::prefetch_child(scene, next),
                 None => live &= !(1 << i),
