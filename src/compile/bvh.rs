@@ -813,10 +813,15 @@ pub fn depth(nodes: &[Node]) -> usize {
     depth_below(nodes, 0)
 }
 
-/// [`depth`] on the rayon pool it is called in: the top levels one at a time until
-/// `WIDEN_SUBTREES` subtrees are left, then those in parallel (a walk of a million-triangle
-/// tree took 5–6 ms on one thread).
+/// [`depth`] on the rayon pool it is called in, from `SHARED_WALK_FROM` nodes on: the top
+/// levels one at a time until `WIDEN_SUBTREES` subtrees are left, then those in parallel (a walk
+/// of a million-triangle tree took 5–6 ms on one thread).
 pub fn depth_on_pool(nodes: &[Node]) -> usize {
+    if nodes.len() < SHARED_WALK_FROM { depth(nodes) } else { depth_shared(nodes) }
+}
+
+/// [`depth_on_pool`] shared out whatever the tree's size.
+fn depth_shared(nodes: &[Node]) -> usize {
     use rayon::prelude::*;
     let mut max = 0;
     let mut frontier = vec![(0usize, 1usize)];
@@ -923,13 +928,29 @@ pub fn widen(nodes: &[Node]) -> (Vec<WideNode>, usize) {
     widen_from(nodes, 0)
 }
 
-/// [`widen`] on `threads` threads (0: one per core): the top wide nodes one at a time until
+/// [`widen`] on `threads` threads (0: one per core) for trees of `SHARED_WALK_FROM` binary
+/// nodes or more (smaller ones are collapsed by `widen`): the top wide nodes one at a time until
 /// `WIDEN_SUBTREES` subtrees are left, then those on the threads, each laid out as `widen`
 /// lays out a tree and appended in order. The same lanes as `widen`'s; the nodes below the top
 /// come in another order.
 pub fn widen_on(nodes: &[Node], threads: usize) -> (Vec<WideNode>, usize) {
+    if threads == 1 || nodes.len() < SHARED_WALK_FROM {
+        return widen(nodes);
+    }
+    widen_shared(nodes, threads)
+}
+
+/// Binary nodes from which [`widen_on`] and [`depth_on_pool`] share the walk out. Below it the
+/// serial walk is faster: on scene7's 47,829 nodes the collapse took 0.53 ms on one thread and
+/// 0.66–0.88 ms (1.9 ms at worst) shared out on two, the second worker's wake-up and the copy
+/// into place costing more than the half it saves; on 475k–486k nodes 11.5–12.4 ms against
+/// 7.6–8.7 ms (docs/performance.md).
+const SHARED_WALK_FROM: usize = 1 << 17;
+
+/// [`widen_on`] on `threads` threads whatever the tree's size.
+fn widen_shared(nodes: &[Node], threads: usize) -> (Vec<WideNode>, usize) {
     use rayon::prelude::*;
-    if threads == 1 || nodes.len() < 4 * WIDEN_SUBTREES {
+    if nodes.len() < 4 * WIDEN_SUBTREES {
         return widen(nodes);
     }
     let mut wide = vec![empty_wide()];
@@ -1208,9 +1229,9 @@ mod tests {
         let boxes = scattered(70_000);
         let flat = super::build(boxes.len(), &|i| boxes[i], boxes.len(), &[], VeryFast, 2);
         let (serial, serial_depth) = super::widen(&flat.nodes);
-        let (threaded, threaded_depth) = super::widen_on(&flat.nodes, 2);
+        let (threaded, threaded_depth) = super::widen_shared(&flat.nodes, 2);
         assert_eq!((serial.len(), serial_depth), (threaded.len(), threaded_depth));
-        assert_eq!(super::depth_on_pool(&flat.nodes), super::depth(&flat.nodes));
+        assert_eq!(super::depth_shared(&flat.nodes), super::depth(&flat.nodes));
         assert!(serial.len() > 4 * super::WIDEN_SUBTREES, "big enough to be shared out");
         // Walked from the root in lane order, the two trees are the same.
         let mut stack = vec![(0usize, 0usize)];
