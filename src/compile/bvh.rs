@@ -234,6 +234,7 @@ fn build_in_parts(
     }
     let mut params = quality.params();
     params.pre_split = false;
+    params.collapse_traversal_cost = COLLAPSE_TRAVERSAL_COST;
     // obvhs builds on the rayon pool it runs in: one of `threads` workers for this build.
     let pool = pool(threads);
     install(pool.as_ref(), || {
@@ -254,6 +255,16 @@ fn build_in_parts(
         join(flats, &top)
     })
 }
+
+/// The cost of visiting a node, in triangle tests, that obvhs's leaf collapse weighs against
+/// the tests a larger leaf adds (its presets of leaves up to 8 say 3). rt's node visit is a box test per child and
+/// packet, its stack and its bookkeeping, where a triangle test is straight-line vector code, so
+/// leaves are merged more readily: every preset collapses with 6, which made the trees' leaves
+/// larger for fewer nodes and, at `medium`, traced 3.6–5.9% faster (median of six alternated
+/// rounds) on the primary, shadow and reflection rays of copies-beast and bumpy-1m and 4–5% on
+/// scene7's shadow and reflection rays (its primary rays −0.8%), with instruction counts within
+/// −2.7% to +1.6% (docs/performance.md). At 10 the trees were nearly the same as at 6.
+pub const COLLAPSE_TRAVERSAL_COST: f32 = 6.0;
 
 /// `f` of every item, on the workers of the current rayon pool, each worker taking the largest
 /// item left (by `size`); the results in the items' order. The parts of a build differ in size
