@@ -234,7 +234,9 @@ fn build_in_parts(
     }
     let mut params = quality.params();
     params.pre_split = false;
-    params.collapse_traversal_cost = COLLAPSE_TRAVERSAL_COST;
+    if count >= LARGE_COLLAPSE_FROM {
+        params.collapse_traversal_cost = LARGE_COLLAPSE_COST;
+    }
     // obvhs builds on the rayon pool it runs in: one of `threads` workers for this build.
     let pool = pool(threads);
     install(pool.as_ref(), || {
@@ -257,14 +259,22 @@ fn build_in_parts(
 }
 
 /// The cost of visiting a node, in triangle tests, that obvhs's leaf collapse weighs against
-/// the tests a larger leaf adds (its presets of leaves up to 8 say 3). rt's node visit is a box test per child and
-/// packet, its stack and its bookkeeping, where a triangle test is straight-line vector code, so
-/// leaves are merged more readily: every preset collapses with 6, which made the trees' leaves
-/// larger for fewer nodes and, at `medium`, traced 3.6–5.9% faster (median of six alternated
-/// rounds) on the primary, shadow and reflection rays of copies-beast and bumpy-1m and 4–5% on
-/// scene7's shadow and reflection rays (its primary rays −0.8%), with instruction counts within
-/// −2.7% to +1.6% (docs/performance.md). At 10 the trees were nearly the same as at 6.
-pub const COLLAPSE_TRAVERSAL_COST: f32 = 6.0;
+/// the tests a larger leaf adds, for builds of [`LARGE_COLLAPSE_FROM`] primitives or more
+/// (obvhs's presets of leaves up to 8 say 3, which smaller builds keep). A tree that size is
+/// more than the caches hold (60–66 bytes of trace data per triangle), so a node visit is mostly
+/// waiting for memory, and larger leaves over fewer nodes pay: at `medium`, six alternated
+/// rounds, the primary, shadow and reflection rays of copies-beast and bumpy-1m (10^6
+/// triangles) traced 3.8–5.9% faster at 6 (medians, 5 or 6 rounds won of 6), and four placings
+/// of the 124k-triangle scan flattened (496k) +7.1% / +3.7% on primary / reflection rays. On
+/// smaller scenes 6 lost: the two scans alone (65k, 124k) −5% to −13% on primary and reflection
+/// rays, chess (75k) −3.5% to −10%, scene5's 1000 spheres −18.5% on primary rays; scene7 (100k)
+/// was mixed, −0.8% primary, +4–5% shadow and reflection (docs/performance.md). At 10 the
+/// trees were nearly the same as at 6.
+pub const LARGE_COLLAPSE_COST: f32 = 6.0;
+
+/// Primitives from which a build collapses its leaves at [`LARGE_COLLAPSE_COST`]: about 16 MiB
+/// of trace data, where the traversal starts prefetching (`trace::traverse::PREFETCH_FROM_BYTES`).
+pub const LARGE_COLLAPSE_FROM: usize = 1 << 18;
 
 /// `f` of every item, on the workers of the current rayon pool, each worker taking the largest
 /// item left (by `size`); the results in the items' order. The parts of a build differ in size
