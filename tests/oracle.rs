@@ -323,11 +323,15 @@ fn packet_groups_equal_scalar() {
 }
 
 /// A scene big enough that the group traversals prefetch the children they push
-/// (`traverse::PREFETCH_FROM_BYTES`): the same answers as the scalar path, on every ISA.
+/// (`traverse::PREFETCH_FROM_BYTES`) and that its build collapses leaves at the large trees'
+/// cost (`bvh::LARGE_COLLAPSE_FROM`): a valid tree, and the same answers as the scalar path, on
+/// every ISA.
 #[test]
 fn packet_groups_that_prefetch_equal_scalar() {
     let scene = compile_text(&rt::bench::rays::generated_mesh(300_000));
     assert!(scene.trace_bytes() >= traverse::PREFETCH_FROM_BYTES, "{} bytes", scene.trace_bytes());
+    assert!(scene.triangle_count() >= rt::compile::bvh::LARGE_COLLAPSE_FROM);
+    assert_eq!(scene.validate(), Ok(()));
     let (mut rays, mut pixels) = (Vec::new(), Vec::new());
     let (cx, cy) = (scene.width / 2, scene.height / 2);
     let tile = rt::util::rect::PixelRect { x0: cx - 32, y0: cy - 24, x1: cx + 32, y1: cy + 24 };
