@@ -1247,6 +1247,19 @@ mod tests {
     }
 
     #[test]
+    fn large_builds_collapse_into_fewer_larger_leaves() {
+        // The same scattered boxes but one: the build of `LARGE_COLLAPSE_FROM` collapses at the
+        // large trees' cost, the build of one box fewer at obvhs's.
+        let boxes = scattered(super::LARGE_COLLAPSE_FROM);
+        let leaves = |nodes: &[super::Node]| nodes.iter().filter(|n| n.is_leaf()).count();
+        let large = super::build(boxes.len(), &|i| boxes[i], boxes.len(), &[], VeryFast, 2);
+        let small = super::build(boxes.len() - 1, &|i| boxes[i], boxes.len() - 1, &[], VeryFast, 2);
+        check(&large, &boxes, boxes.len());
+        let (a, b) = (leaves(&small.nodes), leaves(&large.nodes));
+        assert!(b * 10 < a * 9, "{b} leaves at the large cost against {a}: at least 10% fewer");
+    }
+
+    #[test]
     fn the_wide_tree_on_threads_has_the_lanes_of_the_serial_one() {
         let boxes = scattered(70_000);
         let flat = super::build(boxes.len(), &|i| boxes[i], boxes.len(), &[], VeryFast, 2);
