@@ -266,11 +266,10 @@ fn build_in_parts(
 /// rounds, the primary, shadow and reflection rays of copies-beast and bumpy-1m (10^6
 /// triangles) traced 3.8–5.9% faster at 6 (medians, 5 or 6 rounds won of 6), and four placings
 /// of the 124k-triangle scan flattened (496k) +7.1% / +3.7% on primary / reflection rays (4 of
-/// 4 rounds; shadow rays −11.6%, winning 2 of 4). On
-/// smaller scenes 6 lost: the two scans alone (65k, 124k) −5% to −13% on primary and reflection
-/// rays, chess (75k) −3.5% to −10%, scene5's 1000 spheres −18.5% on primary rays; scene7 (100k)
-/// was mixed, −0.8% primary, +4–5% shadow and reflection (docs/performance.md). At 10 the
-/// trees were nearly the same as at 6.
+/// 4 rounds; shadow rays −11.6%, winning 2 of 4). On smaller scenes 6 lost: the two scans alone
+/// (65k, 124k) −5% to −13% on primary and reflection rays, chess (75k) −3.5% to −10%, scene5's
+/// 1000 spheres −18.5% on primary rays; scene7 (100k) was mixed, −0.8% primary, +4–5% shadow and
+/// reflection (docs/performance.md). At 10 the trees were nearly the same as at 6.
 pub const LARGE_COLLAPSE_COST: f32 = 6.0;
 
 /// Primitives from which a build collapses its leaves at [`LARGE_COLLAPSE_COST`]: about 16 MiB
