@@ -315,7 +315,7 @@ fn walk_interleaved(
     if n == 0 {
         return;
     }
-    let mut stacks = stack.chunks_mut(walk_depth(scene.wide_depth));
+    let mut stacks = stack.chunks_mut(walk_stack(scene));
     let mut walks: [Walk; INTERLEAVE] = std::array::from_fn(|i| {
         let mut walk = Walk::new(0, stacks.next().expect("a stack per walk"));
         if i >= n {
@@ -344,7 +344,7 @@ fn walk_interleaved(
 
 /// Stack entries [`intersect_interleaved`] needs for `scene`.
 pub fn interleaved_stack(scene: &CompiledScene) -> usize {
-    walk_depth(scene.wide_depth) * INTERLEAVE
+    walk_stack(scene) * INTERLEAVE
 }
 
 /// The closest of `hit` and the hits of `ray` on triangles `first..first + count` (a leaf),
