@@ -81,6 +81,16 @@ struct Scratch {
     walk_stack: Vec<(u32, u32, f32)>,
 }
 
+impl Scratch {
+    /// The unpacked packing's walk stacks, at least `entries` long (grown, never cleared).
+    fn walk_stack(&mut self, entries: usize) -> &mut [(u32, u32, f32)] {
+        if self.walk_stack.len() < entries {
+            self.walk_stack.resize(entries, (0, 0, 0.0));
+        }
+        &mut self.walk_stack
+    }
+}
+
 /// Traces streams on one scene with one engine.
 pub struct Tracer<'a> {
     pub scene: &'a CompiledScene,
@@ -124,16 +134,14 @@ impl<'a> Tracer<'a> {
         let scene = self.scene;
         match packing {
             Packing::Unpacked if !traverse::prefetches(scene) => {
-                let stack = &mut self.scratch.walk_stack;
-                stack.resize(stack.len().max(wide::walk_stack(scene)), (0, 0, 0.0));
+                let stack = self.scratch.walk_stack(wide::walk_stack(scene));
                 for (ray, out) in rays.iter().zip(hits.iter_mut()) {
                     *out = wide::intersect1_on(scene, ray, stack);
                 }
             }
             Packing::Unpacked => {
                 // Scenes too big for the caches: rays walked in turn, each step prefetching.
-                let stack = &mut self.scratch.walk_stack;
-                stack.resize(stack.len().max(wide::interleaved_stack(scene)), (0, 0, 0.0));
+                let stack = self.scratch.walk_stack(wide::interleaved_stack(scene));
                 let mut valid = [NO_RAY; wide::INTERLEAVE];
                 let (mut found, mut place) = ([Hit::miss(0.0); wide::INTERLEAVE], [0; wide::INTERLEAVE]);
                 for (chunk, out) in rays.chunks(wide::INTERLEAVE).zip(hits.chunks_mut(wide::INTERLEAVE)) {
@@ -191,15 +199,13 @@ impl<'a> Tracer<'a> {
         let scene = self.scene;
         match packing {
             Packing::Unpacked if !traverse::prefetches(scene) => {
-                let stack = &mut self.scratch.walk_stack;
-                stack.resize(stack.len().max(wide::walk_stack(scene)), (0, 0, 0.0));
+                let stack = self.scratch.walk_stack(wide::walk_stack(scene));
                 for (ray, out) in rays.iter().zip(blocked.iter_mut()) {
                     *out = wide::occluded1_on(scene, ray, stack);
                 }
             }
             Packing::Unpacked => {
-                let stack = &mut self.scratch.walk_stack;
-                stack.resize(stack.len().max(wide::interleaved_stack(scene)), (0, 0, 0.0));
+                let stack = self.scratch.walk_stack(wide::interleaved_stack(scene));
                 let mut valid = [NO_RAY; wide::INTERLEAVE];
                 let (mut found, mut place) = ([false; wide::INTERLEAVE], [0; wide::INTERLEAVE]);
                 for (chunk, out) in rays.chunks(wide::INTERLEAVE).zip(blocked.chunks_mut(wide::INTERLEAVE)) {
