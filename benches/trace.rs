@@ -10,7 +10,7 @@ use rt::trace::stream::{Engine, Packings, Tracer};
 use std::path::Path;
 
 fn bench_scene(c: &mut Criterion, label: &str, scene: &CompiledScene) {
-    let sets = ray_sets(scene, 16);
+    let sets = ray_sets(scene, rt::render::tile_size(scene, None));
     let mut group = c.benchmark_group(label);
     group.sample_size(10);
     for set in &sets {

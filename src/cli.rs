@@ -275,6 +275,11 @@ pub struct RenderArgs {
     /// (default name: the output's stem + `.crop-x0-y0-x1-y1.png`).
     #[arg(long, num_args = 4, value_names = ["X0", "Y0", "X1", "Y1"])]
     pub crop: Option<Vec<u32>>,
+    /// Edge of the square tiles the workers take, in pixels (default: 32, or 16 where pixels
+    /// queue many rays: area-light samples, translucent ray trees). The image does not change;
+    /// speed and memory do (docs/performance.md, "Tiles of 32×32 pixels").
+    #[arg(long, value_name = "PIXELS", value_parser = parse_tile_size)]
+    pub tile_size: Option<u32>,
     /// Look through this camera instead of the scene's: the ten numbers of a `camera` line,
     /// "EYEX EYEY EYEZ CENTERX CENTERY CENTERZ UPX UPY UPZ FOVY".
     #[arg(long, value_name = "CAMERA", value_parser = parse_view, allow_hyphen_values = true,
@@ -335,6 +340,14 @@ fn parse_view(s: &str) -> Result<rt::scene::CameraDesc, String> {
     };
     rt::scene::check_camera(&camera)?;
     Ok(camera)
+}
+
+/// `--tile-size`: a whole number of pixels from 1 to 4096.
+fn parse_tile_size(s: &str) -> Result<u32, String> {
+    match s.parse::<u32>() {
+        Ok(n) if (1..=4096).contains(&n) => Ok(n),
+        _ => Err(format!("expected a whole number of pixels from 1 to 4096, found `{s}`")),
+    }
 }
 
 /// `--threads`, `--repeats`, `--mesh`: a whole number of 1 or more (0 is refused, not changed).
@@ -445,7 +458,7 @@ impl From<&RenderArgs> for rt::render::RenderOptions {
                 (None, None, false) => CameraChoice::Scene,
             },
             max_memory: args.trace.max_memory,
-            ..rt::render::RenderOptions::default()
+            tile_size: args.tile_size,
         }
     }
 }

@@ -21,8 +21,8 @@ pub struct RenderOptions {
     pub engine: Engine,
     /// How the packet engine packs each ray kind.
     pub packings: Packings,
-    /// Tile edge in pixels.
-    pub tile_size: u32,
+    /// Tile edge in pixels; `None` (the default): the edge [`tile_size`] picks for the scene.
+    pub tile_size: Option<u32>,
     /// How to compile, with every pixel-changing setting ([`CompileOptions::settings`]).
     pub compile: CompileOptions,
     /// Render only this part of the image (`--tile K/N`, `--crop`) into a partial image.
@@ -144,7 +144,7 @@ impl Default for RenderOptions {
             threads: crate::util::pool::cores(),
             engine: Engine::Packet,
             packings: Packings::default(),
-            tile_size: 16,
+            tile_size: None,
             compile: CompileOptions::default(),
             part: None,
             camera: CameraChoice::Scene,
@@ -197,7 +197,7 @@ pub fn render(
     };
     // The full image's tile grid, clipped to the region; a pixel's value depends only on the
     // pixel, so any grid gives the same image.
-    let tile_size = options.tile_size.max(1).min(tile_size_for(scene).unwrap_or(1));
+    let tile_size = tile_size(scene, options.tile_size);
     let tiles: Vec<PixelRect> = tiles(scene.width, scene.height, tile_size)
         .into_iter()
         .filter_map(|t| {
@@ -295,6 +295,43 @@ fn tree_width(scene: &CompiledScene) -> u64 {
     doubling.min(crate::shade::MAX_LEVEL_WIDTH)
 }
 
+/// The tile edge a render of `scene` uses: `asked`, else [`TILE_EDGE`] where a tile's widest
+/// level of rays takes at most [`TILE_RAY_BYTES`] at that edge and [`TILE_EDGE_HEAVY`] where it
+/// takes more; at least 1, and never more than the edge whose shadow rays fit
+/// [`SHADOW_BUDGET_BYTES`]. Pixels do not depend on it: it sets how many rays a stream holds
+/// (a 32×32 tile's mirror rays fill whole groups of [`crate::trace::stream::GROUP`] packets,
+/// a 16×16 tile's at most half of one) and how much a worker holds at once.
+pub fn tile_size(scene: &CompiledScene, asked: Option<u32>) -> u32 {
+    let edge = asked.unwrap_or_else(|| {
+        let tile_rays = u64::from(TILE_EDGE * TILE_EDGE).saturating_mul(pixel_rays(scene));
+        if tile_rays.saturating_mul(SHADOW_RAY_BYTES) <= TILE_RAY_BYTES { TILE_EDGE } else { TILE_EDGE_HEAVY }
+    });
+    edge.max(1).min(tile_size_for(scene).unwrap_or(1))
+}
+
+/// The tile edge of scenes whose pixels queue few rays. Render stage against 16×16 tiles (two
+/// threads, eight alternated runs, median): scene7 −8% to −9%, scene5 −8.5%, scene6 −4.5%,
+/// bumpy-1m −5% to −6%, models-ogre −7%, copies-ogre −2.6%, copies-beast −1.5%, chess −0.4%;
+/// 24, 48 and 64 did no better than 32 (docs/performance.md, "Tiles of 32×32 pixels").
+pub const TILE_EDGE: u32 = 32;
+
+/// The tile edge of scenes whose pixels queue many rays (area-light samples, translucent ray
+/// trees): dice and table rendered 0.7–1.1% slower in 32×32 tiles and peaked at 46–57 MiB
+/// instead of 26 MiB.
+pub const TILE_EDGE_HEAVY: u32 = 16;
+
+/// Bytes of queued rays (the widest level of every pixel's tree, each pixel's shadow rays
+/// included) up to which a tile is [`TILE_EDGE`] wide: half of a 1 MiB L2, eight rays a pixel
+/// at 32×32.
+pub const TILE_RAY_BYTES: u64 = 512 << 10;
+
+/// Rays of one pixel at the widest level of its tree, each with its shading points' shadow
+/// rays, up to the ray cap ([`crate::shade::MAX_RAYS_PER_PIXEL`]).
+fn pixel_rays(scene: &CompiledScene) -> u64 {
+    let point = shadow_rays_per_point(scene).max(1);
+    tree_width(scene).saturating_mul(1 + point).min(crate::shade::MAX_RAYS_PER_PIXEL + point)
+}
+
 /// The largest tile edge whose shadow rays fit [`SHADOW_BUDGET_BYTES`] at the widest depth of
 /// the ray tree (pixels do not depend on the tile size, so many area-light samples and deep
 /// translucent trees shrink the tiles, not the image), or `None` if not even the rays of one
@@ -305,7 +342,7 @@ fn tile_size_for(scene: &CompiledScene) -> Option<u32> {
         return None;
     }
     // The ray cap bounds what one pixel holds, however wide its tree.
-    let rays = tree_width(scene).saturating_mul(1 + point).min(crate::shade::MAX_RAYS_PER_PIXEL + point);
+    let rays = pixel_rays(scene);
     let pixels = (SHADOW_BUDGET_BYTES / rays.saturating_mul(SHADOW_RAY_BYTES)).max(1);
     Some((pixels as f64).sqrt().floor().clamp(1.0, 4096.0) as u32)
 }
@@ -545,6 +582,8 @@ pub struct Settings {
     /// The bound on the run's rays that `--bvh auto` chose from ([`crate::compile::expected_rays`]
     /// of every image rendered).
     pub expected_rays: u64,
+    /// The tile edge rendered with, in pixels ([`tile_size`]).
+    pub tile_size: u32,
 }
 
 /// A unit enum variant as its command-line value: `VeryFast` → `very-fast`.
@@ -596,7 +635,7 @@ impl Settings {
                 "up": c.up.to_array(),
                 "fovy": c.fovy_deg,
             },
-            "tile_size": o.tile_size,
+            "tile_size": self.tile_size,
         })
     }
 }
@@ -917,6 +956,7 @@ pub fn render_file(
                 camera,
                 bvh_preset: scene.bvh_quality,
                 expected_rays,
+                tile_size: tile_size(&scene, options.tile_size),
             },
         });
     }

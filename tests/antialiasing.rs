@@ -61,7 +61,7 @@ fn coverage(x: u32, y: u32) -> f64 {
 
 fn render_with(text: &str, spp: u32, threads: usize, engine: Engine, tile_size: u32) -> Vec<glam::Vec3> {
     let scene = compile_with(text, rt::compile::Settings { spp, ..Default::default() });
-    let options = RenderOptions { threads, engine, tile_size, ..RenderOptions::default() };
+    let options = RenderOptions { threads, engine, tile_size: Some(tile_size), ..RenderOptions::default() };
     let rendered = render(&scene, &options, None, None).expect("not cancelled");
     assert_all_finite(&rendered.pixels, "antialiasing");
     rendered.pixels

@@ -200,7 +200,7 @@ fn stats_json_carries_build_machine_scene_and_settings() {
             "expected_rays": 16 * 12 * 2 * 2, "intersection": "watertight", "instancing": "off",
             "packing": { "primary": "group", "shadow": "group", "reflection": "group" },
             "object_culling": false, "spp": 2, "area_samples": 16, "area_sampling": "fixed", "max_depth": 5,
-            "resolution": { "scale": 2.0 }, "tile_size": 16,
+            "resolution": { "scale": 2.0 }, "tile_size": 32,
             "camera": { "number": null, "view": true, "eye": [0.0, 0.0, 6.0], "center": [0.0, 0.0, 0.0],
                         "up": [0.0, 1.0, 0.0], "fovy": 40.0 },
         })
@@ -438,6 +438,39 @@ fn zero_counts_are_refused() {
         );
     }
     assert!(!dir.join("s.png").exists(), "nothing rendered");
+}
+
+/// `--tile-size` takes 1 to 4096 pixels and is what `--stats-json` reports; the image is the
+/// same at any size.
+#[test]
+fn tile_size_is_checked_reported_and_leaves_the_image_alone() {
+    let dir = TempDir::new("tile-size");
+    dir.write("s.test", scene("24 16", "s.png"));
+    for bad in ["0", "4097", "8x8"] {
+        let o = rt_in(dir.path(), &["--tile-size", bad, "s.test"]);
+        assert_eq!(o.status.code(), Some(2), "{bad}");
+        assert!(
+            err(&o).starts_with(&format!(
+                "error: invalid value '{bad}' for '--tile-size <PIXELS>': expected a whole number of pixels from 1 to 4096, found `{bad}`\n"
+            )),
+            "{bad}: {}",
+            err(&o)
+        );
+    }
+    assert!(!dir.join("s.png").exists(), "nothing rendered");
+    let mut images = Vec::new();
+    for (size, reported) in [(None, 32), (Some("5"), 5), (Some("48"), 48)] {
+        let mut args = vec!["-q", "--stats-json", "-", "-o", "t.png", "s.test"];
+        if let Some(size) = size {
+            args.splice(0..0, ["--tile-size", size]);
+        }
+        let o = rt_in(dir.path(), &args);
+        assert_eq!(o.status.code(), Some(0), "{size:?}: {}", err(&o));
+        let v: serde_json::Value = serde_json::from_str(&out(&o)).expect("JSON");
+        assert_eq!(v["settings"]["tile_size"], reported, "{size:?}");
+        images.push(std::fs::read(dir.join("t.png")).unwrap());
+    }
+    assert!(images.windows(2).all(|w| w[0] == w[1]), "the image changed with the tile size");
 }
 
 /// The bench table says which rays it counts (the first bounce only) and, without --embree,

@@ -440,9 +440,13 @@ fn too_many_area_samples_say_how_much_memory_and_many_shrink_the_tiles() {
         &CompileOptions::default(),
     );
     let big = render(&scene, &RenderOptions { threads: 2, ..RenderOptions::default() }, None, None).unwrap();
-    let small =
-        render(&scene, &RenderOptions { threads: 2, tile_size: 3, ..RenderOptions::default() }, None, None)
-            .unwrap();
+    let small = render(
+        &scene,
+        &RenderOptions { threads: 2, tile_size: Some(3), ..RenderOptions::default() },
+        None,
+        None,
+    )
+    .unwrap();
     assert!(rt::image_io::to_rgb8(&big.pixels) == rt::image_io::to_rgb8(&small.pixels));
 }
 
@@ -734,9 +738,13 @@ fn pixels_over_the_ray_cap_stop_their_trees_and_name_the_lines() {
         &CompileOptions::default(),
     );
     let a = render(&scene, &RenderOptions { threads: 2, ..RenderOptions::default() }, None, None).unwrap();
-    let b =
-        render(&scene, &RenderOptions { threads: 1, tile_size: 1, ..RenderOptions::default() }, None, None)
-            .unwrap();
+    let b = render(
+        &scene,
+        &RenderOptions { threads: 1, tile_size: Some(1), ..RenderOptions::default() },
+        None,
+        None,
+    )
+    .unwrap();
     assert_eq!(a.counts, b.counts);
     assert_eq!(a.counts.capped, 4);
     // Each secondary ray costs 65537 of the 1048576: at most 15 per pixel.

@@ -123,3 +123,42 @@ fn the_reference_engine_renders_what_the_f32_engines_render() {
         assert!(c.rmse < 0.05 && c.max_diff <= 8, "{name}: RMSE {} max {}", c.rmse, c.max_diff);
     }
 }
+
+#[test]
+fn tiles_are_32_pixels_wide_where_pixels_queue_few_rays_and_16_where_many() {
+    use rt::render::{TILE_EDGE, TILE_EDGE_HEAVY, tile_size};
+    let with = |lights: &str| {
+        compile_text(&format!(
+            "size 8 8\ncamera 0 0 5 0 0 0 0 1 0 45\ndiffuse .5 .5 .5\nsphere 0 0 0 1\n{lights}"
+        ))
+    };
+    let points = |n: usize| (0..n).map(|i| format!("point {i} 2 3 1 1 1\n")).collect::<String>();
+    // A pixel's widest level holds its ray and each light's shadow ray: 1 + 7 rays of 64 bytes
+    // over 32×32 pixels is the 512 KiB of `TILE_RAY_BYTES`; one light more is over it.
+    assert_eq!(TILE_EDGE, 32);
+    assert_eq!(TILE_EDGE_HEAVY, 16);
+    assert_eq!(tile_size(&with(&points(1)), None), TILE_EDGE);
+    assert_eq!(tile_size(&with(&points(7)), None), TILE_EDGE);
+    assert_eq!(tile_size(&with(&points(8)), None), TILE_EDGE_HEAVY);
+    let area = "area 0 3 0 1 1 1 1\nareasamples 32\n";
+    assert_eq!(tile_size(&with(area), None), TILE_EDGE_HEAVY);
+    // Asked for, the edge is kept, and 0 means 1.
+    assert_eq!(tile_size(&with(&points(1)), Some(5)), 5);
+    assert_eq!(tile_size(&with(&points(8)), Some(48)), 48);
+    assert_eq!(tile_size(&with(&points(1)), Some(0)), 1);
+}
+
+#[test]
+fn images_are_identical_for_every_tile_size() {
+    for name in ["scene5", "scene7"] {
+        let scene = compile_text(&scene_text(name));
+        let with = |tile_size| {
+            let options = rt::render::RenderOptions { threads: 2, tile_size, ..Default::default() };
+            rt::image_io::to_rgb8(&rt::render::render(&scene, &options, None, None).unwrap().pixels)
+        };
+        let chosen = with(None);
+        for edge in [1, 7, 16, 32, 48] {
+            assert!(chosen == with(Some(edge)), "{name}: {edge}×{edge} tiles differ from the chosen tiles");
+        }
+    }
+}

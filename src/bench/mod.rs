@@ -116,7 +116,8 @@ fn run_desc(
     }
     let threads = options.threads.max(1);
     let scene = compile_for_bench(desc, options);
-    let sets = ray_sets(&scene, 16);
+    // The render's tiles, so that each stream holds the rays a render's would.
+    let sets = ray_sets(&scene, crate::render::tile_size(&scene, None));
     let mut dump = create_dump(options)?;
     #[allow(unused_mut)] // Embree's note is added with the `embree` feature.
     let mut notes = Vec::new();

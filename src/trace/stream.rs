@@ -44,8 +44,8 @@ pub enum Packing {
     Unpacked,
 }
 
-/// Packets per group: two 16×16 tiles' worth of primary rays, and as many shadow or mirror rays
-/// as a tile's stream holds up to 512. With the prefetches of the group traversal, 64 traced
+/// Packets per group: half a 32×32 tile's primary rays, and as many shadow or mirror rays as a
+/// tile's stream holds up to 512 (`render::tile_size`). With the prefetches of the group traversal, 64 traced
 /// copies-beast's and copies-ogre's shadow rays 5–14% faster than 32 in five alternated rounds,
 /// and the rest within the noise (docs/performance.md, "Groups of 64 packets"); the masks of
 /// [`super::traverse`] hold at most 64 ([`super::traverse::MAX_GROUP`]).
