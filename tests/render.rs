@@ -162,3 +162,18 @@ fn images_are_identical_for_every_tile_size() {
         }
     }
 }
+
+#[test]
+fn shadow_rays_are_queued_in_runs_of_hits_only_for_point_lights_without_translucency() {
+    use rt::shade::shadow_run;
+    let with = |extra: &str| {
+        compile_text(&format!(
+            "size 8 8\ncamera 0 0 5 0 0 0 0 1 0 45\ndiffuse .5 .5 .5\nsphere 0 0 0 1\n{extra}"
+        ))
+    };
+    // A group of 64 packets of 8 rays over the lights: 512 hits for one light, 256 for two.
+    assert_eq!(shadow_run(&with("point 0 2 3 1 1 1\n")), Some(512));
+    assert_eq!(shadow_run(&with("point 0 2 3 1 1 1\ndirectional 0 1 1 .5 .5 .5\n")), Some(256));
+    assert_eq!(shadow_run(&with("point 0 2 3 1 1 1\narea 0 3 0 1 1 1 1\n")), None);
+    assert_eq!(shadow_run(&with("point 0 2 3 1 1 1\ntranslucency .5\nsphere 0 0 -3 1\n")), None);
+}

@@ -68,11 +68,15 @@ pub fn ray_sets(scene: &CompiledScene, tile_size: u32) -> Vec<RaySet> {
             r.push(Ray { origin, dir, t_min: 0.0, t_max: f32::INFINITY });
             surfaces.push(surface);
         }
-        // Light by light, as the shader queues them.
-        for l in &scene.lights {
-            for surface in &surfaces {
-                let ls = light::sample(l, surface.p);
-                s.push(ls.shadow_ray(surface.offset_origin(ls.l)));
+        // In the order the shader queues them: in runs of hits toward every light in turn, or
+        // light by light over the tile.
+        let run = crate::shade::shadow_run(scene).unwrap_or(surfaces.len().max(1));
+        for hits in surfaces.chunks(run) {
+            for l in &scene.lights {
+                for surface in hits {
+                    let ls = light::sample(l, surface.p);
+                    s.push(ls.shadow_ray(surface.offset_origin(ls.l)));
+                }
             }
         }
         primary.push(rays);

@@ -56,8 +56,9 @@ const PIXEL_SALT: u32 = 0x5bd1_e995;
 
 use crate::compile::camera::primary_rays_for;
 use crate::compile::{AreaSampling, CompiledScene, Light, NO_HIT};
+use crate::simd::LANES;
 use crate::trace::sphere::Sph;
-use crate::trace::stream::{Packing, Packings, Tracer};
+use crate::trace::stream::{GROUP, Packing, Packings, Tracer};
 use crate::trace::{Hit, Ray};
 use crate::util::float::gamma;
 use crate::util::rect::PixelRect;
@@ -562,10 +563,25 @@ fn for_each_light_sample(
     }
 }
 
-/// Queues the shadow rays of every hit in `s.surfaces` toward every light, light by light, so
-/// that each light's rays form a coherent run; per pixel the contributions still arrive in light
-/// order (then sample order). With adaptive area sampling an area light queues only its pilots,
-/// and each hit's run of them is kept in `s.pilots`.
+/// Hits whose shadow rays are queued together toward every light in turn, where a scene's
+/// lights are all points and directions and each pixel has at most one hit per depth (no
+/// translucency): about one group of packets' worth of rays ([`GROUP`] × [`LANES`]) over the
+/// lights. `None` elsewhere, where each light's rays are queued over the whole tile in turn.
+///
+/// Light by light over a 32×32 tile, a group of two lights' rays spans twice the pixels it does
+/// this way: shadow rays of `rt bench`'s sets, ten alternated rounds in one process, median
+/// copies-beast +4.9% and copies-ogre +6.1% (every round won), bumpy-1m and scene7 (one light)
+/// unchanged (docs/performance.md, "Shadow rays in runs of hits").
+pub fn shadow_run(scene: &CompiledScene) -> Option<usize> {
+    let points = scene.lights.iter().all(|l| !matches!(l, Light::Area { .. }));
+    (points && !scene.features.translucency).then(|| (GROUP * LANES / scene.lights.len().max(1)).max(1))
+}
+
+/// Queues the shadow rays of every hit in `s.surfaces` toward every light: in runs of hits, each
+/// run toward every light in turn ([`shadow_run`]), or else light by light, so that each light's
+/// rays form a coherent run. Per pixel the contributions still arrive in light order (then sample
+/// order). With adaptive area sampling an area light queues only its pilots, and each hit's run
+/// of them is kept in `s.pilots`.
 fn queue_shadow_rays(
     scene: &CompiledScene,
     s: &mut TileScratch,
@@ -577,6 +593,18 @@ fn queue_shadow_rays(
     let adaptive = scene.settings.area_sampling == AreaSampling::Adaptive;
     s.shadow.clear();
     s.pilots.clear();
+    if let Some(run) = shadow_run(scene) {
+        for hits in s.surfaces.chunks(run) {
+            for light in &scene.lights {
+                for lit in hits {
+                    for_each_light_sample(scene, light, lit, 0, AreaSamples::All, |ls, c| {
+                        s.shadow.push(lit, ls, c, translucency);
+                    });
+                }
+            }
+        }
+        return;
+    }
     for (index, light) in scene.lights.iter().enumerate() {
         let Light::Area { .. } = light else {
             for lit in &s.surfaces {
