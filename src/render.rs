@@ -164,6 +164,8 @@ pub struct Rendered {
     pub pixels: Vec<Vec3>,
     pub counts: RayCounts,
     pub time: Duration,
+    /// The tile edge rendered with, in pixels ([`tile_size`]).
+    pub tile_size: u32,
 }
 
 pub use crate::util::pool::MAX_THREADS;
@@ -264,6 +266,7 @@ pub fn render(
         pixels,
         counts,
         time: start.elapsed(),
+        tile_size,
     })
 }
 
@@ -958,7 +961,7 @@ pub fn render_file(
                 camera,
                 bvh_preset: scene.bvh_quality,
                 expected_rays,
-                tile_size: tile_size(&scene, options.tile_size),
+                tile_size: rendered.tile_size,
             },
         });
     }
