@@ -593,37 +593,29 @@ fn queue_shadow_rays(
     let adaptive = scene.settings.area_sampling == AreaSampling::Adaptive;
     s.shadow.clear();
     s.pilots.clear();
-    if let Some(run) = shadow_run(scene) {
-        for hits in s.surfaces.chunks(run) {
-            for light in &scene.lights {
+    // Without runs the tile's hits are one run: light by light over all of them.
+    let run = shadow_run(scene).unwrap_or(s.surfaces.len()).max(1);
+    for (k, hits) in s.surfaces.chunks(run).enumerate() {
+        for (index, light) in scene.lights.iter().enumerate() {
+            let Light::Area { .. } = light else {
                 for lit in hits {
                     for_each_light_sample(scene, light, lit, 0, AreaSamples::All, |ls, c| {
                         s.shadow.push(lit, ls, c, translucency);
                     });
                 }
-            }
-        }
-        return;
-    }
-    for (index, light) in scene.lights.iter().enumerate() {
-        let Light::Area { .. } = light else {
-            for lit in &s.surfaces {
-                for_each_light_sample(scene, light, lit, 0, AreaSamples::All, |ls, c| {
+                continue;
+            };
+            let which = if adaptive { AreaSamples::Pilot } else { AreaSamples::All };
+            for (at, lit) in (k * run..).zip(hits) {
+                let pattern = area_pattern(tile, lit.pixel, index, depth, sample);
+                let first = s.shadow.len() as u32;
+                for_each_light_sample(scene, light, lit, pattern, which, |ls, c| {
                     s.shadow.push(lit, ls, c, translucency);
                 });
-            }
-            continue;
-        };
-        let which = if adaptive { AreaSamples::Pilot } else { AreaSamples::All };
-        for (at, lit) in s.surfaces.iter().enumerate() {
-            let pattern = area_pattern(tile, lit.pixel, index, depth, sample);
-            let first = s.shadow.len() as u32;
-            for_each_light_sample(scene, light, lit, pattern, which, |ls, c| {
-                s.shadow.push(lit, ls, c, translucency);
-            });
-            if adaptive {
-                let count = s.shadow.len() as u32 - first;
-                s.pilots.push(Pilot { lit: at as u32, light: index as u32, pattern, first, count });
+                if adaptive {
+                    let count = s.shadow.len() as u32 - first;
+                    s.pilots.push(Pilot { lit: at as u32, light: index as u32, pattern, first, count });
+                }
             }
         }
     }
