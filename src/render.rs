@@ -7,7 +7,7 @@ use crate::shade::{PixelSample, RayCounts, TileScratch, shade_tile, shadow_rays_
 use crate::trace::stream::{Engine, Packings, Tracer};
 use crate::util::fs::{ConfineError, OutputDir, OverInput, human_bytes, read_regular_on};
 use crate::util::pool::run_pinned;
-use crate::util::rect::{PixelRect, tiles};
+use crate::util::rect::{PixelRect, TileWriter, tiles};
 use glam::Vec3;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
@@ -215,19 +215,21 @@ pub fn render(
     let done = AtomicUsize::new(0);
     let cancelled = || cancel.is_some_and(|c| c.load(Ordering::Relaxed));
     let spp = scene.settings.spp.max(1);
+    // Each worker writes its tiles straight into the image.
+    let mut pixels = vec![Vec3::ZERO; region.pixel_count()];
+    let image = TileWriter::new(&mut pixels, region, &tiles, tile_size);
     let outs = run_pinned(
         options.threads,
         tiles.len(),
-        |_| (Tracer::new(scene, options.engine), TileScratch::default(), Vec::new()),
-        |(tracer, scratch, sample_out), t| {
+        |_| (Tracer::new(scene, options.engine), TileScratch::default(), Vec::new(), Vec::new()),
+        |(tracer, scratch, out, sample_out), t| {
             if cancelled() {
                 return None;
             }
-            let mut out = Vec::new();
             let mut counts = RayCounts::default();
             for index in 0..spp {
                 let sample = PixelSample { index, count: spp };
-                let into = if index == 0 { &mut out } else { &mut *sample_out };
+                let into = if index == 0 { &mut *out } else { &mut *sample_out };
                 counts.add(&shade_tile(tracer, &options.packings, &tiles[t], sample, scratch, into));
                 if index > 0 {
                     for (sum, c) in out.iter_mut().zip(sample_out.iter()) {
@@ -237,27 +239,25 @@ pub fn render(
             }
             if spp > 1 {
                 let scale = 1.0 / spp as f32;
-                for c in &mut out {
+                for c in out.iter_mut() {
                     *c *= scale;
                 }
             }
+            image.write(t, out);
             let n = done.fetch_add(1, Ordering::Relaxed) + 1;
             if let Some(p) = progress {
                 p(n, tiles.len());
             }
-            Some((out, counts))
+            Some(counts)
         },
     )
     .map_err(Stopped::Spawn)?;
     if cancelled() {
         return Err(Stopped::Cancelled);
     }
-    let mut pixels = vec![Vec3::ZERO; region.pixel_count()];
     let mut counts = RayCounts::default();
-    for (tile, done) in tiles.iter().zip(outs) {
-        let (out, c) = done.expect("every tile is rendered unless cancelled");
-        counts.add(&c);
-        blit(&mut pixels, &region, tile, &out);
+    for done in outs {
+        counts.add(&done.expect("every tile is rendered unless cancelled"));
     }
     Ok(Rendered {
         width: region.width(),
@@ -268,16 +268,6 @@ pub fn render(
         time: start.elapsed(),
         tile_size,
     })
-}
-
-fn blit(image: &mut [Vec3], region: &PixelRect, tile: &PixelRect, out: &[Vec3]) {
-    let w = tile.width() as usize;
-    for (row, src) in out.chunks(w).enumerate() {
-        let start = (tile.y0 - region.y0) as usize * region.width() as usize
-            + row * region.width() as usize
-            + (tile.x0 - region.x0) as usize;
-        image[start..start + w].copy_from_slice(src);
-    }
 }
 
 /// Bytes a worker holds per shadow ray it queues (the ray, its pixel and contribution, and the
