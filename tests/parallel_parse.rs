@@ -248,6 +248,41 @@ fn a_big_scene_renders_the_same_image_read_on_one_or_four_threads() {
     assert!(a == b, "the images differ");
 }
 
+/// Runs of lines long enough to be copied into the description on several threads (tens of
+/// thousands of `vertex` and `tri` lines with nothing between them, then a material and more):
+/// the same description, in the same order, as the serial read.
+#[test]
+fn long_runs_copied_on_threads_read_the_same() {
+    let mut text = String::from("size 8 8\ncamera 0 0 5 0 0 0 0 1 0 45\n");
+    let n = 300u32;
+    for i in 0..n {
+        for j in 0..n {
+            text +=
+                &format!("vertex {} {} {}\n", i as f32 * 0.01, j as f32 * 0.01, ((i * j) % 7) as f32 * 0.001);
+        }
+    }
+    let tri = |text: &mut String, i: u32, j: u32| {
+        let a = i * n + j;
+        *text += &format!("tri {a} {} {}\ntri {} {} {}\n", a + 1, a + n, a + 1, a + n + 1, a + n);
+    };
+    for i in 0..n - 1 {
+        if i == 200 {
+            text += "diffuse .2 .7 .3\npushTransform\ntranslate 0 0 1\n";
+        }
+        for j in 0..n - 1 {
+            tri(&mut text, i, j);
+        }
+    }
+    text += "popTransform\n";
+    let path = Path::new("runs.test");
+    let serial = describe(&parse_chunked(&text, path, &Limits::default(), Chunks::Serial));
+    for threads in [1, 2, 4] {
+        let desc = parse_str_with(&text, path, &Limits::default(), threads).expect("good scene");
+        assert_eq!(desc.triangles.len(), 2 * (n as usize - 1).pow(2));
+        assert_eq!(format!("{desc:?}"), serial, "{threads} threads");
+    }
+}
+
 /// A parse without digests (a render that writes no partial image) reads the same description;
 /// every input file is still listed with its size, with an empty digest instead of 16 hex digits.
 #[test]

@@ -228,6 +228,9 @@ fn parse_then<R: Send>(
     };
     let apply = move || {
         let mut parser = Parser::new(path, *limits, digests);
+        if let Chunks::Parallel(n) = chunks {
+            parser.fill = Filler::new(n);
+        }
         parser.reserve(&scanned);
         let mut first_line = 1u32;
         for chunk in scanned {
@@ -255,6 +258,42 @@ fn parse_then<R: Send>(
         None => side.take().expect("side ran on no thread")(),
     };
     (desc, Some(out))
+}
+
+/// Copies runs of scanned lines into the description's arrays, a long run on several threads:
+/// the arrays' pages are new, and the first write to each costs about as much as the copy
+/// (copies-beast's 969k triangles, 31 MB, took 21 ms on one thread in a slow spell of the
+/// machine; docs/performance.md, "The description filled on the threads").
+struct Filler {
+    threads: usize,
+    pool: std::sync::OnceLock<Option<rayon::ThreadPool>>,
+}
+
+/// Items from which a run is copied on several threads.
+const FILL_ON_THREADS_FROM: usize = 1 << 15;
+
+impl Filler {
+    fn new(threads: usize) -> Filler {
+        Filler { threads: threads.clamp(1, crate::util::pool::cores()), pool: std::sync::OnceLock::new() }
+    }
+
+    /// Appends `f` of each of `src` to `dst`, in order.
+    fn extend<S: Sync, T: Send>(&self, dst: &mut Vec<T>, src: &[S], f: impl Fn(&S) -> T + Sync + Send) {
+        use rayon::prelude::*;
+        if self.threads > 1 && src.len() >= FILL_ON_THREADS_FROM {
+            let pool = self.pool.get_or_init(|| {
+                rayon::ThreadPoolBuilder::new()
+                    .num_threads(self.threads)
+                    .thread_name(|i| format!("rt-parse-{i}"))
+                    .build()
+                    .ok()
+            });
+            if let Some(pool) = pool {
+                return pool.install(|| dst.par_extend(src.par_iter().map(f)));
+            }
+        }
+        dst.extend(src.iter().map(f));
+    }
 }
 
 /// The matrix stack entry: the matrix and, once a primitive needed it, its index in the scene's
@@ -306,6 +345,8 @@ struct Parser {
     inputs: Vec<InputFile>,
     /// Triangles of all models so far.
     model_triangles: u64,
+    /// Threads that long runs of lines are copied into the description on ([`Filler`]).
+    fill: Filler,
     /// Bytes the meshes and textures loaded so far take.
     loaded_bytes: u64,
     /// Errors past [`MAX_ERRORS`], counted only.
@@ -346,6 +387,7 @@ impl Parser {
             cameras: Vec::new(),
             vertices: Vec::new(),
             vertex_normals: Vec::new(),
+            fill: Filler::new(1),
             stack: vec![StackEntry { matrix: DMat4::IDENTITY, index: Some(0) }],
             transforms: vec![DMat4::IDENTITY],
             material: Material::default(),
@@ -412,7 +454,7 @@ impl Parser {
                     let items = &chunk.vertices[vertices..vertices + count];
                     vertices += count;
                     if self.vertex_room() >= count as u64 {
-                        self.vertices.extend_from_slice(items);
+                        self.fill.extend(&mut self.vertices, items, |v| *v);
                         continue;
                     }
                     // Past the limit: a line at a time, for the errors and their lines.
@@ -460,14 +502,14 @@ impl Parser {
             let transform = self.transform_index();
             let object = self.current_object(transform, first_line.saturating_add(first.line));
             let material = self.material_index();
-            self.triangles.extend(tris.iter().map(|t| TriangleDesc {
+            self.fill.extend(&mut self.triangles, tris, |t| TriangleDesc {
                 corners: t.corners,
                 smooth,
                 transform,
                 material,
                 object,
                 line: first_line.saturating_add(t.line),
-            }));
+            });
             return;
         }
         for t in tris {
