@@ -230,8 +230,8 @@ pub(crate) fn with_stack<T: Copy + Default, R>(depth: usize, f: impl FnOnce(&mut
 /// Pushes the children of wide node `index` for the packets of `mask`, farthest first by the
 /// direction of the first active lane of the first packet: along that direction, the child whose
 /// box centre projects further is popped later. With `prefetch` ([`prefetches`]), what each
-/// child holds is prefetched: an inner child's node (two cache lines), a triangle leaf's first
-/// block (five). The group tests the child's box for each of its packets before it reads
+/// child holds is prefetched: an inner child's node (two cache lines), a triangle leaf's blocks
+/// (five lines each). The group tests the child's box for each of its packets before it reads
 /// either, which is time for the lines to arrive.
 #[inline(always)]
 fn push_children(
@@ -274,8 +274,8 @@ fn push_children(
     }
 }
 
-/// Prefetches what a child holds: an inner child's node (two cache lines), a triangle leaf's
-/// first block (five).
+/// Prefetches what a child holds: an inner child's node (two cache lines), the blocks of a
+/// triangle leaf (five lines each; two blocks where the leaf runs on into the next one).
 #[inline(always)]
 pub(crate) fn prefetch_child(scene: &CompiledScene, kind: NodeKind) {
     match kind {
@@ -284,10 +284,22 @@ pub(crate) fn prefetch_child(scene: &CompiledScene, kind: NodeKind) {
             simd::prefetch(&child.min);
             simd::prefetch(&child.child);
         }
-        NodeKind::Triangles { first, .. } => {
-            if let Some(block) = scene.triangles.blocks().get(first as usize / BLOCK) {
+        NodeKind::Triangles { first, count } => {
+            let blocks = scene.triangles.blocks();
+            let b0 = first as usize / BLOCK;
+            if let Some(block) = blocks.get(b0) {
                 for row in block.rows.iter().step_by(2) {
                     simd::prefetch(row);
+                }
+            }
+            // Half the leaves run on into the next block (docs/performance.md, "Issue #12,
+            // fourth pass"); its lines are prefetched too.
+            let b1 = (first + count.max(1) - 1) as usize / BLOCK;
+            if b1 != b0 {
+                if let Some(block) = blocks.get(b1) {
+                    for row in block.rows.iter().step_by(2) {
+                        simd::prefetch(row);
+                    }
                 }
             }
         }
