@@ -944,8 +944,10 @@ impl LeafArrays {
             None => (desc.triangles[i as usize].material, desc.triangles[i as usize].line),
             Some((k, _)) => (desc.models[k].material, desc.models[k].line),
         };
-        self.material.par_extend(order.par_iter().map(|&i| source(i).0));
-        self.line.par_extend(order.par_iter().map(|&i| source(i).1));
+        // Both in one pass: each triangle's description is read once more, out of input order
+        // (two passes took 16–21 ms for copies-beast's 969k triangles on two threads in a slow
+        // spell of the machine, one pass 9.5–11 ms).
+        order.par_iter().map(|&i| source(i)).unzip_into_vecs(&mut self.material, &mut self.line);
         if let Some(n) = self.vertex_normals.as_mut() {
             n.par_extend(order.par_iter().map(|&i| {
                 let i = i as usize;
