@@ -185,6 +185,9 @@ pub struct Flattened {
     pub triangle_order: Vec<u32>,
     /// Input index of each sphere, in leaf order.
     pub sphere_order: Vec<u32>,
+    /// Levels of `nodes` (a root that is a leaf: 1), counted as the tree is laid out, which
+    /// bounds every traversal stack of it.
+    pub depth: usize,
 }
 
 /// Builds a BVH over `count` primitives, `n_tri` triangles followed by spheres, primitive `i`
@@ -230,6 +233,7 @@ fn build_in_parts(
             nodes: vec![Node::new(&empty, 0, TRIANGLES, 0)],
             triangle_order: Vec::new(),
             sphere_order: Vec::new(),
+            depth: 1,
         };
     }
     let mut params = quality.params();
@@ -484,24 +488,32 @@ fn join(mut parts: Vec<Flattened>, top: &Top) -> Flattened {
         nodes: Vec::with_capacity(at),
         triangle_order: Vec::with_capacity(tri),
         sphere_order: Vec::with_capacity(sph),
+        depth: 0,
     };
     out.nodes.push(Node::new(&Aabb::INVALID, 0, TRIANGLES, 0));
-    fn place(top: &Top, dst: usize, nodes: &mut Vec<Node>, roots: &[Node]) {
+    /// Places the tree of splits at `dst` over the parts' roots; returns its depth down to the
+    /// parts' leaves.
+    fn place(top: &Top, dst: usize, nodes: &mut Vec<Node>, roots: &[Node], depths: &[usize]) -> usize {
         match top {
-            Top::Part(k) => nodes[dst] = roots[*k],
+            Top::Part(k) => {
+                nodes[dst] = roots[*k];
+                depths[*k]
+            }
             Top::Pair(_, a, b) => {
                 let pair = push_pair(nodes);
-                place(a, pair as usize, nodes, roots);
-                place(b, pair as usize + 1, nodes, roots);
+                let da = place(a, pair as usize, nodes, roots, depths);
+                let db = place(b, pair as usize + 1, nodes, roots, depths);
                 let union = |n: &Node| Aabb::new(Vec3::from(n.min).into(), Vec3::from(n.max).into());
                 let bounds = union(&nodes[pair as usize]).union(&union(&nodes[pair as usize + 1]));
                 nodes[dst] = Node::new(&bounds, pair, INNER, 0);
                 fix_order(nodes, dst);
+                1 + da.max(db)
             }
         }
     }
     let roots: Vec<Node> = parts.iter().zip(&base).map(|(p, &b)| moved(&p.nodes[0], b)).collect();
-    place(top, 0, &mut out.nodes, &roots);
+    let depths: Vec<usize> = parts.iter().map(|p| p.depth).collect();
+    out.depth = place(top, 0, &mut out.nodes, &roots, &depths);
     debug_assert_eq!(out.nodes.len(), top_len);
     for (p, &b) in parts.iter().zip(&base) {
         out.nodes.extend(p.nodes[1..].iter().map(|n| moved(n, b)));
@@ -723,11 +735,12 @@ fn flatten(
         nodes: vec![Node::new(&Aabb::INVALID, 0, TRIANGLES, 0)],
         triangle_order: Vec::new(),
         sphere_order: Vec::new(),
+        depth: 0,
     };
-    // (obvhs node, our slot)
-    let mut work = vec![(0usize, 0usize)];
+    // (obvhs node, our slot, its level from 1)
+    let mut work = vec![(0usize, 0usize, 1usize)];
     let mut groups: Vec<(u32, u32, usize)> = Vec::new();
-    while let Some((src, dst)) = work.pop() {
+    while let Some((src, dst, level)) = work.pop() {
         let node = &bvh2.nodes[src];
         if node.is_leaf() {
             // Group the leaf's primitives by (kind, object); each group becomes one of our leaves.
@@ -749,7 +762,8 @@ fn flatten(
                 .chunk_by(|a, b| (a.0, a.1) == (b.0, b.1))
                 .flat_map(|run| run.chunks(SPLIT_LEAF))
                 .collect();
-            split_leaf(&mut out, dst, &mut runs, bounds, n_tri);
+            let below = split_leaf(&mut out, dst, &mut runs, bounds, n_tri);
+            out.depth = out.depth.max(level - 1 + below);
         } else {
             let pair = push_pair(&mut out.nodes);
             out.nodes[dst] = Node::new(node.aabb(), pair, INNER, 0);
@@ -758,8 +772,8 @@ fn flatten(
             let (left, right) = if swapped.1 { (b, a) } else { (a, b) };
             out.nodes[dst].packed = (INNER << KIND_SHIFT) | swapped.0;
             // Right pushed first so the left subtree is laid out next (depth-first order).
-            work.push((right, pair as usize + 1));
-            work.push((left, pair as usize));
+            work.push((right, pair as usize + 1, level + 1));
+            work.push((left, pair as usize, level + 1));
         }
     }
     out
@@ -774,26 +788,27 @@ fn push_pair(nodes: &mut Vec<Node>) -> u32 {
 }
 
 /// Lays out the runs of one obvhs leaf (each run one kind and one object) at `dst`: one run is a
-/// leaf; more become a balanced subtree over them.
+/// leaf; more become a balanced subtree over them. Returns the levels laid out (1 for a leaf).
 fn split_leaf(
     out: &mut Flattened,
     dst: usize,
     runs: &mut [&[(u32, u32, usize)]],
     bounds: &[Aabb],
     n_tri: usize,
-) {
+) -> usize {
     if let [run] = runs {
         out.nodes[dst] = leaf(out, run, bounds, n_tri);
-        return;
+        return 1;
     }
     let (left, right) = runs.split_at_mut(runs.len() / 2);
     let pair = push_pair(&mut out.nodes);
-    split_leaf(out, pair as usize, left, bounds, n_tri);
-    split_leaf(out, pair as usize + 1, right, bounds, n_tri);
+    let below_left = split_leaf(out, pair as usize, left, bounds, n_tri);
+    let below_right = split_leaf(out, pair as usize + 1, right, bounds, n_tri);
     let (a, b) = (&out.nodes[pair as usize], &out.nodes[pair as usize + 1]);
     let union = |n: &Node| Aabb::new(Vec3::from(n.min).into(), Vec3::from(n.max).into());
     out.nodes[dst] = Node::new(&union(a).union(&union(b)), pair, INNER, 0);
     fix_order(&mut out.nodes, dst);
+    1 + below_left.max(below_right)
 }
 
 /// A leaf over one run of primitives of one kind and one object.
@@ -829,35 +844,10 @@ fn fix_order(nodes: &mut [Node], at: usize) {
     nodes[at].packed = (INNER << KIND_SHIFT) | axis;
 }
 
-/// Depth of the tree (a leaf root has depth 1); bounds the traversal stack.
+/// Depth of the tree (a leaf root has depth 1), by a walk of it: what [`Flattened::depth`] counts
+/// as the build lays the tree out.
 pub fn depth(nodes: &[Node]) -> usize {
     depth_below(nodes, 0)
-}
-
-/// [`depth`] on the rayon pool it is called in, from `SHARED_WALK_FROM` nodes on: the top
-/// levels one at a time until `WIDEN_SUBTREES` subtrees are left, then those in parallel (a walk
-/// of a million-triangle tree took 5–6 ms on one thread).
-pub fn depth_on_pool(nodes: &[Node]) -> usize {
-    if nodes.len() < SHARED_WALK_FROM { depth(nodes) } else { depth_shared(nodes) }
-}
-
-/// [`depth_on_pool`] shared out whatever the tree's size.
-fn depth_shared(nodes: &[Node]) -> usize {
-    use rayon::prelude::*;
-    let mut max = 0;
-    let mut frontier = vec![(0usize, 1usize)];
-    while !frontier.is_empty() && frontier.len() < WIDEN_SUBTREES {
-        let mut next = Vec::with_capacity(2 * frontier.len());
-        for (i, d) in frontier {
-            max = max.max(d);
-            if let NodeKind::Inner { left, .. } = nodes[i].kind() {
-                next.extend([(left as usize, d + 1), (left as usize + 1, d + 1)]);
-            }
-        }
-        frontier = next;
-    }
-    let below = frontier.par_iter().map(|&(i, d)| d - 1 + depth_below(nodes, i)).max().unwrap_or(0);
-    max.max(below)
 }
 
 /// Depth of the subtree at `root`.
@@ -961,7 +951,7 @@ pub fn widen_on(nodes: &[Node], threads: usize) -> (Vec<WideNode>, usize) {
     widen_shared(nodes, threads)
 }
 
-/// Binary nodes from which [`widen_on`] and [`depth_on_pool`] share the walk out. Below it the
+/// Binary nodes from which [`widen_on`] shares the walk out. Below it the
 /// serial walk is faster: on scene7's 47,829 nodes the collapse took 0.53 ms on one thread and
 /// 0.66–0.88 ms (1.9 ms at worst) shared out on two, the second worker's wake-up and the copy
 /// into place costing more than the half it saves; on 475k–486k nodes 11.5–12.4 ms against
@@ -1146,6 +1136,7 @@ mod tests {
     /// Every node reached once, each child's box inside its parent's, each primitive in exactly
     /// one leaf whose box holds its box.
     fn check(flat: &Flattened, boxes: &[Aabb], n_tri: usize) {
+        assert_eq!(flat.depth, super::depth(&flat.nodes), "the depth counted in the build is the walked one");
         let contains =
             |outer: &Node, b: &Aabb| (0..3).all(|a| outer.min[a] <= b.min[a] && b.max[a] <= outer.max[a]);
         let node_box = |n: &Node| Aabb::new(Vec3::from(n.min).into(), Vec3::from(n.max).into());
@@ -1265,7 +1256,7 @@ mod tests {
         let (serial, serial_depth) = super::widen(&flat.nodes);
         let (threaded, threaded_depth) = super::widen_shared(&flat.nodes, 2);
         assert_eq!((serial.len(), serial_depth), (threaded.len(), threaded_depth));
-        assert_eq!(super::depth_shared(&flat.nodes), super::depth(&flat.nodes));
+        assert_eq!(flat.depth, super::depth(&flat.nodes));
         assert!(serial.len() > 4 * super::WIDEN_SUBTREES, "big enough to be shared out");
         // Walked from the root in lane order, the two trees are the same.
         let mut stack = vec![(0usize, 0usize)];

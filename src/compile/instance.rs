@@ -356,7 +356,7 @@ fn build_mesh(mesh: &crate::model::Mesh, quality: BvhQuality, threads: usize) ->
     let normals = mesh.normals.as_deref().map(|vn| per_corner(mesh, &flat.triangle_order, vn));
     let uv = mesh.uvs.as_deref().map(|uv| per_corner(mesh, &flat.triangle_order, uv));
     let magnitude = mesh.positions.iter().fold(0.0f32, |m, p| m.max(p.abs().max_element()));
-    let depth = bvh::depth(&flat.nodes);
+    let depth = flat.depth;
     let (wide, wide_depth) = bvh::widen(&flat.nodes);
     let root = &flat.nodes[0];
     let centre = (DVec3::from(root.min.map(f64::from)) + DVec3::from(root.max.map(f64::from))) * 0.5;

@@ -684,7 +684,7 @@ fn compile_on_workers(desc: &SceneDesc, options: &CompileOptions, start: Instant
     let features = features(desc, &leaves, !instances.is_empty(), &lights);
     let optics = features.translucency.then(|| desc.optics.clone());
     let split_gain = split_gain(&features, &desc.materials, optics.as_deref());
-    let bvh_depth = bvh::depth_on_pool(&tree.flat.nodes);
+    let bvh_depth = tree.flat.depth;
     let scene = CompiledScene {
         origin,
         width: desc.width,
