@@ -507,6 +507,29 @@ impl<'a> WorldTriangles<'a> {
         Some((f, i - self.model_start[f]))
     }
 
+    /// Prefetches what [`WorldTriangles::vertices`] reads of scene triangle `i`: its
+    /// description, or with `corners` its three vertices (the description must be in the cache
+    /// by then, or this waits for it); nothing for a model's triangle.
+    #[inline]
+    fn prefetch(&self, i: usize, corners: bool) {
+        let desc = self.desc;
+        if i >= self.model_start[0] {
+            return;
+        }
+        let t = &desc.triangles[i];
+        if !corners {
+            crate::simd::prefetch(t);
+            return;
+        }
+        for c in t.corners {
+            if t.smooth {
+                crate::simd::prefetch(&desc.vertex_normals[c as usize]);
+            } else {
+                crate::simd::prefetch(&desc.vertices[c as usize]);
+            }
+        }
+    }
+
     /// The vertices of triangle `i` in render space (world − origin).
     #[inline]
     fn vertices(&self, i: usize) -> [Vec3; 3] {
@@ -733,6 +756,12 @@ fn camera_and_origin(desc: &SceneDesc, settings: &Settings) -> (DVec3, Camera) {
     (origin, camera)
 }
 
+/// How many triangles ahead the leaf-order gathers of the compile prefetch a scene triangle's
+/// description (and half as many its vertices). copies-beast's blocks of eight, timed in a
+/// scratch build in a slow spell (five runs each, two threads): 40–50 ms without, 31–33 ms at 16,
+/// 16–29 ms at 32; bumpy-1m 34–48, 16–30 and 15–27 ms (docs/performance.md).
+const GATHER_AHEAD: usize = 32;
+
 /// The scene's spheres in render space, in input order.
 struct WorldSpheres {
     /// `world_from_unit` of each sphere: centre, map and radius composed in `f64`, rounded once
@@ -937,8 +966,20 @@ impl LeafArrays {
         use rayon::prelude::*;
         let normal_from_object: Vec<Mat3> =
             desc.transforms.iter().map(|m| DMat3::from_mat4(*m).inverse().transpose().as_mat3()).collect();
-        self.triangles =
-            TriangleSoa::from_fn(order.len(), self.triangles.mode, |k| world.vertices(order[k] as usize));
+        // Leaf order reads the scene's triangles and vertices out of input order: the
+        // description of the triangle `GATHER_AHEAD` places on, and the vertices of the one half
+        // as far, are prefetched.
+        let ahead = |k: usize, corners: bool| {
+            let at = if corners { k + GATHER_AHEAD / 2 } else { k + GATHER_AHEAD };
+            if let Some(&i) = order.get(at) {
+                world.prefetch(i as usize, corners);
+            }
+        };
+        self.triangles = TriangleSoa::from_fn(order.len(), self.triangles.mode, |k| {
+            ahead(k, false);
+            ahead(k, true);
+            world.vertices(order[k] as usize)
+        });
         // (material, line) of each triangle.
         let source = |i: u32| match world.model_of(i as usize) {
             None => (desc.triangles[i as usize].material, desc.triangles[i as usize].line),
@@ -947,7 +988,14 @@ impl LeafArrays {
         // Both in one pass: each triangle's description is read once more, out of input order
         // (two passes took 16–21 ms for copies-beast's 969k triangles on two threads in a slow
         // spell of the machine, one pass 9.5–11 ms).
-        order.par_iter().map(|&i| source(i)).unzip_into_vecs(&mut self.material, &mut self.line);
+        order
+            .par_iter()
+            .enumerate()
+            .map(|(k, &i)| {
+                ahead(k, false);
+                source(i)
+            })
+            .unzip_into_vecs(&mut self.material, &mut self.line);
         if let Some(n) = self.vertex_normals.as_mut() {
             n.par_extend(order.par_iter().map(|&i| {
                 let i = i as usize;
