@@ -731,10 +731,13 @@ fn flatten(
     objects: &[u32],
     n_tri: usize,
 ) -> Flattened {
+    let triangles = prims.iter().filter(|&&p| (p as usize) < n_tri).count();
+    let mut nodes = Vec::with_capacity(bvh2.nodes.len());
+    nodes.push(Node::new(&Aabb::INVALID, 0, TRIANGLES, 0));
     let mut out = Flattened {
-        nodes: vec![Node::new(&Aabb::INVALID, 0, TRIANGLES, 0)],
-        triangle_order: Vec::new(),
-        sphere_order: Vec::new(),
+        nodes,
+        triangle_order: Vec::with_capacity(triangles),
+        sphere_order: Vec::with_capacity(prims.len() - triangles),
         depth: 0,
     };
     // (obvhs node, our slot, its level from 1)
@@ -756,6 +759,18 @@ fn flatten(
                 }
             }
             groups.sort_unstable();
+            // Most leaves are one run: one kind, one object, at most SPLIT_LEAF primitives.
+            let key = |g: Option<&(u32, u32, usize)>| g.map(|&(kind, object, _)| (kind, object));
+            if groups.len() <= SPLIT_LEAF && key(groups.first()) == key(groups.last()) {
+                debug_assert_eq!(
+                    groups.iter().fold(Aabb::INVALID, |b, &(_, _, p)| b.union(&bounds[p])),
+                    *node.aabb(),
+                    "an obvhs leaf's box is the union of its primitives'"
+                );
+                out.nodes[dst] = leaf_in(&mut out, &groups, node.aabb(), n_tri);
+                out.depth = out.depth.max(level);
+                continue;
+            }
             // A run of one kind and object is one leaf, or several of at most SPLIT_LEAF
             // primitives (a group of coincident ones, split by count).
             let mut runs: Vec<&[(u32, u32, usize)]> = groups
@@ -813,16 +828,19 @@ fn split_leaf(
 
 /// A leaf over one run of primitives of one kind and one object.
 fn leaf(out: &mut Flattened, run: &[(u32, u32, usize)], bounds: &[Aabb], n_tri: usize) -> Node {
+    let aabb = run.iter().fold(Aabb::INVALID, |b, &(_, _, p)| b.union(&bounds[p]));
+    leaf_in(out, run, &aabb, n_tri)
+}
+
+/// [`leaf`] whose box is known: an obvhs leaf's, the union of the boxes it was built over (so
+/// the primitives' boxes need not be read again, out of input order).
+fn leaf_in(out: &mut Flattened, run: &[(u32, u32, usize)], aabb: &Aabb, n_tri: usize) -> Node {
     let (kind, object) = (run[0].0, run[0].1);
     let order = if kind == TRIANGLES { &mut out.triangle_order } else { &mut out.sphere_order };
     let first = order.len() as u32;
-    let mut aabb = Aabb::INVALID;
-    for &(_, _, p) in run {
-        order.push(if kind == TRIANGLES { p } else { p - n_tri } as u32);
-        aabb = aabb.union(&bounds[p]);
-    }
+    order.extend(run.iter().map(|&(_, _, p)| if kind == TRIANGLES { p } else { p - n_tri } as u32));
     let object = object.min(NO_OBJECT);
-    Node::new(&aabb, first, kind, object << COUNT_BITS | run.len() as u32)
+    Node::new(aabb, first, kind, object << COUNT_BITS | run.len() as u32)
 }
 
 /// The axis with the widest centroid gap between two children, and whether they must be swapped
@@ -1159,6 +1177,7 @@ mod tests {
                         NodeKind::Spheres { first, count } => (first, count, true),
                         k => panic!("node {i}: {k:?}"),
                     };
+                    let mut union = Aabb::INVALID;
                     for k in first..first + count {
                         let p = if spheres {
                             flat.sphere_order[k as usize] as usize + n_tri
@@ -1167,7 +1186,10 @@ mod tests {
                         };
                         assert!(!std::mem::replace(&mut placed[p], true), "primitive {p} placed twice");
                         assert!(contains(node, &boxes[p]), "leaf {i}: primitive {p} outside");
+                        union = union.union(&boxes[p]);
                     }
+                    // Exactly their union, whether taken from obvhs's leaf or made anew.
+                    assert_eq!(node_box(node), union, "leaf {i}: the box of its primitives");
                 }
             }
         }
