@@ -266,7 +266,7 @@ fn parse_then<R: Send>(
 /// machine; docs/performance.md, "The description filled on the threads").
 struct Filler {
     threads: usize,
-    pool: std::sync::OnceLock<Option<rayon::ThreadPool>>,
+    pool: std::cell::OnceCell<Option<rayon::ThreadPool>>,
 }
 
 /// Items from which a run is copied on several threads.
@@ -274,7 +274,7 @@ const FILL_ON_THREADS_FROM: usize = 1 << 15;
 
 impl Filler {
     fn new(threads: usize) -> Filler {
-        Filler { threads: threads.clamp(1, crate::util::pool::cores()), pool: std::sync::OnceLock::new() }
+        Filler { threads: threads.clamp(1, crate::util::pool::cores()), pool: std::cell::OnceCell::new() }
     }
 
     /// Appends `f` of each of `src` to `dst`, in order.
