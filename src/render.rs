@@ -7,7 +7,7 @@ use crate::shade::{PixelSample, RayCounts, TileScratch, shade_tile, shadow_rays_
 use crate::trace::stream::{Engine, Packings, Tracer};
 use crate::util::fs::{ConfineError, OutputDir, OverInput, human_bytes, read_regular_on};
 use crate::util::pool::run_pinned;
-use crate::util::rect::{PixelRect, TileWriter, tiles};
+use crate::util::rect::{PixelRect, TileWriter, tiles_in};
 use glam::Vec3;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
@@ -200,18 +200,7 @@ pub fn render(
     // The full image's tile grid, clipped to the region; a pixel's value depends only on the
     // pixel, so any grid gives the same image.
     let tile_size = tile_size(scene, options.tile_size);
-    let tiles: Vec<PixelRect> = tiles(scene.width, scene.height, tile_size)
-        .into_iter()
-        .filter_map(|t| {
-            let c = PixelRect {
-                x0: t.x0.max(region.x0),
-                y0: t.y0.max(region.y0),
-                x1: t.x1.min(region.x1),
-                y1: t.y1.min(region.y1),
-            };
-            (c.x0 < c.x1 && c.y0 < c.y1).then_some(c)
-        })
-        .collect();
+    let tiles = tiles_in(scene.width, scene.height, tile_size, &region);
     let done = AtomicUsize::new(0);
     let cancelled = || cancel.is_some_and(|c| c.load(Ordering::Relaxed));
     let spp = scene.settings.spp.max(1);

@@ -34,6 +34,23 @@ pub fn tiles(width: u32, height: u32, size: u32) -> Vec<PixelRect> {
     out
 }
 
+/// The tiles of [`tiles`]`(width, height, size)` clipped to `region`, those left empty dropped:
+/// what a partial image (`--tile`, `--crop`) renders, in the full image's grid.
+pub fn tiles_in(width: u32, height: u32, size: u32, region: &PixelRect) -> Vec<PixelRect> {
+    tiles(width, height, size)
+        .into_iter()
+        .filter_map(|t| {
+            let c = PixelRect {
+                x0: t.x0.max(region.x0),
+                y0: t.y0.max(region.y0),
+                x1: t.x1.min(region.x1),
+                y1: t.y1.min(region.y1),
+            };
+            (c.x0 < c.x1 && c.y0 < c.y1).then_some(c)
+        })
+        .collect()
+}
+
 /// A row-major image of `region` that several threads fill at once, a tile each: tile `i` of the
 /// list is written once, whole, by [`TileWriter::write`], which refuses a second write of it, so
 /// no two threads write the same pixel and the tiles need no assembly afterwards.
@@ -103,23 +120,12 @@ impl<'a, T: Copy> TileWriter<'a, T> {
 
 #[cfg(test)]
 mod tests {
-    use super::{PixelRect, TileWriter, tiles};
+    use super::{PixelRect, TileWriter, tiles, tiles_in};
 
     #[test]
     fn tiles_written_at_once_make_the_image() {
         let region = PixelRect { x0: 3, y0: 5, x1: 45, y1: 30 };
-        let grid: Vec<PixelRect> = tiles(50, 40, 8)
-            .into_iter()
-            .filter_map(|t| {
-                let c = PixelRect {
-                    x0: t.x0.max(region.x0),
-                    y0: t.y0.max(region.y0),
-                    x1: t.x1.min(region.x1),
-                    y1: t.y1.min(region.y1),
-                };
-                (c.x0 < c.x1 && c.y0 < c.y1).then_some(c)
-            })
-            .collect();
+        let grid = tiles_in(50, 40, 8, &region);
         let mut image = vec![(0u32, 0u32); region.pixel_count()];
         let writer = TileWriter::new(&mut image, region, &grid, 8);
         std::thread::scope(|s| {
