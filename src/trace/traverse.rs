@@ -286,21 +286,17 @@ pub(crate) fn prefetch_child(scene: &CompiledScene, kind: NodeKind) {
         }
         NodeKind::Triangles { first, count } => {
             let blocks = scene.triangles.blocks();
-            let b0 = first as usize / BLOCK;
-            if let Some(block) = blocks.get(b0) {
-                for row in block.rows.iter().step_by(2) {
+            let fetch = |b: usize| {
+                for row in blocks.get(b).iter().flat_map(|block| block.rows.iter().step_by(2)) {
                     simd::prefetch(row);
                 }
-            }
+            };
+            let (b0, b1) = (first as usize / BLOCK, (first + count.max(1) - 1) as usize / BLOCK);
+            fetch(b0);
             // Half the leaves run on into the next block (docs/performance.md, "Issue #12,
             // fourth pass"); its lines are prefetched too.
-            let b1 = (first + count.max(1) - 1) as usize / BLOCK;
             if b1 != b0 {
-                if let Some(block) = blocks.get(b1) {
-                    for row in block.rows.iter().step_by(2) {
-                        simd::prefetch(row);
-                    }
-                }
+                fetch(b1);
             }
         }
         _ => {}
