@@ -70,7 +70,7 @@ pub fn ray_sets(scene: &CompiledScene, tile_size: u32) -> Vec<RaySet> {
         }
         // In the order the shader queues them: in runs of hits toward every light in turn, or
         // light by light over the tile.
-        let run = crate::shade::shadow_run(scene).unwrap_or(surfaces.len().max(1));
+        let run = crate::shade::shadow_run_of(scene, surfaces.len());
         for hits in surfaces.chunks(run) {
             for l in &scene.lights {
                 for surface in hits {

@@ -577,6 +577,13 @@ pub fn shadow_run(scene: &CompiledScene) -> Option<usize> {
     (points && !scene.features.translucency).then(|| (GROUP * LANES / scene.lights.len().max(1)).max(1))
 }
 
+/// The hits of a tile of `hits` hits taken together toward every light in turn: [`shadow_run`],
+/// or without runs all of them (light by light over the tile). At least 1. `rt bench` queues
+/// its shadow rays in the same order.
+pub fn shadow_run_of(scene: &CompiledScene, hits: usize) -> usize {
+    shadow_run(scene).unwrap_or(hits).max(1)
+}
+
 /// Queues the shadow rays of every hit in `s.surfaces` toward every light: in runs of hits, each
 /// run toward every light in turn ([`shadow_run`]), or else light by light, so that each light's
 /// rays form a coherent run. Per pixel the contributions still arrive in light order (then sample
@@ -593,8 +600,7 @@ fn queue_shadow_rays(
     let adaptive = scene.settings.area_sampling == AreaSampling::Adaptive;
     s.shadow.clear();
     s.pilots.clear();
-    // Without runs the tile's hits are one run: light by light over all of them.
-    let run = shadow_run(scene).unwrap_or(s.surfaces.len()).max(1);
+    let run = shadow_run_of(scene, s.surfaces.len());
     for (k, hits) in s.surfaces.chunks(run).enumerate() {
         for (index, light) in scene.lights.iter().enumerate() {
             let Light::Area { .. } = light else {
