@@ -886,7 +886,7 @@ pub fn render_file(
     // What messages and partial images quote of the description; nothing else of it is kept
     // after the compile.
     let area_samples = options.compile.settings.area_samples;
-    let (samples_at, trees_at) = (sample_lines(&desc, area_samples), tree_lines(&desc, area_samples));
+    let (samples_at, max_depth_line) = (sample_lines(&desc, area_samples), desc.max_depth_line);
     let inputs = desc.inputs.clone();
     drop(desc);
     let peak_rss_compile = crate::util::rss::peak();
@@ -930,7 +930,7 @@ pub fn render_file(
             bvh: scene.bvh_build_time,
             render: rendered.time,
             counts: rendered.counts,
-            capped_by: (rendered.counts.capped > 0).then(|| trees_at.clone()),
+            capped_by: (rendered.counts.capped > 0).then(|| tree_lines(&scene, max_depth_line, &samples_at)),
             scene: scene_path.to_path_buf(),
             settings: Settings {
                 options: options.clone(),
@@ -1036,29 +1036,57 @@ fn write_rendered(
 }
 
 /// The lines that make ray trees large: `maxdepth`, the first translucent and the first
-/// reflective primitive, and what makes shading points expensive.
-fn tree_lines(desc: &SceneDesc, override_samples: Option<u32>) -> String {
-    let mut parts = vec![match desc.max_depth_line {
-        0 => format!("maxdepth {} by default", desc.max_depth),
-        line => format!("maxdepth {} at line {line}", desc.max_depth),
+/// reflective primitive, and what makes shading points expensive (`samples_at`, from
+/// [`sample_lines`]). Read from the compiled scene, and only for a render that capped some
+/// pixel: the search goes over every primitive, which on a million triangles took 6 ms of serial
+/// time when every run made this message.
+fn tree_lines(scene: &CompiledScene, max_depth_line: u32, samples_at: &str) -> String {
+    let mut parts = vec![match max_depth_line {
+        0 => format!("maxdepth {} by default", scene.max_depth),
+        line => format!("maxdepth {} at line {line}", scene.max_depth),
     }];
+    // (material, line) of every primitive: each flattened one, and each instance for its
+    // triangles (an instance has its `model` line's material).
     let first = |pick: &dyn Fn(u32) -> bool| {
-        let prims = desc.triangles.iter().map(|t| (t.material, t.line));
-        let prims = prims.chain(desc.spheres.iter().map(|s| (s.material, s.line)));
-        let prims = prims.chain(desc.models.iter().map(|m| (m.material, m.line)));
-        prims.filter(|&(m, _)| pick(m)).map(|(_, line)| line).min()
+        let flat = scene.flat_material.iter().copied().zip(scene.flat_line.iter().copied());
+        let instanced = scene.instances.list.iter().map(|i| (i.material, i.line));
+        flat.chain(instanced).filter(|&(m, _)| pick(m)).map(|(_, line)| line).min()
     };
-    let translucent = |m: u32| desc.optics.get(m as usize).is_some_and(|o| !o.is_opaque());
+    let translucent =
+        |m: u32| scene.optics.as_ref().and_then(|o| o.get(m as usize)).is_some_and(|o| !o.is_opaque());
     if let Some(line) = first(&translucent) {
         parts.push(format!("translucent surfaces from line {line}"));
     }
-    let reflective = |m: u32| desc.materials.get(m as usize).is_some_and(|m| m.specular != Vec3::ZERO);
+    let reflective = |m: u32| scene.materials.get(m as usize).is_some_and(|m| m.specular != Vec3::ZERO);
     if let Some(line) = first(&reflective) {
         parts.push(format!("mirrors from line {line}"));
     }
-    let samples = sample_lines(desc, override_samples);
-    if !samples.is_empty() {
-        parts.push(samples.trim_start_matches("; ").to_string());
+    if !samples_at.is_empty() {
+        parts.push(samples_at.trim_start_matches("; ").to_string());
     }
     parts.join(", ")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::compile::Instancing;
+
+    /// The ray cap's message names the lines of the description, whether its meshes are
+    /// flattened or instanced: chess's board (line 40) is its first mirror, after two plain
+    /// triangles (lines 32 and 33) that reflect nothing.
+    #[test]
+    fn tree_lines_name_the_same_lines_flattened_or_instanced() {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/chess.test");
+        let desc = crate::scene::parse_file(&path, &Limits::default()).unwrap();
+        let lines = |instancing| {
+            let scene = compile(&desc, &CompileOptions { instancing, ..CompileOptions::default() });
+            assert_eq!(scene.instances.is_empty(), instancing == Instancing::Off);
+            tree_lines(&scene, desc.max_depth_line, &sample_lines(&desc, None))
+        };
+        let expected = "maxdepth 3 at line 9, mirrors from line 40, areasamples 16 at line 10; \
+                        area lights at lines 14, 15";
+        assert_eq!(lines(Instancing::Off), expected);
+        assert_eq!(lines(Instancing::On), expected);
+    }
 }
