@@ -16,9 +16,15 @@ pub fn default_budget() -> u64 {
 }
 
 /// Blocks of at least this many bytes get a mapping of their own, returned to the system when
-/// they are freed (see [`configure_allocator`]): a million-triangle scene's text and its
-/// primitives' boxes, not the arrays of a stage that the next stage's arrays can reuse.
-pub const OWN_MAPPING_BYTES: usize = 32 << 20;
+/// they are freed (see [`configure_allocator`]): 1 GiB, more than any scene file rt reads, so
+/// that a million-triangle scene's text, its primitives' boxes and its triangle blocks all come
+/// from the heap, where what one stage frees serves the next stage's arrays.
+pub const OWN_MAPPING_BYTES: usize = 1 << 30;
+
+/// The threshold [`configure_allocator`] falls back to where glibc refuses
+/// [`OWN_MAPPING_BYTES`]: the largest its manual page promises on 64-bit systems (glibc 2.36,
+/// Debian 12's, takes 1 GiB).
+pub const OWN_MAPPING_FALLBACK_BYTES: usize = 32 << 20;
 
 /// Free memory at the top of the heap beyond which it is returned to the system (see
 /// [`configure_allocator`]).
@@ -41,8 +47,14 @@ pub const TRIM_BYTES: usize = 64 << 20;
 ///   also reserved 64 MiB of address space. The hot loops do not allocate (each worker keeps
 ///   its buffers from tile to tile), so the one lock is not contended.
 /// - Blocks of [`OWN_MAPPING_BYTES`] or more are mapped on their own and go back to the system
-///   when freed. glibc's default raises that threshold to the size of each mapped block freed
-///   (up to 32 MiB); a fixed one keeps the run's behaviour independent of the order of frees.
+///   when freed; every smaller one comes from the heap. Blocks from 32 MiB were mapped on their
+///   own until 2026-12-24: then the 40 MB text of copies-beast was unmapped after the parse and
+///   its 35 MB of triangle blocks mapped and touched anew in the compile. From the heap, the
+///   big scenes' runs take a fifth to a quarter fewer page faults, and peak lower on two
+///   threads (bumpy-1m on one thread 10 MiB higher; docs/performance.md, "Every block from the
+///   heap"). glibc's default
+///   would also raise the threshold to the size of each mapped block freed (up to 32 MiB); a
+///   fixed one keeps the run's behaviour independent of the order of frees.
 /// - The heap is trimmed only when [`TRIM_BYTES`] are free at its top.
 pub fn configure_allocator() {
     #[cfg(all(target_os = "linux", target_env = "gnu"))]
@@ -50,7 +62,9 @@ pub fn configure_allocator() {
         // SAFETY: mallopt only sets one of the allocator's parameters; any value is valid.
         unsafe {
             libc::mallopt(libc::M_ARENA_MAX, 1);
-            libc::mallopt(libc::M_MMAP_THRESHOLD, OWN_MAPPING_BYTES as libc::c_int);
+            if libc::mallopt(libc::M_MMAP_THRESHOLD, OWN_MAPPING_BYTES as libc::c_int) == 0 {
+                libc::mallopt(libc::M_MMAP_THRESHOLD, OWN_MAPPING_FALLBACK_BYTES as libc::c_int);
+            }
             libc::mallopt(libc::M_TRIM_THRESHOLD, TRIM_BYTES as libc::c_int);
         }
     }
