@@ -389,10 +389,12 @@ pub struct BenchArgs {
     /// Print one JSON object per line instead of a table.
     #[arg(long)]
     pub json: bool,
-    /// Timed repeats of each measurement, 1 or more (best and median are reported).
-    #[arg(long, default_value_t = 5, value_parser = parse_at_least_one)]
-    pub repeats: usize,
-    /// Also time every engine on one thread, alternating with --threads in each repeat, and
+    /// Timed rounds of each measurement, every engine once a round, 1 or more (best and median
+    /// are reported). Without it: at least 5 rounds, and more until a ray kind's rounds have
+    /// taken 4 s, so that a fast ray set still gets enough rounds on a busy machine.
+    #[arg(long, value_parser = parse_at_least_one)]
+    pub repeats: Option<usize>,
+    /// Also time every engine on one thread, alternating with --threads in each round, and
     /// report the speed-up (the "vs 1T" column; `scaling` in JSON).
     #[arg(long)]
     pub scaling: bool,
@@ -467,7 +469,9 @@ impl From<&BenchArgs> for rt::bench::BenchOptions {
     fn from(args: &BenchArgs) -> Self {
         rt::bench::BenchOptions {
             threads: args.trace.threads(),
-            repeats: args.repeats,
+            rounds: args
+                .repeats
+                .map_or(rt::bench::engine::DEFAULT_ROUNDS, rt::bench::engine::Rounds::Exactly),
             bvh: args.trace.bvh.into(),
             object_culling: args.trace.object_culling,
             instancing: args.trace.instancing.into(),

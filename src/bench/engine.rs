@@ -183,22 +183,101 @@ pub fn run_once(
     Ok((time, answers))
 }
 
-/// The times of `repeats` runs of every engine over `set` on each of `thread_counts` (answers
-/// not kept), the engines and thread counts alternating within each repeat so that drift on a
-/// shared machine affects all alike; by engine, then thread count, then repeat.
+/// How many timed rounds a measurement runs: every engine once per round.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Rounds {
+    /// Exactly this many (`--repeats`).
+    Exactly(usize),
+    /// At least `rounds`, and on until the rounds have taken `seconds` in all (at most
+    /// [`MAX_ROUNDS`]): the default, so that a ray set that traces in milliseconds still gets
+    /// enough rounds for its best to land in the machine's quiet moments.
+    AtLeast { rounds: usize, seconds: f64 },
+}
+
+/// The default rounds of `rt bench`: at least 5, for at least 4 s of timing per ray kind.
+/// scene7's primary rays (about 0.3 s a round for every engine with Embree's) then get 13 or
+/// so rounds; in a slow spell of the 2-core machine, 5 rounds gave rt-packet 20.9 Mrays/s and
+/// 20 gave it 36.2 (docs/performance.md, "Rounds by time").
+pub const DEFAULT_ROUNDS: Rounds = Rounds::AtLeast { rounds: 5, seconds: 4.0 };
+
+/// The most rounds [`Rounds::AtLeast`] runs.
+pub const MAX_ROUNDS: usize = 1000;
+
+/// The times of every engine over `set` on each of `thread_counts` (answers not kept), one run
+/// each per round, the engines and thread counts alternating within each round, and each round
+/// starting one engine later than the one before, so that drift on a shared machine (even drift
+/// in step with the rounds) affects all alike; by engine, then thread count, then round.
 pub fn time_engines(
     engines: &Engines<'_>,
     set: &RaySet,
     thread_counts: &[usize],
-    repeats: usize,
+    rounds: Rounds,
 ) -> std::io::Result<Vec<Vec<Vec<Duration>>>> {
-    let mut times = vec![vec![Vec::with_capacity(repeats); thread_counts.len()]; engines.len()];
-    for _ in 0..repeats {
-        for (i, (_, tracer)) in engines.iter().enumerate() {
+    let (least, seconds) = match rounds {
+        Rounds::Exactly(n) => (n, 0.0),
+        Rounds::AtLeast { rounds, seconds } => (rounds, seconds),
+    };
+    let mut times = vec![vec![Vec::with_capacity(least); thread_counts.len()]; engines.len()];
+    let start = std::time::Instant::now();
+    let mut round = 0;
+    while round < least || (round < MAX_ROUNDS && start.elapsed().as_secs_f64() < seconds) {
+        for j in 0..engines.len() {
+            let i = (j + round) % engines.len();
             for (k, &threads) in thread_counts.iter().enumerate() {
-                times[i][k].push(run_once(tracer.as_ref(), set, threads, false)?.0);
+                times[i][k].push(run_once(engines[i].1.as_ref(), set, threads, false)?.0);
             }
         }
+        round += 1;
     }
     Ok(times)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::sync::Mutex;
+
+    /// An engine that only notes, each time a run starts its worker, which engine it is.
+    struct Noting<'a> {
+        id: usize,
+        log: &'a Mutex<Vec<usize>>,
+    }
+
+    impl TileTracer for Noting<'_> {
+        fn worker(&self) -> Box<Worker<'_>> {
+            self.log.lock().unwrap().push(self.id);
+            Box::new(|_, _, _| {})
+        }
+    }
+
+    fn engines(log: &Mutex<Vec<usize>>) -> Engines<'_> {
+        (0..3)
+            .map(|id| (BenchEngine::RtScalar, Box::new(Noting { id, log }) as Box<dyn TileTracer>))
+            .collect()
+    }
+
+    /// Each round runs every engine once, starting one engine later than the round before.
+    #[test]
+    fn rounds_rotate_the_engines() {
+        let log = Mutex::new(Vec::new());
+        let set = RaySet { kind: Kind::Primary, tiles: vec![Vec::new()] };
+        let times = time_engines(&engines(&log), &set, &[1], Rounds::Exactly(4)).unwrap();
+        assert!(times.iter().all(|by_threads| by_threads[0].len() == 4));
+        assert_eq!(*log.lock().unwrap(), [0, 1, 2, 1, 2, 0, 2, 0, 1, 0, 1, 2]);
+    }
+
+    /// `AtLeast` runs its rounds, then goes on until its time is up.
+    #[test]
+    fn rounds_by_time_go_on_until_the_time_is_up() {
+        let log = Mutex::new(Vec::new());
+        let set = RaySet { kind: Kind::Primary, tiles: vec![Vec::new()] };
+        let start = std::time::Instant::now();
+        let rounds = Rounds::AtLeast { rounds: 2, seconds: 0.05 };
+        let times = time_engines(&engines(&log), &set, &[1], rounds).unwrap();
+        let n = times[0][0].len();
+        assert!(start.elapsed().as_secs_f64() >= 0.05 || n == MAX_ROUNDS, "{n} rounds");
+        assert!(n > 2 && times.iter().all(|t| t[0].len() == n), "{n} rounds");
+        let quick = time_engines(&engines(&log), &set, &[1], Rounds::AtLeast { rounds: 3, seconds: 0.0 });
+        assert!(quick.unwrap().iter().all(|t| t[0].len() == 3));
+    }
 }

@@ -5,8 +5,9 @@
 //! reflection rays (the mirror direction at every primary hit, whatever the material, so that
 //! every scene has incoherent rays to measure). They are kept per tile, as the renderer's streams
 //! are. Worker threads are pinned and take tiles from a shared counter; each measurement is
-//! repeated and the engines alternate between repeats, so drift on a shared machine affects all
-//! alike. Throughput is rays over the time from every worker ready (its thread started, its
+//! repeated in rounds, every engine once per round, each round starting one engine later, so
+//! drift on a shared machine affects all alike; by default the rounds go on for a few seconds
+//! ([`engine::DEFAULT_ROUNDS`]). Throughput is rays over the time from every worker ready (its thread started, its
 //! tracer made) to the last tile traced (`util::pool::run_pinned_timed`).
 
 pub mod agreement;
@@ -23,7 +24,7 @@ pub use report::{Measurement, Report};
 
 use crate::compile::{BvhQuality, CompileOptions, CompiledScene, compile};
 use crate::scene::{Limits, SceneErrors, parse_file};
-use engine::{Engines, rt_engines, time_engines};
+use engine::{Engines, Rounds, rt_engines, time_engines};
 use report::{add_embree_summaries, best_median};
 use std::path::Path;
 
@@ -31,7 +32,8 @@ use std::path::Path;
 #[derive(Clone, Debug)]
 pub struct BenchOptions {
     pub threads: usize,
-    pub repeats: usize,
+    /// How many timed rounds each ray kind gets ([`engine::DEFAULT_ROUNDS`] unless `--repeats`).
+    pub rounds: Rounds,
     pub bvh: BvhQuality,
     /// Compile with object culling (see [`crate::compile::CompileOptions::object_culling`]).
     pub object_culling: bool,
@@ -39,7 +41,7 @@ pub struct BenchOptions {
     pub instancing: crate::compile::Instancing,
     /// The ray–triangle test.
     pub intersection: crate::compile::Intersection,
-    /// Also time every engine on one thread, alternating with `threads` in each repeat, and
+    /// Also time every engine on one thread, alternating with `threads` in each round, and
     /// report the ratio ([`Measurement::one_thread`]); nothing more when `threads` is 1.
     pub scaling: bool,
     /// Also trace through Embree (only with the `embree` feature).
@@ -146,7 +148,7 @@ fn run_desc(
             continue;
         }
         let dump = dump.as_mut().map(|d| d as &mut dyn std::io::Write);
-        lines.extend(measure(&engines, set, &scene, threads, options.scaling, options.repeats, dump)?);
+        lines.extend(measure(&engines, set, &scene, threads, options.scaling, options.rounds, dump)?);
     }
     Ok(Report {
         scene: label.to_string(),
@@ -198,7 +200,7 @@ fn create_dump(options: &BenchOptions) -> Result<Option<std::io::BufWriter<std::
 }
 
 /// One report line per engine on one ray set: agreement with the reference first (on `threads`),
-/// then the timed repeats (on `threads`, and with `scaling` on one thread too), then the Embree
+/// then the timed rounds (on `threads`, and with `scaling` on one thread too), then the Embree
 /// summary lines and rt's ratios against them.
 fn measure(
     engines: &Engines<'_>,
@@ -206,7 +208,7 @@ fn measure(
     scene: &CompiledScene,
     threads: usize,
     scaling: bool,
-    repeats: usize,
+    rounds: Rounds,
     dump: Option<&mut dyn std::io::Write>,
 ) -> Result<Vec<Measurement>, BenchError> {
     let rays = set.len();
@@ -214,7 +216,7 @@ fn measure(
         agreement::against_reference(engines, set, scene, threads, dump).map_err(BenchError::Spawn)?;
     // The times of each engine by thread count: `threads`, then one when scaling.
     let thread_counts: &[usize] = if scaling && threads > 1 { &[threads, 1] } else { &[threads] };
-    let times = time_engines(engines, set, thread_counts, repeats).map_err(BenchError::Spawn)?;
+    let times = time_engines(engines, set, thread_counts, rounds).map_err(BenchError::Spawn)?;
     let mut measured: Vec<Measurement> = engines
         .iter()
         .zip(times)

@@ -14,7 +14,7 @@ pub struct Measurement {
     pub threads: usize,
     pub best: f64,
     pub median: f64,
-    /// Best and median Mrays/s on one thread, timed in the same repeats (`--scaling`).
+    /// Best and median Mrays/s on one thread, timed in the same rounds (`--scaling`).
     pub one_thread: Option<(f64, f64)>,
     /// Fraction of rays agreeing with the reference engine (Embree's single-ray path when
     /// measured, else rt's scalar path), counting shared-edge ties as agreement.
