@@ -487,9 +487,10 @@ fn bench_table_names_its_rays_and_drops_empty_columns() {
     let header = table.lines().find(|l| l.starts_with("kind")).expect("a header line");
     assert_eq!(
         header.split_whitespace().collect::<Vec<_>>(),
-        ["kind", "rays", "engine", "best", "Mr/s", "median", "vs", "scalar", "agreement"]
+        ["kind", "rays", "engine", "best", "Mr/s", "median", "rounds", "vs", "scalar", "agreement"]
     );
-    // Each row has as many columns: kind, rays, engine, best, median, vs scalar, agreement.
+    // Each row has as many columns: kind, rays, engine, best, median, rounds (the one asked
+    // for), vs scalar, agreement.
     let rows: Vec<&str> = table
         .lines()
         .filter(|l| ["primary ", "shadow ", "reflection "].iter().any(|k| l.starts_with(k)))
@@ -498,7 +499,8 @@ fn bench_table_names_its_rays_and_drops_empty_columns() {
     let engines = 5 + rt::simd::Isa::Avx512.available() as usize;
     assert_eq!(rows.len(), 3 * engines, "{engines} engines, 3 ray kinds:\n{table}");
     for row in rows {
-        assert_eq!(row.split_whitespace().count(), 7, "{row}");
+        assert_eq!(row.split_whitespace().count(), 8, "{row}");
+        assert_eq!(row.split_whitespace().nth(5), Some("1"), "{row}");
         assert!(row.ends_with('%'), "{row}");
     }
 }
@@ -521,6 +523,7 @@ fn bench_scaling_reports_the_speed_up_over_one_thread() {
         assert!(n > 0.0 && one > 0.0, "{l}");
         assert!((l["scaling"].as_f64().unwrap() - n / one).abs() < 1e-12 * (n / one), "{l}");
         assert_eq!(l["threads"], 2, "{l}");
+        assert_eq!(l["rounds"], 2, "{l}");
     }
     for args in [
         &["bench", "--json", "--repeats", "1", "--threads", "2", "s.test"][..],
@@ -535,7 +538,7 @@ fn bench_scaling_reports_the_speed_up_over_one_thread() {
     let header = table.lines().find(|l| l.starts_with("kind")).expect("a header line");
     assert!(header.contains(" vs 1T "), "{header}");
     let row = table.lines().find(|l| l.starts_with("primary ")).expect("a primary row");
-    assert_eq!(row.split_whitespace().count(), 8, "{row}");
+    assert_eq!(row.split_whitespace().count(), 9, "{row}");
 }
 
 /// `rt bench --embree` in a build without Embree is a usage error (status 2) that says how to build.

@@ -223,6 +223,7 @@ fn measure(
         .zip(agreement)
         .map(|(((e, _), mut t), (agreement, strict_agreement))| {
             let one_thread = t.get_mut(1).map(|one| best_median(rays, std::mem::take(one)));
+            let rounds = t[0].len();
             let (best, median) = best_median(rays, std::mem::take(&mut t[0]));
             Measurement {
                 engine: e.name(set.kind),
@@ -231,6 +232,7 @@ fn measure(
                 threads,
                 best,
                 median,
+                rounds,
                 one_thread,
                 agreement: Some(agreement),
                 strict_agreement: Some(strict_agreement),

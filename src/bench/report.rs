@@ -14,6 +14,8 @@ pub struct Measurement {
     pub threads: usize,
     pub best: f64,
     pub median: f64,
+    /// Timed rounds the best and median are taken over ([`super::engine::Rounds`]).
+    pub rounds: usize,
     /// Best and median Mrays/s on one thread, timed in the same rounds (`--scaling`).
     pub one_thread: Option<(f64, f64)>,
     /// Fraction of rays agreeing with the reference engine (Embree's single-ray path when
@@ -116,8 +118,8 @@ impl Report {
         }
         let _ = write!(
             s,
-            "{:<11} {:>8}  {:<28} {:>10} {:>10} {:>9}",
-            "kind", "rays", "engine", "best Mr/s", "median", "vs scalar"
+            "{:<11} {:>8}  {:<28} {:>10} {:>10} {:>6} {:>9}",
+            "kind", "rays", "engine", "best Mr/s", "median", "rounds", "vs scalar"
         );
         for (title, _) in &ratios {
             let _ = write!(s, " {title:>8}");
@@ -132,12 +134,13 @@ impl Report {
             let agree = m.agreement.map_or("".to_string(), |a| format!("{:.4}%", 100.0 * a));
             let _ = write!(
                 s,
-                "{:<11} {:>8}  {:<28} {:>10.2} {:>10.2} {:>8.2}x",
+                "{:<11} {:>8}  {:<28} {:>10.2} {:>10.2} {:>6} {:>8.2}x",
                 m.kind.name(),
                 m.rays,
                 m.engine,
                 m.best,
                 m.median,
+                m.rounds,
                 scalar,
             );
             for (_, ratio) in &ratios {
@@ -160,6 +163,7 @@ impl Report {
                 threads: m.threads,
                 mrays_per_s: m.best,
                 median_mrays_per_s: m.median,
+                rounds: m.rounds,
                 bvh: format!("{:?}", self.bvh),
                 bvh_build_ms: self.bvh_build.as_secs_f64() * 1e3,
                 bytes_per_primitive: self.bytes_per_primitive,
@@ -193,6 +197,7 @@ struct JsonLine<'a> {
     threads: usize,
     mrays_per_s: f64,
     median_mrays_per_s: f64,
+    rounds: usize,
     bvh: String,
     bvh_build_ms: f64,
     bytes_per_primitive: f64,
