@@ -40,8 +40,13 @@ fn blocks_below_the_threshold_come_from_the_heap() {
     let block = black_box(Vec::<u8>::with_capacity(64 << 20));
     assert_eq!(mapped(), before, "a 64 MiB block was mapped on its own");
     drop(block);
-    // A block that does get a mapping of its own shows in the same statistic.
-    let huge = black_box(Vec::<u8>::with_capacity(OWN_MAPPING_BYTES));
-    assert!(mapped() >= before + OWN_MAPPING_BYTES, "{} bytes mapped for a 1 GiB block", mapped());
-    drop(huge);
+    // A block that does get a mapping of its own shows in the same statistic (unless the system
+    // refuses a whole 1 GiB of address space, which leaves nothing to check).
+    // SAFETY: a plain allocation, freed below and never read or written.
+    let huge = black_box(unsafe { libc::malloc(OWN_MAPPING_BYTES) });
+    if !huge.is_null() {
+        assert!(mapped() >= before + OWN_MAPPING_BYTES, "{} bytes mapped for a 1 GiB block", mapped());
+        // SAFETY: `huge` came from malloc and is freed once.
+        unsafe { libc::free(huge) };
+    }
 }
