@@ -67,6 +67,11 @@ pub enum NodeKind {
 }
 
 impl Node {
+    /// The node's box.
+    pub fn bounds(&self) -> Aabb {
+        Aabb::new(Vec3::from(self.min).into(), Vec3::from(self.max).into())
+    }
+
     #[inline(always)]
     pub fn kind(&self) -> NodeKind {
         let low = self.packed & LOW_BITS;
@@ -503,10 +508,7 @@ fn join(mut parts: Vec<Flattened>, top: &Top) -> Flattened {
                 let pair = push_pair(nodes);
                 let da = place(a, pair as usize, nodes, roots, depths);
                 let db = place(b, pair as usize + 1, nodes, roots, depths);
-                let union = |n: &Node| Aabb::new(Vec3::from(n.min).into(), Vec3::from(n.max).into());
-                let bounds = union(&nodes[pair as usize]).union(&union(&nodes[pair as usize + 1]));
-                nodes[dst] = Node::new(&bounds, pair, INNER, 0);
-                fix_order(nodes, dst);
+                set_inner(nodes, dst, pair);
                 1 + da.max(db)
             }
         }
@@ -819,10 +821,7 @@ fn split_leaf(
     let pair = push_pair(&mut out.nodes);
     let below_left = split_leaf(out, pair as usize, left, bounds, n_tri);
     let below_right = split_leaf(out, pair as usize + 1, right, bounds, n_tri);
-    let (a, b) = (&out.nodes[pair as usize], &out.nodes[pair as usize + 1]);
-    let union = |n: &Node| Aabb::new(Vec3::from(n.min).into(), Vec3::from(n.max).into());
-    out.nodes[dst] = Node::new(&union(a).union(&union(b)), pair, INNER, 0);
-    fix_order(&mut out.nodes, dst);
+    set_inner(&mut out.nodes, dst, pair);
     1 + below_left.max(below_right)
 }
 
@@ -851,11 +850,18 @@ fn order_axis(a: &Aabb, b: &Aabb) -> (u32, bool) {
     (axis as u32, d[axis] < 0.0)
 }
 
+/// Makes the node at `dst` the inner node over the pair of children at `pair`, `pair + 1`
+/// (already laid out): their union for its box, its children ordered by [`fix_order`].
+fn set_inner(nodes: &mut [Node], dst: usize, pair: u32) {
+    let bounds = nodes[pair as usize].bounds().union(&nodes[pair as usize + 1].bounds());
+    nodes[dst] = Node::new(&bounds, pair, INNER, 0);
+    fix_order(nodes, dst);
+}
+
 /// Orders the children of the inner node at `at` along their widest centroid gap.
 fn fix_order(nodes: &mut [Node], at: usize) {
     let first = nodes[at].first as usize;
-    let bounds = |n: &Node| Aabb::new(Vec3::from(n.min).into(), Vec3::from(n.max).into());
-    let (axis, swap) = order_axis(&bounds(&nodes[first]), &bounds(&nodes[first + 1]));
+    let (axis, swap) = order_axis(&nodes[first].bounds(), &nodes[first + 1].bounds());
     if swap {
         nodes.swap(first, first + 1);
     }
@@ -1157,7 +1163,6 @@ mod tests {
         assert_eq!(flat.depth, super::depth(&flat.nodes), "the depth counted in the build is the walked one");
         let contains =
             |outer: &Node, b: &Aabb| (0..3).all(|a| outer.min[a] <= b.min[a] && b.max[a] <= outer.max[a]);
-        let node_box = |n: &Node| Aabb::new(Vec3::from(n.min).into(), Vec3::from(n.max).into());
         let mut reached = vec![false; flat.nodes.len()];
         let mut placed = vec![false; boxes.len()];
         let mut stack = vec![0usize];
@@ -1167,7 +1172,7 @@ mod tests {
             match node.kind() {
                 NodeKind::Inner { left, .. } => {
                     for c in [left as usize, left as usize + 1] {
-                        assert!(contains(node, &node_box(&flat.nodes[c])), "node {i}: child {c} outside");
+                        assert!(contains(node, &flat.nodes[c].bounds()), "node {i}: child {c} outside");
                         stack.push(c);
                     }
                 }
@@ -1189,7 +1194,7 @@ mod tests {
                         union = union.union(&boxes[p]);
                     }
                     // Exactly their union, whether taken from obvhs's leaf or made anew.
-                    assert_eq!(node_box(node), union, "leaf {i}: the box of its primitives");
+                    assert_eq!(node.bounds(), union, "leaf {i}: the box of its primitives");
                 }
             }
         }
