@@ -7,8 +7,8 @@
 //! are. Worker threads are pinned and take tiles from a shared counter; each measurement is
 //! repeated in rounds, every engine once per round, each round starting one engine later, so
 //! drift on a shared machine affects all alike; by default the rounds go on for a few seconds
-//! ([`engine::DEFAULT_ROUNDS`]). Throughput is rays over the time from every worker ready (its thread started, its
-//! tracer made) to the last tile traced (`util::pool::run_pinned_timed`).
+//! ([`engine::DEFAULT_ROUNDS`]). Throughput is rays over the time from every worker ready (its
+//! thread started, its tracer made) to the last tile traced (`util::pool::run_pinned_timed`).
 
 pub mod agreement;
 #[cfg(feature = "embree")]

@@ -52,9 +52,9 @@ pub const TRIM_BYTES: usize = 64 << 20;
 ///   its 35 MB of triangle blocks mapped and touched anew in the compile. From the heap, the
 ///   big scenes' runs take a fifth to a quarter fewer page faults, and peak lower on two
 ///   threads (bumpy-1m on one thread 10 MiB higher; docs/performance.md, "Every block from the
-///   heap"). glibc's default
-///   would also raise the threshold to the size of each mapped block freed (up to 32 MiB); a
-///   fixed one keeps the run's behaviour independent of the order of frees.
+///   heap"). glibc's default would also raise the threshold to the size of each mapped block
+///   freed (up to 32 MiB); a fixed one keeps the run's behaviour independent of the order of
+///   frees.
 /// - The heap is trimmed only when [`TRIM_BYTES`] are free at its top.
 pub fn configure_allocator() {
     #[cfg(all(target_os = "linux", target_env = "gnu"))]
