@@ -471,7 +471,7 @@ impl From<&BenchArgs> for rt::bench::BenchOptions {
             threads: args.trace.threads(),
             rounds: args
                 .repeats
-                .map_or(rt::bench::engine::DEFAULT_ROUNDS, rt::bench::engine::Rounds::Exactly),
+                .map_or(rt::bench::engine::DEFAULT_ROUNDS, rt::bench::engine::Rounds::exactly),
             bvh: args.trace.bvh.into(),
             object_culling: args.trace.object_culling,
             instancing: args.trace.instancing.into(),

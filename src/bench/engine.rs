@@ -183,24 +183,30 @@ pub fn run_once(
     Ok((time, answers))
 }
 
-/// How many timed rounds a measurement runs: every engine once per round.
+/// How many timed rounds a measurement runs, every engine once per round: at least `least`, and
+/// on until the rounds have taken `seconds` in all (at most [`MAX_ROUNDS`]), so that by default
+/// a ray set that traces in milliseconds still gets enough rounds for its best to land in the
+/// machine's quiet moments.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub enum Rounds {
-    /// Exactly this many (`--repeats`).
-    Exactly(usize),
-    /// At least `rounds`, and on until the rounds have taken `seconds` in all (at most
-    /// [`MAX_ROUNDS`]): the default, so that a ray set that traces in milliseconds still gets
-    /// enough rounds for its best to land in the machine's quiet moments.
-    AtLeast { rounds: usize, seconds: f64 },
+pub struct Rounds {
+    pub least: usize,
+    pub seconds: f64,
+}
+
+impl Rounds {
+    /// Exactly `n` rounds (`--repeats`).
+    pub const fn exactly(n: usize) -> Rounds {
+        Rounds { least: n, seconds: 0.0 }
+    }
 }
 
 /// The default rounds of `rt bench`: at least 5, for at least 4 s of timing per ray kind.
 /// scene7's primary rays (about 0.3 s a round for every engine with Embree's, by their rates)
 /// then get a dozen rounds or so; in a slow spell of the 2-core machine, 5 rounds gave
 /// rt-packet 20.9 Mrays/s and 20 gave it 36.2 (docs/performance.md, "Rounds by time").
-pub const DEFAULT_ROUNDS: Rounds = Rounds::AtLeast { rounds: 5, seconds: 4.0 };
+pub const DEFAULT_ROUNDS: Rounds = Rounds { least: 5, seconds: 4.0 };
 
-/// The most rounds [`Rounds::AtLeast`] runs.
+/// The most rounds a measurement by time ([`Rounds::seconds`]) runs.
 pub const MAX_ROUNDS: usize = 1000;
 
 /// The times of every engine over `set` on each of `thread_counts` (answers not kept), one run
@@ -213,10 +219,7 @@ pub fn time_engines(
     thread_counts: &[usize],
     rounds: Rounds,
 ) -> std::io::Result<Vec<Vec<Vec<Duration>>>> {
-    let (least, seconds) = match rounds {
-        Rounds::Exactly(n) => (n, 0.0),
-        Rounds::AtLeast { rounds, seconds } => (rounds, seconds),
-    };
+    let Rounds { least, seconds } = rounds;
     let mut times = vec![vec![Vec::with_capacity(least); thread_counts.len()]; engines.len()];
     let start = std::time::Instant::now();
     let mut round = 0;
@@ -261,23 +264,23 @@ mod tests {
     fn rounds_rotate_the_engines() {
         let log = Mutex::new(Vec::new());
         let set = RaySet { kind: Kind::Primary, tiles: vec![Vec::new()] };
-        let times = time_engines(&engines(&log), &set, &[1], Rounds::Exactly(4)).unwrap();
+        let times = time_engines(&engines(&log), &set, &[1], Rounds::exactly(4)).unwrap();
         assert!(times.iter().all(|by_threads| by_threads[0].len() == 4));
         assert_eq!(*log.lock().unwrap(), [0, 1, 2, 1, 2, 0, 2, 0, 1, 0, 1, 2]);
     }
 
-    /// `AtLeast` runs its rounds, then goes on until its time is up.
+    /// Rounds by time run their least, then go on until the time is up.
     #[test]
     fn rounds_by_time_go_on_until_the_time_is_up() {
         let log = Mutex::new(Vec::new());
         let set = RaySet { kind: Kind::Primary, tiles: vec![Vec::new()] };
         let start = std::time::Instant::now();
-        let rounds = Rounds::AtLeast { rounds: 2, seconds: 0.05 };
+        let rounds = Rounds { least: 2, seconds: 0.05 };
         let times = time_engines(&engines(&log), &set, &[1], rounds).unwrap();
         let n = times[0][0].len();
         assert!(start.elapsed().as_secs_f64() >= 0.05 || n == MAX_ROUNDS, "{n} rounds");
         assert!(n > 2 && times.iter().all(|t| t[0].len() == n), "{n} rounds");
-        let quick = time_engines(&engines(&log), &set, &[1], Rounds::AtLeast { rounds: 3, seconds: 0.0 });
+        let quick = time_engines(&engines(&log), &set, &[1], Rounds { least: 3, seconds: 0.0 });
         assert!(quick.unwrap().iter().all(|t| t[0].len() == 3));
     }
 }
