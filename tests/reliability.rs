@@ -349,6 +349,11 @@ fn regression_inputs() {
         "size 4 4\ncamera 0 0 5 0 0 0 0 1 0 45\nsphere 0 0 0 3.4e38\n",
         "size 4 4\ncamera 0 0 5 0 0 0 0 1 0 45\nscale 1e30 1e30 1e30\nsphere 0 0 0 1e30\n",
         "size 4 4\ncamera 0 0 5 0 0 0 0 1 0 45\nvertex 3e38 0 0\nvertex -3e38 0 0\nvertex 0 3e38 0\ntri 0 1 2\n",
+        // Flat triangles placed infinitely tall: every pair's box has area ∞·0 = NaN, which
+        // made obvhs's PLOC pair a node with itself and index past its arrays (a fuzzed scene).
+        "size 4 4\ncamera 0 0 5 0 0 0 0 1 0 45\nvertex 0 1 0\nvertex 1 1 0\nvertex 0 -1 0\nscale 1 3e38 1\nscale 1 10 1\n\
+         tri 0 1 2\ntranslate 2 0 0\ntri 0 1 2\ntranslate 2 0 0\ntri 0 1 2\ntranslate 2 0 0\ntri 0 1 2\n\
+         translate 2 0 0\ntri 0 1 2\ntranslate 2 0 0\ntri 0 1 2\n",
         // Tiny scales: degenerate (singular) transforms.
         "size 4 4\ncamera 0 0 5 0 0 0 0 1 0 45\nscale 1e-30 1e-30 1e-30\nsphere 0 0 0 1\n",
         "size 4 4\ncamera 0 0 5 0 0 0 0 1 0 45\nscale 1e-45 1 1\nsphere 0 0 0 1e-45\n",

@@ -672,13 +672,30 @@ pub fn sah_cost(nodes: &[Node]) -> f64 {
 /// obvhs's own sequence (`bvh2::builder::build_bvh2`): PLOC over Morton-sorted boxes,
 /// reinsertion, leaf collapse, reinsertion again. The leaves are made here from `boxes`, as
 /// `PlocBuilder::build` makes them, so that `boxes` is freed before the build's arrays exist.
-fn build_bvh2(boxes: Vec<Aabb>, params: BvhBuildParams) -> Bvh2 {
+///
+/// Boxes that span more than `f32` holds (a union wider than `f32::MAX` on some axis, or
+/// infinite: a primitive placed beyond the range by its transform) are built over clamped to
+/// the finite range and at a quarter of their size, and the tree is then refitted to them: over
+/// such a union an area is ∞·0 (NaN) where another axis is flat, and PLOC paired a node whose
+/// costs were all NaN with itself and indexed past its arrays. The smaller boxes only steer the
+/// tree's shape; the boxes the tree keeps are the unions of `boxes` themselves.
+fn build_bvh2(mut boxes: Vec<Aabb>, params: BvhBuildParams) -> Bvh2 {
     use obvhs::bvh2::{leaf_collapser::collapse, node::Bvh2Node, reinsertion::ReinsertionOptimizer};
     use obvhs::ploc::{PlocBuilder, PlocSearchDistance};
     use rayon::prelude::*;
     let n = boxes.len();
     // The union is exact in any order, so it is the box obvhs would compute itself.
-    let total = boxes.par_iter().fold(Aabb::empty, |t, b| t.union(b)).reduce(Aabb::empty, |a, b| a.union(&b));
+    let mut total =
+        boxes.par_iter().fold(Aabb::empty, |t, b| t.union(b)).reduce(Aabb::empty, |a, b| a.union(&b));
+    let wide = !total.diagonal().is_finite();
+    let original = wide.then(|| {
+        let original = boxes.clone();
+        let (lo, hi) = (glam::Vec3A::splat(-f32::MAX), glam::Vec3A::splat(f32::MAX));
+        let quarter = |b: &Aabb| Aabb::new(b.min.clamp(lo, hi) * 0.25, b.max.clamp(lo, hi) * 0.25);
+        boxes.par_iter_mut().for_each(|b| *b = quarter(b));
+        total = quarter(&total);
+        original
+    });
     // But obvhs scales each axis of its Morton grid to the box it is given, so over a flat or
     // long box (a part of a closed surface, a row of copies) the grid's cells stretch with the
     // box and PLOC's neighbours in curve order lie farther apart in space. A cube on the box
@@ -720,6 +737,19 @@ fn build_bvh2(boxes: Vec<Aabb>, params: BvhBuildParams) -> Bvh2 {
     collapse(&mut bvh2, params.max_prims_per_leaf.clamp(1, 255), params.collapse_traversal_cost);
     let ratio = params.reinsertion_batch_ratio * params.post_collapse_reinsertion_batch_ratio_multiplier;
     reinsertion.run(&mut bvh2, ratio, None);
+    if let Some(original) = original {
+        for k in 0..bvh2.nodes.len() {
+            let node = &bvh2.nodes[k];
+            if node.is_leaf() {
+                let slots = node.first_index as usize..(node.first_index + node.prim_count) as usize;
+                let own = bvh2.primitive_indices[slots]
+                    .iter()
+                    .fold(Aabb::INVALID, |u, &i| u.union(&original[i as usize]));
+                bvh2.nodes[k].set_aabb(own);
+            }
+        }
+        bvh2.refit_all();
+    }
     bvh2
 }
 
@@ -1329,6 +1359,35 @@ mod tests {
         for threads in [1, 2] {
             let flat = super::build(boxes.len(), &|i| boxes[i], boxes.len(), &[], VeryFast, threads);
             check(&flat, &boxes, boxes.len());
+        }
+    }
+
+    #[test]
+    fn boxes_spanning_more_than_f32_can_hold_build_under_every_preset() {
+        // Flat boxes (no depth in z) from y = -3e38 to +3e38, some infinitely tall: a box over
+        // two of them is infinitely tall and 0 deep, so its area is ∞·0, NaN, unless the build
+        // avoids it. A NaN cost paired a node with itself in obvhs's PLOC and indexed past its
+        // arrays (a fuzzed scene: `scale 60 3.4e38 60` on a dome of 4k triangles, under
+        // `scale 60 60 60`). Each preset, one part and several.
+        let boxes: Vec<Aabb> = scattered(3_000)
+            .iter()
+            .enumerate()
+            .map(|(i, b)| {
+                let y = if i % 2 == 0 { 3e38 } else { -3e38 } * Vec3::from(b.min).y;
+                let lo = Vec3::new(b.min[0], y, 0.0);
+                // Every tenth reaches infinity, as a vertex scaled past the range does.
+                let tall = if i % 10 == 0 { f32::INFINITY } else { 1e36 };
+                Aabb::new(lo.into(), (lo + Vec3::new(0.01, tall, 0.0)).into())
+            })
+            .collect();
+        let union = boxes.iter().fold(Aabb::INVALID, |u, b| u.union(b));
+        assert!(union.diagonal().y.is_infinite() && union.diagonal().z == 0.0, "the span overflows");
+        for preset in [Fastest, VeryFast, Fast, Medium, Slow, VerySlow] {
+            for parts in [1, 4] {
+                let flat =
+                    super::build_in_parts(boxes.len(), &|i| boxes[i], boxes.len(), &[], preset, 2, parts);
+                check(&flat, &boxes, boxes.len());
+            }
         }
     }
 
