@@ -687,8 +687,8 @@ fn build_bvh2(mut boxes: Vec<Aabb>, params: BvhBuildParams) -> Bvh2 {
     // The union is exact in any order, so it is the box obvhs would compute itself.
     let mut total =
         boxes.par_iter().fold(Aabb::empty, |t, b| t.union(b)).reduce(Aabb::empty, |a, b| a.union(&b));
-    let wide = !total.diagonal().is_finite();
-    let original = wide.then(|| {
+    let beyond_range = !total.diagonal().is_finite();
+    let original = beyond_range.then(|| {
         let original = boxes.clone();
         let (lo, hi) = (glam::Vec3A::splat(-f32::MAX), glam::Vec3A::splat(f32::MAX));
         let quarter = |b: &Aabb| Aabb::new(b.min.clamp(lo, hi) * 0.25, b.max.clamp(lo, hi) * 0.25);
@@ -696,7 +696,7 @@ fn build_bvh2(mut boxes: Vec<Aabb>, params: BvhBuildParams) -> Bvh2 {
         total = quarter(&total);
         original
     });
-    // But obvhs scales each axis of its Morton grid to the box it is given, so over a flat or
+    // obvhs scales each axis of its Morton grid to the box it is given, so over a flat or
     // long box (a part of a closed surface, a row of copies) the grid's cells stretch with the
     // box and PLOC's neighbours in curve order lie farther apart in space. A cube on the box
     // keeps the cells cubes (SAH cost at very-fast: bumpy-1m 61.56 -> 57.49, docs/performance.md).
