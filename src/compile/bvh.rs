@@ -1363,7 +1363,7 @@ mod tests {
     }
 
     #[test]
-    fn boxes_spanning_more_than_f32_can_hold_build_under_every_preset() {
+    fn boxes_beyond_the_range_of_f32_build_under_every_preset() {
         // Flat boxes (no depth in z) from y = -3e38 to +3e38, some infinitely tall: a box over
         // two of them is infinitely tall and 0 deep, so its area is ∞·0, NaN, unless the build
         // avoids it. A NaN cost paired a node with itself in obvhs's PLOC and indexed past its
