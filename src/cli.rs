@@ -350,7 +350,17 @@ fn parse_tile_size(s: &str) -> Result<u32, String> {
     }
 }
 
-/// `--threads`, `--repeats`, `--mesh`: a whole number of 1 or more (0 is refused, not changed).
+/// `--repeats`: 1 to [`MAX_ROUNDS`](rt::bench::engine::MAX_ROUNDS) rounds, the most a run by
+/// time takes (a count of billions made the times' vector abort the process).
+fn parse_repeats(s: &str) -> Result<usize, String> {
+    let most = rt::bench::engine::MAX_ROUNDS;
+    match s.parse::<usize>() {
+        Ok(n) if (1..=most).contains(&n) => Ok(n),
+        _ => Err(format!("expected a whole number of rounds from 1 to {most}, found `{s}`")),
+    }
+}
+
+/// `--threads`, `--mesh`: a whole number of 1 or more (0 is refused, not changed).
 fn parse_at_least_one(s: &str) -> Result<usize, String> {
     match s.parse::<usize>() {
         Ok(n) if n >= 1 => Ok(n),
@@ -389,10 +399,10 @@ pub struct BenchArgs {
     /// Print one JSON object per line instead of a table.
     #[arg(long)]
     pub json: bool,
-    /// Timed rounds of each measurement, every engine once a round, 1 or more (best and median
+    /// Timed rounds of each measurement, every engine once a round, 1 to 1000 (best and median
     /// are reported). Without it: at least 5 rounds, and more until a ray kind's rounds have
     /// taken 4 s, so that a fast ray set still gets enough rounds on a busy machine.
-    #[arg(long, value_parser = parse_at_least_one)]
+    #[arg(long, value_parser = parse_repeats)]
     pub repeats: Option<usize>,
     /// Also time every engine on one thread, alternating with --threads in each round, and
     /// report the speed-up (the "vs 1T" column; `scaling` in JSON).

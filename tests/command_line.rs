@@ -414,15 +414,14 @@ fn every_example_in_help_and_readme_runs() {
     }
 }
 
-/// `rt bench --mesh 0`, `--repeats 0` and `--threads 0` (and a render's `--threads 0`) are usage
-/// errors (status 2) that say what is expected, not values silently changed to 1.
+/// `rt bench --mesh 0` and `--threads 0` (and a render's `--threads 0`) are usage errors
+/// (status 2) that say what is expected, not values silently changed to 1.
 #[test]
 fn zero_counts_are_refused() {
     let dir = TempDir::new("zero");
     dir.write("s.test", scene("8 6", "s.png"));
     for (args, flag) in [
         (&["bench", "--mesh", "0"][..], "--mesh <TRIANGLES>"),
-        (&["bench", "--repeats", "0", "s.test"][..], "--repeats <REPEATS>"),
         (&["bench", "--threads", "0", "s.test"][..], "--threads <THREADS>"),
         (&["--threads", "0", "s.test"][..], "--threads <THREADS>"),
     ] {
@@ -438,6 +437,29 @@ fn zero_counts_are_refused() {
         );
     }
     assert!(!dir.join("s.png").exists(), "nothing rendered");
+}
+
+/// `rt bench --repeats` takes 1 to 1000 rounds: 0 is refused, and so is a count of billions,
+/// which made the times' vector abort the process (status 134) before this check.
+#[test]
+fn bench_rounds_outside_1_to_1000_are_refused() {
+    let dir = TempDir::new("repeats");
+    dir.write("s.test", scene("8 6", "s.png"));
+    for value in ["0", "1001", "4294967295", "x"] {
+        let o = rt_in(dir.path(), &["bench", "--repeats", value, "--mesh", "10"]);
+        assert_eq!(o.status.code(), Some(2), "{value}");
+        assert!(
+            err(&o).starts_with(&format!(
+                "error: invalid value '{value}' for '--repeats <REPEATS>': expected a whole number of rounds from 1 to 1000, found `{value}`\n"
+            )),
+            "{value}: {}",
+            err(&o)
+        );
+    }
+    // 1000 is taken: the run goes on to read the scene (none here).
+    let o = rt_in(dir.path(), &["bench", "--repeats", "1000", "none.test"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(err(&o).starts_with("rt: cannot read scene file none.test: "), "{}", err(&o));
 }
 
 /// `--tile-size` takes 1 to 4096 pixels and is what `--stats-json` reports; the image is the

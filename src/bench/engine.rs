@@ -220,7 +220,7 @@ pub fn time_engines(
     rounds: Rounds,
 ) -> std::io::Result<Vec<Vec<Vec<Duration>>>> {
     let Rounds { least, seconds } = rounds;
-    let mut times = vec![vec![Vec::with_capacity(least); thread_counts.len()]; engines.len()];
+    let mut times = vec![vec![Vec::with_capacity(least.min(MAX_ROUNDS)); thread_counts.len()]; engines.len()];
     let start = std::time::Instant::now();
     let mut round = 0;
     while round < least || (round < MAX_ROUNDS && start.elapsed().as_secs_f64() < seconds) {
