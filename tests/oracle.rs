@@ -358,6 +358,25 @@ fn object_culling_changes_no_answer() {
     assert!(culled >= 5, "object culling was enabled for only {culled} scenes");
 }
 
+/// Object culling is conservative where its sphere test overflows: scene4's cube with one vertex
+/// moved to x = 3.4e38 (a fuzzed scene) has a bounding sphere whose squared terms are infinite,
+/// and the packet test, which asked whether the ray came within the radius, found NaN and culled
+/// the object for every ray (packet and scalar images differed by an RMSE of 56 of 255).
+#[test]
+fn object_culling_keeps_objects_whose_sphere_test_overflows() {
+    use rt::compile::{CompileOptions, compile};
+    let text = scene_text("scene4-ambient").replacen("vertex +1 +1 -1", "vertex 3.4e38 +1 -1", 1);
+    assert!(text.contains("3.4e38"), "the vertex is moved");
+    let desc = parse(&text, "scene4-ambient, a vertex at 3.4e38");
+    let scene = compile(&desc, &CompileOptions { object_culling: true, ..Default::default() });
+    assert!(scene.object_culling, "culling is on for the scene's objects");
+    let (mut rays, mut pixels) = (Vec::new(), Vec::new());
+    let tile = rt::util::rect::PixelRect { x0: 0, y0: 0, x1: scene.width, y1: scene.height };
+    rt::compile::camera::primary_rays(&scene.camera, &tile, &mut rays, &mut pixels);
+    check_groups(&scene, &rays, "scene4-ambient, a vertex at 3.4e38, primary");
+    check_groups(&scene, &random_rays(&scene, 3000, 31), "scene4-ambient, a vertex at 3.4e38, random");
+}
+
 /// Rays that leave sphere surfaces (where the sphere test takes its `f64` constant term, lane by
 /// lane in packets) interleaved with random rays (which do not), in the course's sphere scenes
 /// and in a scene of huge spheres seen from close by: every path equals the scalar one.

@@ -707,11 +707,12 @@ fn occlude_leaf(scene: &CompiledScene, prims: &LeafPrims, ray: &Ray8, lanes: u32
 
 /// For each packet, the objects (bit `i` for object `i`, at most 64) whose bounding sphere some
 /// active lane's segment comes near: the point of the ray closest to the centre, clamped to
-/// `[t_min, t_max]`, lies within the radius widened by 1e-5 of the distance, which covers the
-/// rounding of the test. Leaves of the other objects are skipped.
+/// `[t_min, t_max]`, does not lie beyond the radius widened by 1e-5 of the distance, which
+/// covers the rounding of the test. Leaves of the other objects are skipped. A lane whose test
+/// overflows (a sphere near `f32::MAX`: ∞ − ∞ or ∞·0 give NaN) keeps the object: only a lane
+/// that is provably outside culls.
 fn object_masks(scene: &CompiledScene, rays: &[Ray8], masks: &mut [u64]) {
     for (mask, r) in masks.iter_mut().zip(rays) {
-        let active = mask_from_bits(r.active);
         let dd = r.dir.dot(r.dir);
         *mask = 0;
         for (i, s) in scene.objects.iter().enumerate() {
@@ -719,7 +720,8 @@ fn object_masks(scene: &CompiledScene, rays: &[Ray8], masks: &mut [u64]) {
             let t = simd::max(r.t_min, simd::min(f.dot(r.dir) / dd, r.t_max));
             let gap = V3x8 { x: t * r.dir.x - f.x, y: t * r.dir.y - f.y, z: t * r.dir.z - f.z };
             let reach = F8::splat(s.radius) * F8::splat(1.0 + 1e-5) + f.dot(f).sqrt() * F8::splat(1e-5);
-            if bits(simd::le(gap.dot(gap), reach * reach) & active) != 0 {
+            let outside = bits(simd::gt(gap.dot(gap), reach * reach));
+            if r.active & !outside != 0 {
                 *mask |= 1 << i;
             }
         }
