@@ -342,22 +342,23 @@ fn parse_view(s: &str) -> Result<rt::scene::CameraDesc, String> {
     Ok(camera)
 }
 
+/// A whole number of `unit` from `lo` to `hi`, or the message that says so.
+fn whole_number_in(s: &str, lo: usize, hi: usize, unit: &str) -> Result<usize, String> {
+    match s.parse::<usize>() {
+        Ok(n) if (lo..=hi).contains(&n) => Ok(n),
+        _ => Err(format!("expected a whole number of {unit} from {lo} to {hi}, found `{s}`")),
+    }
+}
+
 /// `--tile-size`: a whole number of pixels from 1 to 4096.
 fn parse_tile_size(s: &str) -> Result<u32, String> {
-    match s.parse::<u32>() {
-        Ok(n) if (1..=4096).contains(&n) => Ok(n),
-        _ => Err(format!("expected a whole number of pixels from 1 to 4096, found `{s}`")),
-    }
+    whole_number_in(s, 1, 4096, "pixels").map(|n| n as u32)
 }
 
 /// `--repeats`: 1 to [`MAX_ROUNDS`](rt::bench::engine::MAX_ROUNDS) rounds, the most a run by
 /// time takes (a count of billions made the times' vector abort the process).
 fn parse_repeats(s: &str) -> Result<usize, String> {
-    let most = rt::bench::engine::MAX_ROUNDS;
-    match s.parse::<usize>() {
-        Ok(n) if (1..=most).contains(&n) => Ok(n),
-        _ => Err(format!("expected a whole number of rounds from 1 to {most}, found `{s}`")),
-    }
+    whole_number_in(s, 1, rt::bench::engine::MAX_ROUNDS, "rounds")
 }
 
 /// `--threads`, `--mesh`: a whole number of 1 or more (0 is refused, not changed).
