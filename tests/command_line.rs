@@ -414,6 +414,15 @@ fn every_example_in_help_and_readme_runs() {
     }
 }
 
+/// `rt ARGS` in `dir` refuses `value` of `flag` as a usage error (status 2) whose message begins
+/// with clap's line for it: `expected`, then the value.
+fn refuses_value(dir: &Path, args: &[&str], flag: &str, value: &str, expected: &str) {
+    let o = rt_in(dir, args);
+    assert_eq!(o.status.code(), Some(2), "{args:?}");
+    let line = format!("error: invalid value '{value}' for '{flag}': {expected}, found `{value}`\n");
+    assert!(err(&o).starts_with(&line), "{args:?}: {}", err(&o));
+}
+
 /// `rt bench --mesh 0` and `--threads 0` (and a render's `--threads 0`) are usage errors
 /// (status 2) that say what is expected, not values silently changed to 1.
 #[test]
@@ -425,16 +434,8 @@ fn zero_counts_are_refused() {
         (&["bench", "--threads", "0", "s.test"][..], "--threads <THREADS>"),
         (&["--threads", "0", "s.test"][..], "--threads <THREADS>"),
     ] {
-        let o = rt_in(dir.path(), args);
-        assert_eq!(o.status.code(), Some(2), "{args:?}");
         let value = args[args.iter().position(|a| a.starts_with("--")).unwrap() + 1];
-        assert!(
-            err(&o).starts_with(&format!(
-                "error: invalid value '{value}' for '{flag}': expected a whole number of 1 or more, found `{value}`\n"
-            )),
-            "{args:?}: {}",
-            err(&o)
-        );
+        refuses_value(dir.path(), args, flag, value, "expected a whole number of 1 or more");
     }
     assert!(!dir.join("s.png").exists(), "nothing rendered");
 }
@@ -446,14 +447,13 @@ fn bench_rounds_outside_1_to_1000_are_refused() {
     let dir = TempDir::new("repeats");
     dir.write("s.test", scene("8 6", "s.png"));
     for value in ["0", "1001", "4294967295", "x"] {
-        let o = rt_in(dir.path(), &["bench", "--repeats", value, "--mesh", "10"]);
-        assert_eq!(o.status.code(), Some(2), "{value}");
-        assert!(
-            err(&o).starts_with(&format!(
-                "error: invalid value '{value}' for '--repeats <REPEATS>': expected a whole number of rounds from 1 to 1000, found `{value}`\n"
-            )),
-            "{value}: {}",
-            err(&o)
+        let args = ["bench", "--repeats", value, "--mesh", "10"];
+        refuses_value(
+            dir.path(),
+            &args,
+            "--repeats <REPEATS>",
+            value,
+            "expected a whole number of rounds from 1 to 1000",
         );
     }
     // 1000 is taken: the run goes on to read the scene (none here).
@@ -469,14 +469,13 @@ fn tile_size_is_checked_reported_and_leaves_the_image_alone() {
     let dir = TempDir::new("tile-size");
     dir.write("s.test", scene("24 16", "s.png"));
     for bad in ["0", "4097", "8x8"] {
-        let o = rt_in(dir.path(), &["--tile-size", bad, "s.test"]);
-        assert_eq!(o.status.code(), Some(2), "{bad}");
-        assert!(
-            err(&o).starts_with(&format!(
-                "error: invalid value '{bad}' for '--tile-size <PIXELS>': expected a whole number of pixels from 1 to 4096, found `{bad}`\n"
-            )),
-            "{bad}: {}",
-            err(&o)
+        let args = ["--tile-size", bad, "s.test"];
+        refuses_value(
+            dir.path(),
+            &args,
+            "--tile-size <PIXELS>",
+            bad,
+            "expected a whole number of pixels from 1 to 4096",
         );
     }
     assert!(!dir.join("s.png").exists(), "nothing rendered");
