@@ -340,19 +340,24 @@ fn packet_groups_that_prefetch_equal_scalar() {
     check_groups(&scene, &random_rays(&scene, 3000, 29), "generated mesh, random");
 }
 
+/// `text` compiled with `--object-culling`: every primary ray and 3000 random rays (from `seed`),
+/// through every group case, equal the scalar oracle. Returns whether culling was on.
+fn culled_groups_equal_scalar(text: &str, name: &str, seed: u64) -> bool {
+    use rt::compile::{CompileOptions, compile};
+    let scene = compile(&parse(text, name), &CompileOptions { object_culling: true, ..Default::default() });
+    let (mut rays, mut pixels) = (Vec::new(), Vec::new());
+    let tile = rt::util::rect::PixelRect { x0: 0, y0: 0, x1: scene.width, y1: scene.height };
+    rt::compile::camera::primary_rays(&scene.camera, &tile, &mut rays, &mut pixels);
+    check_groups(&scene, &rays, name);
+    check_groups(&scene, &random_rays(&scene, 3000, seed), name);
+    scene.object_culling
+}
+
 #[test]
 fn object_culling_changes_no_answer() {
-    use rt::compile::{CompileOptions, compile};
     let mut culled = 0;
     for name in SCENES {
-        let desc = parse(&scene_text(name), name);
-        let scene = compile(&desc, &CompileOptions { object_culling: true, ..Default::default() });
-        culled += scene.object_culling as usize;
-        let (mut rays, mut pixels) = (Vec::new(), Vec::new());
-        let tile = rt::util::rect::PixelRect { x0: 0, y0: 0, x1: scene.width, y1: scene.height };
-        rt::compile::camera::primary_rays(&scene.camera, &tile, &mut rays, &mut pixels);
-        check_groups(&scene, &rays, name);
-        check_groups(&scene, &random_rays(&scene, 3000, 19), name);
+        culled += culled_groups_equal_scalar(&scene_text(name), name, 19) as usize;
     }
     // Scenes of 2 to 64 objects are culled: scene1 (1 object) and scene5 (1000) are not.
     assert!(culled >= 5, "object culling was enabled for only {culled} scenes");
@@ -364,17 +369,10 @@ fn object_culling_changes_no_answer() {
 /// the object for every ray (packet and scalar images differed by an RMSE of 56 of 255).
 #[test]
 fn object_culling_keeps_objects_whose_sphere_test_overflows() {
-    use rt::compile::{CompileOptions, compile};
     let text = scene_text("scene4-ambient").replacen("vertex +1 +1 -1", "vertex 3.4e38 +1 -1", 1);
     assert!(text.contains("3.4e38"), "the vertex is moved");
-    let desc = parse(&text, "scene4-ambient, a vertex at 3.4e38");
-    let scene = compile(&desc, &CompileOptions { object_culling: true, ..Default::default() });
-    assert!(scene.object_culling, "culling is on for the scene's objects");
-    let (mut rays, mut pixels) = (Vec::new(), Vec::new());
-    let tile = rt::util::rect::PixelRect { x0: 0, y0: 0, x1: scene.width, y1: scene.height };
-    rt::compile::camera::primary_rays(&scene.camera, &tile, &mut rays, &mut pixels);
-    check_groups(&scene, &rays, "scene4-ambient, a vertex at 3.4e38, primary");
-    check_groups(&scene, &random_rays(&scene, 3000, 31), "scene4-ambient, a vertex at 3.4e38, random");
+    let culled = culled_groups_equal_scalar(&text, "scene4-ambient, a vertex at 3.4e38", 31);
+    assert!(culled, "culling is on for the scene's objects");
 }
 
 /// Rays that leave sphere surfaces (where the sphere test takes its `f64` constant term, lane by
