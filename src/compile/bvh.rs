@@ -738,15 +738,12 @@ fn build_bvh2(mut boxes: Vec<Aabb>, params: BvhBuildParams) -> Bvh2 {
     let ratio = params.reinsertion_batch_ratio * params.post_collapse_reinsertion_batch_ratio_multiplier;
     reinsertion.run(&mut bvh2, ratio, None);
     if let Some(original) = original {
-        for k in 0..bvh2.nodes.len() {
-            let node = &bvh2.nodes[k];
-            if node.is_leaf() {
-                let slots = node.first_index as usize..(node.first_index + node.prim_count) as usize;
-                let own = bvh2.primitive_indices[slots]
-                    .iter()
-                    .fold(Aabb::INVALID, |u, &i| u.union(&original[i as usize]));
-                bvh2.nodes[k].set_aabb(own);
-            }
+        for leaf in bvh2.nodes.iter_mut().filter(|n| n.is_leaf()) {
+            let slots = leaf.first_index as usize..(leaf.first_index + leaf.prim_count) as usize;
+            let own = bvh2.primitive_indices[slots]
+                .iter()
+                .fold(Aabb::INVALID, |u, &i| u.union(&original[i as usize]));
+            leaf.set_aabb(own);
         }
         bvh2.refit_all();
     }
