@@ -579,3 +579,63 @@ fn every_engine_equals_the_scalar_oracle_on_instanced_scenes() {
         }
     }
 }
+
+/// Two coincident copies of a large floor (a fuzzed scene: scenes/spheres.test with its ground
+/// model given twice) among small triangles, and rays that start close above it. Seen from
+/// there, the floor's vertices lie hundreds of times farther than the hit, so the rounding error
+/// of its `t` is larger than the boxes' relative margin, and a copy's computed `t` can lie below
+/// the computed entry into its own box. Every path must still find the tie between the copies and
+/// give it to the same copy: the traversals cull beyond the hit's far end
+/// ([`rt::trace::Closest::t_far`]), not beyond its `t`. Under `--bvh fastest`, culling at `t`
+/// gave the packets' tie winner on 222 of 200,000 random rays and the single-ray paths the other
+/// copy.
+#[test]
+fn coincident_large_triangles_tie_the_same_way_on_every_path() {
+    use rt::compile::{BvhQuality::*, CompileOptions, Intersection, Settings, compile};
+    use rt::trace::wide;
+    let mut text = String::from("size 32 24\ncamera 0 2 6 0 0 0 0 1 0 45\noutput tie.png\n");
+    let floor = "vertex -30 0 -30\nvertex 30 0 -30\nvertex 30 0 30\nvertex -30 0 30\n";
+    text += floor;
+    text += "tri 0 1 2\ntri 0 2 3\n";
+    // Small triangles above the floor, so that the build puts the copies in different leaves.
+    let mut rng = Pcg::new(41);
+    for i in 0..200 {
+        let c = Vec3::new(rng.range(-20.0, 20.0), rng.range(0.2, 3.0), rng.range(-20.0, 20.0));
+        for _ in 0..3 {
+            let v = c + rng.direction() * 0.3;
+            text += &format!("vertex {} {} {}\n", v.x, v.y, v.z);
+        }
+        text += &format!("tri {} {} {}\n", 4 + 3 * i, 5 + 3 * i, 6 + 3 * i);
+    }
+    text += floor;
+    text += "tri 604 605 606\ntri 604 606 607\n";
+    // From up to half a unit above the floor, looking down at it.
+    let rays: Vec<Ray> = (0..3000)
+        .map(|_| {
+            let origin = Vec3::new(rng.range(-25.0, 25.0), rng.range(1e-3, 0.5), rng.range(-25.0, 25.0));
+            let mut dir = rng.direction();
+            dir.y = -dir.y.abs();
+            Ray { origin, dir, t_min: 0.0, t_max: f32::INFINITY }
+        })
+        .collect();
+    let desc = parse(&text, "tie.test");
+    let mut floor = 0;
+    for intersection in [Intersection::Watertight, Intersection::MollerTrumbore] {
+        for bvh_quality in [Fastest, VeryFast, Fast, Medium, Slow, VerySlow] {
+            let settings = Settings { intersection, ..Settings::default() };
+            let scene = compile(&desc, &CompileOptions { bvh_quality, settings, ..Default::default() });
+            let name = format!("{intersection:?}, {bvh_quality:?}");
+            for (i, ray) in rays.iter().enumerate() {
+                let brute = scalar::intersect_brute(&scene, ray);
+                assert_eq!(scalar::intersect(&scene, ray), brute, "{name}: ray {i} {ray:?}");
+                assert_eq!(wide::intersect1(&scene, ray), brute, "{name}: ray {i} {ray:?}");
+                // A hit on the floor is a tie: the copies' `t` are computed from the same bits.
+                floor += (brute.is_hit() && (ray.origin.y + brute.t * ray.dir.y).abs() < 1e-4) as usize;
+            }
+            check_packets(&scene, &rays, &name);
+            check_groups(&scene, &rays, &name);
+        }
+    }
+    // Most rays must end on the floor, in a tie, for the test to say much.
+    assert!(floor > 12 * 1500, "only {floor} floor hits in 12 × 3000 rays");
+}

@@ -721,10 +721,11 @@ fn extreme_directions_and_bad_lanes_on_a_closed_mesh() {
 }
 
 #[test]
-fn both_kernels_agree_on_clear_hits() {
+fn both_kernels_agree_on_clear_hits_and_bound_their_t() {
     use rt::trace::triangle::{Tri, intersect1};
     let mut rng = Pcg::new(21);
     let mut worst: f32 = 0.0;
+    let mut rel = [Vec::new(), Vec::new()];
     for _ in 0..10_000 {
         let v = [0; 3].map(|_| (rng.direction() * rng.range(0.5, 2.0)).to_array());
         let (b1, b2) = (rng.range(0.05, 0.45), rng.range(0.05, 0.45));
@@ -743,10 +744,31 @@ fn both_kernels_agree_on_clear_hits() {
                 intersect1(&mt, o, d, 0.0, f32::INFINITY)
             );
         };
-        worst = worst.max((a.0 - b.0).abs() / b.0).max((a.1 - b.1).abs()).max((a.2 - b.2).abs());
-        assert!((a.1 - b1).abs() < 1e-3 && (a.2 - b2).abs() < 1e-3, "barycentrics {a:?} vs ({b1}, {b2})");
+        worst = worst.max((a.t - b.t).abs() / b.t).max((a.u - b.u).abs()).max((a.v - b.v).abs());
+        assert!((a.u - b1).abs() < 1e-3 && (a.v - b2).abs() < 1e-3, "barycentrics {a:?} vs ({b1}, {b2})");
+        // Each kernel's far end bounds the exact distance (the plane's, in f64) from above.
+        let exact = exact_plane_t(v, o, d);
+        for (k, h) in [a, b].into_iter().enumerate() {
+            assert!(f64::from(h.t_far) >= exact, "{h:?}: the exact t is {exact}");
+            assert!(h.t_far >= h.t, "{h:?}");
+            rel[k].push((h.t_far - h.t) / h.t);
+        }
     }
     assert!(worst < 2e-3, "kernels differ by {worst}");
+    // Half the bounds are within 2⁻¹⁵ of t (the boxes' own margin), so culling stays tight:
+    // medians 1.1e-5 (watertight) and 2.3e-6 (Möller–Trumbore) when written.
+    for (r, kernel) in rel.iter_mut().zip(["watertight", "Möller–Trumbore"]) {
+        r.sort_by(f32::total_cmp);
+        assert!(r[r.len() / 2] < 1.0 / 32768.0, "{kernel}: median bound {} of t", r[r.len() / 2]);
+    }
+}
+
+/// The distance along `(o, d)` to the plane of triangle `v`, in `f64` from the `f32` inputs.
+fn exact_plane_t(v: [[f32; 3]; 3], o: [f32; 3], d: [f32; 3]) -> f64 {
+    let [v0, v1, v2] = v.map(|p| glam::Vec3::from(p).as_dvec3());
+    let (o, d) = (glam::Vec3::from(o).as_dvec3(), glam::Vec3::from(d).as_dvec3());
+    let n = (v1 - v0).cross(v2 - v0);
+    n.dot(v0 - o) / n.dot(d)
 }
 
 #[test]

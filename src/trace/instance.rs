@@ -11,7 +11,7 @@
 
 use super::triangle::{self, Ray1x8, Tri, intersect_block8};
 use super::wide::{self, WideRay};
-use super::{Hit, Ray, scalar};
+use super::{Closest, Ray, scalar};
 use crate::compile::instance::{Instance, ObjectRay};
 use crate::compile::soa::{BLOCK, TriangleBlock};
 use crate::compile::{CompiledScene, Node, NodeKind};
@@ -63,23 +63,20 @@ fn placed(scene: &CompiledScene, index: u32, j: usize) -> Tri {
     Tri { mode: scene.triangles.mode, v0, v1, v2 }
 }
 
-/// The closest of `hit` and the hits of `ray` on instance `index` (boxes culled beyond `hit.t`).
-/// `ray` must be valid.
-pub fn intersect(scene: &CompiledScene, index: u32, ray: &Ray, hit: &mut Hit) {
+/// The closest of `closest` and the hits of `ray` on instance `index` (boxes culled beyond
+/// `closest.t_far`). `ray` must be valid.
+pub fn intersect(scene: &CompiledScene, index: u32, ray: &Ray, closest: &mut Closest) {
     let first = scene.instances.list[index as usize].first;
     let (o, d) = (ray.origin.to_array(), ray.dir.to_array());
-    let mut t_max = hit.t;
+    let mut t_max = closest.t_far;
     traverse(scene, index, ray, &mut t_max, |start, count, t_max| {
         for j in start..start + count {
             let tri = placed(scene, index, j);
-            if let Some((t, u, v)) = triangle::intersect1(&tri, o, d, ray.t_min, ray.t_max) {
-                let prim = first + j as u32;
-                if hit.beaten_by(t, prim, scene) {
-                    *hit = Hit { t, prim, u, v };
-                }
+            if let Some(h) = triangle::intersect1(&tri, o, d, ray.t_min, ray.t_max) {
+                closest.offer_triangle(scene, h, first + j as u32);
             }
         }
-        *t_max = hit.t;
+        *t_max = closest.t_far;
         true
     });
 }
@@ -138,10 +135,10 @@ fn placed_blocks(
 
 /// [`intersect`] through the mesh's 4-wide tree with the 8-wide kernel: the same hit, bit for
 /// bit.
-pub fn intersect_wide(scene: &CompiledScene, index: u32, ray: &Ray, hit: &mut Hit) {
+pub fn intersect_wide(scene: &CompiledScene, index: u32, ray: &Ray, closest: &mut Closest) {
     let inst = &scene.instances.list[index as usize];
     if scene.instances.culling
-        && inst.sphere_missed(ray.origin.to_array(), ray.dir.to_array(), ray.t_min, hit.t)
+        && inst.sphere_missed(ray.origin.to_array(), ray.dir.to_array(), ray.t_min, closest.t_far)
     {
         return;
     }
@@ -149,22 +146,14 @@ pub fn intersect_wide(scene: &CompiledScene, index: u32, ray: &Ray, hit: &mut Hi
     let r8 =
         Ray1x8::new(scene.triangles.mode, ray.origin.to_array(), ray.dir.to_array(), ray.t_min, ray.t_max);
     let wray = WideRay::padded(&inst.object_ray(ray.origin.to_array(), ray.dir.to_array()), ray.t_min);
-    let mut t_max = hit.t;
+    let mut t_max = closest.t_far;
     wide::traverse(&mesh.wide, mesh.wide_depth, 0, &wray, &mut t_max, |kind, t_max| {
         let (start, count) = mesh_leaf(kind);
         for (s, block, lanes) in placed_blocks(scene, inst, start, count) {
-            let (mut lanes, t, u, v) = intersect_block8(&block, lanes, &r8);
-            let (t, u, v) = (t.to_array(), u.to_array(), v.to_array());
-            while lanes != 0 {
-                let lane = lanes.trailing_zeros() as usize;
-                lanes &= lanes - 1;
-                let prim = inst.first + (s + lane) as u32;
-                if hit.beaten_by(t[lane], prim, scene) {
-                    *hit = Hit { t: t[lane], prim, u: u[lane], v: v[lane] };
-                }
-            }
+            let found = intersect_block8(&block, lanes, &r8);
+            wide::offer_block(scene, found, inst.first + s as u32, closest);
         }
-        *t_max = hit.t;
+        *t_max = closest.t_far;
         true
     });
 }

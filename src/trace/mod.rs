@@ -65,3 +65,40 @@ impl Hit {
         t < self.t || (t == self.t && scene.wins_tie(prim, self.prim))
     }
 }
+
+/// A closest-hit traversal's state: the hit so far, and `t_far`, the distance beyond which the
+/// traversal culls boxes. Before any hit that is the ray's `t_max`; after, the far end of the
+/// interval the hit's exact distance lies in ([`triangle::TriHit::t_far`]; a sphere's `t`
+/// itself, its rounding covered by the margin of [`crate::util::float::BOX_FAR_SCALE`]). Culling
+/// at the hit's `t` instead would drop a box whose primitive passes through the same point with
+/// the same computed `t` but enters its box a little later, and which of the two wins the tie
+/// would depend on the order of visits.
+#[derive(Clone, Copy, Debug)]
+pub struct Closest {
+    pub hit: Hit,
+    pub t_far: f32,
+}
+
+impl Closest {
+    /// No hit yet, culling beyond `t_max`.
+    #[inline]
+    pub fn miss(t_max: f32) -> Closest {
+        Closest { hit: Hit::miss(t_max), t_far: t_max }
+    }
+
+    /// Takes the candidate at `t` (with far end `t_far`) on `prim` if it beats the hit so far
+    /// ([`Hit::beaten_by`]).
+    #[inline(always)]
+    pub fn offer(&mut self, scene: &CompiledScene, t: f32, t_far: f32, prim: PrimId, u: f32, v: f32) {
+        if self.hit.beaten_by(t, prim, scene) {
+            self.hit = Hit { t, prim, u, v };
+            self.t_far = t_far;
+        }
+    }
+
+    /// [`Closest::offer`] of a triangle's hit.
+    #[inline(always)]
+    pub fn offer_triangle(&mut self, scene: &CompiledScene, h: triangle::TriHit, prim: PrimId) {
+        self.offer(scene, h.t, h.t_far, prim, h.u, h.v)
+    }
+}

@@ -1,7 +1,7 @@
 //! Ray and hit packets: eight rays in SoA lanes with an active mask.
 
 use super::triangle::Shear8;
-use super::{Hit, Ray};
+use super::{Closest, Hit, Ray};
 use crate::compile::NO_HIT;
 use crate::simd::{self, F8, I8, LANES, V3x8, bits, mask_from_bits, safe_recip};
 
@@ -89,19 +89,35 @@ impl Ray8 {
     }
 }
 
-/// Closest hits of a packet; `prim` is [`NO_HIT`] (as i32, −1) on lanes that hit nothing.
+/// Closest hits of a packet; `prim` is [`NO_HIT`] (as i32, −1) on lanes that hit nothing. While
+/// a traversal runs, `t_far` is each lane's [`Closest::t_far`], the distance it culls boxes
+/// beyond.
 #[derive(Clone, Copy, Debug)]
 pub struct Hit8 {
     pub t: F8,
     pub prim: I8,
     pub u: F8,
     pub v: F8,
+    pub t_far: F8,
 }
 
 impl Hit8 {
     #[inline(always)]
     pub fn miss(t_max: F8) -> Hit8 {
-        Hit8 { t: t_max, prim: I8::splat(NO_HIT as i32), u: F8::ZERO, v: F8::ZERO }
+        Hit8 { t: t_max, prim: I8::splat(NO_HIT as i32), u: F8::ZERO, v: F8::ZERO, t_far: t_max }
+    }
+
+    /// The traversal state of one lane.
+    #[inline]
+    pub fn closest(&self, lane: usize) -> Closest {
+        Closest { hit: self.lane(lane), t_far: self.t_far.as_array()[lane] }
+    }
+
+    /// Sets the traversal state of one lane.
+    #[inline(always)]
+    pub fn set_closest(&mut self, lane: usize, closest: Closest) {
+        self.set_lane(lane, closest.hit);
+        bytemuck::cast_mut::<F8, [f32; LANES]>(&mut self.t_far)[lane] = closest.t_far;
     }
 
     /// The hits of the first `out.len()` lanes.

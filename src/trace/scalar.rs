@@ -7,7 +7,7 @@ use super::instance;
 use super::sphere::{self, Sph};
 use super::traverse::with_stack;
 use super::triangle::{self, Tri};
-use super::{Hit, Ray};
+use super::{Closest, Hit, Ray};
 use crate::compile::{CompiledScene, Node, NodeKind};
 use crate::simd::{max1, min1, safe_recip1};
 use crate::util::float::BOX_FAR_SCALE;
@@ -94,45 +94,41 @@ pub(crate) fn walk(
 
 /// Closest hit of one ray.
 pub fn intersect(scene: &CompiledScene, ray: &Ray) -> Hit {
-    let mut hit = Hit::miss(ray.t_max);
+    let mut closest = Closest::miss(ray.t_max);
     if !ray.is_valid() {
-        return hit;
+        return closest.hit;
     }
     let o = ray.origin.to_array();
     let d = ray.dir.to_array();
     let inv = d.map(safe_recip1);
-    let mut t_max = hit.t;
+    let mut t_max = closest.t_far;
     let enter = |node: &Node, t_max: f32| slab1(node, o, inv, ray.t_min, t_max);
     walk(&scene.nodes, scene.bvh_depth, &mut t_max, enter, |kind, t_max| {
         match kind {
             NodeKind::Triangles { first, count } => {
                 for i in first..first + count {
                     let tri = Tri::load(&scene.triangles, i as usize);
-                    if let Some((t, u, v)) = triangle::intersect1(&tri, o, d, ray.t_min, ray.t_max) {
-                        if hit.beaten_by(t, i, scene) {
-                            hit = Hit { t, prim: i, u, v };
-                        }
+                    if let Some(h) = triangle::intersect1(&tri, o, d, ray.t_min, ray.t_max) {
+                        closest.offer_triangle(scene, h, i);
                     }
                 }
             }
-            NodeKind::Instance { index } => instance::intersect(scene, index, ray, &mut hit),
+            NodeKind::Instance { index } => instance::intersect(scene, index, ray, &mut closest),
             NodeKind::Spheres { first, count } => {
                 let base = scene.triangle_count() as u32;
                 for i in first..first + count {
                     let s = Sph::load(&scene.spheres, i as usize);
                     if let Some(t) = sphere::intersect1(&s, o, d, ray.t_min, ray.t_max) {
-                        if hit.beaten_by(t, base + i, scene) {
-                            hit = Hit { t, prim: base + i, u: 0.0, v: 0.0 };
-                        }
+                        closest.offer(scene, t, t, base + i, 0.0, 0.0);
                     }
                 }
             }
             NodeKind::Inner { .. } => unreachable!("leaves only"),
         }
-        *t_max = hit.t;
+        *t_max = closest.t_far;
         true
     });
-    hit
+    closest.hit
 }
 
 /// Whether anything lies on the ray within `(t_min, t_max)`.
@@ -197,9 +193,9 @@ pub fn intersect_brute(scene: &CompiledScene, ray: &Ray) -> Hit {
     let (o, d) = (ray.origin.to_array(), ray.dir.to_array());
     for i in 0..scene.triangle_count() {
         let tri = brute_tri(scene, i);
-        if let Some((t, u, v)) = triangle::intersect1(&tri, o, d, ray.t_min, ray.t_max) {
-            if hit.beaten_by(t, i as u32, scene) {
-                hit = Hit { t, prim: i as u32, u, v };
+        if let Some(h) = triangle::intersect1(&tri, o, d, ray.t_min, ray.t_max) {
+            if hit.beaten_by(h.t, i as u32, scene) {
+                hit = Hit { t: h.t, prim: i as u32, u: h.u, v: h.v };
             }
         }
     }

@@ -365,9 +365,11 @@ pub fn occluded8(scene: &CompiledScene, ray: &Ray8) -> u32 {
 }
 
 /// Keeps the candidates that beat the current hits: smaller `t`, or equal `t` and first by the
-/// tie rule ([`CompiledScene::wins_tie`], lane by lane: ties are rare).
+/// tie rule ([`CompiledScene::wins_tie`], lane by lane: ties are rare); `t_far` is their far end
+/// ([`super::Closest::t_far`]).
 #[inline(always)]
-fn accept(scene: &CompiledScene, hit: &mut Hit8, candidate: M8, t: F8, prim: I8, u: F8, v: F8) {
+#[allow(clippy::too_many_arguments)]
+fn accept(scene: &CompiledScene, hit: &mut Hit8, candidate: M8, t: F8, t_far: F8, prim: I8, u: F8, v: F8) {
     // One mask test for the common case, every candidate behind its lane's hit.
     let near = candidate & simd::le(t, hit.t);
     let near_bits = bits(near);
@@ -383,6 +385,7 @@ fn accept(scene: &CompiledScene, hit: &mut Hit8, candidate: M8, t: F8, prim: I8,
     hit.prim = simd::select_i(take, prim, hit.prim);
     hit.u = simd::select(take, u, hit.u);
     hit.v = simd::select(take, v, hit.v);
+    hit.t_far = simd::select(take, t_far, hit.t_far);
 }
 
 /// The lanes of `tie` where `prim` wins the tie against `current` ([`CompiledScene::wins_tie`]).
@@ -449,7 +452,7 @@ fn intersect_group_body(scene: &CompiledScene, rays: &[Ray8], hits: &mut [Hit8])
         let bounds = Bounds::of(node, lane);
         let planes = frame.planes(&bounds);
         let entered =
-            enter_node(&bounds, &planes, mask, rays, &mut lanes_of, |p| (rays[p].active, hits[p].t));
+            enter_node(&bounds, &planes, mask, rays, &mut lanes_of, |p| (rays[p].active, hits[p].t_far));
         if entered == 0 {
             continue;
         }
@@ -464,9 +467,14 @@ fn intersect_group_body(scene: &CompiledScene, rays: &[Ray8], hits: &mut [Hit8])
                     if lone_stack.is_empty() {
                         lone_stack.resize(wide::walk_stack(scene), (0, 0, 0.0));
                     }
-                    let hit =
-                        wide::intersect_from(scene, left, &rays[p].lane(l), hits[p].lane(l), &mut lone_stack);
-                    hits[p].set_lane(l, hit);
+                    let closest = wide::intersect_from(
+                        scene,
+                        left,
+                        &rays[p].lane(l),
+                        hits[p].closest(l),
+                        &mut lone_stack,
+                    );
+                    hits[p].set_closest(l, closest);
                 }
             }
             NodeKind::Inner { left, .. } => {
@@ -485,9 +493,9 @@ fn intersect_group_body(scene: &CompiledScene, rays: &[Ray8], hits: &mut [Hit8])
                             let l = m.trailing_zeros() as usize;
                             m &= m - 1;
                             let ray = Ray1x8::from_lane(scene.triangles.mode, &rays[p], l);
-                            let mut hit = hits[p].lane(l);
-                            wide::intersect_triangles(scene, tri0, count, &ray, &mut hit);
-                            hits[p].set_lane(l, hit);
+                            let mut closest = hits[p].closest(l);
+                            wide::intersect_triangles(scene, tri0, count, &ray, &mut closest);
+                            hits[p].set_closest(l, closest);
                         }
                         continue;
                     }
@@ -496,8 +504,8 @@ fn intersect_group_body(scene: &CompiledScene, rays: &[Ray8], hits: &mut [Hit8])
                         &rays[p],
                         lanes,
                         #[inline(always)]
-                        |i, h, t, u, v| {
-                            accept(scene, &mut hits[p], h, t, I8::splat(i as i32), u, v);
+                        |i, h, t, u, v, t_far| {
+                            accept(scene, &mut hits[p], h, t, t_far, I8::splat(i as i32), u, v);
                             lanes
                         },
                     );
@@ -513,9 +521,9 @@ fn intersect_group_body(scene: &CompiledScene, rays: &[Ray8], hits: &mut [Hit8])
                     while lanes != 0 {
                         let l = lanes.trailing_zeros() as usize;
                         lanes &= lanes - 1;
-                        let mut hit = hits[p].lane(l);
-                        instance::intersect_wide(scene, index, &rays[p].lane(l), &mut hit);
-                        hits[p].set_lane(l, hit);
+                        let mut closest = hits[p].closest(l);
+                        instance::intersect_wide(scene, index, &rays[p].lane(l), &mut closest);
+                        hits[p].set_closest(l, closest);
                     }
                 }
             }
@@ -532,6 +540,7 @@ fn intersect_group_body(scene: &CompiledScene, rays: &[Ray8], hits: &mut [Hit8])
                             scene,
                             &mut hits[p],
                             h & lm,
+                            t,
                             t,
                             I8::splat(base + i as i32),
                             F8::ZERO,
@@ -674,7 +683,7 @@ fn occlude_leaf(scene: &CompiledScene, prims: &LeafPrims, ray: &Ray8, lanes: u32
                 ray,
                 lanes,
                 #[inline(always)]
-                |_, h, _, _, _| {
+                |_, h, _, _, _, _| {
                     blocked |= bits(h);
                     lanes & !blocked
                 },

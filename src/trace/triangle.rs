@@ -15,11 +15,16 @@
 //!   barycentric tests of two triangles sharing an edge round differently, so rays can slip
 //!   through shared edges.
 //!
-//! Both are two-sided, and edges and vertices are inclusive. The scalar kernels ([`intersect1`])
-//! and the 8-wide ones ([`intersect8`]: eight rays against one triangle, with the packet's shear
-//! computed once per packet ([`Shear8`]) and the vertices permuted by index when the active lanes
-//! share a dominant axis, by per-lane selects when not; [`intersect_block8`]: one ray against the
-//! eight triangles of a block, permutation by index)
+//! Both are two-sided, and edges and vertices are inclusive. Each hit carries the far end of the
+//! interval its exact distance lies in ([`TriHit::t_far`]): pbrt-v4's bound on the rounding of
+//! `t` for the watertight test (Pharr, Jakob and Humphreys, "Physically Based Rendering", 4th
+//! ed., section 6.8, "Robust Triangle Intersections"), and the analogous bound on the two triple
+//! products of Möller–Trumbore.
+//!
+//! The scalar kernels ([`intersect1`]) and the 8-wide ones ([`intersect8`]: eight rays against
+//! one triangle, with the packet's shear computed once per packet ([`Shear8`]) and the vertices
+//! permuted by index when the active lanes share a dominant axis, by per-lane selects when not;
+//! [`intersect_block8`]: one ray against the eight triangles of a block, permutation by index)
 //! evaluate the same expressions in the same order, with no fused multiply-add, so they agree bit
 //! for bit. The `f64` fallback runs lane by lane through the scalar code.
 
@@ -48,10 +53,40 @@ impl Tri {
     }
 }
 
-/// `(t, u, v)` of the hit of ray `(o, d)` with `t_min < t < t_max`, if any; `u`, `v` are the
-/// weights of vertices 1 and 2.
+/// A ray's hit on a triangle.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TriHit {
+    /// The distance, in units of the ray's direction.
+    pub t: f32,
+    /// The weights of vertices 1 and 2.
+    pub u: f32,
+    pub v: f32,
+    /// The far end of the interval the exact hit lies in: `t` plus the kernel's bound on the
+    /// rounding error of `t`, at most the ray's `t_max` ([`far_end`]). The closest-hit
+    /// traversals cull boxes entered beyond it rather than beyond `t`, so that a primitive
+    /// through the same point, whose computed `t` may equal this one, is never culled, and which
+    /// of the two wins does not depend on the order of visits.
+    pub t_far: f32,
+}
+
+/// `t + err`, or `t_max` where that is no nearer (or the bound is not a number): the far end of
+/// a hit's interval ([`TriHit::t_far`]).
 #[inline(always)]
-pub fn intersect1(tri: &Tri, o: [f32; 3], d: [f32; 3], t_min: f32, t_max: f32) -> Option<(f32, f32, f32)> {
+pub fn far_end(t: f32, err: f32, t_max: f32) -> f32 {
+    let far = t + err;
+    if far < t_max { far } else { t_max }
+}
+
+/// [`far_end`] of eight lanes.
+#[inline(always)]
+fn far_end8(t: F8, err: F8, t_max: F8) -> F8 {
+    let far = t + err;
+    simd::select(simd::lt(far, t_max), far, t_max)
+}
+
+/// The hit of ray `(o, d)` with `t_min < t < t_max`, if any.
+#[inline(always)]
+pub fn intersect1(tri: &Tri, o: [f32; 3], d: [f32; 3], t_min: f32, t_max: f32) -> Option<TriHit> {
     match tri.mode {
         Intersection::Watertight => watertight1(tri, o, d, t_min, t_max),
         Intersection::MollerTrumbore => moller_trumbore1(tri, o, d, t_min, t_max),
@@ -104,11 +139,16 @@ impl<'a> Leaf<'a> {
 }
 
 /// Eight rays against the triangles of a leaf, in order: for each triangle `i` (index in the
-/// arrays) that some lane of `active` hits within its `(t_min, t_max)`, `on_hit(i, lanes, t, u, v)`
-/// (`t, u, v` meaningful on `lanes` only) returns the lanes to test against the next triangles;
-/// none left ends the loop.
+/// arrays) that some lane of `active` hits within its `(t_min, t_max)`,
+/// `on_hit(i, lanes, t, u, v, t_far)` (the fields of [`TriHit`], meaningful on `lanes` only)
+/// returns the lanes to test against the next triangles; none left ends the loop.
 #[inline(always)]
-pub fn intersect8(leaf: &Leaf, ray: &Ray8, active: u32, on_hit: impl FnMut(usize, M8, F8, F8, F8) -> u32) {
+pub fn intersect8(
+    leaf: &Leaf,
+    ray: &Ray8,
+    active: u32,
+    on_hit: impl FnMut(usize, M8, F8, F8, F8, F8) -> u32,
+) {
     match (leaf.mode, ray.shear.uniform) {
         // Every active lane has the same axes: the leaf's arrays are permuted, not the lanes.
         (Intersection::Watertight, 0) => watertight_leaf8::<0>(leaf, ray, active, on_hit),
@@ -138,8 +178,9 @@ pub fn intersect8(leaf: &Leaf, ray: &Ray8, active: u32, on_hit: impl FnMut(usize
             #[inline(always)]
             |j, active| {
                 let tri = leaf.tri(j);
-                let (hit, t, u, v) = moller_trumbore8(&tri, &ray.origin, &ray.dir, ray.t_min, ray.t_max);
-                (hit & mask_from_bits(active), t, u, v)
+                let (hit, t, u, v, t_far) =
+                    moller_trumbore8(&tri, &ray.origin, &ray.dir, ray.t_min, ray.t_max);
+                (hit & mask_from_bits(active), t, u, v, t_far)
             },
         ),
     }
@@ -151,7 +192,7 @@ fn watertight_leaf8<const KZ: usize>(
     leaf: &Leaf,
     ray: &Ray8,
     active: u32,
-    on_hit: impl FnMut(usize, M8, F8, F8, F8) -> u32,
+    on_hit: impl FnMut(usize, M8, F8, F8, F8, F8) -> u32,
 ) {
     let sh = &ray.shear;
     let (kx, ky) = ((KZ + 1) % 3, (KZ + 2) % 3);
@@ -181,13 +222,13 @@ fn watertight_leaf8<const KZ: usize>(
 fn leaf8(
     leaf: &Leaf,
     mut active: u32,
-    mut on_hit: impl FnMut(usize, M8, F8, F8, F8) -> u32,
-    test: impl Fn(usize, u32) -> (M8, F8, F8, F8),
+    mut on_hit: impl FnMut(usize, M8, F8, F8, F8, F8) -> u32,
+    test: impl Fn(usize, u32) -> (M8, F8, F8, F8, F8),
 ) {
     for j in 0..leaf.len() {
-        let (hit, t, u, v) = test(j, active);
+        let (hit, t, u, v, t_far) = test(j, active);
         if bits(hit) != 0 {
-            active = on_hit(leaf.first + j, hit, t, u, v);
+            active = on_hit(leaf.first + j, hit, t, u, v, t_far);
             if active == 0 {
                 return;
             }
@@ -199,7 +240,7 @@ fn leaf8(
 // Möller–Trumbore
 
 #[inline(always)]
-fn moller_trumbore1(tri: &Tri, o: [f32; 3], d: [f32; 3], t_min: f32, t_max: f32) -> Option<(f32, f32, f32)> {
+fn moller_trumbore1(tri: &Tri, o: [f32; 3], d: [f32; 3], t_min: f32, t_max: f32) -> Option<TriHit> {
     let e1 = sub3(tri.v1, tri.v0);
     let e2 = sub3(tri.v2, tri.v0);
     let p = cross3(d, e2);
@@ -212,11 +253,35 @@ fn moller_trumbore1(tri: &Tri, o: [f32; 3], d: [f32; 3], t_min: f32, t_max: f32)
     let t = dot3(e2, q) * inv_det;
     // A zero determinant makes every quantity below ±inf or NaN, and every test fails.
     let inside = u >= 0.0 && v >= 0.0 && u + v <= 1.0;
-    (inside && det != 0.0 && t > t_min && t < t_max).then_some((t, u, v))
+    if !(inside && det != 0.0 && t > t_min && t < t_max) {
+        return None;
+    }
+    let err = G9 * (abs_triple(e2, s, e1) + t.abs() * abs_triple(e1, d, e2)) * inv_det.abs();
+    Some(TriHit { t, u, v, t_far: far_end(t, err, t_max) })
+}
+
+/// `Σ |a_i|·(|b_j|·|c_k| + |b_k|·|c_j|)` over the cyclic `(i, j, k)`: the triple product
+/// `a·(b × c)` with every term made positive, which bounds the rounding error of the computed
+/// product (times γₙ for its n roundings, those of its rounded inputs included).
+#[inline(always)]
+fn abs_triple(a: [f32; 3], b: [f32; 3], c: [f32; 3]) -> f32 {
+    let [a, b, c] = [a, b, c].map(|x| x.map(f32::abs));
+    a[0] * (b[1] * c[2] + b[2] * c[1])
+        + a[1] * (b[2] * c[0] + b[0] * c[2])
+        + a[2] * (b[0] * c[1] + b[1] * c[0])
+}
+
+/// [`abs_triple`] of eight lanes, with the same expression.
+#[inline(always)]
+fn abs_triple8(a: &V3x8, b: &V3x8, c: &V3x8) -> F8 {
+    let [a, b, c] = [a, b, c].map(|x| [x.x.abs(), x.y.abs(), x.z.abs()]);
+    a[0] * (b[1] * c[2] + b[2] * c[1])
+        + a[1] * (b[2] * c[0] + b[0] * c[2])
+        + a[2] * (b[0] * c[1] + b[1] * c[0])
 }
 
 #[inline(always)]
-fn moller_trumbore8(tri: &Tri, o: &V3x8, d: &V3x8, t_min: F8, t_max: F8) -> (M8, F8, F8, F8) {
+fn moller_trumbore8(tri: &Tri, o: &V3x8, d: &V3x8, t_min: F8, t_max: F8) -> (M8, F8, F8, F8, F8) {
     let e1 = V3x8::splat(sub3(tri.v1, tri.v0));
     let e2 = V3x8::splat(sub3(tri.v2, tri.v0));
     mt8(V3x8::splat(tri.v0), e1, e2, o, d, t_min, t_max)
@@ -224,7 +289,7 @@ fn moller_trumbore8(tri: &Tri, o: &V3x8, d: &V3x8, t_min: F8, t_max: F8) -> (M8,
 
 /// The 8-wide Möller–Trumbore expressions, for splatted or loaded triangles alike.
 #[inline(always)]
-fn mt8(v0: V3x8, e1: V3x8, e2: V3x8, o: &V3x8, d: &V3x8, t_min: F8, t_max: F8) -> (M8, F8, F8, F8) {
+fn mt8(v0: V3x8, e1: V3x8, e2: V3x8, o: &V3x8, d: &V3x8, t_min: F8, t_max: F8) -> (M8, F8, F8, F8, F8) {
     let p = d.cross(e2);
     let det = e1.dot(p);
     let inv_det = F8::ONE / det;
@@ -236,7 +301,13 @@ fn mt8(v0: V3x8, e1: V3x8, e2: V3x8, o: &V3x8, d: &V3x8, t_min: F8, t_max: F8) -
     let zero = F8::ZERO;
     let inside = simd::ge(u, zero) & simd::ge(v, zero) & simd::le(u + v, F8::ONE);
     let hit = inside & !simd::eq(det, zero) & simd::gt(t, t_min) & simd::lt(t, t_max);
-    (hit, t, u, v)
+    if bits(hit) == 0 {
+        return (hit, t, u, v, t_max);
+    }
+    // The bound of `moller_trumbore1`, with the same expression.
+    let err =
+        F8::splat(G9) * (abs_triple8(&e2, &s, &e1) + t.abs() * abs_triple8(&e1, d, &e2)) * inv_det.abs();
+    (hit, t, u, v, far_end8(t, err, t_max))
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -351,7 +422,7 @@ pub fn edges_f64(ax: f32, ay: f32, bx: f32, by: f32, cx: f32, cy: f32) -> (f32, 
 }
 
 #[inline(always)]
-fn watertight1(tri: &Tri, o: [f32; 3], d: [f32; 3], t_min: f32, t_max: f32) -> Option<(f32, f32, f32)> {
+fn watertight1(tri: &Tri, o: [f32; 3], d: [f32; 3], t_min: f32, t_max: f32) -> Option<TriHit> {
     let sh = Shear::new(d);
     let [kx, ky, kz] = sh.k;
     let [sx, sy, sz] = sh.s;
@@ -388,12 +459,21 @@ fn watertight1(tri: &Tri, o: [f32; 3], d: [f32; 3], t_min: f32, t_max: f32) -> O
     let inv = inv_det.abs();
     let (rel_e, rel_de) = (m3(u, v, w) * inv, delta_e * inv);
     let delta_t = 3.0 * (G3 * max_z * rel_e + max_z * rel_de + delta_z * rel_e);
-    (det != 0.0 && t > delta_t && t > t_min && t < t_max).then_some((t, v * inv_det, w * inv_det))
+    (det != 0.0 && t > delta_t && t > t_min && t < t_max).then(|| TriHit {
+        t,
+        u: v * inv_det,
+        v: w * inv_det,
+        t_far: far_end(t, delta_t, t_max),
+    })
 }
 
 const G2: f32 = gamma(2);
 const G3: f32 = gamma(3);
 const G5: f32 = gamma(5);
+/// The Möller–Trumbore bound's: each product of [`abs_triple`] carries the rounding of its
+/// three rounded inputs (the edges and `o − v0` are differences), of two products, a difference
+/// and a three-term sum, with one to spare.
+const G9: f32 = gamma(9);
 
 /// The lanes of `inside` whose edge functions are not all inside or all outside: some edge
 /// negative and some positive.
@@ -456,12 +536,12 @@ fn watertight_tail8(
     [sx, sy, sz]: [F8; 3],
     t_min: F8,
     t_max: F8,
-) -> (M8, F8, F8, F8) {
+) -> (M8, F8, F8, F8, F8) {
     let (u, v, w, inside) = edges8(valid, [ax, ay, bx, by, cx, cy]);
     let zero = F8::ZERO;
     // Most tests end here: no valid lane inside the edges.
     if inside == 0 {
-        return (zero, zero, zero, zero);
+        return (zero, zero, zero, zero, zero);
     }
     let det = u + v + w;
     let (raw_az, raw_bz, raw_cz) = (az, bz, cz);
@@ -471,7 +551,7 @@ fn watertight_tail8(
     let t = t_scaled * inv_det;
     let hit = mask_from_bits(inside) & !simd::eq(det, zero) & simd::gt(t, t_min) & simd::lt(t, t_max);
     if bits(hit) == 0 {
-        return (zero, zero, zero, zero);
+        return (zero, zero, zero, zero, zero);
     }
     let m3 = |x: F8, y: F8, z: F8| simd::max(simd::max(x.abs(), y.abs()), z.abs());
     let (max_x, max_y, max_z) = (m3(ax, bx, cx), m3(ay, by, cy), m3(az, bz, cz));
@@ -484,7 +564,7 @@ fn watertight_tail8(
     let inv = inv_det.abs();
     let (rel_e, rel_de) = (m3(u, v, w) * inv, delta_e * inv);
     let delta_t = F8::splat(3.0) * (g3 * max_z * rel_e + max_z * rel_de + delta_z * rel_e);
-    (hit & simd::gt(t, delta_t), t, v * inv_det, w * inv_det)
+    (hit & simd::gt(t, delta_t), t, v * inv_det, w * inv_det, far_end8(t, delta_t, t_max))
 }
 
 /// `(x, y, z)` of `p` permuted per lane to `(kx, ky, kz)`: `kz` is x where `zx`, y where `zy`,
@@ -572,12 +652,12 @@ pub fn leaf_blocks(
 }
 
 /// One ray against the triangles of `lanes` (bits) in one block: the lanes that hit within
-/// `(t_min, t_max)` as bits, and their `t, u, v`. Each lane evaluates exactly the expressions of
+/// `(t_min, t_max)` as bits, and their `t, u, v, t_far` ([`TriHit`]). Each lane evaluates exactly the expressions of
 /// [`intersect1`].
 #[inline(always)]
-pub fn intersect_block8(block: &TriangleBlock, lanes: u32, ray: &Ray1x8) -> (u32, F8, F8, F8) {
+pub fn intersect_block8(block: &TriangleBlock, lanes: u32, ray: &Ray1x8) -> (u32, F8, F8, F8, F8) {
     let row = |r: usize| F8::new(block.rows[r]);
-    let (hit, t, u, v) = match ray.mode {
+    let (hit, t, u, v, t_far) = match ray.mode {
         Intersection::MollerTrumbore => {
             let ld = |v: usize| V3x8 { x: row(3 * v), y: row(3 * v + 1), z: row(3 * v + 2) };
             let (v0, v1, v2) = (ld(0), ld(1), ld(2));
@@ -599,5 +679,5 @@ pub fn intersect_block8(block: &TriangleBlock, lanes: u32, ray: &Ray1x8) -> (u32
             watertight_tail8(lanes, shear(0), shear(1), shear(2), ray.s, ray.t_min, ray.t_max)
         }
     };
-    (bits(hit) & lanes, t, u, v)
+    (bits(hit) & lanes, t, u, v, t_far)
 }

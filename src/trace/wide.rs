@@ -12,11 +12,11 @@
 use super::sphere::{self, Sph};
 use super::traverse::with_stack;
 use super::triangle::{Ray1x8, intersect_block8, leaf_blocks};
-use super::{Hit, Ray};
+use super::{Closest, Hit, Ray};
 use crate::compile::bvh::WIDTH;
 use crate::compile::instance::ObjectRay;
 use crate::compile::{CompiledScene, NodeKind, WideNode};
-use crate::simd::{self, F4, safe_recip1};
+use crate::simd::{self, F4, F8, safe_recip1};
 use crate::util::float::BOX_FAR_SCALE;
 
 /// The ray, splatted once. A box's lower planes are reached at `(min - o_min) · inv` and its
@@ -208,49 +208,47 @@ pub(crate) fn intersect1_on(scene: &CompiledScene, ray: &Ray, stack: &mut [(u32,
     if !ray.is_valid() {
         return Hit::miss(ray.t_max);
     }
-    intersect_from(scene, 0, ray, Hit::miss(ray.t_max), stack)
+    intersect_from(scene, 0, ray, Closest::miss(ray.t_max), stack).hit
 }
 
-/// The closest of `hit` and the hits of `ray` in the subtree of wide node `start` (boxes culled
-/// beyond `hit.t`), on a stack of the caller's of at least [`walk_stack`] entries. `ray` must be
-/// valid.
+/// The closest of `closest` and the hits of `ray` in the subtree of wide node `start` (boxes
+/// culled beyond `closest.t_far`), on a stack of the caller's of at least [`walk_stack`]
+/// entries. `ray` must be valid.
 #[inline(always)]
 pub(crate) fn intersect_from(
     scene: &CompiledScene,
     start: u32,
     ray: &Ray,
-    mut hit: Hit,
+    mut closest: Closest,
     stack: &mut [(u32, u32, f32)],
-) -> Hit {
+) -> Closest {
     let r8 = ray1x8(scene, ray);
-    let mut t_max = hit.t;
+    let mut t_max = closest.t_far;
     let wray = WideRay::new(ray);
     traverse_on(&scene.wide, stack, start, &wray, &mut t_max, |kind, t_max| {
-        intersect_leaf(scene, kind, ray, &r8, &mut hit);
-        *t_max = hit.t;
+        intersect_leaf(scene, kind, ray, &r8, &mut closest);
+        *t_max = closest.t_far;
         true
     });
-    hit
+    closest
 }
 
-/// The closest of `hit` and the hits of `ray` (`r8` made from it) in leaf `kind`.
+/// The closest of `closest` and the hits of `ray` (`r8` made from it) in leaf `kind`.
 #[inline(always)]
-fn intersect_leaf(scene: &CompiledScene, kind: NodeKind, ray: &Ray, r8: &Ray1x8, hit: &mut Hit) {
+fn intersect_leaf(scene: &CompiledScene, kind: NodeKind, ray: &Ray, r8: &Ray1x8, closest: &mut Closest) {
     match kind {
-        NodeKind::Triangles { first, count } => intersect_triangles(scene, first, count, r8, hit),
+        NodeKind::Triangles { first, count } => intersect_triangles(scene, first, count, r8, closest),
         NodeKind::Spheres { first, count } => {
             let base = scene.triangle_count() as u32;
             let (o, d) = (ray.origin.to_array(), ray.dir.to_array());
             for i in first..first + count {
                 let s = Sph::load(&scene.spheres, i as usize);
                 if let Some(t) = sphere::intersect1(&s, o, d, ray.t_min, ray.t_max) {
-                    if hit.beaten_by(t, base + i, scene) {
-                        *hit = Hit { t, prim: base + i, u: 0.0, v: 0.0 };
-                    }
+                    closest.offer(scene, t, t, base + i, 0.0, 0.0);
                 }
             }
         }
-        NodeKind::Instance { index } => super::instance::intersect_wide(scene, index, ray, hit),
+        NodeKind::Instance { index } => super::instance::intersect_wide(scene, index, ray, closest),
         NodeKind::Inner { .. } => unreachable!("leaves only"),
     }
 }
@@ -271,14 +269,16 @@ pub fn intersect_interleaved(
     stack: &mut [(u32, u32, f32)],
 ) {
     assert!(rays.len() <= INTERLEAVE && hits.len() == rays.len());
-    for (hit, r) in hits.iter_mut().zip(rays) {
-        *hit = Hit::miss(r.t_max);
-    }
+    let mut closest: [Closest; INTERLEAVE] =
+        std::array::from_fn(|i| Closest::miss(rays.get(i).map_or(0.0, |r| r.t_max)));
     walk_interleaved(scene, rays, stack, |i, kind, r8, t_max| {
-        intersect_leaf(scene, kind, &rays[i], r8, &mut hits[i]);
-        *t_max = hits[i].t;
+        intersect_leaf(scene, kind, &rays[i], r8, &mut closest[i]);
+        *t_max = closest[i].t_far;
         true
     });
+    for (hit, c) in hits.iter_mut().zip(&closest) {
+        *hit = c.hit;
+    }
 }
 
 /// Whether each of up to [`INTERLEAVE`] valid rays is blocked: [`occluded1`] of each, the rays
@@ -347,28 +347,36 @@ pub fn interleaved_stack(scene: &CompiledScene) -> usize {
     walk_stack(scene) * INTERLEAVE
 }
 
-/// The closest of `hit` and the hits of `ray` on triangles `first..first + count` (a leaf),
-/// tested up to eight at a time.
+/// The closest of `closest` and the hits of `ray` on triangles `first..first + count` (a
+/// leaf), tested up to eight at a time.
 #[inline(always)]
 pub(crate) fn intersect_triangles(
     scene: &CompiledScene,
     first: u32,
     count: u32,
     ray: &Ray1x8,
-    hit: &mut Hit,
+    closest: &mut Closest,
 ) {
     let leaf = first as usize..(first + count) as usize;
     for (base, block, lanes) in leaf_blocks(&scene.triangles, leaf) {
-        let (mut lanes, t, u, v) = intersect_block8(block, lanes, ray);
-        let (t, u, v) = (t.to_array(), u.to_array(), v.to_array());
-        while lanes != 0 {
-            let lane = lanes.trailing_zeros() as usize;
-            lanes &= lanes - 1;
-            let prim = (base + lane) as u32;
-            if hit.beaten_by(t[lane], prim, scene) {
-                *hit = Hit { t: t[lane], prim, u: u[lane], v: v[lane] };
-            }
-        }
+        offer_block(scene, intersect_block8(block, lanes, ray), base as u32, closest);
+    }
+}
+
+/// Offers the hits of one block ([`intersect_block8`]'s answer; lane `i` is primitive
+/// `prim0 + i`) to `closest`, in lane order.
+#[inline(always)]
+pub(crate) fn offer_block(
+    scene: &CompiledScene,
+    (mut lanes, t, u, v, t_far): (u32, F8, F8, F8, F8),
+    prim0: u32,
+    closest: &mut Closest,
+) {
+    let (t, u, v, t_far) = (t.to_array(), u.to_array(), v.to_array(), t_far.to_array());
+    while lanes != 0 {
+        let lane = lanes.trailing_zeros() as usize;
+        lanes &= lanes - 1;
+        closest.offer(scene, t[lane], t_far[lane], prim0 + lane as u32, u[lane], v[lane]);
     }
 }
 

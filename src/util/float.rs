@@ -4,10 +4,12 @@
 
 /// Widens the far end of every slab interval by `1 + 2γ₃` (pbrt-v4, "Robust ray–bounds
 /// intersections"), so rounding never makes a ray miss a box that holds its hit, and by a further
-/// 2⁻¹⁵ for the rounding error of the triangle's own `t`: the far end is also the current closest
-/// hit, and a triangle in the box may report a `t` a few ulps below the box's computed entry (a
-/// ray at a vertex on the box's face); were such a box culled, the closest hit would depend on the
-/// order of visits, and the engines would disagree.
+/// 2⁻¹⁵ for the rounding error of a sphere's `t`. The far end is also the current closest hit's
+/// far end ([`crate::trace::Closest::t_far`]): a primitive in the box may report a `t` below the
+/// box's computed entry, and were such a box culled, the closest hit would depend on the order of
+/// visits, and the engines would disagree. Triangles report their own error bound in `t_far`;
+/// spheres do not, and their rounding (relative, a few ulps where the sphere is not much larger
+/// than its distance) is what the 2⁻¹⁵ covers.
 pub const BOX_FAR_SCALE: f32 = 1.0 + 2.0 * gamma(3) + 1.0 / 32768.0;
 
 /// γₙ = nε / (1 − nε), the bound on the relative error of n floating-point operations.
