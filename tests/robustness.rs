@@ -925,3 +925,44 @@ fn the_f64_reference_is_closer_to_the_exact_answer_where_f32_loses() {
         assert!(worst64 < 1e-12 && worst64 * 1e4 < worst32, "r {r:e}: f32 {worst32:e}, f64 {worst64:e}");
     }
 }
+
+/// The far end of every hit ([`rt::trace::triangle::TriHit::t_far`]) holds the exact distance to
+/// the triangle's plane (in `f64` from the `f32` inputs), for triangles from 10⁻³ to 10³ across,
+/// seen from 10⁻² to 10⁴ away, head-on and at grazing angles, off the origin and 10³ from it: the
+/// cases where the weights' error dominates the bound (small triangles far away, near the
+/// horizon) and where the vertices' `z` does (large triangles close by).
+#[test]
+fn far_ends_hold_the_exact_distance() {
+    use rt::trace::triangle::{Tri, intersect1};
+    let mut rng = Pcg::new(43);
+    let mut hits = 0;
+    for _ in 0..40_000 {
+        let size = 10f32.powf(rng.range(-3.0, 3.0));
+        let dist = 10f32.powf(rng.range(-2.0, 4.0));
+        let centre = if rng.f32() < 0.5 { Vec3::ZERO } else { rng.direction() * 1e3 };
+        let v = [0; 3].map(|_| (centre + rng.direction() * size).to_array());
+        let (b1, b2) = (rng.range(0.0, 0.5), rng.range(0.0, 0.5));
+        let p: [f32; 3] =
+            std::array::from_fn(|a| v[0][a] + b1 * (v[1][a] - v[0][a]) + b2 * (v[2][a] - v[0][a]));
+        // Towards the plane, from a random side, or almost along it.
+        let n = (Vec3::from(v[1]) - Vec3::from(v[0])).cross(Vec3::from(v[2]) - Vec3::from(v[0])).normalize();
+        let mut dir = rng.direction();
+        if rng.f32() < 0.3 {
+            dir = (dir - n * dir.dot(n)).normalize() + n * rng.range(-1e-3, 1e-3);
+        }
+        let o = (Vec3::from(p) - dir * dist).to_array();
+        let d = dir.to_array();
+        for mode in [Intersection::Watertight, Intersection::MollerTrumbore] {
+            let tri = Tri { mode, v0: v[0], v1: v[1], v2: v[2] };
+            if let Some(h) = intersect1(&tri, o, d, 0.0, f32::INFINITY) {
+                let exact = exact_plane_t(v, o, d);
+                assert!(
+                    f64::from(h.t_far) >= exact,
+                    "{mode:?} {h:?}: exact t {exact}, tri {v:?} o {o:?} d {d:?}"
+                );
+                hits += 1;
+            }
+        }
+    }
+    assert!(hits > 40_000, "only {hits} hits");
+}

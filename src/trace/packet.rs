@@ -89,35 +89,33 @@ impl Ray8 {
     }
 }
 
-/// Closest hits of a packet; `prim` is [`NO_HIT`] (as i32, −1) on lanes that hit nothing. While
-/// a traversal runs, `t_far` is each lane's [`Closest::t_far`], the distance it culls boxes
-/// beyond.
+/// Closest hits of a packet; `prim` is [`NO_HIT`] (as i32, −1) on lanes that hit nothing.
 #[derive(Clone, Copy, Debug)]
 pub struct Hit8 {
     pub t: F8,
     pub prim: I8,
     pub u: F8,
     pub v: F8,
-    pub t_far: F8,
 }
 
 impl Hit8 {
     #[inline(always)]
     pub fn miss(t_max: F8) -> Hit8 {
-        Hit8 { t: t_max, prim: I8::splat(NO_HIT as i32), u: F8::ZERO, v: F8::ZERO, t_far: t_max }
+        Hit8 { t: t_max, prim: I8::splat(NO_HIT as i32), u: F8::ZERO, v: F8::ZERO }
     }
 
-    /// The traversal state of one lane.
+    /// The traversal state of one lane, with `t_far` the packet's far ends
+    /// ([`Closest::t_far`]).
     #[inline]
-    pub fn closest(&self, lane: usize) -> Closest {
-        Closest { hit: self.lane(lane), t_far: self.t_far.as_array()[lane] }
+    pub fn closest(&self, t_far: &F8, lane: usize) -> Closest {
+        Closest { hit: self.lane(lane), t_far: t_far.as_array()[lane] }
     }
 
     /// Sets the traversal state of one lane.
     #[inline(always)]
-    pub fn set_closest(&mut self, lane: usize, closest: Closest) {
+    pub fn set_closest(&mut self, t_far: &mut F8, lane: usize, closest: Closest) {
         self.set_lane(lane, closest.hit);
-        bytemuck::cast_mut::<F8, [f32; LANES]>(&mut self.t_far)[lane] = closest.t_far;
+        bytemuck::cast_mut::<F8, [f32; LANES]>(t_far)[lane] = closest.t_far;
     }
 
     /// The hits of the first `out.len()` lanes.

@@ -366,10 +366,20 @@ pub fn occluded8(scene: &CompiledScene, ray: &Ray8) -> u32 {
 
 /// Keeps the candidates that beat the current hits: smaller `t`, or equal `t` and first by the
 /// tie rule ([`CompiledScene::wins_tie`], lane by lane: ties are rare); `t_far` is their far end
-/// ([`super::Closest::t_far`]).
+/// ([`super::Closest::t_far`]), which replaces `far` where they are kept.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-fn accept(scene: &CompiledScene, hit: &mut Hit8, candidate: M8, t: F8, t_far: F8, prim: I8, u: F8, v: F8) {
+fn accept(
+    scene: &CompiledScene,
+    hit: &mut Hit8,
+    far: &mut F8,
+    candidate: M8,
+    t: F8,
+    t_far: F8,
+    prim: I8,
+    u: F8,
+    v: F8,
+) {
     // One mask test for the common case, every candidate behind its lane's hit.
     let near = candidate & simd::le(t, hit.t);
     let near_bits = bits(near);
@@ -385,7 +395,7 @@ fn accept(scene: &CompiledScene, hit: &mut Hit8, candidate: M8, t: F8, t_far: F8
     hit.prim = simd::select_i(take, prim, hit.prim);
     hit.u = simd::select(take, u, hit.u);
     hit.v = simd::select(take, v, hit.v);
-    hit.t_far = simd::select(take, t_far, hit.t_far);
+    *far = simd::select(take, t_far, *far);
 }
 
 /// The lanes of `tie` where `prim` wins the tie against `current` ([`CompiledScene::wins_tie`]).
@@ -421,8 +431,12 @@ crate::per_isa! {
 fn intersect_group_body(scene: &CompiledScene, rays: &[Ray8], hits: &mut [Hit8]) {
     assert!(rays.len() <= MAX_GROUP && hits.len() == rays.len());
     let mut all = 0u64;
+    // Each packet's far ends (`super::Closest::t_far`), beside its hits rather than in them, so
+    // that `hits` stays a power-of-two stride.
+    let mut far = [F8::ZERO; MAX_GROUP];
     for (p, (h, r)) in hits.iter_mut().zip(rays).enumerate() {
         *h = Hit8::miss(r.t_max);
+        far[p] = r.t_max;
         if r.active != 0 {
             all |= 1 << p;
         }
@@ -451,8 +465,7 @@ fn intersect_group_body(scene: &CompiledScene, rays: &[Ray8], hits: &mut [Hit8])
         let lane = lane as usize;
         let bounds = Bounds::of(node, lane);
         let planes = frame.planes(&bounds);
-        let entered =
-            enter_node(&bounds, &planes, mask, rays, &mut lanes_of, |p| (rays[p].active, hits[p].t_far));
+        let entered = enter_node(&bounds, &planes, mask, rays, &mut lanes_of, |p| (rays[p].active, far[p]));
         if entered == 0 {
             continue;
         }
@@ -471,10 +484,10 @@ fn intersect_group_body(scene: &CompiledScene, rays: &[Ray8], hits: &mut [Hit8])
                         scene,
                         left,
                         &rays[p].lane(l),
-                        hits[p].closest(l),
+                        hits[p].closest(&far[p], l),
                         &mut lone_stack,
                     );
-                    hits[p].set_closest(l, closest);
+                    hits[p].set_closest(&mut far[p], l, closest);
                 }
             }
             NodeKind::Inner { left, .. } => {
@@ -493,9 +506,9 @@ fn intersect_group_body(scene: &CompiledScene, rays: &[Ray8], hits: &mut [Hit8])
                             let l = m.trailing_zeros() as usize;
                             m &= m - 1;
                             let ray = Ray1x8::from_lane(scene.triangles.mode, &rays[p], l);
-                            let mut closest = hits[p].closest(l);
+                            let mut closest = hits[p].closest(&far[p], l);
                             wide::intersect_triangles(scene, tri0, count, &ray, &mut closest);
-                            hits[p].set_closest(l, closest);
+                            hits[p].set_closest(&mut far[p], l, closest);
                         }
                         continue;
                     }
@@ -505,7 +518,7 @@ fn intersect_group_body(scene: &CompiledScene, rays: &[Ray8], hits: &mut [Hit8])
                         lanes,
                         #[inline(always)]
                         |i, h, t, u, v, t_far| {
-                            accept(scene, &mut hits[p], h, t, t_far, I8::splat(i as i32), u, v);
+                            accept(scene, &mut hits[p], &mut far[p], h, t, t_far, I8::splat(i as i32), u, v);
                             lanes
                         },
                     );
@@ -521,9 +534,9 @@ fn intersect_group_body(scene: &CompiledScene, rays: &[Ray8], hits: &mut [Hit8])
                     while lanes != 0 {
                         let l = lanes.trailing_zeros() as usize;
                         lanes &= lanes - 1;
-                        let mut closest = hits[p].closest(l);
+                        let mut closest = hits[p].closest(&far[p], l);
                         instance::intersect_wide(scene, index, &rays[p].lane(l), &mut closest);
-                        hits[p].set_closest(l, closest);
+                        hits[p].set_closest(&mut far[p], l, closest);
                     }
                 }
             }
@@ -539,6 +552,7 @@ fn intersect_group_body(scene: &CompiledScene, rays: &[Ray8], hits: &mut [Hit8])
                         accept(
                             scene,
                             &mut hits[p],
+                            &mut far[p],
                             h & lm,
                             t,
                             t,
