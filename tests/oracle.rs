@@ -580,6 +580,36 @@ fn every_engine_equals_the_scalar_oracle_on_instanced_scenes() {
     }
 }
 
+/// Under every preset and both triangle kernels: the scalar and single-ray wide paths equal brute
+/// force on every ray of `rays`, and packets and groups equal the scalar path. Returns how many
+/// hits satisfy `count`.
+fn every_path_equals_brute_force(
+    text: &str,
+    rays: &[Ray],
+    count: impl Fn(&Ray, &rt::trace::Hit) -> bool,
+) -> usize {
+    use rt::compile::{BvhQuality::*, CompileOptions, Intersection, Settings, compile};
+    use rt::trace::wide;
+    let desc = parse(text, "test.test");
+    let mut counted = 0;
+    for intersection in [Intersection::Watertight, Intersection::MollerTrumbore] {
+        for bvh_quality in [Fastest, VeryFast, Fast, Medium, Slow, VerySlow] {
+            let settings = Settings { intersection, ..Settings::default() };
+            let scene = compile(&desc, &CompileOptions { bvh_quality, settings, ..Default::default() });
+            let name = format!("{intersection:?}, {bvh_quality:?}");
+            for (i, ray) in rays.iter().enumerate() {
+                let brute = scalar::intersect_brute(&scene, ray);
+                assert_eq!(scalar::intersect(&scene, ray), brute, "{name}: ray {i} {ray:?}");
+                assert_eq!(wide::intersect1(&scene, ray), brute, "{name}: ray {i} {ray:?}");
+                counted += count(ray, &brute) as usize;
+            }
+            check_packets(&scene, rays, &name);
+            check_groups(&scene, rays, &name);
+        }
+    }
+    counted
+}
+
 /// Two coincident copies of a large floor (a fuzzed scene: scenes/spheres.test with its ground
 /// model given twice) among small triangles, and rays that start close above it. Seen from
 /// there, the floor's vertices lie hundreds of times farther than the hit, so the rounding error
@@ -591,8 +621,6 @@ fn every_engine_equals_the_scalar_oracle_on_instanced_scenes() {
 /// copy.
 #[test]
 fn coincident_large_triangles_tie_the_same_way_on_every_path() {
-    use rt::compile::{BvhQuality::*, CompileOptions, Intersection, Settings, compile};
-    use rt::trace::wide;
     let mut text = String::from("size 32 24\ncamera 0 2 6 0 0 0 0 1 0 45\noutput tie.png\n");
     let floor = "vertex -30 0 -30\nvertex 30 0 -30\nvertex 30 0 30\nvertex -30 0 30\n";
     text += floor;
@@ -618,24 +646,34 @@ fn coincident_large_triangles_tie_the_same_way_on_every_path() {
             Ray { origin, dir, t_min: 0.0, t_max: f32::INFINITY }
         })
         .collect();
-    let desc = parse(&text, "tie.test");
-    let mut floor = 0;
-    for intersection in [Intersection::Watertight, Intersection::MollerTrumbore] {
-        for bvh_quality in [Fastest, VeryFast, Fast, Medium, Slow, VerySlow] {
-            let settings = Settings { intersection, ..Settings::default() };
-            let scene = compile(&desc, &CompileOptions { bvh_quality, settings, ..Default::default() });
-            let name = format!("{intersection:?}, {bvh_quality:?}");
-            for (i, ray) in rays.iter().enumerate() {
-                let brute = scalar::intersect_brute(&scene, ray);
-                assert_eq!(scalar::intersect(&scene, ray), brute, "{name}: ray {i} {ray:?}");
-                assert_eq!(wide::intersect1(&scene, ray), brute, "{name}: ray {i} {ray:?}");
-                // A hit on the floor is a tie: the copies' `t` are computed from the same bits.
-                floor += (brute.is_hit() && (ray.origin.y + brute.t * ray.dir.y).abs() < 1e-4) as usize;
-            }
-            check_packets(&scene, &rays, &name);
-            check_groups(&scene, &rays, &name);
-        }
-    }
+    // A hit on the floor is a tie: the copies' `t` are computed from the same bits.
+    let on_floor = |r: &Ray, h: &rt::trace::Hit| h.is_hit() && (r.origin.y + h.t * r.dir.y).abs() < 1e-4;
+    let floor = every_path_equals_brute_force(&text, &rays, on_floor);
     // Most rays must end on the floor, in a tie, for the test to say much.
     assert!(floor > 12 * 1500, "only {floor} floor hits in 12 × 3000 rays");
+}
+
+/// A floor 3,600 units wide under spheres flattened to ellipsoids 72 units tall (a fuzzed scene:
+/// scenes/spheres.test with two `popTransform` lines deleted), and rays from within a few units:
+/// the floor's computed `t` can lie below its box's entry by more than a sphere hit's own error,
+/// so a sphere hit that culled the floor's box at its far end returned the sphere where brute force
+/// (and any path that visited the floor first) returned the floor. Every path agrees once each
+/// far end carries the ray's pad ([`rt::trace::culling_pad`]); without it, 2,092 of 200,000 random
+/// rays of this scene's tree differed between the packets and the scalar path.
+#[test]
+fn a_huge_floor_under_close_hits_is_found_on_every_path() {
+    let text = "size 32 24\ncamera 0 -9 3.6 0 0 0.9 0 0 1 42\noutput floor.test.png\n\
+                pushTransform\nscale 1800 1800 60\n\
+                vertex -1 -1 0\nvertex 1 -1 0\nvertex 1 1 0\nvertex -1 1 0\ntri 0 1 2\ntri 0 2 3\n\
+                sphere 0 0 1.2 1.2\nsphere 2.6 0.6 0.8 0.8\nsphere -1.5 2.9 0.8 0.8\npopTransform\n";
+    let mut rng = Pcg::new(47);
+    let rays: Vec<Ray> = (0..3000)
+        .map(|_| {
+            let origin = Vec3::new(rng.range(-4.0, 4.0), rng.range(-4.0, 4.0), rng.range(-0.5, 2.5));
+            Ray { origin, dir: rng.direction(), t_min: 0.0, t_max: f32::INFINITY }
+        })
+        .collect();
+    let on_floor = |r: &Ray, h: &rt::trace::Hit| h.is_hit() && (r.origin.z + h.t * r.dir.z).abs() < 1e-2;
+    let floor = every_path_equals_brute_force(text, &rays, on_floor);
+    assert!(floor > 12 * 200, "only {floor} floor hits in 12 × 3000 rays");
 }

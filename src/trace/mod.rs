@@ -67,23 +67,30 @@ impl Hit {
 }
 
 /// A closest-hit traversal's state: the hit so far, and `t_far`, the distance beyond which the
-/// traversal culls boxes. Before any hit that is the ray's `t_max`; after, the far end of the
-/// interval the hit's exact distance lies in ([`triangle::TriHit::t_far`]; a sphere's `t`
-/// itself, its rounding covered by the margin of [`crate::util::float::BOX_FAR_SCALE`]). Culling
-/// at the hit's `t` instead would drop a box whose primitive passes through the same point with
-/// the same computed `t` but enters its box a little later, and which of the two wins the tie
-/// would depend on the order of visits.
+/// traversal culls boxes: the far end of the interval the hit's exact distance lies in
+/// ([`triangle::TriHit::t_far`]; a sphere's `t` itself, its rounding covered by the margin of
+/// [`crate::util::float::BOX_FAR_SCALE`]), or the ray's `t_max` before any hit, plus the ray's
+/// `pad` ([`culling_pad`]) in both cases.
+///
+/// Culling at the hit's `t` instead would make the closest hit depend on the order of visits.
+/// A box may hold a primitive whose computed `t` is no greater than the hit's but whose box is
+/// entered later. The hit's own error covers a primitive through the same point (an exact tie:
+/// coincident copies, a shared edge). The pad covers a primitive whose own `t` is the less
+/// accurate of the two: a large triangle seen from close by, whose computed `t` may lie below
+/// its box by 10⁻⁴ of `t`.
 #[derive(Clone, Copy, Debug)]
 pub struct Closest {
     pub hit: Hit,
     pub t_far: f32,
+    /// The ray's [`culling_pad`], added to every far end.
+    pub pad: f32,
 }
 
 impl Closest {
-    /// No hit yet, culling beyond `t_max`.
+    /// No hit yet, culling beyond `t_max + pad`.
     #[inline]
-    pub fn miss(t_max: f32) -> Closest {
-        Closest { hit: Hit::miss(t_max), t_far: t_max }
+    pub fn miss(t_max: f32, pad: f32) -> Closest {
+        Closest { hit: Hit::miss(t_max), t_far: t_max + pad, pad }
     }
 
     /// Takes the candidate at `t` (with far end `t_far`) on `prim` if it beats the hit so far
@@ -92,7 +99,7 @@ impl Closest {
     pub fn offer(&mut self, scene: &CompiledScene, t: f32, t_far: f32, prim: PrimId, u: f32, v: f32) {
         if self.hit.beaten_by(t, prim, scene) {
             self.hit = Hit { t, prim, u, v };
-            self.t_far = t_far;
+            self.t_far = t_far + self.pad;
         }
     }
 
@@ -101,4 +108,25 @@ impl Closest {
     pub fn offer_triangle(&mut self, scene: &CompiledScene, h: triangle::TriHit, prim: PrimId) {
         self.offer(scene, h.t, h.t_far, prim, h.u, h.v)
     }
+}
+
+/// [`culling_pad`] per unit of distance from the origin to the farthest corner of the scene's
+/// box, over the largest component of the direction: 256 ε, 3·10⁻⁵. The watertight kernel's
+/// bound on `t` is about `(6γ₃ + 3·δe/det) · max|z|`, with `max|z|` the largest distance of a
+/// vertex along the dominant axis over `|d|∞`, at most that of the farthest corner; `δe/det` is
+/// a few `γ₅` for triangles not seen edge-on. The pad covers the bound up to five times that.
+pub const PAD_SCALE: f32 = 256.0 * f32::EPSILON;
+
+/// A bound on the rounding error of the computed `t` of every triangle of `scene` not seen
+/// edge-on, for the ray `(o, d)`: [`PAD_SCALE`] times the largest distance (∞-norm) from `o` to
+/// a corner of the scene's box, over `|d|∞`. Infinite where the box is; the culling of that ray
+/// is then off. The 8-wide traversal computes the same expression lane by lane.
+#[inline(always)]
+pub fn culling_pad(scene: &CompiledScene, o: [f32; 3], d: [f32; 3]) -> f32 {
+    use crate::simd::max1;
+    let root = &scene.nodes[0];
+    let reach = |a: usize| max1((root.min[a] - o[a]).abs(), (root.max[a] - o[a]).abs());
+    let r = max1(max1(reach(0), reach(1)), reach(2));
+    let d = max1(max1(d[0].abs(), d[1].abs()), d[2].abs());
+    PAD_SCALE * r / d
 }

@@ -104,11 +104,11 @@ impl Hit8 {
         Hit8 { t: t_max, prim: I8::splat(NO_HIT as i32), u: F8::ZERO, v: F8::ZERO }
     }
 
-    /// The traversal state of one lane, with `t_far` the packet's far ends
-    /// ([`Closest::t_far`]).
+    /// The traversal state of one lane, with `t_far` and `pad` the packet's far ends and pads
+    /// ([`Closest`]).
     #[inline]
-    pub fn closest(&self, t_far: &F8, lane: usize) -> Closest {
-        Closest { hit: self.lane(lane), t_far: t_far.as_array()[lane] }
+    pub fn closest(&self, t_far: &F8, pad: &F8, lane: usize) -> Closest {
+        Closest { hit: self.lane(lane), t_far: t_far.as_array()[lane], pad: pad.as_array()[lane] }
     }
 
     /// Sets the traversal state of one lane.

@@ -7,7 +7,7 @@ use super::instance;
 use super::sphere::{self, Sph};
 use super::traverse::with_stack;
 use super::triangle::{self, Tri};
-use super::{Closest, Hit, Ray};
+use super::{Closest, Hit, Ray, culling_pad};
 use crate::compile::{CompiledScene, Node, NodeKind};
 use crate::simd::{max1, min1, safe_recip1};
 use crate::util::float::BOX_FAR_SCALE;
@@ -94,12 +94,12 @@ pub(crate) fn walk(
 
 /// Closest hit of one ray.
 pub fn intersect(scene: &CompiledScene, ray: &Ray) -> Hit {
-    let mut closest = Closest::miss(ray.t_max);
     if !ray.is_valid() {
-        return closest.hit;
+        return Hit::miss(ray.t_max);
     }
     let o = ray.origin.to_array();
     let d = ray.dir.to_array();
+    let mut closest = Closest::miss(ray.t_max, culling_pad(scene, o, d));
     let inv = d.map(safe_recip1);
     let mut t_max = closest.t_far;
     let enter = |node: &Node, t_max: f32| slab1(node, o, inv, ray.t_min, t_max);

@@ -364,6 +364,18 @@ pub fn occluded8(scene: &CompiledScene, ray: &Ray8) -> u32 {
     blocked[0]
 }
 
+/// [`super::culling_pad`] of each lane of `ray`, by the same expression.
+#[inline(always)]
+fn culling_pad8(scene: &CompiledScene, ray: &Ray8) -> F8 {
+    let root = &scene.nodes[0];
+    let o = [ray.origin.x, ray.origin.y, ray.origin.z];
+    let reach =
+        |a: usize| simd::max((F8::splat(root.min[a]) - o[a]).abs(), (F8::splat(root.max[a]) - o[a]).abs());
+    let r = simd::max(simd::max(reach(0), reach(1)), reach(2));
+    let d = simd::max(simd::max(ray.dir.x.abs(), ray.dir.y.abs()), ray.dir.z.abs());
+    F8::splat(super::PAD_SCALE) * r / d
+}
+
 /// Keeps the candidates that beat the current hits: smaller `t`, or equal `t` and first by the
 /// tie rule ([`CompiledScene::wins_tie`], lane by lane: ties are rare); `t_far` is their far end
 /// ([`super::Closest::t_far`]), which replaces `far` where they are kept.
@@ -431,12 +443,14 @@ crate::per_isa! {
 fn intersect_group_body(scene: &CompiledScene, rays: &[Ray8], hits: &mut [Hit8]) {
     assert!(rays.len() <= MAX_GROUP && hits.len() == rays.len());
     let mut all = 0u64;
-    // Each packet's far ends (`super::Closest::t_far`), beside its hits rather than in them, so
-    // that `hits` stays a power-of-two stride.
+    // Each packet's far ends and pads (`super::Closest`), beside its hits rather than in them,
+    // so that `hits` stays a power-of-two stride.
     let mut far = [F8::ZERO; MAX_GROUP];
+    let mut pad = [F8::ZERO; MAX_GROUP];
     for (p, (h, r)) in hits.iter_mut().zip(rays).enumerate() {
         *h = Hit8::miss(r.t_max);
-        far[p] = r.t_max;
+        pad[p] = culling_pad8(scene, r);
+        far[p] = r.t_max + pad[p];
         if r.active != 0 {
             all |= 1 << p;
         }
@@ -484,7 +498,7 @@ fn intersect_group_body(scene: &CompiledScene, rays: &[Ray8], hits: &mut [Hit8])
                         scene,
                         left,
                         &rays[p].lane(l),
-                        hits[p].closest(&far[p], l),
+                        hits[p].closest(&far[p], &pad[p], l),
                         &mut lone_stack,
                     );
                     hits[p].set_closest(&mut far[p], l, closest);
@@ -506,7 +520,7 @@ fn intersect_group_body(scene: &CompiledScene, rays: &[Ray8], hits: &mut [Hit8])
                             let l = m.trailing_zeros() as usize;
                             m &= m - 1;
                             let ray = Ray1x8::from_lane(scene.triangles.mode, &rays[p], l);
-                            let mut closest = hits[p].closest(&far[p], l);
+                            let mut closest = hits[p].closest(&far[p], &pad[p], l);
                             wide::intersect_triangles(scene, tri0, count, &ray, &mut closest);
                             hits[p].set_closest(&mut far[p], l, closest);
                         }
@@ -518,7 +532,17 @@ fn intersect_group_body(scene: &CompiledScene, rays: &[Ray8], hits: &mut [Hit8])
                         lanes,
                         #[inline(always)]
                         |i, h, t, u, v, t_far| {
-                            accept(scene, &mut hits[p], &mut far[p], h, t, t_far, I8::splat(i as i32), u, v);
+                            accept(
+                                scene,
+                                &mut hits[p],
+                                &mut far[p],
+                                h,
+                                t,
+                                t_far + pad[p],
+                                I8::splat(i as i32),
+                                u,
+                                v,
+                            );
                             lanes
                         },
                     );
@@ -534,7 +558,7 @@ fn intersect_group_body(scene: &CompiledScene, rays: &[Ray8], hits: &mut [Hit8])
                     while lanes != 0 {
                         let l = lanes.trailing_zeros() as usize;
                         lanes &= lanes - 1;
-                        let mut closest = hits[p].closest(&far[p], l);
+                        let mut closest = hits[p].closest(&far[p], &pad[p], l);
                         instance::intersect_wide(scene, index, &rays[p].lane(l), &mut closest);
                         hits[p].set_closest(&mut far[p], l, closest);
                     }
@@ -555,7 +579,7 @@ fn intersect_group_body(scene: &CompiledScene, rays: &[Ray8], hits: &mut [Hit8])
                             &mut far[p],
                             h & lm,
                             t,
-                            t,
+                            t + pad[p],
                             I8::splat(base + i as i32),
                             F8::ZERO,
                             F8::ZERO,
