@@ -747,9 +747,8 @@ fn both_kernels_agree_on_clear_hits_and_bound_their_t() {
         worst = worst.max((a.t - b.t).abs() / b.t).max((a.u - b.u).abs()).max((a.v - b.v).abs());
         assert!((a.u - b1).abs() < 1e-3 && (a.v - b2).abs() < 1e-3, "barycentrics {a:?} vs ({b1}, {b2})");
         // Each kernel's far end bounds the exact distance (the plane's, in f64) from above.
-        let exact = exact_plane_t(v, o, d);
         for (k, h) in [a, b].into_iter().enumerate() {
-            assert!(f64::from(h.t_far) >= exact, "{h:?}: the exact t is {exact}");
+            assert_far_end_holds_the_plane(&h, v, o, d);
             assert!(h.t_far >= h.t, "{h:?}");
             rel[k].push((h.t_far - h.t) / h.t);
         }
@@ -763,12 +762,19 @@ fn both_kernels_agree_on_clear_hits_and_bound_their_t() {
     }
 }
 
-/// The distance along `(o, d)` to the plane of triangle `v`, in `f64` from the `f32` inputs.
-fn exact_plane_t(v: [[f32; 3]; 3], o: [f32; 3], d: [f32; 3]) -> f64 {
+/// `h.t_far` is at least the distance along `(o, d)` to the plane of triangle `v`, computed in
+/// `f64` from the `f32` inputs.
+fn assert_far_end_holds_the_plane(
+    h: &rt::trace::triangle::TriHit,
+    v: [[f32; 3]; 3],
+    o: [f32; 3],
+    d: [f32; 3],
+) {
     let [v0, v1, v2] = v.map(|p| glam::Vec3::from(p).as_dvec3());
-    let (o, d) = (glam::Vec3::from(o).as_dvec3(), glam::Vec3::from(d).as_dvec3());
+    let (o64, d64) = (glam::Vec3::from(o).as_dvec3(), glam::Vec3::from(d).as_dvec3());
     let n = (v1 - v0).cross(v2 - v0);
-    n.dot(v0 - o) / n.dot(d)
+    let exact = n.dot(v0 - o64) / n.dot(d64);
+    assert!(f64::from(h.t_far) >= exact, "{h:?}: exact t {exact}, tri {v:?} o {o:?} d {d:?}");
 }
 
 #[test]
@@ -955,11 +961,7 @@ fn far_ends_hold_the_exact_distance() {
         for mode in [Intersection::Watertight, Intersection::MollerTrumbore] {
             let tri = Tri { mode, v0: v[0], v1: v[1], v2: v[2] };
             if let Some(h) = intersect1(&tri, o, d, 0.0, f32::INFINITY) {
-                let exact = exact_plane_t(v, o, d);
-                assert!(
-                    f64::from(h.t_far) >= exact,
-                    "{mode:?} {h:?}: exact t {exact}, tri {v:?} o {o:?} d {d:?}"
-                );
+                assert_far_end_holds_the_plane(&h, v, o, d);
                 hits += 1;
             }
         }

@@ -93,6 +93,12 @@ impl Closest {
         Closest { hit: Hit::miss(t_max), t_far: t_max + pad, pad }
     }
 
+    /// No hit yet for `ray`, with its [`culling_pad`].
+    #[inline(always)]
+    pub fn for_ray(scene: &CompiledScene, ray: &Ray) -> Closest {
+        Closest::miss(ray.t_max, culling_pad(scene, ray.origin.to_array(), ray.dir.to_array()))
+    }
+
     /// Takes the candidate at `t` (with far end `t_far`) on `prim` if it beats the hit so far
     /// ([`Hit::beaten_by`]).
     #[inline(always)]

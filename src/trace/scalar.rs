@@ -7,7 +7,7 @@ use super::instance;
 use super::sphere::{self, Sph};
 use super::traverse::with_stack;
 use super::triangle::{self, Tri};
-use super::{Closest, Hit, Ray, culling_pad};
+use super::{Closest, Hit, Ray};
 use crate::compile::{CompiledScene, Node, NodeKind};
 use crate::simd::{max1, min1, safe_recip1};
 use crate::util::float::BOX_FAR_SCALE;
@@ -99,7 +99,7 @@ pub fn intersect(scene: &CompiledScene, ray: &Ray) -> Hit {
     }
     let o = ray.origin.to_array();
     let d = ray.dir.to_array();
-    let mut closest = Closest::miss(ray.t_max, culling_pad(scene, o, d));
+    let mut closest = Closest::for_ray(scene, ray);
     let inv = d.map(safe_recip1);
     let mut t_max = closest.t_far;
     let enter = |node: &Node, t_max: f32| slab1(node, o, inv, ray.t_min, t_max);

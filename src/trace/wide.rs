@@ -12,7 +12,7 @@
 use super::sphere::{self, Sph};
 use super::traverse::with_stack;
 use super::triangle::{Ray1x8, intersect_block8, leaf_blocks};
-use super::{Closest, Hit, Ray, culling_pad};
+use super::{Closest, Hit, Ray};
 use crate::compile::bvh::WIDTH;
 use crate::compile::instance::ObjectRay;
 use crate::compile::{CompiledScene, NodeKind, WideNode};
@@ -208,8 +208,7 @@ pub(crate) fn intersect1_on(scene: &CompiledScene, ray: &Ray, stack: &mut [(u32,
     if !ray.is_valid() {
         return Hit::miss(ray.t_max);
     }
-    let pad = culling_pad(scene, ray.origin.to_array(), ray.dir.to_array());
-    intersect_from(scene, 0, ray, Closest::miss(ray.t_max, pad), stack).hit
+    intersect_from(scene, 0, ray, Closest::for_ray(scene, ray), stack).hit
 }
 
 /// The closest of `closest` and the hits of `ray` in the subtree of wide node `start` (boxes
@@ -271,7 +270,7 @@ pub fn intersect_interleaved(
 ) {
     assert!(rays.len() <= INTERLEAVE && hits.len() == rays.len());
     let mut closest: [Closest; INTERLEAVE] = std::array::from_fn(|i| match rays.get(i) {
-        Some(r) => Closest::miss(r.t_max, culling_pad(scene, r.origin.to_array(), r.dir.to_array())),
+        Some(r) => Closest::for_ray(scene, r),
         None => Closest::miss(0.0, 0.0),
     });
     walk_interleaved(scene, rays, stack, |i, kind, r8, t_max| {
