@@ -126,7 +126,7 @@ pub struct CompiledScene {
     /// [`Settings::reference`] (`None` otherwise: the other engines pay nothing for it).
     pub reference: Option<soa::ReferenceGeometry>,
 
-    // What shading reads (shade/, render.rs): image, camera, materials, lights, extensions.
+    // What shading reads (shade/, render/): image, camera, materials, lights, extensions.
     /// The world position of render space's origin: every position here (vertices, spheres,
     /// lights, the camera's eye, and so every ray) is `world − origin`, rounded once from `f64`.
     /// See [`render_origin`].
