@@ -8,6 +8,7 @@ use proptest::prelude::*;
 use rt::compile::{CompileOptions, compile};
 use rt::render::{Part, RenderOptions, render};
 use rt::scene::{Limits, SceneErrors, parse_str};
+use rt::trace::stream::Engine;
 use rt::util::rect::PixelRect;
 use std::path::Path;
 use std::process::{Command, Output, Stdio};
@@ -48,13 +49,21 @@ fn small_limits() -> Limits {
 }
 
 /// The fuzz target's body (fuzz/fuzz_targets/scene.rs): parse; if accepted, compile and render
-/// an 8×8 corner. Must never panic.
+/// an 8×8 corner. Must never panic. Beyond the fuzz target, the corner is rendered by the packet
+/// engine and by the scalar oracle, which must give the same pixels bit for bit (an image is the
+/// same for every engine, however odd the scene that made it).
 fn exercise(text: &str) {
     let Ok(desc) = parse_str(text, Path::new("fuzz/scene.test"), &small_limits()) else { return };
     let scene = compile(&desc, &CompileOptions::default());
     let part = Part::Rect(PixelRect { x0: 0, y0: 0, x1: scene.width.min(8), y1: scene.height.min(8) });
-    let options = RenderOptions { threads: 1, part: Some(part), ..RenderOptions::default() };
-    let _ = render(&scene, &options, None, None);
+    let corner = |engine| {
+        let options = RenderOptions { threads: 1, engine, part: Some(part), ..RenderOptions::default() };
+        render(&scene, &options, None, None)
+            .map(|r| r.pixels.iter().map(|p| p.to_array().map(f32::to_bits)).collect::<Vec<_>>())
+            .map_err(|e| e.to_string())
+    };
+    let (packet, scalar) = (corner(Engine::Packet), corner(Engine::Scalar));
+    assert!(packet == scalar, "the packet engine's corner differs from the scalar oracle's:\n{text}");
 }
 
 /// Words the format uses, numbers of every awkward kind, and junk.
