@@ -239,18 +239,29 @@ pub fn max1(a: f32, b: f32) -> f32 {
     if a > b { a } else { b }
 }
 
-/// `1 / d` with `|d|` raised to at least `f32::MIN_POSITIVE` (sign kept), so the reciprocal is
-/// finite and a slab test never computes `0 · ∞`.
+/// The reciprocal a slab test multiplies by: `+∞` for `d = ±0` (a ray parallel to the axis, of
+/// either sign), else `1 / d` with `|d|` raised to at least `f32::MIN_POSITIVE` (sign kept), so
+/// that a subnormal gives a finite value.
+///
+/// With `+∞`, `(plane − o) · inv` is `±∞` off the plane and NaN for an origin exactly on it, a
+/// ray that runs along the box's face. Every slab test takes each axis's entry distance as
+/// `min(t_max_plane, t_min_plane)` and its exit as `max(t_min_plane, t_max_plane)`, with
+/// [`min1`]/[`max1`] (and the vector `min`/`max`) returning their second operand when either is
+/// NaN, and folds them in as the first operand, so such a NaN leaves the interval as it was: the
+/// face is inside the closed box. A finite stand-in for `1/0` made that distance `0` instead, and
+/// the box was culled for every `t > 0` (tests/robustness.rs,
+/// `axis_parallel_rays_along_a_box_face_find_what_brute_force_finds`).
 #[inline(always)]
 pub fn safe_recip1(d: f32) -> f32 {
-    1.0 / d.abs().max(f32::MIN_POSITIVE).copysign(d)
+    if d == 0.0 { f32::INFINITY } else { 1.0 / d.abs().max(f32::MIN_POSITIVE).copysign(d) }
 }
 
+/// [`safe_recip1`] of each lane.
 #[inline(always)]
 pub fn safe_recip(d: F8) -> F8 {
     let sign = d & F8::splat(-0.0);
     let magnitude = d.abs().fast_max(F8::splat(f32::MIN_POSITIVE));
-    F8::ONE / (magnitude | sign)
+    select(eq(d, F8::ZERO), F8::splat(f32::INFINITY), F8::ONE / (magnitude | sign))
 }
 
 #[inline(always)]

@@ -968,3 +968,60 @@ fn far_ends_hold_the_exact_distance() {
     }
     assert!(hits > 40_000, "only {hits} hits");
 }
+
+/// Rays with a zero direction component, of either sign, from an origin exactly on a plane where
+/// boxes have a face: the ray runs along that plane, and triangles with an edge in it are hit on
+/// the edge. A triangle below the plane (its box's top face in it) and one above (bottom face),
+/// each among eight fillers on its own side, far apart so that they get boxes of their own. Under
+/// every preset, every path must find what brute force finds. With a finite stand-in for `1/0`,
+/// such a face's distance came out `0` and the box was culled for every `t > 0`: the scalar
+/// oracle itself missed the edge, in some trees and not others (found by an engine fuzzer on a
+/// mutated scene6, whose camera row at `y = 0` ran along its boxes' faces).
+#[test]
+fn axis_parallel_rays_along_a_box_face_find_what_brute_force_finds() {
+    let mut body = String::from("maxverts 54\n");
+    let mut tris = 0;
+    let mut tri = |body: &mut String, v: [[f32; 3]; 3]| {
+        for p in v {
+            body.push_str(&format!("vertex {} {} {}\n", p[0], p[1], p[2]));
+        }
+        body.push_str(&format!("tri {} {} {}\n", 3 * tris, 3 * tris + 1, 3 * tris + 2));
+        tris += 1;
+    };
+    for side in [-1.0f32, 1.0] {
+        // The edge on y = 0, from x = 12 to 20 on its side, the apex 4 away from the plane.
+        tri(
+            &mut body,
+            [[side * 12.0, 0.0, -10.0], [side * 20.0, 0.0, -10.0], [side * 16.0, side * 4.0, -10.0]],
+        );
+        for k in 0..8 {
+            let (x, y) = (side * (12.0 + k as f32), side * (5.0 + k as f32 * 0.5));
+            tri(&mut body, [[x, y, -11.0], [x + side, y, -11.0], [x, y + side, -11.0]]);
+        }
+    }
+    let text = header(Vec3::new(0.0, 0.0, 5.0), Vec3::ZERO, 45.0, (16, 16)) + &body;
+    let desc = parse(&text, "along-a-face.test");
+    use rt::compile::BvhQuality::*;
+    for preset in [Fastest, VeryFast, Fast, Medium, Slow] {
+        let scene = compile(&desc, &CompileOptions { bvh_quality: preset, ..CompileOptions::default() });
+        let mut rays = Vec::new();
+        for x0 in [-3.0f32, 0.0, 2.5] {
+            for xe in [-18.0f32, -16.0, -13.0, 13.0, 16.0, 18.0] {
+                for dy in [0.0f32, -0.0] {
+                    let o = in_render(&scene, Vec3::new(x0, 0.0, 0.0));
+                    let target = in_render(&scene, Vec3::new(xe, 0.0, -10.0));
+                    let d = Vec3::new(target.x - o.x, dy, target.z - o.z);
+                    assert_eq!((o.y, target.y), (0.0, 0.0), "the plane y = 0 is exact in render space");
+                    rays.push(ray(o, d));
+                }
+            }
+        }
+        let hits = all_paths(&scene, &rays);
+        for (i, (r, h)) in rays.iter().zip(&hits).enumerate() {
+            let brute = scalar::intersect_brute(&scene, r);
+            assert!(brute.is_hit(), "{preset:?}: ray {i} along y = 0 hits the edge: {r:?}");
+            assert_eq!(*h, brute, "{preset:?}: ray {i} {r:?}");
+            assert!(scalar::occluded(&scene, r) && scalar::occluded_brute(&scene, r), "{preset:?}: ray {i}");
+        }
+    }
+}

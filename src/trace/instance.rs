@@ -27,7 +27,8 @@ fn slab_padded(node: &Node, ray: &ObjectRay, t_min: f32, t_max: f32) -> Option<f
     for a in 0..3 {
         let t0 = (node.min[a] - ray.pad - ray.o[a]) * ray.inv[a];
         let t1 = (node.max[a] + ray.pad - ray.o[a]) * ray.inv[a];
-        near = max1(min1(t0, t1), near);
+        // NaN leaves the interval as it is (`crate::simd::safe_recip1`).
+        near = max1(min1(t1, t0), near);
         far = min1(max1(t0, t1), far);
     }
     (near <= far * BOX_FAR_SCALE).then_some(near)

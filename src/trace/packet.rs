@@ -11,7 +11,8 @@ use crate::simd::{self, F8, I8, LANES, V3x8, bits, mask_from_bits, safe_recip};
 pub struct Ray8 {
     pub origin: V3x8,
     pub dir: V3x8,
-    /// `1 / dir` with zero components replaced by the smallest normal number of the same sign.
+    /// `1 / dir` for the slab tests ([`simd::safe_recip`]): `+∞` for zero components, subnormal
+    /// ones raised to the smallest normal number of the same sign.
     pub inv_dir: V3x8,
     pub t_min: F8,
     pub t_max: F8,
@@ -25,8 +26,10 @@ pub struct Ray8 {
 pub const FULL: u32 = (1 << LANES) - 1;
 
 impl Ray8 {
-    /// Packs up to eight rays; missing lanes are inactive.
-    #[inline]
+    /// Packs up to eight rays; missing lanes are inactive. Inlined into its callers' loops: out of
+    /// line, its result (a `Ray8` of several hundred bytes) was copied by `memcpy` (scene7 primary rays, +4.2%
+    /// instructions).
+    #[inline(always)]
     pub fn from_rays(rays: &[Ray]) -> Ray8 {
         debug_assert!(rays.len() <= LANES);
         // One row per ray (missing rays are zeros), transposed into one vector per component.

@@ -20,7 +20,8 @@ pub fn slab1(node: &Node, o: [f32; 3], inv: [f32; 3], t_min: f32, t_max: f32) ->
     for a in 0..3 {
         let t0 = (node.min[a] - o[a]) * inv[a];
         let t1 = (node.max[a] - o[a]) * inv[a];
-        near = max1(min1(t0, t1), near);
+        // NaN (an origin on a plane of an axis the ray runs along) leaves the interval as it is.
+        near = max1(min1(t1, t0), near);
         far = min1(max1(t0, t1), far);
     }
     (near <= far * BOX_FAR_SCALE).then_some(near)
