@@ -10,6 +10,7 @@ use rt::compile::Intersection;
 use rt::compile::{CompileOptions, CompiledScene, NO_HIT, compile};
 use rt::render::{RenderOptions, render};
 use rt::shade::Surface;
+use rt::simd::Isa;
 use rt::trace::packet::{Hit8, Ray8};
 use rt::trace::stream::Engine;
 use rt::trace::{Hit, Ray, scalar, traverse, wide};
@@ -1022,6 +1023,18 @@ fn axis_parallel_rays_along_a_box_face_find_what_brute_force_finds() {
             assert!(brute.is_hit(), "{preset:?}: ray {i} along y = 0 hits the edge: {r:?}");
             assert_eq!(*h, brute, "{preset:?}: ray {i} {r:?}");
             assert!(scalar::occluded(&scene, r) && scalar::occluded_brute(&scene, r), "{preset:?}: ray {i}");
+        }
+        // The groups again with the kernels of every instruction set the CPU runs.
+        let packets: Vec<Ray8> = rays.chunks(8).map(Ray8::from_rays).collect();
+        for isa in [Isa::V3, Isa::Avx512].into_iter().filter(|i| i.available()) {
+            let mut group = vec![Hit8::miss(rt::simd::F8::ZERO); packets.len()];
+            let mut blocked = vec![0u32; packets.len()];
+            traverse::intersect_group_on(isa, &scene, &packets, &mut group);
+            traverse::occluded_group_on(isa, &scene, &packets, &mut blocked);
+            for (i, h) in hits.iter().enumerate() {
+                assert_eq!(group[i / 8].lane(i % 8), *h, "{preset:?} {isa:?}: ray {i}");
+                assert!(blocked[i / 8] & (1 << (i % 8)) != 0, "{preset:?} {isa:?}: ray {i} blocked");
+            }
         }
     }
 }

@@ -26,9 +26,9 @@ pub struct Ray8 {
 pub const FULL: u32 = (1 << LANES) - 1;
 
 impl Ray8 {
-    /// Packs up to eight rays; missing lanes are inactive. Inlined into its callers' loops: out of
-    /// line, its result (a `Ray8` of several hundred bytes) was copied by `memcpy` (scene7 primary rays, +4.2%
-    /// instructions).
+    /// Packs up to eight rays; missing lanes are inactive. Inlined into its callers' loops: out
+    /// of line, its result (a `Ray8` of several hundred bytes) was copied by `memcpy` (scene7's
+    /// primary rays, +4.2% instructions).
     #[inline(always)]
     pub fn from_rays(rays: &[Ray]) -> Ray8 {
         debug_assert!(rays.len() <= LANES);
