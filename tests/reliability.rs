@@ -5,7 +5,7 @@ mod common;
 use common::TempDir;
 
 use proptest::prelude::*;
-use rt::compile::{CompileOptions, compile};
+use rt::compile::{BvhQuality, CompileOptions, compile};
 use rt::render::{Part, RenderOptions, render};
 use rt::scene::{Limits, SceneErrors, parse_str};
 use rt::trace::stream::Engine;
@@ -50,20 +50,28 @@ fn small_limits() -> Limits {
 
 /// The fuzz target's body (fuzz/fuzz_targets/scene.rs): parse; if accepted, compile and render
 /// an 8×8 corner. Must never panic. Beyond the fuzz target, the corner is rendered by the packet
-/// engine and by the scalar oracle, which must give the same pixels bit for bit (an image is the
-/// same for every engine, however odd the scene that made it).
+/// engine and by the scalar oracle, and by the packet engine on the tree of another preset
+/// (`fastest`), which must all give the same pixels bit for bit: an image is the same for every
+/// engine and tree, however odd the scene that made it. (A scratch fuzzer that drew the preset
+/// found rays along box faces that every engine missed in some trees; 256 cases rarely meet one,
+/// and tests/robustness.rs holds that case itself.)
 fn exercise(text: &str) {
     let Ok(desc) = parse_str(text, Path::new("fuzz/scene.test"), &small_limits()) else { return };
     let scene = compile(&desc, &CompileOptions::default());
     let part = Part::Rect(PixelRect { x0: 0, y0: 0, x1: scene.width.min(8), y1: scene.height.min(8) });
-    let corner = |engine| {
+    let corner = |scene: &rt::compile::CompiledScene, engine| {
         let options = RenderOptions { threads: 1, engine, part: Some(part), ..RenderOptions::default() };
-        render(&scene, &options, None, None)
+        render(scene, &options, None, None)
             .map(|r| r.pixels.iter().map(|p| p.to_array().map(f32::to_bits)).collect::<Vec<_>>())
             .map_err(|e| e.to_string())
     };
-    let (packet, scalar) = (corner(Engine::Packet), corner(Engine::Scalar));
+    let scalar = corner(&scene, Engine::Scalar);
+    let packet = corner(&scene, Engine::Packet);
     assert!(packet == scalar, "the packet engine's corner differs from the scalar oracle's:\n{text}");
+    let fastest =
+        compile(&desc, &CompileOptions { bvh_quality: BvhQuality::Fastest, ..CompileOptions::default() });
+    let other_tree = corner(&fastest, Engine::Packet);
+    assert!(other_tree == scalar, "the corner differs under --bvh fastest:\n{text}");
 }
 
 /// Words the format uses, numbers of every awkward kind, and junk.
