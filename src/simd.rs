@@ -239,16 +239,37 @@ pub fn max1(a: f32, b: f32) -> f32 {
     if a > b { a } else { b }
 }
 
+/// One axis of a slab test: from the distances `t0` and `t1` to the box's min and max planes,
+/// the entry and exit distances, in the operand order that lets a NaN (an origin on a plane of
+/// an axis the ray runs along, [`safe_recip1`]) through as NaN, which the caller's
+/// `max(entry, near)` and `min(exit, far)` then ignore.
+#[inline(always)]
+pub fn slab_axis1(t0: f32, t1: f32) -> (f32, f32) {
+    (min1(t1, t0), max1(t0, t1))
+}
+
+/// [`slab_axis1`] over four lanes.
+#[inline(always)]
+pub fn slab_axis4(t0: F4, t1: F4) -> (F4, F4) {
+    (min4(t1, t0), max4(t0, t1))
+}
+
+/// [`slab_axis1`] over eight lanes.
+#[inline(always)]
+pub fn slab_axis(t0: F8, t1: F8) -> (F8, F8) {
+    (min(t1, t0), max(t0, t1))
+}
+
 /// The reciprocal a slab test multiplies by: `+∞` for `d = ±0` (a ray parallel to the axis, of
 /// either sign), else `1 / d` with `|d|` raised to at least `f32::MIN_POSITIVE` (sign kept), so
 /// that a subnormal gives a finite value.
 ///
 /// With `+∞`, `(plane − o) · inv` is `±∞` off the plane and NaN for an origin exactly on it, a
-/// ray that runs along the box's face. Every slab test takes each axis's entry distance as
-/// `min(t_max_plane, t_min_plane)` and its exit as `max(t_min_plane, t_max_plane)`, with
-/// [`min1`]/[`max1`] (and the vector `min`/`max`) returning their second operand when either is
-/// NaN, and folds them in as the first operand, so such a NaN leaves the interval as it was: the
-/// face is inside the closed box. A finite stand-in for `1/0` made that distance `0` instead, and
+/// ray that runs along the box's face. Every slab test takes each axis's entry and exit with
+/// [`slab_axis1`] (or its vector forms), whose operand order passes such a NaN on, and folds
+/// them in as the first operand of [`max1`]/[`min1`] (which return their second operand when
+/// either is NaN), so the NaN leaves the interval as it was: the face is inside the closed box.
+/// The per-octant form (`slab8_planes`) gets the same from folding each plane in first. A finite stand-in for `1/0` made that distance `0` instead, and
 /// the box was culled for every `t > 0` (tests/robustness.rs,
 /// `axis_parallel_rays_along_a_box_face_find_what_brute_force_finds`).
 #[inline(always)]

@@ -15,7 +15,7 @@ use super::{Closest, Ray, scalar};
 use crate::compile::instance::{Instance, ObjectRay};
 use crate::compile::soa::{BLOCK, TriangleBlock};
 use crate::compile::{CompiledScene, Node, NodeKind};
-use crate::simd::{max1, min1};
+use crate::simd::{max1, min1, slab_axis1};
 use crate::util::float::BOX_FAR_SCALE;
 
 /// The entry distance of the object-space ray into the node's box widened by `ray.pad`, if it
@@ -27,9 +27,9 @@ fn slab_padded(node: &Node, ray: &ObjectRay, t_min: f32, t_max: f32) -> Option<f
     for a in 0..3 {
         let t0 = (node.min[a] - ray.pad - ray.o[a]) * ray.inv[a];
         let t1 = (node.max[a] + ray.pad - ray.o[a]) * ray.inv[a];
-        // NaN leaves the interval as it is (`crate::simd::safe_recip1`).
-        near = max1(min1(t1, t0), near);
-        far = min1(max1(t0, t1), far);
+        let (entry, exit) = slab_axis1(t0, t1);
+        near = max1(entry, near);
+        far = min1(exit, far);
     }
     (near <= far * BOX_FAR_SCALE).then_some(near)
 }

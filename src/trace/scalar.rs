@@ -9,7 +9,7 @@ use super::traverse::with_stack;
 use super::triangle::{self, Tri};
 use super::{Closest, Hit, Ray};
 use crate::compile::{CompiledScene, Node, NodeKind};
-use crate::simd::{max1, min1, safe_recip1};
+use crate::simd::{max1, min1, safe_recip1, slab_axis1};
 use crate::util::float::BOX_FAR_SCALE;
 
 /// The entry distance of the ray into the node's box, if it enters within `[t_min, t_max]`.
@@ -20,9 +20,9 @@ pub fn slab1(node: &Node, o: [f32; 3], inv: [f32; 3], t_min: f32, t_max: f32) ->
     for a in 0..3 {
         let t0 = (node.min[a] - o[a]) * inv[a];
         let t1 = (node.max[a] - o[a]) * inv[a];
-        // NaN (an origin on a plane of an axis the ray runs along) leaves the interval as it is.
-        near = max1(min1(t1, t0), near);
-        far = min1(max1(t0, t1), far);
+        let (entry, exit) = slab_axis1(t0, t1);
+        near = max1(entry, near);
+        far = min1(exit, far);
     }
     (near <= far * BOX_FAR_SCALE).then_some(near)
 }

@@ -48,9 +48,7 @@ fn slab8(node: &Bounds, ray: &Ray8, t_max: F8) -> M8 {
     let axis = |min: f32, max: f32, o: F8, inv: F8| {
         let t0 = (F8::splat(min) - o) * inv;
         let t1 = (F8::splat(max) - o) * inv;
-        // Operands in this order, and the axis first below, so that NaN (an origin on a plane of
-        // an axis the ray runs along) leaves the interval as it is (`simd::safe_recip1`).
-        (simd::min(t1, t0), simd::max(t0, t1))
+        simd::slab_axis(t0, t1)
     };
     let (nx, fx) = axis(node.min[0], node.max[0], o.x, inv.x);
     let (ny, fy) = axis(node.min[1], node.max[1], o.y, inv.y);

@@ -56,9 +56,9 @@ impl WideRay {
         for a in 0..3 {
             let t0 = (F4::new(node.min[a]) - self.o_min[a]) * self.inv[a];
             let t1 = (F4::new(node.max[a]) - self.o_max[a]) * self.inv[a];
-            // NaN leaves the interval as it is (`simd::safe_recip1`).
-            near = simd::max4(simd::min4(t1, t0), near);
-            far = simd::min4(simd::max4(t0, t1), far);
+            let (entry, exit) = simd::slab_axis4(t0, t1);
+            near = simd::max4(entry, near);
+            far = simd::min4(exit, far);
         }
         (near, simd::le4_bits(near, far * F4::splat(BOX_FAR_SCALE)) & node.valid())
     }
