@@ -218,12 +218,6 @@ fn interleaved_single_rays_equal_scalar() {
     }
 }
 
-/// The instruction sets of the packet kernels that this CPU runs: the portable path and, where
-/// the CPU has it, AVX-512.
-fn isas() -> Vec<Isa> {
-    [Isa::V3, Isa::Avx512].into_iter().filter(|i| i.available()).collect()
-}
-
 /// Groups of packets (as coherent streams are traced) against the scalar path, lane by lane, with
 /// the kernels of every instruction set the CPU runs.
 fn check_groups(scene: &rt::compile::CompiledScene, rays: &[Ray], name: &str) {

@@ -10,7 +10,6 @@ use rt::compile::Intersection;
 use rt::compile::{CompileOptions, CompiledScene, NO_HIT, compile};
 use rt::render::{RenderOptions, render};
 use rt::shade::Surface;
-use rt::simd::Isa;
 use rt::trace::packet::{Hit8, Ray8};
 use rt::trace::stream::Engine;
 use rt::trace::{Hit, Ray, scalar, traverse, wide};
@@ -72,8 +71,9 @@ fn in_render(scene: &CompiledScene, p: Vec3) -> Vec3 {
     (p.as_dvec3() - scene.origin).as_vec3()
 }
 
-/// Every path's answers for `rays`, checked against the scalar oracle (same primitive, same `t`
-/// bits) and returned as the scalar closest hits.
+/// Every path's answers for `rays` (the groups on every instruction set the CPU runs), checked
+/// against the scalar oracle (same primitive, same `t` bits) and returned as the scalar closest
+/// hits.
 fn all_paths(scene: &CompiledScene, rays: &[Ray]) -> Vec<Hit> {
     let expect: Vec<Hit> = rays.iter().map(|r| scalar::intersect(scene, r)).collect();
     let blocked: Vec<bool> = rays.iter().map(|r| scalar::occluded(scene, r)).collect();
@@ -94,19 +94,27 @@ fn all_paths(scene: &CompiledScene, rays: &[Ray]) -> Vec<Hit> {
             assert_eq!(b & (1 << lane) != 0, blocked[p * 8 + lane], "packet occluded {p} lane {lane}");
         }
     }
-    for (g, group) in rays.chunks(8 * 32).enumerate() {
-        let packets: Vec<Ray8> = group.chunks(8).map(Ray8::from_rays).collect();
-        let mut hits = vec![Hit8::miss(rt::simd::F8::ZERO); packets.len()];
-        let mut b = vec![0u32; packets.len()];
-        traverse::intersect_group(scene, &packets, &mut hits);
-        traverse::occluded_group(scene, &packets, &mut b);
-        for (k, ray_hit) in expect[g * 256..g * 256 + group.len()].iter().enumerate() {
-            let got = hits[k / 8].lane(k % 8);
-            assert_eq!(got.prim, ray_hit.prim, "group {g} ray {k}");
-            if ray_hit.is_hit() {
-                assert_eq!(got, *ray_hit, "group {g} ray {k}");
+    // Groups with the kernels of every instruction set the CPU runs.
+    for isa in isas() {
+        for (g, group) in rays.chunks(8 * 32).enumerate() {
+            let packets: Vec<Ray8> = group.chunks(8).map(Ray8::from_rays).collect();
+            let mut hits = vec![Hit8::miss(rt::simd::F8::ZERO); packets.len()];
+            let mut b = vec![0u32; packets.len()];
+            traverse::intersect_group_on(isa, scene, &packets, &mut hits);
+            traverse::occluded_group_on(isa, scene, &packets, &mut b);
+            for (k, ray_hit) in expect[g * 256..g * 256 + group.len()].iter().enumerate() {
+                let got = hits[k / 8].lane(k % 8);
+                assert_eq!(got.prim, ray_hit.prim, "{isa:?} group {g} ray {k}");
+                if ray_hit.is_hit() {
+                    assert_eq!(got, *ray_hit, "{isa:?} group {g} ray {k}");
+                }
+                let blocked_here = blocked[g * 256 + k];
+                assert_eq!(
+                    b[k / 8] & (1 << (k % 8)) != 0,
+                    blocked_here,
+                    "{isa:?} group occluded {g} ray {k}"
+                );
             }
-            assert_eq!(b[k / 8] & (1 << (k % 8)) != 0, blocked[g * 256 + k], "group occluded {g} ray {k}");
         }
     }
     expect
@@ -1023,18 +1031,6 @@ fn axis_parallel_rays_along_a_box_face_find_what_brute_force_finds() {
             assert!(brute.is_hit(), "{preset:?}: ray {i} along y = 0 hits the edge: {r:?}");
             assert_eq!(*h, brute, "{preset:?}: ray {i} {r:?}");
             assert!(scalar::occluded(&scene, r) && scalar::occluded_brute(&scene, r), "{preset:?}: ray {i}");
-        }
-        // The groups again with the kernels of every instruction set the CPU runs.
-        let packets: Vec<Ray8> = rays.chunks(8).map(Ray8::from_rays).collect();
-        for isa in [Isa::V3, Isa::Avx512].into_iter().filter(|i| i.available()) {
-            let mut group = vec![Hit8::miss(rt::simd::F8::ZERO); packets.len()];
-            let mut blocked = vec![0u32; packets.len()];
-            traverse::intersect_group_on(isa, &scene, &packets, &mut group);
-            traverse::occluded_group_on(isa, &scene, &packets, &mut blocked);
-            for (i, h) in hits.iter().enumerate() {
-                assert_eq!(group[i / 8].lane(i % 8), *h, "{preset:?} {isa:?}: ray {i}");
-                assert!(blocked[i / 8] & (1 << (i % 8)) != 0, "{preset:?} {isa:?}: ray {i} blocked");
-            }
         }
     }
 }

@@ -313,3 +313,10 @@ pub fn compile_text_at(text: &str, path: &Path, options: &CompileOptions) -> Com
     let desc = parse_str(text, path, &Limits::default()).unwrap_or_else(|e| panic!("{e}"));
     compile(&desc, options)
 }
+
+/// The instruction sets of the packet kernels that this CPU runs: the portable path and, where
+/// the CPU has it, AVX-512.
+pub fn isas() -> Vec<rt::simd::Isa> {
+    use rt::simd::Isa;
+    [Isa::V3, Isa::Avx512].into_iter().filter(|i| i.available()).collect()
+}
