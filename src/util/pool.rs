@@ -3,11 +3,16 @@
 //! Renders and benchmarks both split their work into many small jobs (tiles) of uneven cost, so
 //! each worker takes the next run of consecutive jobs when it is done with one (dynamic load
 //! balancing with a single atomic counter; the runs shrink towards the end, see `next_run`),
-//! and every worker is pinned to its own core (round robin when there are more workers than
-//! cores) so that its caches stay warm. Each worker keeps its own state (a tracer, scratch
+//! queues the run's jobs and runs them in order; a worker that finds the counter at the end
+//! takes half of what another has queued and not started (work stealing, Blumofe and Leiserson
+//! 1999, on `crossbeam-deque`'s queues), so that a worker whose core is taken from it (a virtual
+//! machine's host descheduling its vCPU) holds back only the job it is running. Every worker is
+//! pinned to its own core (round robin when there are more workers than cores) so that its
+//! caches stay warm. Each worker keeps its own state (a tracer, scratch
 //! buffers) from job to job. [`run_pinned_timed`] is the benchmarks' form: it times the jobs
 //! alone.
 
+use crossbeam_deque::{Steal, Stealer, Worker};
 use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
 use std::time::Instant;
 
@@ -138,6 +143,41 @@ fn next_run(next: &AtomicUsize, jobs: usize, workers: usize) -> Option<std::ops:
     }
 }
 
+/// Worker `me`'s next job: the next of its queue; else the first of a new run from the shared
+/// counter `next`, the rest queued; else, once the counter is at the end, half of the jobs
+/// another worker has queued and not started (its queue's front half: the jobs it would have
+/// run next). `None` when no job is left to start anywhere.
+fn next_job(
+    queue: &Worker<usize>,
+    stealers: &[Stealer<usize>],
+    me: usize,
+    next: &AtomicUsize,
+    jobs: usize,
+) -> Option<usize> {
+    if let Some(j) = queue.pop() {
+        return Some(j);
+    }
+    if let Some(run) = next_run(next, jobs, stealers.len()) {
+        for j in run {
+            queue.push(j);
+        }
+        return queue.pop();
+    }
+    loop {
+        let mut contended = false;
+        for k in 1..stealers.len() {
+            match stealers[(me + k) % stealers.len()].steal_batch_and_pop(queue) {
+                Steal::Success(j) => return Some(j),
+                Steal::Retry => contended = true,
+                Steal::Empty => {}
+            }
+        }
+        if !contended {
+            return None;
+        }
+    }
+}
+
 /// Sets its flag if dropped while its thread unwinds.
 struct StopOnPanic<'a>(&'a AtomicBool);
 
@@ -165,7 +205,9 @@ where
     let next = AtomicUsize::new(0);
     let failed = AtomicBool::new(false);
     let cores = core_affinity::get_core_ids().unwrap_or_default();
-    let worker = |index: usize| {
+    let queues: Vec<Worker<usize>> = (0..threads).map(|_| Worker::new_fifo()).collect();
+    let stealers: Vec<Stealer<usize>> = queues.iter().map(Worker::stealer).collect();
+    let worker = |index: usize, queue: Worker<usize>| {
         // A worker that panics stops the others (the panic is raised again at the join), and
         // lets none wait for it at the clock's start line.
         let _stop_on_panic = StopOnPanic(&failed);
@@ -177,13 +219,11 @@ where
             clock.arrive(&failed);
         }
         let mut done = Vec::new();
-        'runs: while !failed.load(Ordering::Relaxed) {
-            let Some(run) = next_run(&next, jobs, threads) else { break };
-            for j in run {
-                match job(&mut state, j) {
-                    Some(r) => done.push((j, r)),
-                    None => break 'runs,
-                }
+        while !failed.load(Ordering::Relaxed) {
+            let Some(j) = next_job(&queue, &stealers, index, &next, jobs) else { break };
+            match job(&mut state, j) {
+                Some(r) => done.push((j, r)),
+                None => break,
             }
         }
         if let Some(clock) = clock {
@@ -194,11 +234,11 @@ where
     let (finished, spawn_error) = std::thread::scope(|s| {
         let mut handles = Vec::with_capacity(threads);
         let mut spawn_error = None;
-        for i in 0..threads {
+        for (i, queue) in queues.into_iter().enumerate() {
             let worker = &worker;
             match std::thread::Builder::new()
                 .name(format!("rt-worker-{i}"))
-                .spawn_scoped(s, move || worker(i))
+                .spawn_scoped(s, move || worker(i, queue))
             {
                 Ok(h) => handles.push(h),
                 Err(e) => {
@@ -265,6 +305,40 @@ mod tests {
         // Four jobs of 5 ms on two workers (or on one, if the other was late to start).
         assert!(time >= std::time::Duration::from_millis(10), "{time:?}");
         assert!(time < pause, "the workers' 300 ms start-up was timed: {time:?}");
+    }
+
+    #[test]
+    fn an_idle_worker_takes_the_queued_jobs_of_a_held_up_one() {
+        use std::sync::atomic::{AtomicUsize, Ordering};
+        // Job 0 does not end until every other job has. The jobs of its run queued behind it
+        // (1..8 of 64 on two workers) can then only run if the other worker takes them.
+        let jobs = 64;
+        let others_done = AtomicUsize::new(0);
+        let results = run_pinned(
+            2,
+            jobs,
+            |worker| worker,
+            |&mut worker, j| {
+                if j == 0 {
+                    let start = std::time::Instant::now();
+                    while others_done.load(Ordering::Acquire) < jobs - 1 {
+                        let waited = start.elapsed();
+                        assert!(
+                            waited.as_secs() < 10,
+                            "{} jobs done in {waited:?}",
+                            others_done.load(Ordering::Acquire)
+                        );
+                        std::thread::sleep(std::time::Duration::from_millis(1));
+                    }
+                } else {
+                    others_done.fetch_add(1, Ordering::Release);
+                }
+                Some(worker)
+            },
+        )
+        .unwrap();
+        let held_up = results[0].expect("job 0 ran");
+        assert!(results[1..].iter().all(|&w| w.is_some_and(|w| w != held_up)), "{results:?}");
     }
 
     #[test]
