@@ -1,7 +1,8 @@
 #!/usr/bin/env python3
 """Turns `rt bench --json --embree` output (one JSON object per line, any number of files) into the
-Markdown tables of docs/performance.md: Mrays/s per ray kind and engine, and rt's ratios to each
-Embree path measured in the same run (8- and 16-wide, robust and default mode)."""
+Markdown tables of docs/performance-log.md (and of docs/performance.md, which copies the latest):
+Mrays/s per ray kind and engine, and rt's ratios to each Embree path measured in the same run (8-
+and 16-wide, robust and default mode)."""
 import json
 import os
 import sys

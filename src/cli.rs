@@ -212,7 +212,7 @@ pub struct TraceArgs {
     pub object_culling: bool,
     /// Build each `model` mesh once and place it as instances (a two-level tree): less memory
     /// and build time for meshes used many times, slower tracing; the image is the same
-    /// (docs/performance.md, "Instancing").
+    /// (docs/performance-log.md, "Instancing").
     #[arg(long, value_enum, default_value_t = InstancingArg::from(rt::compile::Instancing::default()))]
     pub instancing: InstancingArg,
     /// Ray–triangle test: watertight (Woop, Benthin and Wald 2013) or Möller–Trumbore.
@@ -277,7 +277,7 @@ pub struct RenderArgs {
     pub crop: Option<Vec<u32>>,
     /// Edge of the square tiles the workers take, in pixels (default: 32, or 16 where pixels
     /// queue many rays: area-light samples, translucent ray trees). The image does not change;
-    /// speed and memory do (docs/performance.md, "Tiles of 32×32 pixels").
+    /// speed and memory do (docs/performance-log.md, "Tiles of 32×32 pixels").
     #[arg(long, value_name = "PIXELS", value_parser = parse_tile_size)]
     pub tile_size: Option<u32>,
     /// Look through this camera instead of the scene's: the ten numbers of a `camera` line,

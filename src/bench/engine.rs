@@ -203,7 +203,7 @@ impl Rounds {
 /// The default rounds of `rt bench`: at least 5, for at least 4 s of timing per ray kind.
 /// scene7's primary rays (about 0.3 s a round for every engine with Embree's, by their rates)
 /// then get a dozen rounds or so; in a slow spell of the 2-core machine, 5 rounds gave
-/// rt-packet 20.9 Mrays/s and 20 gave it 36.2 (docs/performance.md, "Rounds by time").
+/// rt-packet 20.9 Mrays/s and 20 gave it 36.2 (docs/performance-log.md, "Rounds by time").
 pub const DEFAULT_ROUNDS: Rounds = Rounds { least: 5, seconds: 4.0 };
 
 /// The most rounds a measurement by time ([`Rounds::seconds`]) runs.

@@ -131,7 +131,7 @@ pub enum BvhQuality {
 
 /// The ray bound per primitive from which [`BvhQuality::for_work`] picks each preset, cheapest
 /// first: a better tree pays for its longer build once enough rays go through it. Measured on two
-/// million-triangle scenes of different shape (docs/performance.md, "The build preset against
+/// million-triangle scenes of different shape (docs/performance-log.md, "The build preset against
 /// the work"): `fastest` traces 25–30 % slower than `very-fast` for the same build, `fast` gains
 /// up to 4 % over `very-fast` for 10–20 % more build, `medium` and the slow presets gained
 /// nothing measurable over `fast` there for 1.3–10× its build, so they are never picked below
@@ -206,7 +206,7 @@ pub struct Flattened {
 /// largest left next on whichever worker is free (`largest_first`), each is flattened on its thread,
 /// and `join` puts the parts under the tree of the splits. obvhs's PLOC is mostly serial
 /// (its merge pass is), so this is what makes the build scale with the threads; its top levels
-/// are SAH splits instead of PLOC's clusters (docs/performance.md compares the trees). The
+/// are SAH splits instead of PLOC's clusters (docs/performance-log.md compares the trees). The
 /// parts depend on the primitive count only, never on `threads`: the same tree on any number
 /// of threads.
 pub fn build(
@@ -278,7 +278,7 @@ fn build_in_parts(
 /// 4 rounds; shadow rays −11.6%, winning 2 of 4). On smaller scenes 6 lost: the two scans alone
 /// (65k, 124k) −5% to −13% on primary and reflection rays, chess (75k) −3.5% to −10%, scene5's
 /// 1000 spheres −18.5% on primary rays; scene7 (100k) was mixed, −0.8% primary, +4–5% shadow and
-/// reflection (docs/performance.md). At 10 the trees were nearly the same as at 6.
+/// reflection (docs/performance-log.md). At 10 the trees were nearly the same as at 6.
 pub const LARGE_COLLAPSE_COST: f32 = 6.0;
 
 /// Primitives from which a build collapses its leaves at [`LARGE_COLLAPSE_COST`]: about 16 MiB
@@ -699,7 +699,7 @@ fn build_bvh2(mut boxes: Vec<Aabb>, params: BvhBuildParams) -> Bvh2 {
     // obvhs scales each axis of its Morton grid to the box it is given, so over a flat or
     // long box (a part of a closed surface, a row of copies) the grid's cells stretch with the
     // box and PLOC's neighbours in curve order lie farther apart in space. A cube on the box
-    // keeps the cells cubes (SAH cost at very-fast: bumpy-1m 61.56 -> 57.49, docs/performance.md).
+    // keeps the cells cubes (SAH cost at very-fast: bumpy-1m 61.56 -> 57.49, docs/performance-log.md).
     let edge = total.diagonal().max_element();
     let total = Aabb::new(total.min, total.min + glam::Vec3A::splat(edge));
     // Zeroed allocations, as obvhs makes them: pages the build never writes are never touched.
@@ -1006,7 +1006,7 @@ pub fn widen_on(nodes: &[Node], threads: usize) -> (Vec<WideNode>, usize) {
 /// serial walk is faster: on scene7's 47,829 nodes the collapse took 0.53 ms on one thread and
 /// 0.66–0.88 ms (1.9 ms at worst) shared out on two, the second worker's wake-up and the copy
 /// into place costing more than the half it saves; on 475k–486k nodes 11.5–12.4 ms against
-/// 7.6–8.7 ms (docs/performance.md).
+/// 7.6–8.7 ms (docs/performance-log.md).
 const SHARED_WALK_FROM: usize = 1 << 17;
 
 /// [`widen_on`] on `threads` threads whatever the tree's size.

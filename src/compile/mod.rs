@@ -759,7 +759,7 @@ fn camera_and_origin(desc: &SceneDesc, settings: &Settings) -> (DVec3, Camera) {
 /// How many triangles ahead the leaf-order gathers of the compile prefetch a scene triangle's
 /// description (and half as many its vertices). copies-beast's blocks of eight, timed in a
 /// scratch build in a slow spell (five runs each, two threads): 40–50 ms without, 31–33 ms at 16,
-/// 16–29 ms at 32; bumpy-1m 34–48, 16–30 and 15–27 ms (docs/performance.md).
+/// 16–29 ms at 32; bumpy-1m 34–48, 16–30 and 15–27 ms (docs/performance-log.md).
 const GATHER_AHEAD: usize = 32;
 
 /// The scene's spheres in render space, in input order.

@@ -310,7 +310,7 @@ pub fn tile_size(scene: &CompiledScene, asked: Option<u32>) -> u32 {
 /// scene5 −5.9% to −8.6%, models-ogre −6.8% to −7.0%, bumpy-1m −4.6% to −7.5%, scene6 −3.3% to
 /// −4.5%, copies-ogre −2.6% to −3.0%, copies-beast −1.5% and +1.9%; on one thread scene7 −5.3%,
 /// bumpy-1m −4.0%, copies-beast −2.4%. Edges of 24, 48 and 64 did no better than 32
-/// (docs/performance.md, "Tiles of 32×32 pixels").
+/// (docs/performance-log.md, "Tiles of 32×32 pixels").
 pub const TILE_EDGE: u32 = 32;
 
 /// The tile edge of scenes whose pixels queue many rays (area-light samples, translucent ray

@@ -263,7 +263,7 @@ fn parse_then<R: Send>(
 /// Copies runs of scanned lines into the description's arrays, a long run on several threads:
 /// the arrays' pages are new, and the first write to each costs about as much as the copy
 /// (copies-beast's 969k triangles, 31 MB, took 21 ms on one thread in a slow spell of the
-/// machine; docs/performance.md, "The description filled on the threads").
+/// machine; docs/performance-log.md, "The description filled on the threads").
 struct Filler {
     threads: usize,
     pool: std::cell::OnceCell<Option<rayon::ThreadPool>>,

@@ -571,7 +571,7 @@ fn for_each_light_sample(
 /// Light by light over a 32×32 tile, a group of two lights' rays spans twice the pixels it does
 /// this way: shadow rays of `rt bench`'s sets, ten alternated rounds in one process, median
 /// copies-beast +4.9% and copies-ogre +6.1% (every round won), bumpy-1m and scene7 (one light)
-/// unchanged (docs/performance.md, "Shadow rays in runs of hits").
+/// unchanged (docs/performance-log.md, "Shadow rays in runs of hits").
 pub fn shadow_run(scene: &CompiledScene) -> Option<usize> {
     let points = scene.lights.iter().all(|l| !matches!(l, Light::Area { .. }));
     (points && !scene.features.translucency).then(|| (GROUP * LANES / scene.lights.len().max(1)).max(1))

@@ -47,7 +47,7 @@ pub enum Packing {
 /// Packets per group: half a 32×32 tile's primary rays, and as many shadow or mirror rays as a
 /// tile's stream holds up to 512 (`render::tile_size`). With the prefetches of the group traversal, 64 traced
 /// copies-beast's and copies-ogre's shadow rays 5–14% faster than 32 in five alternated rounds,
-/// and the rest within the noise (docs/performance.md, "Groups of 64 packets"); the masks of
+/// and the rest within the noise (docs/performance-log.md, "Groups of 64 packets"); the masks of
 /// [`super::traverse`] hold at most 64 ([`super::traverse::MAX_GROUP`]).
 pub const GROUP: usize = 64;
 

@@ -195,7 +195,7 @@ fn common_origin(rays: &[Ray8]) -> Option<[f32; 3]> {
 /// `per_isa!` compiles once per ISA: passed to `with_stack` as a closure, the loop was compiled
 /// once, as a function of its own for x86-64-v3, and both copies called it, so the AVX-512 copy
 /// ran none of its loop with AVX-512. Kept in the body, the x86-64-v3 loop also runs 3.8–6.3% fewer
-/// instructions (callgrind, docs/performance.md).
+/// instructions (callgrind, docs/performance-log.md).
 macro_rules! stack_in_frame {
     ($stack:ident: [$t:ty; $depth:expr]) => {
         let (mut tier32, mut tier64, mut tier256, mut heap): ([$t; 32], [$t; 64], [$t; 256], Vec<$t>);
@@ -293,7 +293,7 @@ pub(crate) fn prefetch_child(scene: &CompiledScene, kind: NodeKind) {
             };
             let (b0, b1) = (first as usize / BLOCK, (first + count.max(1) - 1) as usize / BLOCK);
             fetch(b0);
-            // Half the leaves run on into the next block (docs/performance.md, "Issue #12,
+            // Half the leaves run on into the next block (docs/performance-log.md, "Issue #12,
             // fourth pass"); its lines are prefetched too.
             if b1 != b0 {
                 fetch(b1);
@@ -314,7 +314,7 @@ pub fn prefetches(scene: &CompiledScene) -> bool {
 /// Trace data from which the group traversals prefetch children. `rt bench` on one thread,
 /// alternated with and without: 10^5-triangle scenes (6.5 MB: scene7, `--mesh 100000`) ran 0–12%
 /// slower with the prefetches, a 3·10^5 mesh (20 MB) 1–22% faster, million-triangle scenes
-/// (65 MB) up to 23% faster on primary rays (docs/performance.md, "Prefetched children").
+/// (65 MB) up to 23% faster on primary rays (docs/performance-log.md, "Prefetched children").
 pub const PREFETCH_FROM_BYTES: usize = 16 << 20;
 
 /// Lanes at or below which a lone packet leaves the closest-hit group traversal and finishes its
@@ -330,7 +330,7 @@ pub const HYBRID_LANES: u32 = 2;
 /// triangle by triangle for all eight lanes. Callgrind, reflection rays in groups: copies-beast
 /// 249.4 → 230.4 M instructions (−7.6%), scene7 122.1 → 114.2 M (−6.5%), bumpy-1m 305.2 → 296.2
 /// M (−3.0%); shadow rays 0.9–2.8% fewer. At 2 lanes copies-beast ran the same and the others
-/// more (docs/performance.md).
+/// more (docs/performance-log.md).
 pub const LEAF_LANES_ALONE: u32 = 1;
 
 /// Whether the one packet of `entered` has at most [`HYBRID_LANES`] lanes in `lanes_of`.

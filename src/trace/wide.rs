@@ -256,7 +256,7 @@ fn intersect_leaf(scene: &CompiledScene, kind: NodeKind, ray: &Ray, r8: &Ray1x8,
 
 /// Rays walked in turn by [`intersect_interleaved`] and [`occluded_interleaved`]. Against each
 /// ray walked alone, best / median of three rounds, copies-beast's and bumpy-1m's reflection
-/// rays ran 1.05–1.12× faster with 4 and 1.10–1.19× with 8 (docs/performance.md).
+/// rays ran 1.05–1.12× faster with 4 and 1.10–1.19× with 8 (docs/performance-log.md).
 pub const INTERLEAVE: usize = 8;
 
 /// Closest hits of up to [`INTERLEAVE`] valid rays: [`intersect1`] of each, the rays walked in

@@ -36,7 +36,7 @@ pub const TRIM_BYTES: usize = 64 << 20;
 /// Every page the system maps anew costs about 1 µs when first touched (measured on the 2-core
 /// KVM guests rt is developed on: 1.0–1.6 µs per 4 KiB page), so a run should reuse the pages
 /// one stage frees for the next stage's arrays rather than return them and fault in new ones.
-/// docs/performance.md, "Setup without new pages", has the figures. (Transparent huge pages are
+/// docs/performance-log.md, "Setup without new pages", has the figures. (Transparent huge pages are
 /// not asked for: on these guests a run after a pause got them 25–45% slower, "Huge pages for
 /// the large blocks".)
 ///
@@ -51,7 +51,7 @@ pub const TRIM_BYTES: usize = 64 << 20;
 ///   own until 2026-12-24: then the 40 MB text of copies-beast was unmapped after the parse and
 ///   its 35 MB of triangle blocks mapped and touched anew in the compile. From the heap, the
 ///   big scenes' runs take a fifth to a quarter fewer page faults, and peak lower on two
-///   threads (bumpy-1m on one thread 10 MiB higher; docs/performance.md, "Every block from the
+///   threads (bumpy-1m on one thread 10 MiB higher; docs/performance-log.md, "Every block from the
 ///   heap"). glibc's default would also raise the threshold to the size of each mapped block
 ///   freed (up to 32 MiB); a fixed one keeps the run's behaviour independent of the order of
 ///   frees.
