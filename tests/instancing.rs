@@ -152,19 +152,6 @@ fn adversarial_rays(scene: &CompiledScene, n: usize, seed: u64) -> Vec<Ray> {
     rays
 }
 
-/// Whether a triangle hit's point `o + t·d` lies away from the point its barycentrics name (by
-/// more than 10⁻³ of the scale of the coordinates): a Möller–Trumbore hit with a wrong `t`.
-fn wild(scene: &CompiledScene, ray: &Ray, hit: &Hit) -> bool {
-    if !hit.is_hit() || hit.prim as usize >= scene.triangle_count() {
-        return false;
-    }
-    let [a, b, c] = scene.triangle_vertices(hit.prim as usize);
-    let on_ray = ray.origin + hit.t * ray.dir;
-    let on_triangle = a + hit.u * (b - a) + hit.v * (c - a);
-    let scale = on_triangle.abs().max_element() + (b - a).abs().max_element() + (c - a).abs().max_element();
-    (on_ray - on_triangle).abs().max_element() > 1e-3 * scale
-}
-
 #[test]
 fn instanced_hits_equal_brute_force_and_the_flattened_scene() {
     let dir = TempDir::new("inst-brute");
@@ -174,51 +161,32 @@ fn instanced_hits_equal_brute_force_and_the_flattened_scene() {
             let inst = compile_scene(&path, &text, &options(Instancing::On, mode));
             let n = if inst.triangle_count() > 10_000 { 400 } else { 3000 };
             let rays = adversarial_rays(&inst, n, 23);
-            let (mut hits, mut skipped) = (0, 0);
+            let mut hits = 0;
             for (i, ray) in rays.iter().enumerate() {
+                // Möller–Trumbore too: its candidates beside a sliver (the bumpy mesh's poles),
+                // which trees used to cull or keep by the tightness of their boxes, count only
+                // where the ray enters the triangle's box by their `t`, in every tree and in
+                // brute force alike.
                 let got = scalar::intersect(&inst, ray);
-                if mode == Intersection::MollerTrumbore {
-                    // Möller–Trumbore reports hits with a wrong `t` on near-degenerate triangles
-                    // (slivers at the bumpy mesh's poles): a point on the ray far from the
-                    // triangle, which a tree may cull and brute force does not. Rays whose answer
-                    // is such a hit (in either scene, by tree or brute force) are left out and
-                    // counted; on the others the instanced tree gives brute force's answer.
-                    let brute = scalar::intersect_brute(&inst, ray);
-                    let flat_brute = scalar::intersect_brute(&flat, ray);
-                    if wild(&inst, ray, &got) || wild(&inst, ray, &brute) || wild(&flat, ray, &flat_brute) {
-                        skipped += 1;
-                    } else {
-                        assert_eq!(got, brute, "{name} MT: ray {i} {ray:?}");
-                        assert_eq!(
-                            meaning(&inst, &got),
-                            meaning(&flat, &flat_brute),
-                            "{name} MT: ray {i} {ray:?}"
-                        );
-                    }
-                    hits += got.is_hit() as usize;
-                    continue;
-                }
                 assert_eq!(got, scalar::intersect_brute(&inst, ray), "{name} {mode:?}: ray {i} {ray:?}");
-                // Against the flattened scene's brute force: its tree, like every one-level tree,
-                // culls a ray that lies exactly in the plane of a box face with a zero direction
-                // component there (`0 · 1/MIN_POSITIVE = 0` in the slab test), which these
-                // grazing rays find on chess's board; the padded boxes of instances do not.
+                let flat_brute = scalar::intersect_brute(&flat, ray);
                 assert_eq!(
                     meaning(&inst, &got),
-                    meaning(&flat, &scalar::intersect_brute(&flat, ray)),
+                    meaning(&flat, &flat_brute),
                     "{name} {mode:?}: ray {i} {ray:?}"
+                );
+                assert_eq!(
+                    scalar::intersect(&flat, ray),
+                    flat_brute,
+                    "{name} {mode:?}: flattened ray {i} {ray:?}"
                 );
                 let blocked = scalar::occluded(&inst, ray);
                 assert_eq!(blocked, scalar::occluded_brute(&inst, ray), "{name} {mode:?}: occluded {i}");
                 assert_eq!(blocked, scalar::occluded_brute(&flat, ray), "{name} {mode:?}: occluded {i}");
+                assert_eq!(blocked, scalar::occluded(&flat, ray), "{name} {mode:?}: flattened occluded {i}");
                 hits += got.is_hit() as usize;
             }
             assert!(hits > rays.len() / 4, "{name}: only {hits} of {} rays hit", rays.len());
-            assert!(
-                skipped * 50 < rays.len(),
-                "{name}: {skipped} of {} rays hit away from a triangle",
-                rays.len()
-            );
         }
     }
 }

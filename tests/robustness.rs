@@ -1034,3 +1034,56 @@ fn axis_parallel_rays_along_a_box_face_find_what_brute_force_finds() {
         }
     }
 }
+
+#[test]
+fn moller_trumbore_on_slivers_gives_every_tree_the_brute_force_answer() {
+    // The course's scene2 cube with one corner moved to z = 2³¹ (and to 2³¹ in x, in a second
+    // scene), the pips as spheres, a floor: triangles 2·10⁹ long, whose Möller–Trumbore
+    // barycentrics carry errors far larger than the distance of the rays that cross their planes
+    // beside them. Found by the engine fuzzer (docs/accuracy.md, "Limits that remain"): a tree whose
+    // leaf box around a sliver was tight culled those rays and a looser one reported a hit.
+    let cube = "maxverts 12\nvertex -1 -1 -1\nvertex +1 -1 -1\nvertex +1 +1 -1\nvertex -1 +1 -1\n\
+                vertex -1 -1 +1\nvertex +1 -1 +1\nvertex +1 +1 +1\nvertex -1 +1 +1\n\
+                vertex -20 -20 -1.001\nvertex 20 -20 -1.001\nvertex 20 20 -1.001\nvertex -20 20 -1.001\n\
+                ambient .2 .2 .2\ndiffuse .6 .1 .1\n\
+                tri 0 1 5\ntri 0 5 4\ntri 3 7 6\ntri 3 6 2\ntri 1 2 6\ntri 1 6 5\n\
+                tri 0 7 3\ntri 0 4 7\ntri 0 3 2\ntri 0 2 1\ntri 4 5 6\ntri 4 6 7\n\
+                tri 8 9 10\ntri 8 10 11\n\
+                sphere 1 0 0 0.15\nsphere -1 -.5 +.5 0.15\nsphere 0 0 1 0.15\nsphere -.5 -1 -.5 0.15\n\
+                point 4 -3 6 1 1 1\n";
+    let camera = "size 48 36\ncamera -2 -2 2 0 0 0 1 1 2 60\noutput slivers.png\n";
+    for (corner, moved) in [
+        ("vertex -1 -1 -1\n", "vertex -1 -1 2147483648\n"),
+        ("vertex +1 +1 +1\n", "vertex 2147483648 +1 +1\n"),
+    ] {
+        let text = format!("{camera}{}", cube.replacen(corner, moved, 1));
+        let desc = parse(&text, "slivers.test");
+        let mut images = Vec::new();
+        use rt::compile::BvhQuality::*;
+        for preset in [Fastest, VeryFast, Fast, Medium, Slow] {
+            let settings =
+                rt::compile::Settings { intersection: Intersection::MollerTrumbore, ..Default::default() };
+            let scene = compile(
+                &desc,
+                &CompileOptions { settings, bvh_quality: preset, ..CompileOptions::default() },
+            );
+            let tile = rt::util::rect::PixelRect { x0: 0, y0: 0, x1: scene.width, y1: scene.height };
+            let (mut rays, mut pixels) = (Vec::new(), Vec::new());
+            rt::compile::camera::primary_rays(&scene.camera, &tile, &mut rays, &mut pixels);
+            let hits = all_paths(&scene, &rays);
+            for (i, (r, h)) in rays.iter().zip(&hits).enumerate() {
+                assert_eq!(*h, scalar::intersect_brute(&scene, r), "{moved:?} {preset:?}: ray {i} {r:?}");
+                assert_eq!(
+                    scalar::occluded(&scene, r),
+                    scalar::occluded_brute(&scene, r),
+                    "{preset:?}: ray {i}"
+                );
+            }
+            images.push((preset, render_rgb8(&scene, Engine::Packet, 2)));
+        }
+        for (preset, image) in &images[1..] {
+            let differ = image.iter().zip(&images[0].1).filter(|(a, b)| a != b).count();
+            assert_eq!(differ, 0, "{moved:?}: {preset:?} against {:?}: {differ} bytes differ", images[0].0);
+        }
+    }
+}

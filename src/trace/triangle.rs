@@ -13,7 +13,10 @@
 //! - **Möller–Trumbore**: Möller and Trumbore, "Fast, minimum storage ray-triangle intersection",
 //!   JGT 1997: one vertex and two edges, no precomputed plane. Fewer operations, but the
 //!   barycentric tests of two triangles sharing an edge round differently, so rays can slip
-//!   through shared edges.
+//!   through shared edges. Its barycentrics carry an error in proportion to the edges, so on a
+//!   sliver it can also report a hit for a ray that passes beside the triangle; such a candidate
+//!   counts only if the ray enters the triangle's bounding box by its `t`
+//!   ([`enters_box_by1`]), which makes the answer the same in every tree.
 //!
 //! Both are two-sided, and edges and vertices are inclusive. Each hit carries the far end of the
 //! interval its exact distance lies in ([`TriHit::t_far`]): pbrt-v4's bound on the rounding of
@@ -31,8 +34,8 @@
 use super::packet::Ray8;
 use crate::compile::soa::{BLOCK, TriangleBlock};
 use crate::compile::{Intersection, TriangleSoa};
-use crate::simd::{self, F8, M8, V3x8, bits, cross3, dot3, mask_from_bits, max1, sub3};
-use crate::util::float::gamma;
+use crate::simd::{self, F8, M8, V3x8, bits, cross3, dot3, mask_from_bits, max1, min1, safe_recip1, sub3};
+use crate::util::float::{BOX_FAR_SCALE, gamma};
 use std::ops::Range;
 
 /// A triangle as the kernels read it: its three vertices and the kernel to use.
@@ -178,8 +181,7 @@ pub fn intersect8(
             #[inline(always)]
             |j, active| {
                 let tri = leaf.tri(j);
-                let (hit, t, u, v, t_far) =
-                    moller_trumbore8(&tri, &ray.origin, &ray.dir, ray.t_min, ray.t_max);
+                let (hit, t, u, v, t_far) = moller_trumbore8(&tri, ray);
                 (hit & mask_from_bits(active), t, u, v, t_far)
             },
         ),
@@ -253,11 +255,58 @@ fn moller_trumbore1(tri: &Tri, o: [f32; 3], d: [f32; 3], t_min: f32, t_max: f32)
     let t = dot3(e2, q) * inv_det;
     // A zero determinant makes every quantity below ±inf or NaN, and every test fails.
     let inside = u >= 0.0 && v >= 0.0 && u + v <= 1.0;
-    if !(inside && det != 0.0 && t > t_min && t < t_max) {
+    if !(inside && det != 0.0 && t > t_min && t < t_max && enters_box_by1(tri, o, d, t_min, t)) {
         return None;
     }
     let err = G9 * (abs_triple(e2, s, e1) + t.abs() * abs_triple(e1, d, e2)) * inv_det.abs();
     Some(TriHit { t, u, v, t_far: far_end(t, err, t_max) })
+}
+
+/// Whether the ray `(o, d)` enters the bounding box of `tri` within `[t_min, t]`, by the slab
+/// test of the tree's boxes ([`super::scalar::slab1`], the same expressions with `t` for
+/// `t_max`): the condition on a Möller–Trumbore candidate at `t`.
+///
+/// A traversal tests a box with a culling distance no nearer than `t` while a hit at `t` could
+/// still be the answer: the far end of a closer or equal hit found so far plus the ray's pad, or
+/// `t_max`. Every box of a one-level tree that holds the triangle holds its bounding box, and
+/// the slab test, whose roundings are monotone, passes for a larger box and a larger distance
+/// whenever it passes for the smaller. So a candidate that passes here is reached in every
+/// such tree, one that fails is taken in none, and the closest hit and the any hit are brute
+/// force's whatever the tree (an instance's mesh tree boxes the triangle in object space, where
+/// this argument does not reach; `tests/instancing.rs` measures that the instanced answers are
+/// the flattened ones). Without it, a candidate that a rounding error of the barycentrics puts
+/// beside a sliver was culled by trees with a tight box around the sliver and taken by others.
+#[inline(always)]
+fn enters_box_by1(tri: &Tri, o: [f32; 3], d: [f32; 3], t_min: f32, t: f32) -> bool {
+    let mut near = t_min;
+    let mut far = t;
+    for a in 0..3 {
+        let lo = min1(min1(tri.v0[a], tri.v1[a]), tri.v2[a]);
+        let hi = max1(max1(tri.v0[a], tri.v1[a]), tri.v2[a]);
+        let inv = safe_recip1(d[a]);
+        let (entry, exit) = simd::slab_axis1((lo - o[a]) * inv, (hi - o[a]) * inv);
+        near = max1(entry, near);
+        far = min1(exit, far);
+    }
+    near <= far * BOX_FAR_SCALE
+}
+
+/// [`enters_box_by1`] of eight lanes, with the same expressions: lane `i` tests the box of
+/// `v0, v1, v2` of lane `i` (one triangle splatted, or eight), with `inv` the direction's
+/// [`simd::safe_recip`].
+#[inline(always)]
+fn enters_box_by8(v: [&V3x8; 3], o: &V3x8, inv: &V3x8, t_min: F8, t: F8) -> M8 {
+    let axis = |c: fn(&V3x8) -> F8, near: F8, far: F8| {
+        let lo = simd::min(simd::min(c(v[0]), c(v[1])), c(v[2]));
+        let hi = simd::max(simd::max(c(v[0]), c(v[1])), c(v[2]));
+        let inv = c(inv);
+        let (entry, exit) = simd::slab_axis((lo - c(o)) * inv, (hi - c(o)) * inv);
+        (simd::max(entry, near), simd::min(exit, far))
+    };
+    let (near, far) = axis(|p| p.x, t_min, t);
+    let (near, far) = axis(|p| p.y, near, far);
+    let (near, far) = axis(|p| p.z, near, far);
+    simd::le(near, far * F8::splat(BOX_FAR_SCALE))
 }
 
 /// `Σ |a_i|·(|b_j|·|c_k| + |b_k|·|c_j|)` over the cyclic `(i, j, k)`: the triple product
@@ -281,15 +330,27 @@ fn abs_triple8(a: &V3x8, b: &V3x8, c: &V3x8) -> F8 {
 }
 
 #[inline(always)]
-fn moller_trumbore8(tri: &Tri, o: &V3x8, d: &V3x8, t_min: F8, t_max: F8) -> (M8, F8, F8, F8, F8) {
+fn moller_trumbore8(tri: &Tri, ray: &Ray8) -> (M8, F8, F8, F8, F8) {
     let e1 = V3x8::splat(sub3(tri.v1, tri.v0));
     let e2 = V3x8::splat(sub3(tri.v2, tri.v0));
-    mt8(V3x8::splat(tri.v0), e1, e2, o, d, t_min, t_max)
+    let v = [tri.v0, tri.v1, tri.v2].map(V3x8::splat);
+    mt8(&v, e1, e2, (&ray.origin, &ray.dir, || ray.inv_dir), ray.t_min, ray.t_max)
 }
 
-/// The 8-wide Möller–Trumbore expressions, for splatted or loaded triangles alike.
+/// The 8-wide Möller–Trumbore expressions, for splatted or loaded triangles alike: vertices
+/// `vs`, edges `e1 = v1 − v0` and `e2 = v2 − v0`; the ray's origin, direction, and
+/// [`simd::safe_recip`] of the direction when a candidate needs it.
 #[inline(always)]
-fn mt8(v0: V3x8, e1: V3x8, e2: V3x8, o: &V3x8, d: &V3x8, t_min: F8, t_max: F8) -> (M8, F8, F8, F8, F8) {
+fn mt8(
+    vs: &[V3x8; 3],
+    e1: V3x8,
+    e2: V3x8,
+    ray: (&V3x8, &V3x8, impl FnOnce() -> V3x8),
+    t_min: F8,
+    t_max: F8,
+) -> (M8, F8, F8, F8, F8) {
+    let (o, d, inv) = ray;
+    let v0 = vs[0];
     let p = d.cross(e2);
     let det = e1.dot(p);
     let inv_det = F8::ONE / det;
@@ -301,6 +362,10 @@ fn mt8(v0: V3x8, e1: V3x8, e2: V3x8, o: &V3x8, d: &V3x8, t_min: F8, t_max: F8) -
     let zero = F8::ZERO;
     let inside = simd::ge(u, zero) & simd::ge(v, zero) & simd::le(u + v, F8::ONE);
     let hit = inside & !simd::eq(det, zero) & simd::gt(t, t_min) & simd::lt(t, t_max);
+    if bits(hit) == 0 {
+        return (hit, t, u, v, t_max);
+    }
+    let hit = hit & enters_box_by8([&vs[0], &vs[1], &vs[2]], o, &inv(), t_min, t);
     if bits(hit) == 0 {
         return (hit, t, u, v, t_max);
     }
@@ -664,7 +729,8 @@ pub fn intersect_block8(block: &TriangleBlock, lanes: u32, ray: &Ray1x8) -> (u32
             let [ox, oy, oz] = ray.o;
             let [dx, dy, dz] = ray.s;
             let (o, d) = (V3x8 { x: ox, y: oy, z: oz }, V3x8 { x: dx, y: dy, z: dz });
-            mt8(v0, v1.sub(v0), v2.sub(v0), &o, &d, ray.t_min, ray.t_max)
+            let inv = || V3x8 { x: simd::safe_recip(dx), y: simd::safe_recip(dy), z: simd::safe_recip(dz) };
+            mt8(&[v0, v1, v2], v1.sub(v0), v2.sub(v0), (&o, &d, inv), ray.t_min, ray.t_max)
         }
         Intersection::Watertight => {
             // The ray is shared by all lanes: permute by index.
