@@ -16,7 +16,7 @@
 //!   through shared edges. Its barycentrics carry an error in proportion to the edges, so on a
 //!   sliver it can also report a hit for a ray that passes beside the triangle; such a candidate
 //!   counts only if the ray enters the triangle's bounding box by its `t`
-//!   ([`enters_box_by1`]), which makes the answer the same in every tree.
+//!   (`enters_box_by1`), which makes the answer the same in every tree.
 //!
 //! Both are two-sided, and edges and vertices are inclusive. Each hit carries the far end of the
 //! interval its exact distance lies in ([`TriHit::t_far`]): pbrt-v4's bound on the rounding of
