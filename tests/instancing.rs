@@ -265,3 +265,36 @@ fn instance_spheres_cull_only_rays_that_miss_every_placed_triangle() {
         );
     }
 }
+
+#[test]
+fn instance_culling_keeps_what_the_flattened_scene_takes_under_moller_trumbore() {
+    // Found by fuzzing: scenes/dice.test with a corner of the die moved to z = 2³¹ and a pip of
+    // radius 2³², so that the camera sits inside a sphere 4·10⁹ across and rays come back to the
+    // sky and ground meshes from that far. There the box tests (and Möller–Trumbore's test of a
+    // triangle's box) keep rays that miss a box by up to 2⁻¹⁵ of the distance, tens of thousands
+    // of units, and the instances' bounding spheres culled what the flattened tree kept.
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/dice.test");
+    let text = std::fs::read_to_string(&path)
+        .unwrap()
+        .replacen("vertex -1 -1 -1\n", "vertex -1 -1 2147483648\n", 1)
+        .replacen("sphere -1 -.5 +.5 0.15\n", "sphere -1 -.5 +.5 4294967296\n", 1)
+        .replacen("size 640 480\n", "size 12 9\n", 1)
+        .replacen("maxdepth 8\n", "maxdepth 4\n", 1)
+        .replacen("areasamples 32\n", "areasamples 4\n", 1);
+    let flat = compile_text_at(&text, &path, &options(Instancing::Off, Intersection::MollerTrumbore));
+    let culled = compile_text_at(
+        &text,
+        &path,
+        &CompileOptions { object_culling: true, ..options(Instancing::On, Intersection::MollerTrumbore) },
+    );
+    assert!(
+        !culled.instances.list.is_empty() && culled.instances.culling,
+        "the sky and the ground are instances"
+    );
+    let expected = rgb8(&flat, Engine::Scalar, Packing::Group);
+    for packing in [Packing::Group, Packing::Unpacked] {
+        let got = rgb8(&culled, Engine::Packet, packing);
+        let differ = got.iter().zip(&expected).filter(|(a, b)| a != b).count();
+        assert_eq!(differ, 0, "{packing:?}: {differ} bytes differ from the flattened scene's");
+    }
+}

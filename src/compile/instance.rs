@@ -185,23 +185,33 @@ impl Instance {
     }
 
     /// Whether the ray `o + t·d`, `t` in `[t_min, t_max]`, surely misses the instance's bounding
-    /// sphere (then it misses every placed triangle). Computed in `f64`, with the sphere widened
-    /// by a relative 10⁻⁶ so that the rounding of this test never culls a hit.
+    /// sphere (then the tree's box tests would cull every placed triangle). Computed in `f64`,
+    /// with the sphere widened by a relative 10⁻⁶ so that the rounding of this test never culls a
+    /// hit, and by what the box tests let pass: a box test keeps a ray that misses the box by up
+    /// to `BOX_FAR_SCALE − 1` of the distance along it (and so does the Möller–Trumbore
+    /// candidates' test of a triangle's box, `trace::triangle`), which at `t = 10⁹` is 3·10⁴.
+    /// The sphere, which holds the placed vertices, is taken √3 times larger (so that it holds
+    /// the box of every placed triangle) and widened by twice that slack at the ray's nearest
+    /// approach to its centre, and the interval's ends are scaled as the box tests scale theirs.
+    /// Without the widening, `--object-culling` on instances culled Möller–Trumbore hits that the
+    /// flattened scene takes (a fuzzed scene: a sky mesh seen from 4·10⁹ away).
     #[inline]
     pub fn sphere_missed(&self, o: [f32; 3], d: [f32; 3], t_min: f32, t_max: f32) -> bool {
-        let (c, r) = self.sphere;
-        let r = r * (1.0 + 1e-6);
+        let slack = f64::from(crate::util::float::BOX_FAR_SCALE) - 1.0;
         let (o, d) = (DVec3::from(o.map(f64::from)), DVec3::from(d.map(f64::from)));
         let dd = d.length_squared();
+        let (c, r) = self.sphere;
         let oc = c - o;
         let tc = oc.dot(d) / dd;
+        let r = (r * 3f64.sqrt()) * (1.0 + 1e-6 + 2.0 * slack) + 2.0 * slack * tc.abs() * dd.sqrt();
         let miss2 = (oc - tc * d).length_squared() - r * r;
         if miss2 > 0.0 {
             return true;
         }
         // The chord's half length in t, widened as the radius is.
         let h = (-miss2 / dd).sqrt() * (1.0 + 1e-6) + 1e-6 * tc.abs();
-        tc + h < f64::from(t_min) || tc - h > f64::from(t_max)
+        let scale = 1.0 + slack;
+        (tc + h) * scale < f64::from(t_min) || tc - h > f64::from(t_max) * scale
     }
 }
 
