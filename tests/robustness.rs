@@ -1087,3 +1087,29 @@ fn moller_trumbore_on_slivers_gives_every_tree_the_brute_force_answer() {
         }
     }
 }
+
+#[test]
+fn a_point_light_beyond_the_range_of_its_squared_distance_lights_without_nan() {
+    // Found by fuzzing: the course's scene4-specular with its point light moved to z = −10³⁸ and a
+    // triangle repeated. The distance's square overflowed, `r` was ∞, and the attenuation
+    // `1 + 0·r + 0·r²` was NaN: 42 of the 108 pixels. Under Möller–Trumbore with object culling
+    // on the packet engine (as the fuzzer drew it), against the unculled scalar engine.
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/conformance/scenes/scene4-specular.test");
+    let original = std::fs::read_to_string(&path).unwrap();
+    let mut lines: Vec<&str> = original.lines().collect();
+    assert_eq!((lines[9], lines[132]), ("point 1 1 3 1 1 1", "tri 0 2 1"), "the course file as copied");
+    lines[9] = "point 1 1 -1e38 1 1 1";
+    lines.insert(133, "tri 0 2 1");
+    let mut desc = parse(&lines.join("\n"), "culling.test");
+    (desc.width, desc.height) = (12, 9);
+    let settings = rt::compile::Settings { intersection: Intersection::MollerTrumbore, ..Default::default() };
+    let plain = compile(&desc, &CompileOptions { settings: settings.clone(), ..CompileOptions::default() });
+    let culled =
+        compile(&desc, &CompileOptions { settings, object_culling: true, ..CompileOptions::default() });
+    assert!(culled.object_culling, "{} objects", culled.objects.len());
+    let expected = render_rgb8(&plain, Engine::Scalar, 1);
+    let got = render_rgb8(&culled, Engine::Packet, 2);
+    let differ = got.iter().zip(&expected).filter(|(a, b)| a != b).count();
+    assert_eq!(differ, 0, "{differ} bytes differ from the unculled scene's");
+}

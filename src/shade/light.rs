@@ -56,8 +56,17 @@ pub fn sample(light: &Light, p: Vec3) -> LightSample {
 #[inline]
 fn point(position: Vec3, color: Vec3, attenuation: Vec3, p: Vec3) -> LightSample {
     let to_light = position - p;
-    let r = to_light.length();
-    let att = attenuation.x + attenuation.y * r + attenuation.z * r * r;
+    let mut r = to_light.length();
+    if r == f32::INFINITY {
+        // The squares overflowed (a light 10¹⁹ or more away): the length of the vector scaled
+        // to its largest component, then scaled back (∞ only beyond `f32::MAX`).
+        let m = to_light.abs().max_element();
+        r = (to_light / m).length() * m;
+    }
+    // A zero coefficient contributes nothing, also where `r` or `r²` is ∞ (0·∞ would be NaN).
+    let linear = if attenuation.y == 0.0 { 0.0 } else { attenuation.y * r };
+    let quadratic = if attenuation.z == 0.0 { 0.0 } else { attenuation.z * r * r };
+    let att = attenuation.x + linear + quadratic;
     LightSample { l: to_light / r, radiance: color / att, position: Some(position) }
 }
 
