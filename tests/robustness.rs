@@ -1104,7 +1104,7 @@ fn a_point_light_beyond_the_range_of_its_squared_distance_lights_without_nan() {
     let mut desc = parse(&lines.join("\n"), "culling.test");
     (desc.width, desc.height) = (12, 9);
     let settings = rt::compile::Settings { intersection: Intersection::MollerTrumbore, ..Default::default() };
-    let plain = compile(&desc, &CompileOptions { settings: settings.clone(), ..CompileOptions::default() });
+    let plain = compile(&desc, &CompileOptions { settings, ..CompileOptions::default() });
     let culled =
         compile(&desc, &CompileOptions { settings, object_culling: true, ..CompileOptions::default() });
     assert!(culled.object_culling, "{} objects", culled.objects.len());
