@@ -269,9 +269,9 @@ pub fn slab_axis(t0: F8, t1: F8) -> (F8, F8) {
 /// [`slab_axis1`] (or its vector forms), whose operand order passes such a NaN on, and folds
 /// them in as the first operand of [`max1`]/[`min1`] (which return their second operand when
 /// either is NaN), so the NaN leaves the interval as it was: the face is inside the closed box.
-/// The per-octant form (`slab8_planes`) gets the same from folding each plane in first. A finite stand-in for `1/0` made that distance `0` instead, and
-/// the box was culled for every `t > 0` (tests/robustness.rs,
-/// `axis_parallel_rays_along_a_box_face_find_what_brute_force_finds`).
+/// The per-octant form (`slab8_planes`) gets the same from folding each plane in first. A finite
+/// stand-in for `1/0` made that distance `0` instead, and the box was culled for every `t > 0`
+/// (tests/robustness.rs, `axis_parallel_rays_along_a_box_face_find_what_brute_force_finds`).
 #[inline(always)]
 pub fn safe_recip1(d: f32) -> f32 {
     if d == 0.0 { f32::INFINITY } else { 1.0 / d.abs().max(f32::MIN_POSITIVE).copysign(d) }

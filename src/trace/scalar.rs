@@ -15,11 +15,24 @@ use crate::util::float::BOX_FAR_SCALE;
 /// The entry distance of the ray into the node's box, if it enters within `[t_min, t_max]`.
 #[inline(always)]
 pub fn slab1(node: &Node, o: [f32; 3], inv: [f32; 3], t_min: f32, t_max: f32) -> Option<f32> {
+    slab_box1(node.min, node.max, o, inv, t_min, t_max)
+}
+
+/// [`slab1`] of the box `[min, max]`: the slab test that every box test of the tree evaluates.
+#[inline(always)]
+pub fn slab_box1(
+    min: [f32; 3],
+    max: [f32; 3],
+    o: [f32; 3],
+    inv: [f32; 3],
+    t_min: f32,
+    t_max: f32,
+) -> Option<f32> {
     let mut near = t_min;
     let mut far = t_max;
     for a in 0..3 {
-        let t0 = (node.min[a] - o[a]) * inv[a];
-        let t1 = (node.max[a] - o[a]) * inv[a];
+        let t0 = (min[a] - o[a]) * inv[a];
+        let t1 = (max[a] - o[a]) * inv[a];
         let (entry, exit) = slab_axis1(t0, t1);
         near = max1(entry, near);
         far = min1(exit, far);

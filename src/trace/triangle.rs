@@ -263,8 +263,8 @@ fn moller_trumbore1(tri: &Tri, o: [f32; 3], d: [f32; 3], t_min: f32, t_max: f32)
 }
 
 /// Whether the ray `(o, d)` enters the bounding box of `tri` within `[t_min, t]`, by the slab
-/// test of the tree's boxes ([`super::scalar::slab1`], the same expressions with `t` for
-/// `t_max`): the condition on a Möller–Trumbore candidate at `t`.
+/// test of the tree's boxes ([`super::scalar::slab_box1`] with `t` for `t_max`): the condition
+/// on a Möller–Trumbore candidate at `t`.
 ///
 /// A traversal tests a box with a culling distance no nearer than `t` while a hit at `t` could
 /// still be the answer: the far end of a closer or equal hit found so far plus the ray's pad, or
@@ -278,17 +278,9 @@ fn moller_trumbore1(tri: &Tri, o: [f32; 3], d: [f32; 3], t_min: f32, t_max: f32)
 /// beside a sliver was culled by trees with a tight box around the sliver and taken by others.
 #[inline(always)]
 fn enters_box_by1(tri: &Tri, o: [f32; 3], d: [f32; 3], t_min: f32, t: f32) -> bool {
-    let mut near = t_min;
-    let mut far = t;
-    for a in 0..3 {
-        let lo = min1(min1(tri.v0[a], tri.v1[a]), tri.v2[a]);
-        let hi = max1(max1(tri.v0[a], tri.v1[a]), tri.v2[a]);
-        let inv = safe_recip1(d[a]);
-        let (entry, exit) = simd::slab_axis1((lo - o[a]) * inv, (hi - o[a]) * inv);
-        near = max1(entry, near);
-        far = min1(exit, far);
-    }
-    near <= far * BOX_FAR_SCALE
+    let lo = std::array::from_fn(|a| min1(min1(tri.v0[a], tri.v1[a]), tri.v2[a]));
+    let hi = std::array::from_fn(|a| max1(max1(tri.v0[a], tri.v1[a]), tri.v2[a]));
+    super::scalar::slab_box1(lo, hi, o, d.map(safe_recip1), t_min, t).is_some()
 }
 
 /// [`enters_box_by1`] of eight lanes, with the same expressions: lane `i` tests the box of
