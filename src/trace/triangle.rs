@@ -642,8 +642,8 @@ fn permute(zx: M8, zy: M8, p: &V3x8) -> [F8; 3] {
 #[derive(Clone, Copy, Debug)]
 pub struct Ray1x8 {
     mode: Intersection,
-    /// Watertight: the shear's axes `kx, ky, kz`.
-    k: [usize; 3],
+    /// Watertight: the shear's dominant axis `kz` ([`Shear`]; `kx`, `ky` follow from it).
+    kz: usize,
     /// Watertight: `o` permuted to `kx, ky, kz`, and the shear constants; Möller–Trumbore: `o`
     /// and `d`.
     o: [F8; 3],
@@ -655,15 +655,15 @@ pub struct Ray1x8 {
 impl Ray1x8 {
     #[inline(always)]
     pub fn new(mode: Intersection, o: [f32; 3], d: [f32; 3], t_min: f32, t_max: f32) -> Ray1x8 {
-        let (k, o, s) = match mode {
-            Intersection::MollerTrumbore => ([0, 1, 2], o.map(F8::splat), d.map(F8::splat)),
+        let (kz, o, s) = match mode {
+            Intersection::MollerTrumbore => (2, o.map(F8::splat), d.map(F8::splat)),
             Intersection::Watertight => {
                 let sh = Shear::new(d);
                 let [kx, ky, kz] = sh.k;
-                (sh.k, [o[kx], o[ky], o[kz]].map(F8::splat), sh.s.map(F8::splat))
+                (kz, [o[kx], o[ky], o[kz]].map(F8::splat), sh.s.map(F8::splat))
             }
         };
-        Ray1x8 { mode, k, o, s, t_min: F8::splat(t_min), t_max: F8::splat(t_max) }
+        Ray1x8 { mode, kz, o, s, t_min: F8::splat(t_min), t_max: F8::splat(t_max) }
     }
 
     /// Lane `lane` of a packet (an active one), with the lane's shear taken from the packet's:
@@ -673,8 +673,8 @@ impl Ray1x8 {
     pub fn from_lane(mode: Intersection, ray: &Ray8, lane: usize) -> Ray1x8 {
         let at = |v: F8| F8::splat(v.as_array()[lane]);
         let o = [ray.origin.x, ray.origin.y, ray.origin.z];
-        let (k, o, s) = match mode {
-            Intersection::MollerTrumbore => ([0, 1, 2], o.map(at), [ray.dir.x, ray.dir.y, ray.dir.z].map(at)),
+        let (kz, o, s) = match mode {
+            Intersection::MollerTrumbore => (2, o.map(at), [ray.dir.x, ray.dir.y, ray.dir.z].map(at)),
             Intersection::Watertight => {
                 let sh = &ray.shear;
                 let kz = match (sh.zx >> lane & 1, sh.zy >> lane & 1) {
@@ -683,10 +683,10 @@ impl Ray1x8 {
                     _ => 2,
                 };
                 let (kx, ky) = ((kz + 1) % 3, (kz + 2) % 3);
-                ([kx, ky, kz], [o[kx], o[ky], o[kz]].map(at), sh.s.map(at))
+                (kz, [o[kx], o[ky], o[kz]].map(at), sh.s.map(at))
             }
         };
-        Ray1x8 { mode, k, o, s, t_min: at(ray.t_min), t_max: at(ray.t_max) }
+        Ray1x8 { mode, kz, o, s, t_min: at(ray.t_min), t_max: at(ray.t_max) }
     }
 }
 
@@ -708,6 +708,24 @@ pub fn leaf_blocks(
     })
 }
 
+/// [`intersect_block8`]'s watertight test for a ray whose dominant axis is `KZ`.
+#[inline(always)]
+fn watertight_block8<const KZ: usize>(
+    block: &TriangleBlock,
+    lanes: u32,
+    ray: &Ray1x8,
+) -> (M8, F8, F8, F8, F8) {
+    let (kx, ky) = ((KZ + 1) % 3, (KZ + 2) % 3);
+    let [sx, sy, _] = ray.s;
+    let shear = |v: usize| {
+        let px = F8::new(block.rows[3 * v + kx]) - ray.o[0];
+        let py = F8::new(block.rows[3 * v + ky]) - ray.o[1];
+        let pz = F8::new(block.rows[3 * v + KZ]) - ray.o[2];
+        [px - sx * pz, py - sy * pz, pz]
+    };
+    watertight_tail8(lanes, shear(0), shear(1), shear(2), ray.s, ray.t_min, ray.t_max)
+}
+
 /// One ray against the triangles of `lanes` (bits) in one block: the lanes that hit within
 /// `(t_min, t_max)` as bits, and their `t, u, v, t_far` ([`TriHit`]). Each lane evaluates exactly the expressions of
 /// [`intersect1`].
@@ -724,18 +742,13 @@ pub fn intersect_block8(block: &TriangleBlock, lanes: u32, ray: &Ray1x8) -> (u32
             let inv = || V3x8 { x: simd::safe_recip(dx), y: simd::safe_recip(dy), z: simd::safe_recip(dz) };
             mt8(&[v0, v1, v2], v1.sub(v0), v2.sub(v0), (&o, &d, inv), ray.t_min, ray.t_max)
         }
-        Intersection::Watertight => {
-            // The ray is shared by all lanes: permute by index.
-            let [kx, ky, kz] = ray.k;
-            let [sx, sy, _] = ray.s;
-            let shear = |v: usize| {
-                let px = row(3 * v + kx) - ray.o[0];
-                let py = row(3 * v + ky) - ray.o[1];
-                let pz = row(3 * v + kz) - ray.o[2];
-                [px - sx * pz, py - sy * pz, pz]
-            };
-            watertight_tail8(lanes, shear(0), shear(1), shear(2), ray.s, ray.t_min, ray.t_max)
-        }
+        // The ray is shared by all lanes: the rows are read in its axes' order, by a copy of
+        // the test per dominant axis, so that every row's index is a constant.
+        Intersection::Watertight => match ray.kz {
+            0 => watertight_block8::<0>(block, lanes, ray),
+            1 => watertight_block8::<1>(block, lanes, ray),
+            _ => watertight_block8::<2>(block, lanes, ray),
+        },
     };
     (bits(hit) & lanes, t, u, v, t_far)
 }
