@@ -2,7 +2,8 @@
 //! corner, with the file's normals and texture coordinates where it has them for every vertex.
 //!
 //! Every model of a file is merged into one mesh (the `model` command makes one object of it);
-//! materials (`mtllib`, `usemtl`) are ignored, as the scene's material applies.
+//! materials (`mtllib`, `usemtl`) are ignored, as the scene's material applies. Elements without
+//! a surface make no triangles: polylines (`l`) and faces of one or two corners.
 
 use crate::util::fs::{human_bytes, read_regular};
 use glam::{Vec2, Vec3};
@@ -49,18 +50,89 @@ pub const LOAD_BYTES_PER_TRIANGLE: u64 = 128;
 pub const LOAD_BYTES_PER_VERTEX: u64 = 64;
 
 /// Triangles (`f` lines with n corners make n − 2) and vertex lines (`v`, `vt`, `vn`) of OBJ
-/// text, counted without building anything.
+/// text, counted without building anything. Lines are split into words as tobj splits them, so
+/// that the count bounds what it builds.
 pub fn count(bytes: &[u8]) -> (u64, u64) {
-    let (mut triangles, mut vertices) = (0u64, 0u64);
+    let (triangles, vertices, _) = scan(bytes);
+    (triangles, vertices)
+}
+
+/// [`count`], and whether the text has a line element (`l`).
+fn scan(bytes: &[u8]) -> (u64, u64, bool) {
+    let (mut triangles, mut vertices, mut polylines) = (0u64, 0u64, false);
+    let ascii = plain_ascii(bytes);
     for line in bytes.split(|&b| b == b'\n') {
-        let mut words = line.split(|b| b.is_ascii_whitespace()).filter(|w| !w.is_empty());
-        match words.next() {
-            Some(b"f") => triangles += (words.count() as u64).saturating_sub(2),
-            Some(b"v" | b"vt" | b"vn") => vertices += 1,
+        let Some(words) = Words::of(line, ascii) else { continue };
+        match words.first {
+            b"f" => triangles += (words.rest_count() as u64).saturating_sub(2),
+            b"v" | b"vt" | b"vn" => vertices += 1,
+            b"l" => polylines = true,
             _ => {}
         }
     }
-    (triangles, vertices)
+    (triangles, vertices, polylines)
+}
+
+/// Whether `text` is ASCII without a vertical tab, so that its white space is what
+/// `u8::is_ascii_whitespace` says (the scanned meshes: checked once per file).
+fn plain_ascii(text: &[u8]) -> bool {
+    text.is_ascii() && !text.contains(&0x0b)
+}
+
+/// One OBJ line split into words as tobj splits it (`str::split_whitespace`: Unicode white
+/// space, such as a vertical tab or a no-break space, separates words too).
+struct Words<'a> {
+    /// The byte offset of the first word, the first word, and what follows it.
+    start: usize,
+    first: &'a [u8],
+    rest: &'a [u8],
+    /// Whether the line is [`plain_ascii`].
+    ascii: bool,
+}
+
+impl<'a> Words<'a> {
+    /// `None` for a line that is not UTF-8, at which tobj stops with an error. `ascii`: the
+    /// line is known to be [`plain_ascii`].
+    fn of(line: &'a [u8], ascii: bool) -> Option<Words<'a>> {
+        let ascii = ascii || plain_ascii(line);
+        let (start, end) = if ascii {
+            let start = line.iter().position(|b| !b.is_ascii_whitespace()).unwrap_or(line.len());
+            let len =
+                line[start..].iter().position(|b| b.is_ascii_whitespace()).unwrap_or(line.len() - start);
+            (start, start + len)
+        } else {
+            let text = std::str::from_utf8(line).ok()?;
+            let start = text.find(|c: char| !c.is_whitespace()).unwrap_or(text.len());
+            let len = text[start..].find(char::is_whitespace).unwrap_or(text.len() - start);
+            (start, start + len)
+        };
+        Some(Words { start, first: &line[start..end], rest: &line[end..], ascii })
+    }
+
+    /// The number of words after the first.
+    fn rest_count(&self) -> usize {
+        if self.ascii {
+            self.rest.split(|b| b.is_ascii_whitespace()).filter(|w| !w.is_empty()).count()
+        } else {
+            // `of` checked that the line is UTF-8 and cut it at a character.
+            std::str::from_utf8(self.rest).map_or(0, |text| text.split_whitespace().count())
+        }
+    }
+}
+
+/// `bytes` with every line element (`l`, a polyline, which has no surface) turned into a
+/// comment, copied only if there is one (the copy is in the memory budget): tobj reads `l`
+/// lines as faces and would fill each polyline as a polygon.
+fn without_polylines(bytes: &[u8]) -> std::borrow::Cow<'_, [u8]> {
+    let mut out = std::borrow::Cow::Borrowed(bytes);
+    let (mut at, ascii) = (0, plain_ascii(bytes));
+    for line in bytes.split(|&b| b == b'\n') {
+        if let Some(Words { start, first: b"l", .. }) = Words::of(line, ascii) {
+            out.to_mut()[at + start] = b'#';
+        }
+        at += line.len() + 1;
+    }
+    out
 }
 
 /// An indexed triangle mesh in object space.
@@ -101,20 +173,28 @@ impl Mesh {
         max_triangles: usize,
         max_bytes: u64,
     ) -> Result<Mesh, ModelError> {
-        let (triangles, vertices) = count(bytes);
+        let (triangles, vertices, polylines) = scan(bytes);
         if triangles > max_triangles as u64 {
             let count = usize::try_from(triangles).unwrap_or(usize::MAX);
             return Err(ModelError::TooLarge { path: path.to_path_buf(), count, limit: max_triangles });
         }
         let need = triangles
             .saturating_mul(LOAD_BYTES_PER_TRIANGLE)
-            .saturating_add(vertices.saturating_mul(LOAD_BYTES_PER_VERTEX));
+            .saturating_add(vertices.saturating_mul(LOAD_BYTES_PER_VERTEX))
+            .saturating_add(if polylines { bytes.len() as u64 } else { 0 });
         if need > max_bytes {
             let path = path.to_path_buf();
             return Err(ModelError::OverBudget { path, triangles, vertices, bytes: need, limit: max_bytes });
         }
-        let options = tobj::LoadOptions { single_index: true, triangulate: true, ..Default::default() };
-        let mut reader = std::io::BufReader::new(bytes);
+        let bytes = if polylines { without_polylines(bytes) } else { std::borrow::Cow::Borrowed(bytes) };
+        // A face of one or two corners (a point or a line) makes no triangle.
+        let options = tobj::LoadOptions {
+            single_index: true,
+            triangulate: true,
+            ignore_points: true,
+            ignore_lines: true,
+        };
+        let mut reader = std::io::BufReader::new(&*bytes);
         // Materials are the scene's: never open an .mtl file.
         let (models, _) = tobj::load_obj_buf(&mut reader, &options, |_| Err(tobj::LoadError::OpenFileFailed))
             .map_err(|source| ModelError::Obj { path: path.to_path_buf(), source })?;
@@ -204,6 +284,31 @@ mod tests {
     fn missing_normals_and_uvs_are_none() {
         let mesh = Mesh::parse(b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n", Path::new("t.obj"), 100).unwrap();
         assert_eq!((mesh.normals, mesh.uvs), (None, None));
+    }
+
+    #[test]
+    fn polylines_points_and_two_corner_faces_make_no_triangles() {
+        let obj = "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nl 1 2 3 4\n  l 4 3 2\nf 1 2\nf 3\nl 1 2\nf 1 2 3\n";
+        let mesh = Mesh::parse(obj.as_bytes(), Path::new("t.obj"), 100).unwrap();
+        assert_eq!(mesh.triangles, [[0, 1, 2]]);
+        let lines_only = "v 0 0 0\nv 1 0 0\nv 1 1 0\nl 1 2 3 1\n";
+        let e = Mesh::parse(lines_only.as_bytes(), Path::new("l.obj"), 100).unwrap_err();
+        assert_eq!(e, ModelError::Empty { path: "l.obj".into() });
+    }
+
+    #[test]
+    fn a_face_split_by_unicode_white_space_counts_toward_the_budget() {
+        // tobj splits words at any Unicode white space; the count before loading must too.
+        for space in ["\u{a0}", "\u{2003}", "\u{b}"] {
+            let corners: Vec<String> = (0..1000).map(|i| (i % 4 + 1).to_string()).collect();
+            let obj = format!("v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\n{space}f{space}{}\n", corners.join(space));
+            assert_eq!(count(obj.as_bytes()), (998, 4));
+            let budget = 998 * LOAD_BYTES_PER_TRIANGLE + 4 * LOAD_BYTES_PER_VERTEX;
+            let e = Mesh::parse_within(obj.as_bytes(), Path::new("u.obj"), 10_000, budget - 1).unwrap_err();
+            assert!(matches!(e, ModelError::OverBudget { triangles: 998, vertices: 4, .. }), "{e}");
+            let mesh = Mesh::parse_within(obj.as_bytes(), Path::new("u.obj"), 10_000, budget).unwrap();
+            assert_eq!(mesh.triangles.len(), 998);
+        }
     }
 
     #[test]
