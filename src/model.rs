@@ -29,16 +29,17 @@ pub enum ModelError {
     NotFinite { path: PathBuf },
     #[error("model {} has {count} triangles; the limit is {limit}", .path.display())]
     TooLarge { path: PathBuf, count: usize, limit: usize },
-    /// Loading would need more memory than the budget leaves; counted from the file's `f` and
-    /// `v` lines before anything is built.
+    /// Loading would need more memory than the budget leaves; counted from the file's `f`, `v`,
+    /// `o` and `g` lines before anything is built.
     #[error(
-        "model {} has {triangles} triangles and {vertices} vertices: loading it would need {}; the \
-         memory budget leaves {} (see --max-memory)",
+        "model {} has {triangles} triangles and {vertices} vertices{}: loading it would need {}; \
+         the memory budget leaves {} (see --max-memory)",
         .path.display(),
+        if *.objects > 0 { format!(" in {} objects (o, g)", .objects) } else { String::new() },
         human_bytes(*.bytes),
         human_bytes(*.limit)
     )]
-    OverBudget { path: PathBuf, triangles: u64, vertices: u64, bytes: u64, limit: u64 },
+    OverBudget { path: PathBuf, triangles: u64, vertices: u64, objects: u64, bytes: u64, limit: u64 },
 }
 
 /// Bytes loading takes per triangle, at most: tobj's face lists (24 bytes a corner) and indices,
@@ -49,28 +50,60 @@ pub const LOAD_BYTES_PER_TRIANGLE: u64 = 128;
 /// kind per corner, at most) and the mesh's copies.
 pub const LOAD_BYTES_PER_VERTEX: u64 = 64;
 
+/// Bytes loading takes per object or group line (`o`, `g`) beyond its name, at most: tobj makes
+/// a model of each, with its own arrays (a million one-triangle objects took 287–526 bytes each
+/// more than the same triangles in one).
+pub const LOAD_BYTES_PER_OBJECT: u64 = 1024;
+
 /// Triangles (`f` lines with n corners make n − 2) and vertex lines (`v`, `vt`, `vn`) of OBJ
 /// text, counted without building anything. Lines are split into words as tobj splits them, so
 /// that the count bounds what it builds.
 pub fn count(bytes: &[u8]) -> (u64, u64) {
-    let (triangles, vertices, _) = scan(bytes);
-    (triangles, vertices)
+    let counts = Counts::of(bytes);
+    (counts.triangles, counts.vertices)
 }
 
-/// [`count`], and whether the text has a line element (`l`).
-fn scan(bytes: &[u8]) -> (u64, u64, bool) {
-    let (mut triangles, mut vertices, mut polylines) = (0u64, 0u64, false);
-    let ascii = plain_ascii(bytes);
-    for line in bytes.split(|&b| b == b'\n') {
-        let Some(words) = Words::of(line, ascii) else { continue };
-        match words.first {
-            b"f" => triangles += (words.rest_count() as u64).saturating_sub(2),
-            b"v" | b"vt" | b"vn" => vertices += 1,
-            b"l" => polylines = true,
-            _ => {}
+/// What loading OBJ text will build, counted from its lines ([`count`]).
+#[derive(Clone, Copy, Debug, Default)]
+struct Counts {
+    triangles: u64,
+    vertices: u64,
+    /// Object and group lines, and the bytes of those lines (a bound on their names).
+    objects: u64,
+    object_bytes: u64,
+    /// Whether there is a line element (`l`).
+    polylines: bool,
+}
+
+impl Counts {
+    fn of(bytes: &[u8]) -> Counts {
+        let mut counts = Counts::default();
+        let ascii = plain_ascii(bytes);
+        for line in bytes.split(|&b| b == b'\n') {
+            let Some(words) = Words::of(line, ascii) else { continue };
+            match words.first {
+                b"f" => counts.triangles += (words.rest_count() as u64).saturating_sub(2),
+                b"v" | b"vt" | b"vn" => counts.vertices += 1,
+                b"o" | b"g" => {
+                    counts.objects += 1;
+                    counts.object_bytes += line.len() as u64;
+                }
+                b"l" => counts.polylines = true,
+                _ => {}
+            }
         }
+        counts
     }
-    (triangles, vertices, polylines)
+
+    /// Bytes loading takes, at most, for text of `len` bytes.
+    fn bytes(&self, len: usize) -> u64 {
+        self.triangles
+            .saturating_mul(LOAD_BYTES_PER_TRIANGLE)
+            .saturating_add(self.vertices.saturating_mul(LOAD_BYTES_PER_VERTEX))
+            .saturating_add(self.objects.saturating_mul(LOAD_BYTES_PER_OBJECT))
+            .saturating_add(self.object_bytes)
+            .saturating_add(if self.polylines { len as u64 } else { 0 })
+    }
 }
 
 /// Whether `text` is ASCII without a vertical tab, so that its white space is what
@@ -173,18 +206,17 @@ impl Mesh {
         max_triangles: usize,
         max_bytes: u64,
     ) -> Result<Mesh, ModelError> {
-        let (triangles, vertices, polylines) = scan(bytes);
+        let counts = Counts::of(bytes);
+        let Counts { triangles, vertices, objects, polylines, .. } = counts;
         if triangles > max_triangles as u64 {
             let count = usize::try_from(triangles).unwrap_or(usize::MAX);
             return Err(ModelError::TooLarge { path: path.to_path_buf(), count, limit: max_triangles });
         }
-        let need = triangles
-            .saturating_mul(LOAD_BYTES_PER_TRIANGLE)
-            .saturating_add(vertices.saturating_mul(LOAD_BYTES_PER_VERTEX))
-            .saturating_add(if polylines { bytes.len() as u64 } else { 0 });
+        let need = counts.bytes(bytes.len());
         if need > max_bytes {
             let path = path.to_path_buf();
-            return Err(ModelError::OverBudget { path, triangles, vertices, bytes: need, limit: max_bytes });
+            let limit = max_bytes;
+            return Err(ModelError::OverBudget { path, triangles, vertices, objects, bytes: need, limit });
         }
         let bytes = if polylines { without_polylines(bytes) } else { std::borrow::Cow::Borrowed(bytes) };
         // A face of one or two corners (a point or a line) makes no triangle.
@@ -309,6 +341,30 @@ mod tests {
             let mesh = Mesh::parse_within(obj.as_bytes(), Path::new("u.obj"), 10_000, budget).unwrap();
             assert_eq!(mesh.triangles.len(), 998);
         }
+    }
+
+    #[test]
+    fn objects_count_toward_the_budget() {
+        // tobj makes a model, with arrays of its own, of every object or group.
+        let mut obj = String::from("v 0 0 0\nv 1 0 0\nv 0 1 0\n");
+        for k in 0..1000 {
+            obj += &format!("{} part{k}\nf 1 2 3\n", ["o", "g"][k % 2]);
+        }
+        let counts = Counts::of(obj.as_bytes());
+        assert_eq!((counts.triangles, counts.vertices, counts.objects), (1000, 3, 1000));
+        let names = obj.lines().filter(|l| l.starts_with(['o', 'g'])).map(str::len).sum::<usize>() as u64;
+        let need =
+            1000 * (LOAD_BYTES_PER_TRIANGLE + LOAD_BYTES_PER_OBJECT) + 3 * LOAD_BYTES_PER_VERTEX + names;
+        assert_eq!(counts.bytes(obj.len()), need);
+        let e = Mesh::parse_within(obj.as_bytes(), Path::new("o.obj"), 10_000, need - 1).unwrap_err();
+        assert!(
+            e.to_string().starts_with("model o.obj has 1000 triangles and 3 vertices in 1000 objects (o, g)"),
+            "{e}"
+        );
+        assert_eq!(
+            Mesh::parse_within(obj.as_bytes(), Path::new("o.obj"), 10_000, need).unwrap().triangles.len(),
+            1000
+        );
     }
 
     #[test]
