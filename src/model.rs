@@ -50,6 +50,12 @@ pub const LOAD_BYTES_PER_TRIANGLE: u64 = 128;
 /// kind per corner, at most) and the mesh's copies.
 pub const LOAD_BYTES_PER_VERTEX: u64 = 64;
 
+/// Bytes loading takes per corner of a face that gives texture coordinates or normals
+/// (`f 1/2/3 …`), at most: each distinct triple of indices becomes a vertex of its own, in tobj's
+/// arrays, its index map and the mesh (a million triangles of distinct triples took 310 MB at
+/// peak, against 129 MB for a million triangles on three vertices).
+pub const LOAD_BYTES_PER_SPLIT_CORNER: u64 = 128;
+
 /// Bytes loading takes per object or group line (`o`, `g`) beyond its name, at most: tobj makes
 /// a model of each, with its own arrays (a million one-triangle objects took 287–526 bytes each
 /// more than the same triangles in one).
@@ -68,6 +74,8 @@ pub fn count(bytes: &[u8]) -> (u64, u64) {
 struct Counts {
     triangles: u64,
     vertices: u64,
+    /// Corners of faces that give texture coordinates or normals.
+    split_corners: u64,
     /// Object and group lines, and the bytes of those lines (a bound on their names).
     objects: u64,
     object_bytes: u64,
@@ -82,7 +90,15 @@ impl Counts {
         for line in bytes.split(|&b| b == b'\n') {
             let Some(words) = Words::of(line, ascii) else { continue };
             match words.first {
-                b"f" => counts.triangles += (words.rest_count() as u64).saturating_sub(2),
+                b"f" => {
+                    let corners = words.rest_count() as u64;
+                    if corners >= 3 {
+                        counts.triangles += corners - 2;
+                        if words.rest.contains(&b'/') {
+                            counts.split_corners += corners;
+                        }
+                    }
+                }
                 b"v" | b"vt" | b"vn" => counts.vertices += 1,
                 b"o" | b"g" => {
                     counts.objects += 1;
@@ -100,6 +116,7 @@ impl Counts {
         self.triangles
             .saturating_mul(LOAD_BYTES_PER_TRIANGLE)
             .saturating_add(self.vertices.saturating_mul(LOAD_BYTES_PER_VERTEX))
+            .saturating_add(self.split_corners.saturating_mul(LOAD_BYTES_PER_SPLIT_CORNER))
             .saturating_add(self.objects.saturating_mul(LOAD_BYTES_PER_OBJECT))
             .saturating_add(self.object_bytes)
             .saturating_add(if self.polylines { len as u64 } else { 0 })
@@ -364,6 +381,26 @@ mod tests {
         assert_eq!(
             Mesh::parse_within(obj.as_bytes(), Path::new("o.obj"), 10_000, need).unwrap().triangles.len(),
             1000
+        );
+    }
+
+    #[test]
+    fn corners_with_their_own_uvs_or_normals_count_toward_the_budget() {
+        // Each distinct `v/vt/vn` triple is a vertex of its own, so those corners are counted.
+        let mut obj = String::from("v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nvt 1 0\nvn 0 0 1\n");
+        for k in 0..500 {
+            obj += &format!("f 1/{}/1 2/1/1 3/2/1\nf 1//1 2//1 3//1 1//1\nf 1 2 3\n", k % 2 + 1);
+        }
+        let counts = Counts::of(obj.as_bytes());
+        assert_eq!((counts.triangles, counts.vertices, counts.split_corners), (2000, 6, 3500));
+        let need =
+            2000 * LOAD_BYTES_PER_TRIANGLE + 6 * LOAD_BYTES_PER_VERTEX + 3500 * LOAD_BYTES_PER_SPLIT_CORNER;
+        assert_eq!(counts.bytes(obj.len()), need);
+        let e = Mesh::parse_within(obj.as_bytes(), Path::new("s.obj"), 10_000, need - 1).unwrap_err();
+        assert!(matches!(e, ModelError::OverBudget { triangles: 2000, vertices: 6, .. }), "{e}");
+        assert_eq!(
+            Mesh::parse_within(obj.as_bytes(), Path::new("s.obj"), 10_000, need).unwrap().triangles.len(),
+            2000
         );
     }
 
