@@ -278,6 +278,11 @@ const OBJ_WORDS: &[&str] = &[
     "//",
     "#",
     "\u{feff}",
+    "l",
+    "p",
+    "\u{a0}",
+    "\u{b}",
+    "1\u{2003}2\u{2003}3\u{2003}4",
 ];
 
 /// The small meshes and the textures of `scenes/assets`.
@@ -285,11 +290,16 @@ fn asset(name: &str) -> Vec<u8> {
     std::fs::read(Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/assets").join(name)).unwrap()
 }
 
-/// Loads a mutated mesh; one that loads is placed by `model` in a small scene and rendered.
+/// Loads a mutated mesh, which must build no more triangles than the count that the memory
+/// budget is checked against; one that loads is placed by `model` in a small scene and rendered.
 fn exercise_mesh(text: &str) {
-    if rt::model::Mesh::parse(text.as_bytes(), Path::new("m.obj"), 1 << 12).is_err() {
-        return;
-    }
+    let Ok(mesh) = rt::model::Mesh::parse(text.as_bytes(), Path::new("m.obj"), 1 << 12) else { return };
+    let (triangles, _) = rt::model::count(text.as_bytes());
+    assert!(
+        mesh.triangles.len() as u64 <= triangles,
+        "{} triangles built, {triangles} counted",
+        mesh.triangles.len()
+    );
     let dir = TempDir::new("mesh");
     std::fs::write(dir.path().join("m.obj"), text).unwrap();
     std::fs::write(dir.path().join("t.ppm"), b"P6 1 1 255 \x80\x80\x80").unwrap();
