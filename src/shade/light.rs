@@ -56,18 +56,30 @@ pub fn sample(light: &Light, p: Vec3) -> LightSample {
 #[inline]
 fn point(position: Vec3, color: Vec3, attenuation: Vec3, p: Vec3) -> LightSample {
     let to_light = position - p;
-    let mut r = to_light.length();
+    let r = distance(to_light);
+    LightSample { l: to_light / r, radiance: color / attenuate(attenuation, r), position: Some(position) }
+}
+
+/// The length of `v`, also where its square overflows (a light 10¹⁹ or more away): then the
+/// length of `v` scaled to its largest component, scaled back (∞ only beyond `f32::MAX`).
+/// Otherwise exactly `v.length()`.
+#[inline]
+fn distance(v: Vec3) -> f32 {
+    let r = v.length();
     if r == f32::INFINITY {
-        // The squares overflowed (a light 10¹⁹ or more away): the length of the vector scaled
-        // to its largest component, then scaled back (∞ only beyond `f32::MAX`).
-        let m = to_light.abs().max_element();
-        r = (to_light / m).length() * m;
+        let m = v.abs().max_element();
+        return (v / m).length() * m;
     }
-    // A zero coefficient contributes nothing, also where `r` or `r²` is ∞ (0·∞ would be NaN).
+    r
+}
+
+/// The attenuation `c + l·r + q·r²` at distance `r`; a zero coefficient contributes nothing, also
+/// where `r` or `r²` is ∞ (0·∞ would be NaN).
+#[inline]
+fn attenuate(attenuation: Vec3, r: f32) -> f32 {
     let linear = if attenuation.y == 0.0 { 0.0 } else { attenuation.y * r };
     let quadratic = if attenuation.z == 0.0 { 0.0 } else { attenuation.z * r * r };
-    let att = attenuation.x + linear + quadratic;
-    LightSample { l: to_light / r, radiance: color / att, position: Some(position) }
+    attenuation.x + linear + quadratic
 }
 
 /// Sample `xi` ∈ [0, 1)² of a spherical light seen from `p`: a direction uniform in the cone the
@@ -89,7 +101,7 @@ pub fn sample_area(
     if d2 <= r2 {
         return point(center, color, attenuation, p);
     }
-    let d = d2.sqrt();
+    let d = distance(axis);
     let w = axis / d;
     let cos_max = (1.0 - r2 / d2).max(0.0).sqrt();
     let cos_t = 1.0 - xi[0] * (1.0 - cos_max);
@@ -101,8 +113,7 @@ pub fn sample_area(
     let b = d * cos_t;
     let dist = b - (r2 - d2 * sin_t * sin_t).max(0.0).sqrt();
     let q = p + l * dist;
-    let att = attenuation.x + attenuation.y * dist + attenuation.z * dist * dist;
-    LightSample { l, radiance: color / att, position: Some(q) }
+    LightSample { l, radiance: color / attenuate(attenuation, dist), position: Some(q) }
 }
 
 /// A 32-bit hash of a few words (the finaliser of MurmurHash3 folded over them).
@@ -256,6 +267,22 @@ mod tests {
         cells.sort_unstable();
         cells.dedup();
         assert_eq!(cells.len(), 16);
+    }
+
+    #[test]
+    fn a_light_beyond_the_range_of_its_squared_distance_gives_finite_samples() {
+        // (1, 1, −10³⁸) from the origin: the squared distance overflows `f32`.
+        let c = Vec3::new(1.0, 1.0, -1e38);
+        for (sample, what) in [
+            (
+                sample(&Light::Point { position: c, color: Vec3::ONE, attenuation: Vec3::X }, Vec3::ZERO),
+                "point",
+            ),
+            (sample_area(c, 1.0, Vec3::ONE, Vec3::X, Vec3::ZERO, cmj(3, 16, 5)), "area"),
+        ] {
+            assert_eq!(sample.radiance, Vec3::ONE, "{what}");
+            assert!((sample.l - Vec3::NEG_Z).length() < 1e-6, "{what}: {}", sample.l);
+        }
     }
 
     #[test]
