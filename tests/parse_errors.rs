@@ -418,6 +418,49 @@ fn negative_and_zero_radius() {
 }
 
 #[test]
+fn a_radius_that_reads_as_zero_in_single_precision_says_so() {
+    assert_eq!(
+        bad("sphere 0 0 0 1e-46"),
+        "bad.test:3: sphere: radius must be positive, found 1e-46 (a number under 1.4e-45, the least \
+         positive f32, reads as 0)"
+    );
+    assert_eq!(
+        bad("attenuation 1e-50 0 0"),
+        "bad.test:3: attenuation: attenuation must be non-negative and not all zero, found 1e-50 0 0 \
+         (a number under 1.4e-45, the least positive f32, reads as 0)"
+    );
+    // Parameters are echoed as written.
+    assert_eq!(bad("sphere 0 0 0 -0.0"), "bad.test:3: sphere: radius must be positive, found -0.0");
+}
+
+#[test]
+fn lines_ended_by_a_lone_carriage_return_are_named_first() {
+    // Classic Mac OS line breaks: the whole file is one line to a reader of LF and CR LF.
+    let text = "size 8 6\rcamera 0 0 5 0 0 0 0 1 0 45\rsphere 0 0 0 1\r";
+    let all = errors(text);
+    let messages: Vec<&str> = all.iter().map(|(_, m)| m.as_str()).collect();
+    assert_eq!(
+        messages,
+        [
+            "bad.test: line 1 holds a carriage return (CR) that is not followed by a line feed: lines \
+             must end in LF or CR LF (a file whose lines end in CR alone reads as one line)",
+            "bad.test:1: size: expected 2 parameters (width height), found 18",
+            "bad.test: no `camera eye center up fovy` command",
+        ]
+    );
+    // The note names the first line (counted in line feeds) that holds one.
+    let all = errors(&format!("{HEADER}frob\nsphere 0 0\r0 1\rx\n"));
+    assert_eq!(
+        all[0].1,
+        "bad.test: line 4 holds a carriage return (CR) that is not followed by a line feed: \
+         lines must end in LF or CR LF (a file whose lines end in CR alone reads as one line)"
+    );
+    assert_eq!(all.len(), 3, "{all:#?}");
+    // A file that parses is not searched: CR stays whitespace there.
+    assert_eq!(good("sphere 0 0\r0 1").spheres.len(), 1);
+}
+
+#[test]
 fn attenuation_all_zero_or_negative() {
     assert_eq!(
         bad("attenuation 0 0 0"),

@@ -165,6 +165,30 @@ pub fn parse_str_with(
     parse_chunked(text, path, limits, chunks_for(text, threads))
 }
 
+/// `result`, and when it failed on text with a carriage return that ends no line (the line
+/// breaks of classic Mac OS, which make the whole file one line), a first error that says so.
+/// Good text is never searched for one.
+fn with_line_end_note(
+    result: std::result::Result<SceneDesc, SceneErrors>,
+    text: &str,
+    path: &Path,
+) -> std::result::Result<SceneDesc, SceneErrors> {
+    let Err(SceneErrors::Parse(mut errors)) = result else { return result };
+    let bytes = text.as_bytes();
+    let lone =
+        text.match_indices('\r').map(|(i, _)| i).find(|&i| bytes.get(i + 1).is_some_and(|&b| b != b'\n'));
+    if let Some(at) = lone {
+        let line = 1 + bytes[..at].iter().filter(|&&b| b == b'\n').count();
+        let kind = SceneErrorKind::Invalid(format!(
+            "line {line} holds a carriage return (CR) that is not followed by a line feed: lines \
+             must end in LF or CR LF (a file whose lines end in CR alone reads as one line)"
+        ));
+        let span = Span { file: path.to_path_buf(), line: 0 };
+        errors.insert(0, SceneError { span, command: String::new(), kind });
+    }
+    Err(SceneErrors::Parse(errors))
+}
+
 /// One chunk per thread, or one for text under [`scan::MIN_PARALLEL_BYTES`].
 fn chunks_for(text: &str, threads: usize) -> Chunks {
     Chunks::Parallel(if text.len() < scan::MIN_PARALLEL_BYTES { 1 } else { threads })
@@ -238,7 +262,7 @@ fn parse_then<R: Send>(
             parser.apply_chunk(text, chunk, first_line);
             first_line = first_line.saturating_add(newlines);
         }
-        parser.finish()
+        with_line_end_note(parser.finish(), text, path)
     };
     let Some(side) = side else { return (apply(), None) };
     if !matches!(chunks, Chunks::Parallel(n) if n > 1) {
@@ -620,7 +644,10 @@ impl Parser {
             "sphere" => {
                 let [x, y, z, r] = numbers(args, signature)?;
                 if r <= 0.0 {
-                    return Err(invalid(format!("radius must be positive, found {r}")));
+                    return Err(invalid(format!(
+                        "radius must be positive, found {}",
+                        as_written(&args[3..])
+                    )));
                 }
                 self.check_primitive_count()?;
                 let transform = self.transform_index();
@@ -776,7 +803,8 @@ impl Parser {
                 let [c0, c1, c2] = numbers(args, signature)?;
                 if c0 < 0.0 || c1 < 0.0 || c2 < 0.0 || c0 + c1 + c2 == 0.0 {
                     return Err(invalid(format!(
-                        "attenuation must be non-negative and not all zero, found {c0} {c1} {c2}"
+                        "attenuation must be non-negative and not all zero, found {}",
+                        as_written(args)
                     )));
                 }
                 self.attenuation = Vec3::new(c0, c1, c2);
@@ -796,7 +824,10 @@ impl Parser {
                     }
                 };
                 if v[3] <= 0.0 {
-                    return Err(invalid(format!("radius must be positive, found {}", v[3])));
+                    return Err(invalid(format!(
+                        "radius must be positive, found {}",
+                        as_written(&args[3..4])
+                    )));
                 }
                 let center = self.top().transform_point3(position64(args, [v[0], v[1], v[2]]));
                 if !center.as_vec3().is_finite() {
@@ -1125,6 +1156,19 @@ impl Parser {
             models: self.models,
             inputs: self.inputs,
         })
+    }
+}
+
+/// Parameters as read, for a message about their values: as written, and a number that is not
+/// zero but reads as 0 in `f32` (under about 1.4e-45) says so.
+#[cold]
+fn as_written(texts: &[&str]) -> String {
+    let underflows = |t: &&str| t.parse::<f32>() == Ok(0.0) && t.parse::<f64>().is_ok_and(|v| v != 0.0);
+    let written = super::error::echo(&texts.join(" "));
+    if texts.iter().any(underflows) {
+        format!("{written} (a number under 1.4e-45, the least positive f32, reads as 0)")
+    } else {
+        written
     }
 }
 
