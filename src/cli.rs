@@ -470,6 +470,7 @@ impl From<&RenderArgs> for rt::render::RenderOptions {
                 (None, None, true) => CameraChoice::All,
                 (None, None, false) => CameraChoice::Scene,
             },
+            stats_file: args.stats_json.clone().filter(|p| p.as_os_str() != "-"),
             max_memory: args.trace.max_memory,
             tile_size: args.tile_size,
         }

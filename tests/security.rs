@@ -152,13 +152,26 @@ fn no_command_writes_over_its_own_input() {
         std::fs::read_to_string(dir.path().join("s.test")).unwrap(),
         format!("{HEADER}output s.png\n")
     );
+    // An image named as the run's --stats-json file, by -o or by the scene's `output`, and a
+    // --stats-json file in a missing folder: refused before the render, so an older image of
+    // that name is kept.
+    let names_both = "names both an image of this run and its --stats-json file";
+    for (args, image) in [
+        (&["-o", "x.png", "--stats-json", "x.png", "s.test"][..], "x.png"),
+        (&["--stats-json", "./s.png", "s.test"][..], "s.png"),
+    ] {
+        dir.write(image, "an older image");
+        limited::refused(dir.path(), args, 20, &format!("{image}: {names_both}"));
+        assert_eq!(std::fs::read_to_string(dir.path().join(image)).unwrap(), "an older image");
+    }
     limited::refused(
         dir.path(),
-        &["-o", "x.png", "--stats-json", "x.png", "s.test"],
+        &["-o", "x.png", "--stats-json", "missing/s.json", "s.test"],
         20,
-        "x.png: would overwrite",
+        "missing/s.json: cannot write into folder missing",
     );
-    assert_eq!(&std::fs::read(dir.path().join("x.png")).unwrap()[1..4], b"PNG", "the image is kept");
+    assert_eq!(std::fs::read_to_string(dir.path().join("x.png")).unwrap(), "an older image");
+    std::fs::remove_file(dir.path().join("s.png")).unwrap();
     // Parts for merge.
     for k in ["1", "2"] {
         let o = limited::rt_limited(dir.path(), &["-q", "--tile", &format!("{k}/2"), "s.test"], 20);

@@ -50,6 +50,9 @@ pub struct RenderOptions {
     /// the scene's counts, meshes, textures and the image are checked against it before they are
     /// allocated ([`crate::scene::Limits::for_memory`]).
     pub max_memory: Option<u64>,
+    /// A file the run writes besides its images (`--stats-json`): an image of the run named as
+    /// it is refused before any work.
+    pub stats_file: Option<PathBuf>,
 }
 
 /// A preview's resolution.
@@ -164,6 +167,7 @@ impl Default for RenderOptions {
             camera: CameraChoice::Scene,
             resolution: None,
             max_memory: None,
+            stats_file: None,
         }
     }
 }
@@ -391,6 +395,9 @@ pub enum RenderError {
     /// A `--scale` or `--size` that gives no image or too large a one.
     #[error("{}: {message}", .scene.display())]
     Resolution { scene: PathBuf, message: String },
+    /// An image of the run named as the `--stats-json` file: found before the render.
+    #[error("{}: names both an image of this run and its --stats-json file; name another file for one of them", .path.display())]
+    OverStats { path: PathBuf },
     /// A `--camera N` the scene does not have.
     #[error("{}: {message}", .scene.display())]
     Camera { scene: PathBuf, message: String },

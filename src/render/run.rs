@@ -116,6 +116,9 @@ pub fn render_file(
         if output.file_name().is_some_and(|name| dir.holds(name, scene_path)) {
             return Err(OverInput { path: output.clone(), input: "the scene file" }.into());
         }
+        if options.stats_file.as_deref().is_some_and(|stats| crate::util::fs::same_place(output, stats)) {
+            return Err(RenderError::OverStats { path: output.clone() });
+        }
     }
     let parse = start.elapsed();
     let peak_rss_parse = crate::util::rss::peak();

@@ -344,6 +344,16 @@ pub struct OverInput {
     pub input: &'static str,
 }
 
+/// Whether paths `a` and `b` name one file, existing or not: the same existing file
+/// ([`same_file`]), or the same name in the same existing folder.
+pub fn same_place(a: &Path, b: &Path) -> bool {
+    fn folder(p: &Path) -> &Path {
+        p.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."))
+    }
+    same_file(a, b)
+        || (a.file_name().is_some() && a.file_name() == b.file_name() && same_file(folder(a), folder(b)))
+}
+
 /// Whether `a` and `b` are the same existing file (device and inode, through any path or link).
 pub fn same_file(a: &Path, b: &Path) -> bool {
     use std::os::unix::fs::MetadataExt;
