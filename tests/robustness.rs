@@ -1113,3 +1113,32 @@ fn a_point_light_beyond_the_range_of_its_squared_distance_lights_without_nan() {
     let differ = got.iter().zip(&expected).filter(|(a, b)| a != b).count();
     assert_eq!(differ, 0, "{differ} bytes differ from the unculled scene's");
 }
+
+#[test]
+fn light_and_paths_beyond_the_range_of_f32_give_no_nan() {
+    // Found by a hostile-input probe: a light's colour over its attenuation overflowed to ∞
+    // (3e38 / 0.5, and 1 / 1e-45), and ∞ times the zero green and blue of a red diffuse colour
+    // was NaN, which the 8-bit image showed as 0 instead of the ambient 0.2 (51). Mirrors of
+    // specular 1e30 overflowed the path's throughput the same way.
+    let sphere = "size 4 4\ncamera 0 0 4 0 0 0 0 1 0 30\ndiffuse 1 0 0\n";
+    for light in
+        ["attenuation 0.5 0 0\npoint 0 0 4 3e38 3e38 3e38", "attenuation 1e-45 0 0\npoint 0 0 4 1 1 1"]
+    {
+        let scene = compile_text(&format!("{sphere}{light}\nsphere 0 0 0 1\n"));
+        for engine in [Engine::Packet, Engine::Scalar] {
+            let image = render_rgb8(&scene, engine, 1);
+            // Pixel (1, 1) is on the sphere, facing the light.
+            assert_eq!(image[3 * (4 + 1)..][..3], [255, 51, 51], "{light:?}, {engine:?}");
+        }
+    }
+    let mirrors = "size 8 8\nmaxdepth 5\ncamera 0 0 4 0 0 0 0 1 0 30\nambient 0.1 0 0\npoint 0 0 4 1 1 1\n\
+                   diffuse 1 0 0\nspecular 1e30 1e30 1e30\nsphere 0 0 -3 2.5\nsphere 0 0 3 2.5\nsphere 0 0 0 0.5\n";
+    let scene = compile_text(mirrors);
+    let packet = render_rgb8(&scene, Engine::Packet, 2);
+    assert_eq!(packet, render_rgb8(&scene, Engine::Scalar, 1), "engines agree");
+    let options = RenderOptions { threads: 1, ..RenderOptions::default() };
+    let mut scene = scene;
+    scene.settings.spp = 4;
+    let rendered = render(&scene, &options, None, None).expect("not cancelled");
+    common::assert_all_finite(&rendered.pixels, "four samples of f32::MAX");
+}

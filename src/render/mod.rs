@@ -247,7 +247,8 @@ pub fn render(
             if spp > 1 {
                 let scale = 1.0 / spp as f32;
                 for c in out.iter_mut() {
-                    *c *= scale;
+                    // Samples of `f32::MAX` can sum to ∞ (crate::shade::finite).
+                    *c = crate::shade::finite(*c * scale);
                 }
             }
             image.write(t, out);

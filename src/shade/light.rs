@@ -22,7 +22,7 @@ pub const SHADOW_END: f32 = 1.0 - 1e-4;
 pub struct LightSample {
     /// Unit direction toward the light.
     pub l: Vec3,
-    /// Light colour divided by attenuation.
+    /// Light colour divided by attenuation, held to `f32::MAX` ([`super::finite`]).
     pub radiance: Vec3,
     /// The light's position, or `None` for a light at infinity (in direction `l`).
     pub position: Option<Vec3>,
@@ -57,7 +57,11 @@ pub fn sample(light: &Light, p: Vec3) -> LightSample {
 fn point(position: Vec3, color: Vec3, attenuation: Vec3, p: Vec3) -> LightSample {
     let to_light = position - p;
     let r = distance(to_light);
-    LightSample { l: to_light / r, radiance: color / attenuate(attenuation, r), position: Some(position) }
+    LightSample {
+        l: to_light / r,
+        radiance: super::finite(color / attenuate(attenuation, r)),
+        position: Some(position),
+    }
 }
 
 /// The length of `v`, also where its square overflows (a light 10¹⁹ or more away): then the
@@ -113,7 +117,7 @@ pub fn sample_area(
     let b = d * cos_t;
     let dist = b - (r2 - d2 * sin_t * sin_t).max(0.0).sqrt();
     let q = p + l * dist;
-    LightSample { l, radiance: color / attenuate(attenuation, dist), position: Some(q) }
+    LightSample { l, radiance: super::finite(color / attenuate(attenuation, dist)), position: Some(q) }
 }
 
 /// A 32-bit hash of a few words (the finaliser of MurmurHash3 folded over them).

@@ -20,6 +20,10 @@
 //!   `T · t · (1 − F)` along the refracted ray. Each ray carries the index of the medium it is in.
 //! - Shadow rays pass translucent occluders, keeping `t` of the light at each surface they cross
 //!   (straight on, unrefracted), up to [`MAX_SHADOW_CROSSINGS`] surfaces.
+//!
+//! Every factor of those products is held to `f32::MAX` ([`finite`]): a light's colour over a
+//! tiny attenuation, or a path through many large specular colours, can exceed the range of
+//! `f32`, and ∞ times a zero channel would be NaN. A tile's pixels are held to it too.
 
 pub mod light;
 pub mod optics;
@@ -49,6 +53,13 @@ impl PixelSample {
         let [u, v] = light::cmj(self.index, self.count, light::hash(&[x, y, PIXEL_SALT]));
         (u, v)
     }
+}
+
+/// `v` (non-negative) held to `f32::MAX`: a factor that can be multiplied by a zero channel
+/// without giving NaN. Finite values pass unchanged.
+#[inline(always)]
+pub(crate) fn finite(v: Vec3) -> Vec3 {
+    v.min(Vec3::splat(f32::MAX))
 }
 
 /// Keeps the pixel patterns apart from the area-light patterns, which hash the pixel too.
@@ -202,12 +213,13 @@ pub fn scatter(
     let optics = scene.optics_of(surface.material);
     let t = optics.translucency;
     let local = if t == 0.0 { path.throughput } else { path.throughput * (1.0 - t) };
+    // Each ray's throughput is finite (see the module's notes), so is `local`.
     let mut out = Scatter { local, reflected: None, transmitted: None };
     if !secondary {
         return out;
     }
     let mut reflect = scene.features.reflection && m.specular != Vec3::ZERO;
-    let mut mirror = if reflect { local * m.specular } else { Vec3::ZERO };
+    let mut mirror = if reflect { finite(local * m.specular) } else { Vec3::ZERO };
     if t > 0.0 {
         let through = path.throughput * t;
         let (dir, weight, medium) = if optics.ior == 0.0 {
@@ -225,14 +237,15 @@ pub fn scatter(
         };
         if let Some(dir) = dir {
             let ray = Ray { origin: surface.offset_origin(dir), dir, t_min: 0.0, t_max: f32::INFINITY };
-            out.transmitted = Some((ray, PathState { pixel: path.pixel, throughput: weight, medium }));
+            out.transmitted =
+                Some((ray, PathState { pixel: path.pixel, throughput: finite(weight), medium }));
         }
     }
     if reflect {
         let r = optics::reflect(d, surface.n);
         let origin = surface.offset_origin(r);
         let ray = Ray { origin, dir: r, t_min: 0.0, t_max: f32::INFINITY };
-        out.reflected = Some((ray, PathState { throughput: mirror, ..*path }));
+        out.reflected = Some((ray, PathState { throughput: finite(mirror), ..*path }));
     }
     out
 }
@@ -430,6 +443,10 @@ pub fn shade_tile(
         std::mem::swap(&mut s.paths, &mut s.next_paths);
         counts.reflection += s.rays.len() as u64;
     }
+    // Terms of `f32::MAX` can still sum to ∞.
+    for c in out.iter_mut() {
+        *c = finite(*c);
+    }
     counts
 }
 
@@ -472,7 +489,7 @@ fn shade_hits(
         };
         let d = ray.dir.normalize();
         let sc = scatter(scene, &surface, d, path, next.secondary);
-        out[path.pixel as usize] += sc.local * (ambient + m.emission);
+        out[path.pixel as usize] += sc.local * finite(ambient + m.emission);
         for (ray, path_next) in [sc.reflected, sc.transmitted].into_iter().flatten() {
             // Translucent surfaces split paths in two: the floor bounds the tree.
             if features.translucency && path_next.throughput.max_element() < next.floor {
@@ -708,7 +725,7 @@ fn light_term(lit: &Lit, m: &crate::scene::Material, ls: &light::LightSample, ra
     let h = (ls.l - lit.d).normalize_or_zero();
     let n_dot_h = lit.surface.n.dot(h).max(0.0);
     let spec = if m.specular == Vec3::ZERO { 0.0 } else { n_dot_h.powf(m.shininess) };
-    lit.weight * radiance * (lit.diffuse * n_dot_l + m.specular * spec)
+    finite(finite(lit.weight * radiance) * finite(lit.diffuse * n_dot_l + m.specular * spec))
 }
 
 /// The share of light each of `s.shadow.rays` lets through, into `s.transmitted`: 1 for a free
