@@ -443,6 +443,27 @@ fn model_error(files: &[(&str, &[u8])], line: &str) -> String {
 }
 
 #[test]
+fn a_model_beyond_the_range_of_f32_under_its_transform_is_an_error_on_its_line() {
+    // The f32 engines saw nothing of it; the f64 reference engine rendered it.
+    let e = model_error(
+        &[("c.obj", CUBE.as_bytes()), ("t.ppm", PPM.as_bytes())],
+        "scale 1e20 1e20 1e20\nscale 1e20 1 1\nmodel t.ppm c.obj",
+    );
+    assert_eq!(
+        e,
+        "DIR/scene.test:6: model: the mesh reaches beyond the range of f32 (about ±3.4e38) under the \
+         current transform"
+    );
+    let files = [("c.obj", CUBE.as_bytes()), ("t.ppm", PPM.as_bytes())];
+    let dir = TempDir::new("model-in-range");
+    for (name, contents) in files {
+        dir.write(name, contents);
+    }
+    let s = dir.write("scene.test", format!("{HEADER}scale 1e37 1e37 1e37\nmodel t.ppm c.obj\n"));
+    parse_file(&s, &Limits::default()).expect("1e37 times the cube stays within f32");
+}
+
+#[test]
 fn model_errors_name_the_scene_line_and_the_file() {
     let ppm = PPM.as_bytes();
     let e = model_error(&[("t.ppm", ppm)], "model t.ppm missing.obj");

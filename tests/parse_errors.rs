@@ -418,6 +418,36 @@ fn negative_and_zero_radius() {
 }
 
 #[test]
+fn primitives_beyond_the_range_of_f32_under_their_transform_are_errors_on_their_lines() {
+    // Found by a hostile-input probe: the f32 engines saw none of these (the triangle's corners
+    // were ±∞, the ellipsoid's kernel squared 1e40), the f64 reference engine rendered them.
+    let text = format!(
+        "{HEADER}vertex -1 -1 0\nvertex 1 -1 0\nvertex 0 1 0\nfrob\npushTransform\nscale 1e20 1e20 1e20\n\
+         scale 1e20 1e20 1e20\ntri 0 1 2\ntrinormal\nsphere 0 0 0 1\npopTransform\nscale 1 1 1e-30\n\
+         sphere 0 0 0 1\ntri 0 1 2\n"
+    );
+    let all: Vec<String> = errors(&text).into_iter().map(|(_, m)| m).collect();
+    assert_eq!(
+        all,
+        [
+            "bad.test:6: frob: unknown command",
+            "bad.test:10: tri: corner 1 (vertex 0: -1 -1 0) is not finite under the current transform \
+             (-inf -inf 0)",
+            "bad.test:11: trinormal: expected 3 parameters (v1 v2 v3), found 0",
+            "bad.test:12: sphere: it reaches beyond the range of f32 (about ±3.4e38) under the current \
+             transform (centre 0 0 0)",
+            "bad.test:15: sphere: the current transform flattens it too far to trace in f32 (its axes \
+             in a ratio of 1.0e30, at most 3e22)",
+        ]
+    );
+    // Within the range: the same lines under 1e18 twice, an ellipsoid of ratio 1e20.
+    good(
+        "vertex -1 -1 0\nvertex 1 -1 0\nvertex 0 1 0\npushTransform\nscale 1e18 1e18 1e18\n\
+         scale 1e18 1e18 1e18\ntri 0 1 2\nsphere 0 0 0 1\npopTransform\nscale 1 1 1e-20\nsphere 0 0 0 1",
+    );
+}
+
+#[test]
 fn a_radius_that_reads_as_zero_in_single_precision_says_so() {
     assert_eq!(
         bad("sphere 0 0 0 1e-46"),

@@ -1058,6 +1058,111 @@ impl Parser {
         Ok(())
     }
 
+    /// Errors for the primitives that leave the range of `f32` under their transform, which the
+    /// `f32` engines would never hit: a triangle corner or a sphere's extent beyond ±`f32::MAX`,
+    /// a model's bounds the same, an ellipsoid flattened beyond [`MAX_FLATTENING`]. Merged into
+    /// the errors in line order. Only transforms that could reach that far are looked at: for
+    /// scenes within range, a pass over the vertices and one bound per transform.
+    fn check_range(&mut self) {
+        const REACH: f64 = f32::MAX as f64 / 2.0;
+        // How far transform `m` can take a point within `v` of the origin on each axis.
+        let reach = |m: &DMat4, v: f64| {
+            (0..3)
+                .map(|i| (0..3).map(|j| m.col(j)[i].abs()).sum::<f64>() * v + m.col(3)[i].abs())
+                .fold(0.0, f64::max)
+        };
+        let mut found: Vec<(u32, &'static str, String)> = Vec::new();
+        // The identity takes every finite vertex to itself: flat scenes skip the vertices.
+        let moved = self.transforms.iter().any(|m| *m != DMat4::IDENTITY);
+        let largest =
+            |points: &mut dyn Iterator<Item = Vec3>| points.fold(0.0f32, |a, p| a.max(p.abs().max_element()));
+        let far_vertex = if moved {
+            f64::from(largest(&mut self.vertices.iter().copied()))
+                .max(f64::from(largest(&mut self.vertex_normals.iter().map(|(p, _)| *p))))
+        } else {
+            0.0
+        };
+        let risky: Vec<bool> =
+            self.transforms.iter().map(|m| moved && reach(m, far_vertex) > REACH).collect();
+        if risky.iter().any(|&r| r) {
+            for t in self.triangles.iter().filter(|t| risky[t.transform as usize]) {
+                let m = &self.transforms[t.transform as usize];
+                for (k, &c) in t.corners.iter().enumerate() {
+                    let p =
+                        if t.smooth { self.vertex_normals[c as usize].0 } else { self.vertices[c as usize] };
+                    let q = m.transform_point3(p.as_dvec3()).as_vec3();
+                    if !q.is_finite() {
+                        let command = if t.smooth { "trinormal" } else { "tri" };
+                        let message = format!(
+                            "corner {} (vertex {c}: {}) is not finite under the current transform ({})",
+                            k + 1,
+                            triple(p),
+                            triple(q)
+                        );
+                        found.push((t.line, command, message));
+                        break;
+                    }
+                }
+            }
+        }
+        for s in &self.spheres {
+            let m = &self.transforms[s.transform as usize];
+            let centre = m.transform_point3(s.center.as_dvec3());
+            if reach(&DMat4::from_cols(m.x_axis, m.y_axis, m.z_axis, centre.extend(1.0)), f64::from(s.radius))
+                > REACH
+            {
+                let message = format!(
+                    "it reaches beyond the range of f32 (about ±3.4e38) under the current transform (centre {})",
+                    triple(centre.as_vec3())
+                );
+                found.push((s.line, "sphere", message));
+                continue;
+            }
+            let linear = glam::DMat3::from_mat4(*m);
+            let flattening = linear.inverse() * linear.determinant().abs().cbrt();
+            let most = [flattening.x_axis, flattening.y_axis, flattening.z_axis]
+                .iter()
+                .fold(0.0f64, |a, c| a.max(c.abs().max_element()));
+            if most.is_nan() || most > MAX_FLATTENING {
+                let message = format!(
+                    "the current transform flattens it too far to trace in f32 (its axes in a ratio of \
+                     {:.1e}, at most {:.0e})",
+                    most.powf(1.5),
+                    MAX_FLATTENING.powf(1.5)
+                );
+                found.push((s.line, "sphere", message));
+            }
+        }
+        for model in &self.models {
+            let (lo, hi) = self.meshes[model.mesh as usize].bounds();
+            let far = f64::from(lo.abs().max(hi.abs()).max_element());
+            let m = &self.transforms[model.transform as usize];
+            if reach(m, far) > REACH {
+                let message =
+                    "the mesh reaches beyond the range of f32 (about ±3.4e38) under the current transform"
+                        .to_string();
+                found.push((model.line, "model", message));
+            }
+        }
+        if found.is_empty() {
+            return;
+        }
+        let path = self.path.clone();
+        let mut all: Vec<SceneError> = std::mem::take(&mut self.errors);
+        all.extend(found.into_iter().map(|(line, command, message)| SceneError {
+            span: Span { file: path.clone(), line },
+            command: command.to_string(),
+            kind: SceneErrorKind::Invalid(message),
+        }));
+        // Errors about the whole file (line 0) stay last.
+        all.sort_by_key(|e| if e.span.line == 0 { u32::MAX } else { e.span.line });
+        if all.len() > MAX_ERRORS {
+            self.more_errors += (all.len() - MAX_ERRORS) as u64;
+            all.truncate(MAX_ERRORS);
+        }
+        self.errors = all;
+    }
+
     fn new_object(&mut self, transform: u32, first_line: u32) -> u32 {
         self.objects.push(ObjectDesc { transform, first_line });
         (self.objects.len() - 1) as u32
@@ -1115,6 +1220,7 @@ impl Parser {
     }
 
     fn finish(mut self) -> std::result::Result<SceneDesc, SceneErrors> {
+        self.check_range();
         if !self.size_seen {
             self.error(0, "", SceneErrorKind::Missing("no `size w h` command".to_string()));
         }
@@ -1158,6 +1264,12 @@ impl Parser {
         })
     }
 }
+
+/// The largest entry of an ellipsoid's unit-determinant map `L` (`compile`'s `world_from_unit`
+/// inverted) that its kernels trace: `|L·d|²` must stay within `f32` for every unit direction
+/// and for origins up to 10⁴ away, so the ellipsoid's axes may differ by a factor of up to
+/// 10^22.5 (a scale of 1e-30 on one axis is refused, 1e-20 is traced).
+const MAX_FLATTENING: f64 = 1e15;
 
 /// Parameters as read, for a message about their values: as written, and a number that is not
 /// zero but reads as 0 in `f32` (under about 1.4e-45) says so.
