@@ -22,6 +22,10 @@ pub enum ModelError {
         #[source]
         source: tobj::LoadError,
     },
+    /// A line of the file that tobj rejects, or that refers to elements the file lacks, found
+    /// by [`first_bad_line`]; `line` counts from 1.
+    #[error("{}:{line}: {message}", .path.display())]
+    Line { path: PathBuf, line: u32, message: String },
     #[error("model {} has no triangles", .path.display())]
     Empty { path: PathBuf },
     /// A coordinate that is NaN or infinite.
@@ -81,6 +85,11 @@ struct Counts {
     object_bytes: u64,
     /// Whether there is a line element (`l`).
     polylines: bool,
+    /// `vt` and `vn` lines, and whether some face corner has a `vt` or a `vn` index.
+    texcoords: u64,
+    normals: u64,
+    texcoord_refs: bool,
+    normal_refs: bool,
 }
 
 impl Counts {
@@ -96,10 +105,21 @@ impl Counts {
                         counts.triangles += corners - 2;
                         if words.rest.contains(&b'/') {
                             counts.split_corners += corners;
+                            let (vt, vn) = index_kinds(words.rest);
+                            counts.texcoord_refs |= vt;
+                            counts.normal_refs |= vn;
                         }
                     }
                 }
-                b"v" | b"vt" | b"vn" => counts.vertices += 1,
+                b"v" => counts.vertices += 1,
+                b"vt" => {
+                    counts.vertices += 1;
+                    counts.texcoords += 1;
+                }
+                b"vn" => {
+                    counts.vertices += 1;
+                    counts.normals += 1;
+                }
                 b"o" | b"g" => {
                     counts.objects += 1;
                     counts.object_bytes += line.len() as u64;
@@ -121,6 +141,24 @@ impl Counts {
             .saturating_add(self.object_bytes)
             .saturating_add(if self.polylines { len as u64 } else { 0 })
     }
+}
+
+/// Whether the corners of a face line (after `f`) have `vt` indices and `vn` indices: some
+/// character other than white space or `/` after a corner's first and second `/`.
+fn index_kinds(rest: &[u8]) -> (bool, bool) {
+    let (mut vt, mut vn, mut slashes) = (false, false, 0);
+    for &b in rest {
+        match b {
+            b'/' => slashes += 1,
+            b if b.is_ascii_whitespace() => slashes = 0,
+            _ => match slashes {
+                1 => vt = true,
+                2 => vn = true,
+                _ => {}
+            },
+        }
+    }
+    (vt, vn)
 }
 
 /// Whether `text` is ASCII without a vertical tab, so that its white space is what
@@ -159,6 +197,12 @@ impl<'a> Words<'a> {
         Some(Words { start, first: &line[start..end], rest: &line[end..], ascii })
     }
 
+    /// The words after the first (as text: `of` checked that a line that is not
+    /// [`plain_ascii`] is UTF-8).
+    fn rest_words(&self) -> Vec<&'a str> {
+        std::str::from_utf8(self.rest).map_or(Vec::new(), |text| text.split_whitespace().collect())
+    }
+
     /// The number of words after the first.
     fn rest_count(&self) -> usize {
         if self.ascii {
@@ -168,6 +212,108 @@ impl<'a> Words<'a> {
             std::str::from_utf8(self.rest).map_or(0, |text| text.split_whitespace().count())
         }
     }
+}
+
+/// The first line of OBJ text that tobj rejects or that refers to elements the file does not
+/// have, with what is wrong: a line that is not UTF-8; a `v` or `vn` without three numbers, a
+/// `vt` without one, or a coordinate beyond `f32`; a face corner not of the form `v`, `v/vt`,
+/// `v//vn` or `v/vt/vn`, or an index that is 0 or beyond the elements of its kind (negative
+/// indices count back from the last element before the face). Only run where something is
+/// known to be wrong, or for faces with `vt` or `vn` indices in a file without those lines
+/// (which tobj ignores): a pass over the file.
+fn first_bad_line(bytes: &[u8], counts: &Counts) -> Option<(u32, String)> {
+    let ascii = plain_ascii(bytes);
+    let mut seen = [0u64; 3];
+    let totals = [counts.vertices - counts.texcoords - counts.normals, counts.texcoords, counts.normals];
+    const KINDS: [(&str, &str); 3] = [("vertex", "v"), ("texture coordinate", "vt"), ("normal", "vn")];
+    for (n, line) in bytes.split(|&b| b == b'\n').enumerate() {
+        let n = u32::try_from(n + 1).unwrap_or(u32::MAX);
+        let Some(words) = Words::of(line, ascii) else {
+            return Some((n, "the line is not UTF-8 text (an OBJ file is text)".to_string()));
+        };
+        let numbers = |least: usize, what: &str| -> Option<String> {
+            let rest = words.rest_words();
+            if rest.len() < least {
+                return Some(format!(
+                    "`{}` needs {what}, found {}",
+                    String::from_utf8_lossy(words.first),
+                    rest.len()
+                ));
+            }
+            for w in rest {
+                match w.parse::<f32>() {
+                    Ok(x) if x.is_finite() => {}
+                    Ok(_) if w.parse::<f64>().is_ok_and(f64::is_finite) => {
+                        return Some(format!("`{w}` is beyond the range of f32 (about ±3.4e38)"));
+                    }
+                    Ok(_) => return Some(format!("`{w}` is not a finite number")),
+                    Err(_) => return Some(format!("`{w}` is not a number")),
+                }
+            }
+            None
+        };
+        let kind = match words.first {
+            b"v" => Some((0, numbers(3, "3 numbers (x y z)"))),
+            b"vt" => Some((1, numbers(1, "a number (u [v])"))),
+            b"vn" => Some((2, numbers(3, "3 numbers (x y z)"))),
+            _ => None,
+        };
+        if let Some((k, bad)) = kind {
+            if let Some(message) = bad {
+                return Some((n, message));
+            }
+            seen[k] += 1;
+            continue;
+        }
+        if words.first != b"f" {
+            continue;
+        }
+        for corner in words.rest_words() {
+            let parts: Vec<&str> = corner.split('/').collect();
+            let form = parts.len() <= 3 && !parts[0].is_empty() && parts.get(2).is_none_or(|p| !p.is_empty());
+            if !form {
+                return Some((
+                    n,
+                    format!("face corner `{corner}` is not of the form v, v/vt, v//vn or v/vt/vn"),
+                ));
+            }
+            for (k, part) in parts.iter().enumerate() {
+                if part.is_empty() {
+                    continue;
+                }
+                let (what, element) = KINDS[k];
+                let Ok(index) = part.parse::<i64>() else {
+                    return Some((
+                        n,
+                        format!("face corner `{corner}`: {what} index `{part}` is not an integer"),
+                    ));
+                };
+                // Positive indices refer to the whole file, as tobj reads them; negative ones
+                // back from the last element so far.
+                let (within, count) = match index {
+                    0 => {
+                        return Some((
+                            n,
+                            format!("face corner `{corner}`: {what} index 0 (OBJ indices count from 1)"),
+                        ));
+                    }
+                    i if i > 0 => (i.unsigned_abs() <= totals[k], totals[k]),
+                    i => (i.unsigned_abs() <= seen[k], seen[k]),
+                };
+                if !within {
+                    let lines = if count == 1 { "line" } else { "lines" };
+                    let before = if index < 0 { " before it" } else { "" };
+                    return Some((
+                        n,
+                        format!(
+                            "face corner `{corner}`: {what} index {index} is out of range: the file has {count} `{element}` {lines}{before}"
+                        ),
+                    ));
+                }
+            }
+        }
+    }
+    None
 }
 
 /// `bytes` with every line element (`l`, a polyline, which has no surface) turned into a
@@ -235,6 +381,16 @@ impl Mesh {
             let limit = max_bytes;
             return Err(ModelError::OverBudget { path, triangles, vertices, objects, bytes: need, limit });
         }
+        // tobj ignores `vt` and `vn` indices in a file without such lines.
+        let at_line = |source: ModelError| match first_bad_line(bytes, &counts) {
+            Some((line, message)) => ModelError::Line { path: path.to_path_buf(), line, message },
+            None => source,
+        };
+        if (counts.texcoord_refs && counts.texcoords == 0) || (counts.normal_refs && counts.normals == 0) {
+            if let Some((line, message)) = first_bad_line(bytes, &counts) {
+                return Err(ModelError::Line { path: path.to_path_buf(), line, message });
+            }
+        }
         let bytes = if polylines { without_polylines(bytes) } else { std::borrow::Cow::Borrowed(bytes) };
         // A face of one or two corners (a point or a line) makes no triangle.
         let options = tobj::LoadOptions {
@@ -246,7 +402,7 @@ impl Mesh {
         let mut reader = std::io::BufReader::new(&*bytes);
         // Materials are the scene's: never open an .mtl file.
         let (models, _) = tobj::load_obj_buf(&mut reader, &options, |_| Err(tobj::LoadError::OpenFileFailed))
-            .map_err(|source| ModelError::Obj { path: path.to_path_buf(), source })?;
+            .map_err(|source| at_line(ModelError::Obj { path: path.to_path_buf(), source }))?;
         let mut mesh = Mesh { positions: Vec::new(), normals: None, uvs: None, triangles: Vec::new() };
         let total: usize = models.iter().map(|m| m.mesh.indices.len() / 3).sum();
         if total > max_triangles {
@@ -274,10 +430,10 @@ impl Mesh {
             }
             for t in m.indices.chunks_exact(3) {
                 if t.iter().any(|&i| i as usize >= count) {
-                    return Err(ModelError::Obj {
+                    return Err(at_line(ModelError::Obj {
                         path: path.to_path_buf(),
                         source: tobj::LoadError::FaceVertexOutOfBounds,
-                    });
+                    }));
                 }
                 mesh.triangles.push([base + t[0], base + t[1], base + t[2]]);
             }
@@ -286,7 +442,7 @@ impl Mesh {
             return Err(ModelError::Empty { path: path.to_path_buf() });
         }
         if !mesh.positions.iter().all(|p| p.is_finite()) {
-            return Err(ModelError::NotFinite { path: path.to_path_buf() });
+            return Err(at_line(ModelError::NotFinite { path: path.to_path_buf() }));
         }
         mesh.normals = (all_normals && normals.iter().all(|n| n.is_finite())).then_some(normals);
         mesh.uvs = (all_uvs && uvs.iter().all(|t| t.is_finite())).then_some(uvs);
@@ -407,7 +563,10 @@ mod tests {
     #[test]
     fn bad_index_and_size_are_errors() {
         let e = Mesh::parse(b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 9\n", Path::new("t.obj"), 100).unwrap_err();
-        assert!(e.to_string().contains("t.obj") && e.to_string().contains("out of bounds"), "{e}");
+        assert_eq!(
+            e.to_string(),
+            "t.obj:4: face corner `9`: vertex index 9 is out of range: the file has 3 `v` lines"
+        );
         let e = Mesh::parse(QUAD.as_bytes(), Path::new("quad.obj"), 1).unwrap_err();
         assert!(matches!(e, ModelError::TooLarge { count: 2, limit: 1, .. }), "{e}");
     }

@@ -476,9 +476,46 @@ fn model_errors_name_the_scene_line_and_the_file() {
         &[("t.ppm", ppm), ("bad.obj", b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 7\n")],
         "model t.ppm bad.obj",
     );
-    assert_eq!(e, "DIR/scene.test:4: model: cannot load model DIR/bad.obj: face vertex index out of bounds");
+    assert_eq!(
+        e,
+        "DIR/scene.test:4: model: DIR/bad.obj:4: face corner `7`: vertex index 7 is out of range: the file has 3 \
+         `v` lines"
+    );
     let e = model_error(&[("t.ppm", ppm), ("bad.obj", b"v 0 0 zero\nf 1 1 1\n")], "model t.ppm bad.obj");
-    assert_eq!(e, "DIR/scene.test:4: model: cannot load model DIR/bad.obj: position parse error");
+    assert_eq!(e, "DIR/scene.test:4: model: DIR/bad.obj:1: `zero` is not a number");
+    // Each error names the OBJ line and what was expected (found by a hostile-input probe:
+    // tobj's messages name neither, and it ignores `vt` and `vn` indices in a file without
+    // such lines).
+    let tri = "v -1 -1 0\nv 1 -1 0\nv 0 1 0\n";
+    for (body, expected) in [
+        (
+            "f 1/5 2/5 3/5\n",
+            "4: face corner `1/5`: texture coordinate index 5 is out of range: the file has 0 `vt` lines",
+        ),
+        (
+            "vn 0 0 1\nf 1//1 2//1 3//9\n",
+            "5: face corner `3//9`: normal index 9 is out of range: the file has 1 `vn` line",
+        ),
+        (
+            "f 1//9 2//9 3//9\n",
+            "4: face corner `1//9`: normal index 9 is out of range: the file has 0 `vn` lines",
+        ),
+        ("f 0 1 2\n", "4: face corner `0`: vertex index 0 (OBJ indices count from 1)"),
+        (
+            "f -1 -2 -4\n",
+            "4: face corner `-4`: vertex index -4 is out of range: the file has 3 `v` lines before it",
+        ),
+        ("f 1 2 3 x\n", "4: face corner `x`: vertex index `x` is not an integer"),
+        ("f 1/2/3/4 2 3\n", "4: face corner `1/2/3/4` is not of the form v, v/vt, v//vn or v/vt/vn"),
+        ("v 1\nf 1 2 3\n", "4: `v` needs 3 numbers (x y z), found 1"),
+        ("v 1e39 0 0\nf 1 2 4\n", "4: `1e39` is beyond the range of f32 (about ±3.4e38)"),
+    ] {
+        let obj = format!("{tri}{body}");
+        let e = model_error(&[("t.ppm", ppm), ("bad.obj", obj.as_bytes())], "model t.ppm bad.obj");
+        assert_eq!(e, format!("DIR/scene.test:4: model: DIR/bad.obj:{expected}"), "{obj:?}");
+    }
+    let e = model_error(&[("t.ppm", ppm), ("bad.obj", b"v 0 0 0\n\xff\n")], "model t.ppm bad.obj");
+    assert_eq!(e, "DIR/scene.test:4: model: DIR/bad.obj:2: the line is not UTF-8 text (an OBJ file is text)");
     let e =
         model_error(&[("c.obj", CUBE.as_bytes()), ("t.ppm", b"P3\n2 2\n255\n1 2 3\n")], "model t.ppm c.obj");
     assert!(e.starts_with("DIR/scene.test:4: model: cannot read texture DIR/t.ppm: "), "{e}");
