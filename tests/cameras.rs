@@ -142,6 +142,17 @@ fn a_bad_commented_camera_is_reported_at_its_line_when_chosen() {
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("the scene has 2 camera positions"));
     ok(rt(&["--camera", "2", "-o", out.to_str().unwrap(), file.to_str().unwrap()]));
+    // With --all-cameras, no --camera was given: the message says which camera it was.
+    let o = rt(&["--all-cameras", "-o", out.to_str().unwrap(), file.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.starts_with(&format!(
+            "{}:3: #camera: eye and center are the same point (0 0 5) (camera 1, rendered by --all-cameras)\n",
+            file.display()
+        )),
+        "{err}"
+    );
 }
 
 /// `--all-cameras` with `--tile` and with `--crop`: each camera's parts are named

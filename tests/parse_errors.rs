@@ -451,13 +451,25 @@ fn primitives_beyond_the_range_of_f32_under_their_transform_are_errors_on_their_
 fn a_radius_that_reads_as_zero_in_single_precision_says_so() {
     assert_eq!(
         bad("sphere 0 0 0 1e-46"),
-        "bad.test:3: sphere: radius must be positive, found 1e-46 (a number under 1.4e-45, the least \
-         positive f32, reads as 0)"
+        "bad.test:3: sphere: radius must be positive, found 1e-46 (a number too small to hold: it reads as 0)"
+    );
+    assert_eq!(
+        bad("sphere 0 0 0 1e-400"),
+        "bad.test:3: sphere: radius must be positive, found 1e-400 (a number too small to hold: it reads as 0)"
+    );
+    assert_eq!(
+        bad("scale 1e-400 1 1"),
+        "bad.test:3: scale: scale factors must be non-zero, found 1e-400 1 1 (a number too small to hold: it \
+         reads as 0)"
+    );
+    assert_eq!(
+        bad("tri 0 1 -9223372036854775809"),
+        "bad.test:3: tri: parameter 3 (v3) `-9223372036854775809` is too small (at least -9223372036854775808)"
     );
     assert_eq!(
         bad("attenuation 1e-50 0 0"),
         "bad.test:3: attenuation: attenuation must be non-negative and not all zero, found 1e-50 0 0 \
-         (a number under 1.4e-45, the least positive f32, reads as 0)"
+         (a number too small to hold: it reads as 0)"
     );
     // Parameters are echoed as written.
     assert_eq!(bad("sphere 0 0 0 -0.0"), "bad.test:3: sphere: radius must be positive, found -0.0");

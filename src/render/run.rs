@@ -55,7 +55,12 @@ pub fn chosen_cameras(
         };
         if let Some(why) = &c.invalid {
             let span = crate::scene::Span { file: desc.path.clone(), line: c.line };
-            let kind = crate::scene::SceneErrorKind::Invalid(format!("{why} (chosen with --camera {n})"));
+            let how = if choice == CameraChoice::All {
+                format!("camera {n}, rendered by --all-cameras")
+            } else {
+                format!("chosen with --camera {n}")
+            };
+            let kind = crate::scene::SceneErrorKind::Invalid(format!("{why} ({how})"));
             return Err(SceneErrors::Parse(vec![crate::scene::SceneError {
                 span,
                 command: "#camera".to_string(),

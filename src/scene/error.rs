@@ -38,6 +38,9 @@ pub enum SceneErrorKind {
     /// A number beyond the range of its type (f32: about ±3.4e38; integers: i64).
     #[error("parameter {index} ({name}) `{}` is too large (at most {max})", echo(.text))]
     TooLarge { index: usize, name: &'static str, text: String, max: &'static str },
+    /// An integer below the range of `i64`.
+    #[error("parameter {index} ({name}) `{}` is too small (at least {min})", echo(.text))]
+    TooSmall { index: usize, name: &'static str, text: String, min: &'static str },
     #[error("{what} index {index} is not defined yet ({}){}", so_far(*.count), .note)]
     IndexOutOfRange {
         what: &'static str,

@@ -735,8 +735,10 @@ impl Parser {
             "scale" => {
                 let [x, y, z] = numbers64(args, signature)?;
                 if x == 0.0 || y == 0.0 || z == 0.0 {
-                    let [x, y, z] = [x, y, z].map(|v| v as f32);
-                    return Err(invalid(format!("scale factors must be non-zero, found {x} {y} {z}")));
+                    return Err(invalid(format!(
+                        "scale factors must be non-zero, found {}",
+                        as_written(args)
+                    )));
                 }
                 self.multiply(DMat4::from_scale(DVec3::new(x, y, z)));
             }
@@ -1272,13 +1274,17 @@ impl Parser {
 const MAX_FLATTENING: f64 = 1e15;
 
 /// Parameters as read, for a message about their values: as written, and a number that is not
-/// zero but reads as 0 in `f32` (under about 1.4e-45) says so.
+/// zero but reads as 0 (under about 1.4e-45 in `f32`, 4.9e-324 in `f64`) says so.
 #[cold]
 fn as_written(texts: &[&str]) -> String {
-    let underflows = |t: &&str| t.parse::<f32>() == Ok(0.0) && t.parse::<f64>().is_ok_and(|v| v != 0.0);
+    // A number whose digits before the exponent are not all zero, read as 0 (1e-46, 1e-400).
+    let underflows = |t: &&str| {
+        let mantissa = t.split(['e', 'E']).next().unwrap_or("");
+        t.parse::<f32>() == Ok(0.0) && mantissa.bytes().any(|b| (b'1'..=b'9').contains(&b))
+    };
     let written = super::error::echo(&texts.join(" "));
     if texts.iter().any(underflows) {
-        format!("{written} (a number under 1.4e-45, the least positive f32, reads as 0)")
+        format!("{written} (a number too small to hold: it reads as 0)")
     } else {
         written
     }
@@ -1431,8 +1437,11 @@ fn integers<const N: usize>(args: &[&str], signature: &'static str) -> KindResul
             Ok(v) => v,
             Err(e) => {
                 let (index, name, text) = (i + 1, name(signature, i), text.to_string());
-                if matches!(e.kind(), IntErrorKind::PosOverflow | IntErrorKind::NegOverflow) {
+                if matches!(e.kind(), IntErrorKind::PosOverflow) {
                     return Err(SceneErrorKind::TooLarge { index, name, text, max: "9223372036854775807" });
+                }
+                if matches!(e.kind(), IntErrorKind::NegOverflow) {
+                    return Err(SceneErrorKind::TooSmall { index, name, text, min: "-9223372036854775808" });
                 }
                 return Err(SceneErrorKind::NotAnInteger { index, name, text });
             }
