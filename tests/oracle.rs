@@ -358,13 +358,14 @@ fn object_culling_changes_no_answer() {
 }
 
 /// Object culling is conservative where its sphere test overflows: scene4's cube with one vertex
-/// moved to x = 3.4e38 (a fuzzed scene) has a bounding sphere whose squared terms are infinite,
+/// moved to x = 3.4e38 (a fuzzed scene; 1.7e38 under the cube's `scale 2 1 .25`, since a corner
+/// beyond `f32` is an error since 8782bdf) has a bounding sphere whose squared terms are infinite,
 /// and the packet test, which asked whether the ray came within the radius, found NaN and culled
 /// the object for every ray (packet and scalar images differed by an RMSE of 56 of 255).
 #[test]
 fn object_culling_keeps_objects_whose_sphere_test_overflows() {
-    let text = scene_text("scene4-ambient").replacen("vertex +1 +1 -1", "vertex 3.4e38 +1 -1", 1);
-    assert!(text.contains("3.4e38"), "the vertex is moved");
+    let text = scene_text("scene4-ambient").replacen("vertex +1 +1 -1", "vertex 1.7e38 +1 -1", 1);
+    assert!(text.contains("1.7e38"), "the vertex is moved");
     let culled = culled_groups_equal_scalar(&text, "scene4-ambient, a vertex at 3.4e38", 31);
     assert!(culled, "culling is on for the scene's objects");
 }

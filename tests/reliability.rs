@@ -374,11 +374,12 @@ fn regression_inputs() {
     for text in [
         // Huge but finite coordinates: world bounds overflow to infinity.
         "size 4 4\ncamera 0 0 5 0 0 0 0 1 0 45\nsphere 0 0 0 3.4e38\n",
-        "size 4 4\ncamera 0 0 5 0 0 0 0 1 0 45\nscale 1e30 1e30 1e30\nsphere 0 0 0 1e30\n",
+        "size 4 4\ncamera 0 0 5 0 0 0 0 1 0 45\nscale 1e19 1e19 1e19\nsphere 0 0 0 1e19\n",
         "size 4 4\ncamera 0 0 5 0 0 0 0 1 0 45\nvertex 3e38 0 0\nvertex -3e38 0 0\nvertex 0 3e38 0\ntri 0 1 2\n",
-        // Flat triangles placed infinitely tall: every pair's box has area ∞·0 = NaN, which
-        // made obvhs's PLOC pair a node with itself and index past its arrays (a fuzzed scene).
-        "size 4 4\ncamera 0 0 5 0 0 0 0 1 0 45\nvertex 0 1 0\nvertex 1 1 0\nvertex 0 -1 0\nscale 1 3e38 1\nscale 1 10 1\n\
+        // Flat triangles 6e38 tall: every pair's box has area ∞·0 = NaN, which made obvhs's
+        // PLOC pair a node with itself and index past its arrays (a fuzzed scene, which had
+        // them infinitely tall: corners beyond f32 are an error since 8782bdf).
+        "size 4 4\ncamera 0 0 5 0 0 0 0 1 0 45\nvertex 0 1 0\nvertex 1 1 0\nvertex 0 -1 0\nscale 1 3e37 1\nscale 1 10 1\n\
          tri 0 1 2\ntranslate 2 0 0\ntri 0 1 2\ntranslate 2 0 0\ntri 0 1 2\ntranslate 2 0 0\ntri 0 1 2\n\
          translate 2 0 0\ntri 0 1 2\ntranslate 2 0 0\ntri 0 1 2\n",
         // Tiny scales: degenerate (singular) transforms.

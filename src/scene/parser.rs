@@ -1061,12 +1061,12 @@ impl Parser {
     }
 
     /// Errors for the primitives that leave the range of `f32` under their transform, which the
-    /// `f32` engines would never hit: a triangle corner or a sphere's extent beyond ±`f32::MAX`,
-    /// a model's bounds the same, an ellipsoid flattened beyond [`MAX_FLATTENING`]. Merged into
+    /// `f32` engines would never hit: a triangle corner, a sphere's extent or a model's vertex
+    /// beyond ±`f32::MAX`, an ellipsoid flattened beyond [`MAX_FLATTENING`]. Merged into
     /// the errors in line order. Only transforms that could reach that far are looked at: for
     /// scenes within range, a pass over the vertices and one bound per transform.
     fn check_range(&mut self) {
-        const REACH: f64 = f32::MAX as f64 / 2.0;
+        const REACH: f64 = f32::MAX as f64;
         // How far transform `m` can take a point within `v` of the origin on each axis.
         let reach = |m: &DMat4, v: f64| {
             (0..3)
@@ -1136,10 +1136,14 @@ impl Parser {
             }
         }
         for model in &self.models {
-            let (lo, hi) = self.meshes[model.mesh as usize].bounds();
+            let mesh = &self.meshes[model.mesh as usize];
+            let (lo, hi) = mesh.bounds();
             let far = f64::from(lo.abs().max(hi.abs()).max_element());
             let m = &self.transforms[model.transform as usize];
-            if reach(m, far) > REACH {
+            // The bound first; the vertices only where it does not hold.
+            if reach(m, far) > REACH
+                && mesh.positions.iter().any(|p| !m.transform_point3(p.as_dvec3()).as_vec3().is_finite())
+            {
                 let message =
                     "the mesh reaches beyond the range of f32 (about ±3.4e38) under the current transform"
                         .to_string();
