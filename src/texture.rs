@@ -40,7 +40,9 @@ pub const BYTES_PER_TEXEL: u64 = 3;
 pub struct Texture {
     pub width: u32,
     pub height: u32,
-    texels: Vec<[u8; 3]>,
+    /// Shared, so that the compiled scene's copy of a description's texture is not a second
+    /// copy of its texels (a grey 8000×8000 PNG peaked at 1.7 times its budget with two).
+    texels: std::sync::Arc<Vec<[u8; 3]>>,
 }
 
 impl Texture {
@@ -84,12 +86,13 @@ impl Texture {
         limits.max_alloc = Some(max_bytes);
         decoder.set_limits(limits).map_err(|e| read(e.to_string()))?;
         let image = image::DynamicImage::from_decoder(decoder).map_err(|e| read(e.to_string()))?;
-        let texels: Vec<[u8; 3]> = match image {
-            image::DynamicImage::ImageRgb8(rgb) => rgb.pixels().map(|p| p.0).collect(),
-            image::DynamicImage::ImageLuma8(grey) => grey.pixels().map(|p| [p.0[0]; 3]).collect(),
-            other => other.into_rgb8().pixels().map(|p| p.0).collect(),
-        };
-        Ok(Texture { width, height, texels })
+        let mut texels: Vec<[u8; 3]> = Vec::with_capacity(texels as usize);
+        match image {
+            image::DynamicImage::ImageRgb8(rgb) => texels.extend(rgb.pixels().map(|p| p.0)),
+            image::DynamicImage::ImageLuma8(grey) => texels.extend(grey.pixels().map(|p| [p.0[0]; 3])),
+            other => texels.extend(other.into_rgb8().pixels().map(|p| p.0)),
+        }
+        Ok(Texture { width, height, texels: std::sync::Arc::new(texels) })
     }
 
     /// A texture from texels in [0, 1] (row-major from the top left), stored as 8-bit values
@@ -99,7 +102,9 @@ impl Texture {
         (width > 0 && height > 0 && texels.len() == width as usize * height as usize).then(|| Texture {
             width,
             height,
-            texels: texels.iter().map(|t| [to_u8(t.x), to_u8(t.y), to_u8(t.z)]).collect(),
+            texels: std::sync::Arc::new(
+                texels.iter().map(|t| [to_u8(t.x), to_u8(t.y), to_u8(t.z)]).collect(),
+            ),
         })
     }
 

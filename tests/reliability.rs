@@ -881,6 +881,27 @@ fn texture_sizes_are_checked_before_decoding_and_texels_are_8_bit() {
         e.contains("grey.png is 8000x8000 pixels: decoding it would need 61.0 MiB and keeping it 183.1 MiB; the memory budget leaves"),
         "{e}"
     );
+    // What the run holds at its peak, over the same scene with a 1×1 texture: the decode and
+    // the texels the budget counts, 61.0 + 183.1 MiB, give or take a tenth. The compiled scene
+    // shares the description's texels: it copied them until a hostile-input probe found a grey
+    // 8000² PNG peaking at 1.7 times the budget it had been admitted under.
+    let peak = |texture: &str| {
+        std::fs::write(
+            dir.path().join("p.test"),
+            format!("{HEADER}model {texture} quad.obj\noutput p.png\n"),
+        )
+        .unwrap();
+        let o = limited::rt_limited(dir.path(), &["--stats-json", "-", "p.test"], 60);
+        assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+        let json = String::from_utf8(o.stdout).unwrap();
+        let at =
+            json.find("\"peak_rss_compile\":").expect("the compile's peak") + "\"peak_rss_compile\":".len();
+        json[at..].split([',', '}']).next().unwrap().parse::<f64>().unwrap()
+    };
+    std::fs::write(dir.path().join("one.ppm"), b"P6\n1 1\n255\n\x80\x80\x80").unwrap();
+    let held = peak("grey.png") - peak("one.ppm");
+    let budgeted = (8000.0 * 8000.0) * (1.0 + 3.0);
+    assert!(held < 1.1 * budgeted, "the texture held {:.1} MiB at the peak", held / f64::from(1 << 20));
     let o = limited::rt_limited(dir.path(), &["-q", "m.test"], 60);
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
     let t = rt::texture::Texture::load(&dir.path().join("grey.png"), 1 << 30).unwrap();
