@@ -838,3 +838,37 @@ fn suggestions_are_not_made_for_unrelated_words() {
     assert_eq!(bad("xyz"), "bad.test:3: xyz: unknown command");
     assert_eq!(bad("a"), "bad.test:3: a: unknown command");
 }
+
+#[test]
+fn spheres_transforms_and_open_push_levels_are_held_to_the_memory_budget() {
+    // Found by a hostile-input probe: 300,000 spheres (517 bytes each at the peak) were admitted
+    // at 256 bytes a primitive, transforms were not counted, and 1,000,000 open pushTransform
+    // lines took 187 MB under a budget of 20 MiB.
+    let limits = Limits::for_memory(64 << 10);
+    let first_error = |body: &str| match parse_str(&format!("{HEADER}{body}"), Path::new("bad.test"), &limits)
+    {
+        Err(SceneErrors::Parse(errors)) => errors[0].to_string(),
+        other => panic!("{other:?}"),
+    };
+    assert_eq!(
+        first_error(&"sphere 0 0 0 1\n".repeat(200)),
+        "bad.test:105: sphere: 0 triangles, 103 spheres and 1 transform would take 64.4 KiB from the file to \
+         the render (256, 640 and 384 bytes each, the first transform free); the memory budget is 64.0 KiB \
+         (see --max-memory)"
+    );
+    assert_eq!(
+        first_error(&"translate 1 0 0\nsphere 0 0 0 1\n".repeat(100)),
+        "bad.test:132: sphere: 0 triangles, 65 spheres and 65 transforms would take 64.6 KiB from the file \
+         to the render (256, 640 and 384 bytes each, the first transform free); the memory budget is 64.0 \
+         KiB (see --max-memory)"
+    );
+    assert_eq!(
+        first_error(&"pushTransform\n".repeat(300)),
+        "bad.test:243: pushTransform: more than 240 levels of pushTransform open at once (272 bytes each: \
+         63.8 KiB; the memory budget is 64.0 KiB, see --max-memory)"
+    );
+    // Within the budget: as many of each as it holds.
+    let fits =
+        format!("{HEADER}{}{}", "sphere 0 0 0 1\n".repeat(102), "pushTransform\npopTransform\n".repeat(500));
+    assert!(parse_str(&fits, Path::new("good.test"), &limits).is_ok());
+}

@@ -921,7 +921,16 @@ fn counts_and_bench_meshes_follow_the_memory_budget() {
         dir.path(),
         &["--max-memory", "1M", "s.test"],
         30,
-        "s.test:4100: sphere: more than 4096 triangles and spheres (up to 256 bytes each from the file to the render: 1.0 MiB of memory; the limit follows --max-memory)",
+        "s.test:1642: sphere: 0 triangles, 1639 spheres and 1 transform would take 1.0 MiB from the file to the render (256, 640 and 384 bytes each, the first transform free); the memory budget is 1.0 MiB (see --max-memory)",
+    );
+    let mut tris = format!("{HEADER}output t.png\nvertex 0 0 0\nvertex 1 0 0\nvertex 0 1 0\n");
+    tris += &"tri 0 1 2\n".repeat(5000);
+    std::fs::write(dir.path().join("t.test"), &tris).unwrap();
+    limited::refused(
+        dir.path(),
+        &["--max-memory", "1M", "t.test"],
+        30,
+        "t.test:4103: tri: more than 4096 triangles and spheres (up to 256 bytes each from the file to the render: 1.0 MiB of memory; the limit follows --max-memory)",
     );
     let o = limited::rt_limited(dir.path(), &["-q", "--max-memory", "64M", "s.test"], 30);
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));

@@ -82,6 +82,20 @@ impl Limits {
 /// measured on scene7), shading data and the build's scratch; a round upper bound.
 pub const BYTES_PER_PRIMITIVE: u64 = 256;
 
+/// Bytes a sphere takes from the file to the render, at most, where [`BYTES_PER_PRIMITIVE`]
+/// bounds a triangle: 300,000 spheres took 517 bytes each at the peak of a render (a
+/// hostile-input probe found 161 MB of them admitted under a budget of 80 MiB).
+pub const BYTES_PER_SPHERE: u64 = 640;
+
+/// Bytes each transform that primitives are placed under takes from the file to the render, at
+/// most: the description's matrix and the compiled scene's (320 bytes more a sphere, measured on
+/// 300,000 spheres each after its own `translate`).
+pub const BYTES_PER_TRANSFORM: u64 = 384;
+
+/// Bytes each level of `pushTransform` takes while it is open: its matrix and index (136 bytes),
+/// and the stack's growth by doubling.
+pub const BYTES_PER_STACK_LEVEL: u64 = 272;
+
 /// Bytes a `vertex` or `vertexnormal` takes in the description.
 pub const BYTES_PER_VERTEX: u64 = 24;
 
@@ -521,7 +535,10 @@ impl Parser {
     fn tri_run(&mut self, smooth: bool, tris: &[Tri], first_line: u32, max_index: u32) {
         let corners = if smooth { self.vertex_normals.len() } else { self.vertices.len() };
         let primitives = (self.triangles.len() + self.spheres.len()) as u64;
-        if (max_index as usize) < corners && primitives + tris.len() as u64 <= self.limits.max_primitives {
+        if (max_index as usize) < corners
+            && primitives + tris.len() as u64 <= self.limits.max_primitives
+            && self.check_primitive_bytes(tris.len() as u64, 0).is_ok()
+        {
             let Some(first) = tris.first() else { return };
             let transform = self.transform_index();
             let object = self.current_object(transform, first_line.saturating_add(first.line));
@@ -649,7 +666,7 @@ impl Parser {
                         as_written(&args[3..])
                     )));
                 }
-                self.check_primitive_count()?;
+                self.check_primitive_count(0, 1)?;
                 let transform = self.transform_index();
                 let object = self.new_object(transform, line);
                 let material = self.material_index();
@@ -697,7 +714,7 @@ impl Parser {
 
     fn tri(&mut self, indices: [i64; 3], line: u32) -> KindResult<()> {
         let corners = lookup(self.vertices.len(), indices, "vertex", "")?;
-        self.check_primitive_count()?;
+        self.check_primitive_count(1, 0)?;
         self.push_triangle(corners, false, line);
         Ok(())
     }
@@ -709,7 +726,7 @@ impl Parser {
             ""
         };
         let corners = lookup(self.vertex_normals.len(), indices, "vertexnormal", note)?;
-        self.check_primitive_count()?;
+        self.check_primitive_count(1, 0)?;
         self.push_triangle(corners, true, line);
         Ok(())
     }
@@ -743,6 +760,15 @@ impl Parser {
                 self.multiply(DMat4::from_scale(DVec3::new(x, y, z)));
             }
             "pushTransform" => {
+                let levels = self.limits.max_memory / BYTES_PER_STACK_LEVEL;
+                if self.stack.len() as u64 > levels {
+                    return Err(invalid(format!(
+                        "more than {levels} levels of pushTransform open at once ({BYTES_PER_STACK_LEVEL} \
+                         bytes each: {}; the memory budget is {}, see --max-memory)",
+                        human_bytes(u128::from(levels) * u128::from(BYTES_PER_STACK_LEVEL)),
+                        human_bytes(u128::from(self.limits.max_memory))
+                    )));
+                }
                 // Push even when the line has stray parameters, so the later popTransform matches.
                 let top = *self.stack.last().expect("the stack always holds the base matrix");
                 self.stack.push(top);
@@ -927,7 +953,9 @@ impl Parser {
         Ok(())
     }
 
-    fn check_primitive_count(&self) -> KindResult<()> {
+    /// Whether `triangles` and `spheres` more primitives (one in all) fit the count limit and the
+    /// memory budget.
+    fn check_primitive_count(&self, triangles: u64, spheres: u64) -> KindResult<()> {
         let count = (self.triangles.len() + self.spheres.len()) as u64;
         if count >= self.limits.max_primitives {
             let max = self.limits.max_primitives;
@@ -935,6 +963,35 @@ impl Parser {
                 "more than {max} triangles and spheres (up to {BYTES_PER_PRIMITIVE} bytes each from the \
                  file to the render: {} of memory; the limit follows --max-memory)",
                 human_bytes(u128::from(max) * u128::from(BYTES_PER_PRIMITIVE))
+            )));
+        }
+        self.check_primitive_bytes(triangles, spheres)
+    }
+
+    /// Whether the primitives so far, `triangles` and `spheres` more, and the transforms they
+    /// are placed under fit the memory budget at [`BYTES_PER_PRIMITIVE`], [`BYTES_PER_SPHERE`]
+    /// and [`BYTES_PER_TRANSFORM`] each, the first transform free (so that for triangles under
+    /// one transform [`Limits::max_primitives`], the same bound, is met first).
+    fn check_primitive_bytes(&self, triangles: u64, spheres: u64) -> KindResult<()> {
+        let (t, s, k) = (
+            self.triangles.len() as u64 + triangles,
+            self.spheres.len() as u64 + spheres,
+            self.transforms.len() as u64,
+        );
+        let bytes = u128::from(t) * u128::from(BYTES_PER_PRIMITIVE)
+            + u128::from(s) * u128::from(BYTES_PER_SPHERE)
+            + u128::from(k.saturating_sub(1)) * u128::from(BYTES_PER_TRANSFORM);
+        if bytes > u128::from(self.limits.max_memory) {
+            let counted = |n: u64, what: &str| format!("{n} {what}{}", if n == 1 { "" } else { "s" });
+            return Err(invalid(format!(
+                "{}, {} and {} would take {} from the file to the render ({BYTES_PER_PRIMITIVE}, \
+                 {BYTES_PER_SPHERE} and {BYTES_PER_TRANSFORM} bytes each, the first transform free); the memory \
+                 budget is {} (see --max-memory)",
+                counted(t, "triangle"),
+                counted(s, "sphere"),
+                counted(k, "transform"),
+                human_bytes(bytes),
+                human_bytes(u128::from(self.limits.max_memory))
             )));
         }
         Ok(())
