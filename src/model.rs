@@ -23,7 +23,7 @@ pub enum ModelError {
         source: tobj::LoadError,
     },
     /// A line of the file that tobj rejects, or that refers to elements the file lacks, found
-    /// by [`first_bad_line`]; `line` counts from 1.
+    /// by `first_bad_line`; `line` counts from 1.
     #[error("{}:{line}: {message}", .path.display())]
     Line { path: PathBuf, line: u32, message: String },
     #[error("model {} has no triangles", .path.display())]

@@ -22,7 +22,7 @@ pub const SHADOW_END: f32 = 1.0 - 1e-4;
 pub struct LightSample {
     /// Unit direction toward the light.
     pub l: Vec3,
-    /// Light colour divided by attenuation, held to `f32::MAX` ([`super::finite`]).
+    /// Light colour divided by attenuation, held to `f32::MAX` (see [`crate::shade`]).
     pub radiance: Vec3,
     /// The light's position, or `None` for a light at infinity (in direction `l`).
     pub position: Option<Vec3>,

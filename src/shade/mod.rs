@@ -21,7 +21,7 @@
 //! - Shadow rays pass translucent occluders, keeping `t` of the light at each surface they cross
 //!   (straight on, unrefracted), up to [`MAX_SHADOW_CROSSINGS`] surfaces.
 //!
-//! Every factor of those products is held to `f32::MAX` ([`finite`]): a light's colour over a
+//! Every factor of those products is held to `f32::MAX` (`finite`): a light's colour over a
 //! tiny attenuation, or a path through many large specular colours, can exceed the range of
 //! `f32`, and ∞ times a zero channel would be NaN. A tile's pixels are held to it too.
 
