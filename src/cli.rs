@@ -161,6 +161,10 @@ pub struct DiffArgs {
     /// Channel difference (8-bit units) above which a pixel counts as differing.
     #[arg(long, default_value_t = 8)]
     pub threshold: u8,
+    /// Memory budget, e.g. 512M or 4G (default: half of physical memory, at most half of
+    /// `ulimit -v`): each image's size is checked against it from its header, before decoding.
+    #[arg(long, value_name = "SIZE", value_parser = rt::util::memory::parse_size)]
+    pub max_memory: Option<u64>,
     /// Exit with status 1 if the RMSE (8-bit units) is above this.
     #[arg(long, value_name = "RMSE", value_parser = parse_non_negative)]
     pub max_rmse: Option<f64>,

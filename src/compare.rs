@@ -266,6 +266,15 @@ pub enum DiffError {
     Pfm { path: std::path::PathBuf, message: String },
     #[error("the images differ in size: {0}x{1} against {2}x{3}")]
     Size(u32, u32, u32, u32),
+    /// An image too large to compare within the memory budget, found from its header.
+    #[error(
+        "image {} is {width}x{height} pixels: comparing it would need {} ({BYTES_PER_COMPARED_PIXEL} bytes a \
+         pixel); the memory budget is {} (see --max-memory)",
+        .path.display(),
+        crate::util::fs::human_bytes(u128::from(*.width) * u128::from(*.height) * u128::from(BYTES_PER_COMPARED_PIXEL)),
+        crate::util::fs::human_bytes(u128::from(*.limit))
+    )]
+    TooLarge { path: std::path::PathBuf, width: u32, height: u32, limit: u64 },
     /// The heatmap's name has an unknown extension, or it cannot be written.
     #[error("heatmap: {0}")]
     Heatmap(#[from] crate::image_io::ImageIoError),
@@ -273,14 +282,22 @@ pub enum DiffError {
     OverInput(#[from] crate::util::fs::OverInput),
 }
 
+/// Bytes comparing two images takes per pixel, at most: both as 8-bit images, FLIP's float
+/// planes and the heatmap (a hostile-input probe measured about 80: 1.3 GB for two 4000×4000
+/// images of 15 KB each, before `rt diff` had a budget).
+pub const BYTES_PER_COMPARED_PIXEL: u64 = 96;
+
 /// Compares image file `a` with reference `b` (any format the `image` crate reads, and PFM; float
 /// images as their 8-bit image, clamped and truncated as rt writes PNG), optionally
-/// writing the [`heatmap`] (full scale at 4 × `threshold`) to `heatmap_out`.
+/// writing the [`heatmap`] (full scale at 4 × `threshold`) to `heatmap_out`. Each image's size
+/// is checked against `max_bytes` at [`BYTES_PER_COMPARED_PIXEL`] from its header, before it is
+/// decoded.
 pub fn diff_files(
     a: &std::path::Path,
     b: &std::path::Path,
     threshold: u8,
     heatmap_out: Option<&std::path::Path>,
+    max_bytes: u64,
 ) -> Result<FileDiff, DiffError> {
     if let Some(out) = heatmap_out {
         if let Some(input) = [a, b].into_iter().find(|p| crate::util::fs::same_file(p, out)) {
@@ -294,17 +311,36 @@ pub fn diff_files(
         use std::io::BufRead as _;
         let read = |source| DiffError::Read { path: p.to_path_buf(), source };
         let io = |e| read(image::ImageError::IoError(e));
+        let fits = |width: u32, height: u32| {
+            let bytes = u128::from(width) * u128::from(height) * u128::from(BYTES_PER_COMPARED_PIXEL);
+            if bytes > u128::from(max_bytes) {
+                return Err(DiffError::TooLarge { path: p.to_path_buf(), width, height, limit: max_bytes });
+            }
+            Ok(())
+        };
         let file = crate::util::fs::open_regular(p).map_err(io)?;
         let len = file.metadata().map_err(io)?.len();
         let mut reader = std::io::BufReader::new(file);
         if matches!(reader.fill_buf().map_err(io)?, [b'P', b'F' | b'f', ..]) {
+            // Its data is read whole (no more than the file holds) before its size is checked.
             let (w, h, rgb) = crate::image_io::read_pfm(&mut reader, len)
                 .map_err(|message| DiffError::Pfm { path: p.to_path_buf(), message })?;
+            fits(w, h)?;
             let rgb = rgb.into_iter().map(crate::image_io::to_u8).collect();
             return Ok(image::RgbImage::from_raw(w, h, rgb).expect("read_pfm gives w·h·3 values"));
         }
-        let decoded =
-            image::ImageReader::new(reader).with_guessed_format().map_err(io)?.decode().map_err(read)?;
+        use image::ImageDecoder as _;
+        let mut decoder = image::ImageReader::new(reader)
+            .with_guessed_format()
+            .map_err(io)?
+            .into_decoder()
+            .map_err(read)?;
+        let (w, h) = decoder.dimensions();
+        fits(w, h)?;
+        let mut limits = image::Limits::default();
+        limits.max_alloc = Some(max_bytes);
+        decoder.set_limits(limits).map_err(read)?;
+        let decoded = image::DynamicImage::from_decoder(decoder).map_err(read)?;
         Ok(match decoded {
             image::DynamicImage::ImageRgb32F(_) | image::DynamicImage::ImageRgba32F(_) => {
                 let f = decoded.to_rgb32f();

@@ -241,7 +241,8 @@ fn print_man_page() -> Result<()> {
 /// `rt diff A B`: the measures, then the gates asked for; an error when any gate fails.
 fn diff(args: &cli::DiffArgs) -> Result<()> {
     use rt::compare::Gate;
-    let d = rt::compare::diff_files(&args.a, &args.b, args.threshold, args.heatmap.as_deref())?;
+    let budget = args.max_memory.unwrap_or_else(rt::util::memory::default_budget);
+    let d = rt::compare::diff_files(&args.a, &args.b, args.threshold, args.heatmap.as_deref(), budget)?;
     let gates: Vec<Gate> = args
         .max_rmse
         .map(Gate::MaxRmse)

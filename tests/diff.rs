@@ -114,3 +114,26 @@ fn usage_and_io_errors_exit_2() {
     let (_, err) = text(&rt(&["diff", &a, &small]));
     assert_eq!(err, "rt: the images differ in size: 10x10 against 2x2\n");
 }
+
+/// Each image's size is checked against the memory budget from its header, before it is
+/// decoded (found by a hostile-input probe: two 4000×4000 PNGs of 15 KB took 1.3 GB and 9 s,
+/// and one of 16000² was killed after 20 s on its way to about 20 GB).
+#[test]
+fn images_are_held_to_the_memory_budget_before_decoding() {
+    let dir = TempDir::new("budget");
+    let a = dir.arg("big.png");
+    rt::image_io::write_rgb8(Path::new(&a), 200, 200, &vec![7u8; 3 * 200 * 200]).unwrap();
+    let o = rt(&["diff", "--max-memory", "1M", &a, &a]);
+    let (_, err) = text(&o);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert_eq!(
+        err,
+        format!(
+            "rt: image {a} is 200x200 pixels: comparing it would need 3.7 MiB (96 bytes a pixel); the memory \
+             budget is 1.0 MiB (see --max-memory)\n"
+        )
+    );
+    let o = rt(&["diff", "--max-memory", "4M", &a, &a]);
+    assert_eq!(o.status.code(), Some(0), "{}", text(&o).1);
+    assert!(text(&o).0.contains("rmse        0.0000"), "{}", text(&o).0);
+}
