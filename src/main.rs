@@ -345,7 +345,7 @@ fn render_scenes(args: &cli::RenderArgs) -> Result<()> {
     // Its folder is checked now, as an image's is, so that no image is written by a run that
     // cannot write its figures.
     if let Some(path) = args.stats_json.as_deref().filter(|_| !json_to_stdout) {
-        check_stats_place(path)?;
+        rt::render::check_file_place(path, "name a file for --stats-json")?;
     }
     let mut all = Vec::new();
     let mut failed: Vec<anyhow::Error> = Vec::new();
@@ -386,21 +386,6 @@ fn render_scenes(args: &cli::RenderArgs) -> Result<()> {
         return Err(ScenesFailed { failed: failed.len(), total: args.scenes.len(), bad_input }.into());
     }
     Ok(())
-}
-
-/// Checks, before any rendering, that the `--stats-json` file can be created: its folder exists
-/// and is a folder, and the file is not one.
-fn check_stats_place(path: &std::path::Path) -> Result<(), RenderError> {
-    let place = |message: String| RenderError::OutputPlace { path: path.to_path_buf(), message };
-    if path.is_dir() {
-        return Err(place("is a folder; name a file for --stats-json".to_string()));
-    }
-    let dir = path.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(std::path::Path::new("."));
-    match std::fs::metadata(dir) {
-        Ok(m) if m.is_dir() => Ok(()),
-        Ok(_) => Err(place(format!("{} is not a folder", dir.display()))),
-        Err(e) => Err(place(format!("cannot write into folder {}: {e}", dir.display()))),
-    }
 }
 
 /// `--stats-json`: one object per image, to standard output or through a temporary into `path`,

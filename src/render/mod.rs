@@ -10,7 +10,9 @@ mod output;
 mod run;
 mod summary;
 
-pub use output::{camera_file_name, check_inside, check_output_folder, checked_output_path, output_path};
+pub use output::{
+    camera_file_name, check_file_place, check_inside, check_output_folder, checked_output_path, output_path,
+};
 pub use run::{chosen_cameras, render_file};
 pub use summary::{Memory, Settings, Summary, build_json};
 

@@ -115,11 +115,17 @@ pub fn check_inside(path: &Path) -> Result<(), &'static str> {
 /// Checks, before any rendering, that `output` can be created: its folder exists and is a
 /// folder, and `output` itself is not a folder.
 pub fn check_output_folder(output: &Path) -> Result<(), RenderError> {
-    let place = |message: String| RenderError::OutputPlace { path: output.to_path_buf(), message };
-    if output.is_dir() {
-        return Err(place("is a folder; name an image file (.png, .ppm, .exr or .pfm)".to_string()));
+    check_file_place(output, "name an image file (.png, .ppm, .exr or .pfm)")
+}
+
+/// Checks that file `path` can be created: its folder exists and is a folder, and `path` itself
+/// is not a folder (the error then says `is a folder; {name_a_file}`).
+pub fn check_file_place(path: &Path, name_a_file: &str) -> Result<(), RenderError> {
+    let place = |message: String| RenderError::OutputPlace { path: path.to_path_buf(), message };
+    if path.is_dir() {
+        return Err(place(format!("is a folder; {name_a_file}")));
     }
-    let dir = output.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    let dir = path.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
     match std::fs::metadata(dir) {
         Ok(m) if m.is_dir() => Ok(()),
         Ok(_) => Err(place(format!("{} is not a folder", dir.display()))),
