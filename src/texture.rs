@@ -22,11 +22,12 @@ pub enum TextureError {
     /// Decoding would need more memory than the budget leaves; checked from the header, before
     /// anything is decoded.
     #[error(
-        "texture {} is {width}x{height} pixels: decoding it would need {} and keeping it {}; the \
-         memory budget leaves {} (see --max-memory)",
+        "texture {} is {width}x{height} pixels: decoding it would need {} and keeping it {}, {} in \
+         all; the memory budget leaves {} (see --max-memory)",
         .path.display(),
         human_bytes(*.decode_bytes),
         human_bytes(*.keep_bytes),
+        human_bytes(u128::from(*.decode_bytes) + u128::from(*.keep_bytes)),
         human_bytes(*.limit)
     )]
     TooLarge { path: PathBuf, width: u32, height: u32, decode_bytes: u64, keep_bytes: u64, limit: u64 },

@@ -329,12 +329,17 @@ fn camera_up_parallel_to_view() {
 
 #[test]
 fn camera_fovy_out_of_range() {
-    for fovy in ["0", "180", "200", "-45"] {
+    for fovy in ["0", "180", "200", "-45", "0.0"] {
         assert_eq!(
             bad(&format!("camera 0 0 5 0 0 0 0 1 0 {fovy}")),
             format!("bad.test:3: camera: fovy must be more than 0 and less than 180 degrees, found {fovy}")
         );
     }
+    // A fovy under 180 that reads as 180 in f32 says so (it said "found 180").
+    assert_eq!(
+        bad("camera 0 0 5 0 0 0 0 1 0 179.999999999"),
+        "bad.test:3: camera: fovy must be more than 0 and less than 180 degrees, found 179.999999999 (180 in f32)"
+    );
 }
 
 #[test]

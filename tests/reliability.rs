@@ -878,7 +878,7 @@ fn texture_sizes_are_checked_before_decoding_and_texels_are_8_bit() {
         .unwrap();
     let e = limited::refused(dir.path(), &["--max-memory", "128M", "m.test"], 60, "texture");
     assert!(
-        e.contains("grey.png is 8000x8000 pixels: decoding it would need 61.0 MiB and keeping it 183.1 MiB; the memory budget leaves"),
+        e.contains("grey.png is 8000x8000 pixels: decoding it would need 61.0 MiB and keeping it 183.1 MiB, 244.1 MiB in all; the memory budget leaves"),
         "{e}"
     );
     // What the run holds at its peak, over the same scene with a 1×1 texture: the decode and

@@ -641,7 +641,7 @@ impl Parser {
                     up: Vec3::new(v[6], v[7], v[8]),
                     fovy_deg: v[9],
                 };
-                check_camera(&camera).map_err(invalid)?;
+                check_camera(&camera).map_err(|why| invalid(fovy_as_written(why, args[9])))?;
                 self.camera = Some(camera);
                 self.cameras.push(CameraLine { camera, line, commented: false, invalid: None });
             }
@@ -1334,6 +1334,21 @@ impl Parser {
 /// 10^22.5 (a scale of 1e-30 on one axis is refused, 1e-20 is traced).
 const MAX_FLATTENING: f64 = 1e15;
 
+/// `why` ([`check_camera`]'s answer), with the fovy as written where it is about the fovy and
+/// the text reads as another number in `f32` (`179.999999999` is 180).
+fn fovy_as_written(why: String, text: &str) -> String {
+    match why.strip_prefix(FOVY_RANGE) {
+        Some(found) if text.parse::<f64>().ok() != found.parse::<f64>().ok() => {
+            format!("{FOVY_RANGE}{text} ({found} in f32)")
+        }
+        Some(_) => format!("{FOVY_RANGE}{text}"),
+        None => why,
+    }
+}
+
+/// The start of [`check_camera`]'s message about the fovy, before the value found.
+const FOVY_RANGE: &str = "fovy must be more than 0 and less than 180 degrees, found ";
+
 /// Parameters as read, for a message about their values: as written, and a number that is not
 /// zero but reads as 0 (under about 1.4e-45 in `f32`, 4.9e-324 in `f64`) says so.
 #[cold]
@@ -1558,7 +1573,7 @@ pub fn check_camera(camera: &CameraDesc) -> Result<(), String> {
         ));
     }
     if !(camera.fovy_deg > 0.0 && camera.fovy_deg < 180.0) {
-        return Err(format!("fovy must be more than 0 and less than 180 degrees, found {}", camera.fovy_deg));
+        return Err(format!("{FOVY_RANGE}{}", camera.fovy_deg));
     }
     // The camera frame as the renderer derives it, in single precision (compile::Camera::new):
     // every vector finite and of unit length, or the image would be black or NaN.
