@@ -1164,6 +1164,16 @@ impl Parser {
                 }
             }
         }
+        // Each transform's flattening, the most any ellipsoid under it takes, once.
+        let flattening: Vec<f64> = self
+            .transforms
+            .iter()
+            .map(|m| {
+                let linear = glam::DMat3::from_mat4(*m);
+                let map = linear.inverse() * linear.determinant().abs().cbrt();
+                [map.x_axis, map.y_axis, map.z_axis].iter().fold(0.0f64, |a, c| a.max(c.abs().max_element()))
+            })
+            .collect();
         for s in &self.spheres {
             let m = &self.transforms[s.transform as usize];
             let centre = m.transform_point3(s.center.as_dvec3());
@@ -1177,11 +1187,7 @@ impl Parser {
                 found.push((s.line, "sphere", message));
                 continue;
             }
-            let linear = glam::DMat3::from_mat4(*m);
-            let flattening = linear.inverse() * linear.determinant().abs().cbrt();
-            let most = [flattening.x_axis, flattening.y_axis, flattening.z_axis]
-                .iter()
-                .fold(0.0f64, |a, c| a.max(c.abs().max_element()));
+            let most = flattening[s.transform as usize];
             if most.is_nan() || most > MAX_FLATTENING {
                 let message = format!(
                     "the current transform flattens it too far to trace in f32 (its axes in a ratio of \
