@@ -27,7 +27,8 @@ pub enum MergeError {
     Gap { missing: u64, width: u32, height: u32, x: u32, y: u32 },
     #[error("no partial images given")]
     Empty,
-    /// Partial images hold 8-bit pixels, so a float image merged from them would not be a float render.
+    /// An output that is not `.png` or `.ppm`: partial images hold 8-bit pixels, so a float image
+    /// merged from them would not be a float render (and an unknown type is no image rt writes).
     #[error(
         "{}: rt merge writes .png or .ppm: partial images hold 8-bit pixels (render the whole image \
          to get .exr or .pfm)",
@@ -49,7 +50,8 @@ pub struct Merged {
 /// Reads, checks and assembles `parts`, and writes the full image to `output` (PNG or PPM by
 /// extension, atomically).
 pub fn merge(parts: &[PathBuf], output: &Path) -> Result<Merged, MergeError> {
-    if image_io::format_for(output)?.is_float() {
+    // Not format_for's own error for an unknown type, which offers .exr and .pfm.
+    if !image_io::format_for(output).is_ok_and(|f| !f.is_float()) {
         return Err(MergeError::FloatOutput(output.to_path_buf()));
     }
     if parts.iter().any(|p| crate::util::fs::same_file(p, output)) {

@@ -202,16 +202,19 @@ fn merge_refuses_float_output() {
         assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
     }
     let parts = [dir.arg("s.part-1-of-2.png"), dir.arg("s.part-2-of-2.png")];
-    let exr = dir.arg("m.exr");
-    let o = rt(&["merge", "-o", &exr, &parts[0], &parts[1]]);
-    assert_eq!(o.status.code(), Some(2));
-    assert_eq!(
-        stderr(&o),
-        format!(
-            "rt: {exr}: rt merge writes .png or .ppm: partial images hold 8-bit pixels (render the \
-             whole image to get .exr or .pfm)\n"
-        )
-    );
+    // And an unknown type, whose message offered .exr and .pfm (found by a hostile-input probe).
+    for name in ["m.exr", "m.jpg"] {
+        let out = dir.arg(name);
+        let o = rt(&["merge", "-o", &out, &parts[0], &parts[1]]);
+        assert_eq!(o.status.code(), Some(2));
+        assert_eq!(
+            stderr(&o),
+            format!(
+                "rt: {out}: rt merge writes .png or .ppm: partial images hold 8-bit pixels (render the \
+                 whole image to get .exr or .pfm)\n"
+            )
+        );
+    }
     let o = rt(&["merge", "-o", &dir.arg("m.ppm"), &parts[0], &parts[1]]);
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
 }
