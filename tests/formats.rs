@@ -168,11 +168,11 @@ fn unknown_extensions_are_refused_before_any_work_everywhere() {
     let o = rt(&["diff", &png, &dir.arg("missing.png"), "--heatmap", &heat]);
     assert_eq!(o.status.code(), Some(2));
     assert_eq!(stderr(&o), format!("rt: heatmap: {}\n", expected(&heat, "jpg")));
-    // Merge: refused before the parts are read (there are none).
+    // Merge: refused before the parts are read (there are none), with merge's own types.
     let merged = dir.arg("m.tga");
     let o = rt(&["merge", "-o", &merged, &dir.arg("missing.part-1-of-2.png")]);
     assert_eq!(o.status.code(), Some(2));
-    assert!(stderr(&o).contains(&expected(&merged, "tga")), "{}", stderr(&o));
+    assert!(stderr(&o).contains(&format!("{merged}: rt merge writes .png or .ppm")), "{}", stderr(&o));
     assert_eq!(dir.names(), ["a.png", "bright.test", "s.test"]);
 }
 
